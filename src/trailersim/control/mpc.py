@@ -1,0 +1,598 @@
+"""LTV model-predictive posture controller (Liu et al. 2020, Section 4, eqs. 17–29).
+
+The kinematic tracking error ``qe = [ex, ey, ephi, etheta]`` (eq. 17, reference frame of the
+tractor reference) obeys, linearised about the reference (eq. 19),
+
+    qe_dot = A(t) qe + B ubar,   ubar = [v cos(ephi) − vr, w1 − w1r, w2 − w2r]
+
+with ``A = [[0, w1r, 0, 0], [−w1r, 0, vr, 0], [0, 0, 0, 0], [0, 0, 0, 0]]`` and
+``B = [[1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 1]]``, discretised as ``A_k = I + A T``,
+``B_k = B T`` (eq. 20). The controller works on increments of ``ubar`` with the augmented state
+``xi = [qe; ubar(k−1)]`` (eqs. 21–23), predicts ``Np`` steps with ``Nc`` moves (eq. 24), and solves
+the QP of eq. 27,
+
+    min  ½ zᵀ blockdiag(H, 2ρ) z + [g; 0]ᵀ z,   z = [ΔU; ε]
+    s.t. Δū_min ≤ Δū(t+k) ≤ Δū_max,
+         ū_min ≤ ū(t−1) + Σ_{j≤k} Δū(t+j) ≤ ū_max,    k = 0 … Nc−1     (eq. 26)
+
+with ``H = 2 (Θᵀ Q Θ + R)`` and ``g = 2 Θᵀ Q (Ψ ξ)``. The first move is applied (eq. 28) and the
+desired velocities for the dynamic level follow from eq. 29 (see :func:`desired_velocities`).
+
+The passive vehicle has no trailer input: the same controller runs on ``(ex, ey, ephi)`` with
+inputs ``(v, w1)`` (SPEC §10.5).
+
+The slack ``ε`` (eq. 25) enters no constraint of the paper's formulation, so it is inert there.
+Here it softens optional limits — the ū bounds (``soft_ubar_bounds``) and a bound on the predicted
+hitch angle (``hitch_angle_limit``) — and is reported every step. Both are off by default, so the
+paper's experiment stays the paper's.
+
+References
+----------
+Liu, Yue, Guo, Zhang, "Trajectory planning and robust tracking control for a class of active
+articulated tractor-trailer vehicle with on-axle structure", European Journal of Control (2020),
+eqs. 17–29.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields, replace
+from typing import NamedTuple
+
+import numpy as np
+
+from trailersim.errors import SettingsError
+
+__all__ = [
+    "MPCSettings",
+    "MPCController",
+    "MPCStep",
+    "QPResult",
+    "solve_qp",
+    "error_model",
+    "desired_velocities",
+    "QP_SOLVERS",
+]
+
+QP_SOLVERS = ("daqp", "quadprog")
+_INF = 1e30  # DAQP's "no bound"
+
+
+def _as_tuple(name: str, value, length: int) -> tuple[float, ...]:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.ndim != 1 or arr.size not in (1, length):
+        raise SettingsError(
+            f"MPCSettings.{name} = {value!r} is invalid: give one number or {length} numbers"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise SettingsError(f"MPCSettings.{name} = {value!r} is invalid: values must be finite")
+    if arr.size == 1:
+        arr = np.repeat(arr, length)
+    return tuple(float(x) for x in arr)
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Settings of the MPC posture controller; defaults are the paper's (Section 6).
+
+    Attributes
+    ----------
+    Np : int
+        Prediction horizon, steps (paper: 15).
+    Nc : int
+        Control horizon, moves (paper: 5); ``1 <= Nc <= Np``.
+    T : float
+        Sample time of the controller [s] (paper: 0.1).
+    Q : float or tuple of 4 floats
+        Weight on the predicted error ``[ex, ey, ephi, etheta]`` at every step (paper: 100 I).
+        The passive vehicle uses the first three entries.
+    R : float or tuple of 3 floats
+        Weight on the moves ``Δū = [Δv, Δw1, Δw2]`` (paper: I). Passive: first two entries.
+    rho : float
+        Weight of the slack variable ε in the cost ``ρ ε²`` (paper: 10).
+    ubar_min, ubar_max : tuple of 3 floats
+        Bounds on ``ū = [v cos ephi − vr, w1 − w1r, w2 − w2r]`` [m/s, rad/s, rad/s]
+        (paper: ±1, ±1.2, ±1.2). Passive: first two entries.
+    dubar_min, dubar_max : tuple of 3 floats
+        Bounds on each move Δū [m/s, rad/s, rad/s per sample] (paper: ±0.5, ±1, ±1).
+    soft_ubar_bounds : bool
+        Soften the ū bounds with the slack ε (``ū_min − ε ≤ ū ≤ ū_max + ε``). Off in the paper.
+    hitch_angle_limit : float or None
+        If set, the predicted hitch angle ``φ − θ`` is kept within ±limit [rad], softened by ε
+        (active vehicle only). Off (None) in the paper.
+    solver : {"daqp", "quadprog"}
+        QP solver. DAQP (dual active set, exact to machine precision on this small dense QP) is
+        the default, chosen by measurement (see docs/performance.md); quadprog is the
+        Goldfarb–Idnani reference used to cross-check it.
+    max_iterations : int
+        Iteration limit passed to the solver.
+    """
+
+    Np: int = 15
+    Nc: int = 5
+    T: float = 0.1
+    Q: float | tuple[float, ...] = 100.0
+    R: float | tuple[float, ...] = 1.0
+    rho: float = 10.0
+    ubar_min: tuple[float, ...] = (-1.0, -1.2, -1.2)
+    ubar_max: tuple[float, ...] = (1.0, 1.2, 1.2)
+    dubar_min: tuple[float, ...] = (-0.5, -1.0, -1.0)
+    dubar_max: tuple[float, ...] = (0.5, 1.0, 1.0)
+    soft_ubar_bounds: bool = False
+    hitch_angle_limit: float | None = None
+    solver: str = "daqp"
+    max_iterations: int = 1000
+
+    def __post_init__(self) -> None:
+        for name in ("Np", "Nc", "max_iterations"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
+                raise SettingsError(
+                    f"MPCSettings.{name} = {val!r} is invalid: must be an integer >= 1"
+                )
+        if self.Nc > self.Np:
+            raise SettingsError(
+                f"MPCSettings.Nc = {self.Nc} is invalid: the control horizon must not exceed "
+                f"the prediction horizon Np = {self.Np}"
+            )
+        for name in ("T", "rho"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (
+                math.isfinite(val) and val > 0
+            ):
+                raise SettingsError(
+                    f"MPCSettings.{name} = {val!r} is invalid: must be a finite number > 0"
+                )
+        object.__setattr__(self, "Q", _as_tuple("Q", self.Q, 4))
+        object.__setattr__(self, "R", _as_tuple("R", self.R, 3))
+        if min(self.Q) < 0:
+            raise SettingsError(f"MPCSettings.Q = {self.Q} is invalid: weights must be >= 0")
+        if min(self.R) <= 0:
+            raise SettingsError(
+                f"MPCSettings.R = {self.R} is invalid: move weights must be > 0 "
+                "(they keep the QP strictly convex)"
+            )
+        for lo_name, hi_name in (("ubar_min", "ubar_max"), ("dubar_min", "dubar_max")):
+            lo = _as_tuple(lo_name, getattr(self, lo_name), 3)
+            hi = _as_tuple(hi_name, getattr(self, hi_name), 3)
+            object.__setattr__(self, lo_name, lo)
+            object.__setattr__(self, hi_name, hi)
+            for i, (a, b) in enumerate(zip(lo, hi)):
+                if not a < b:
+                    raise SettingsError(
+                        f"MPCSettings.{lo_name}[{i}] = {a} and {hi_name}[{i}] = {b} are invalid: "
+                        "the lower bound must be below the upper bound"
+                    )
+        for i, (a, b) in enumerate(zip(self.ubar_min, self.ubar_max)):
+            if not (a <= 0 <= b):
+                raise SettingsError(
+                    f"MPCSettings.ubar_min[{i}] = {a}, ubar_max[{i}] = {b} are invalid: the range "
+                    "must contain 0 (ū = 0 is the reference itself)"
+                )
+        for i, (a, b) in enumerate(zip(self.dubar_min, self.dubar_max)):
+            if not (a <= 0 <= b):
+                raise SettingsError(
+                    f"MPCSettings.dubar_min[{i}] = {a}, dubar_max[{i}] = {b} are invalid: the "
+                    "range must contain 0 (holding ū must always be allowed)"
+                )
+        if self.hitch_angle_limit is not None:
+            h = self.hitch_angle_limit
+            if isinstance(h, bool) or not isinstance(h, (int, float)) or not (
+                math.isfinite(h) and 0 < h < math.pi
+            ):
+                raise SettingsError(
+                    f"MPCSettings.hitch_angle_limit = {h!r} is invalid: must be None or an "
+                    "angle in (0, π) rad"
+                )
+        if self.solver not in QP_SOLVERS:
+            raise SettingsError(
+                f"MPCSettings.solver = {self.solver!r} is invalid: choose one of {QP_SOLVERS}"
+            )
+
+    @classmethod
+    def paper(cls) -> MPCSettings:
+        """The paper's settings (Section 6): Np = 15, Nc = 5, T = 0.1 s, Q = 100 I, R = I, ρ = 10."""
+        return cls()
+
+    def replace(self, **changes) -> MPCSettings:
+        """Return a copy with ``changes`` applied (validated)."""
+        valid = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - valid)
+        if unknown:
+            raise SettingsError(
+                f"MPCSettings has no field {unknown[0]!r}; valid fields: {sorted(valid)}"
+            )
+        return replace(self, **changes)
+
+
+class QPResult(NamedTuple):
+    """Solution of one QP: ``x``, solver ``status`` (True = optimal), raw ``flag``, ``iterations``."""
+
+    x: np.ndarray
+    ok: bool
+    flag: int
+    iterations: int
+
+
+def solve_qp(
+    H: np.ndarray,
+    f: np.ndarray,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    A: np.ndarray,
+    bl: np.ndarray,
+    bu: np.ndarray,
+    solver: str = "daqp",
+    max_iterations: int = 1000,
+) -> QPResult:
+    """Solve ``min ½ xᵀ H x + fᵀ x`` s.t. ``lb <= x <= ub`` and ``bl <= A x <= bu``.
+
+    Parameters
+    ----------
+    H : ndarray, shape (n, n)
+        Symmetric positive definite Hessian.
+    f : ndarray, shape (n,)
+        Linear term.
+    lb, ub : ndarray, shape (n,)
+        Simple bounds (use ±1e30 for none).
+    A : ndarray, shape (m, n)
+        General constraint matrix.
+    bl, bu : ndarray, shape (m,)
+        General constraint bounds.
+    solver : {"daqp", "quadprog"}
+        Which solver to use.
+    max_iterations : int
+        Iteration limit (DAQP).
+
+    Returns
+    -------
+    QPResult
+    """
+    if solver == "daqp":
+        import daqp
+
+        x, _fval, flag, info = daqp.solve(
+            H,
+            f,
+            A,
+            np.concatenate([ub, bu]),
+            np.concatenate([lb, bl]),
+            iter_limit=max_iterations,
+        )
+        return QPResult(np.asarray(x, dtype=float), flag == 1, int(flag), int(info["iterations"]))
+    if solver == "quadprog":
+        import quadprog
+
+        n = H.shape[0]
+        eye = np.eye(n)
+        rows, rhs = [], []
+        fin = ub < _INF / 2
+        rows.append(-eye[fin])
+        rhs.append(-ub[fin])
+        fin = lb > -_INF / 2
+        rows.append(eye[fin])
+        rhs.append(lb[fin])
+        fin = bu < _INF / 2
+        rows.append(-A[fin])
+        rhs.append(-bu[fin])
+        fin = bl > -_INF / 2
+        rows.append(A[fin])
+        rhs.append(bl[fin])
+        C = np.vstack(rows)
+        b = np.concatenate(rhs)
+        try:
+            x, _f, _xu, iters, _lag, _act = quadprog.solve_qp(
+                np.ascontiguousarray(H), -np.asarray(f), C.T.copy(), b, 0
+            )
+        except ValueError:  # quadprog signals infeasibility / non-convexity by raising
+            return QPResult(np.full(H.shape[0], np.nan), False, -1, 0)
+        return QPResult(np.asarray(x, dtype=float), True, 1, int(iters[0]))
+    raise SettingsError(f"solver = {solver!r} is invalid: choose one of {QP_SOLVERS}")
+
+
+def error_model(vr: float, w1r: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous linearised error model ``qe_dot = A qe + B ū`` (eq. 19).
+
+    Parameters
+    ----------
+    vr, w1r : float
+        Reference speed [m/s] and tractor yaw rate [rad/s] at the linearisation time.
+    n : {4, 3}
+        4 for the active vehicle (state ``[ex, ey, ephi, etheta]``, inputs ``[v, w1, w2]``),
+        3 for the passive vehicle (state ``[ex, ey, ephi]``, inputs ``[v, w1]``).
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, n − 1)
+    """
+    A = np.zeros((n, n))
+    A[0, 1] = w1r  # eq. 19
+    A[1, 0] = -w1r
+    A[1, 2] = vr
+    B = np.zeros((n, n - 1))
+    B[0, 0] = 1.0
+    B[2, 1] = 1.0
+    if n == 4:
+        B[3, 2] = 1.0
+    return A, B
+
+
+def desired_velocities(
+    ubar: np.ndarray, ref_u: np.ndarray, ephi: float, cos_min: float = 0.1
+) -> np.ndarray:
+    """Desired velocities for the dynamic level (eq. 29).
+
+    ``vc = (ū1 + vr) / cos(ephi)``, ``w1c = ū2 + w1r``, ``w2c = ū3 + w2r``. The division by
+    ``cos(ephi)`` is guarded (SPEC §10.7): ``cos(ephi)`` is kept at least ``cos_min`` in magnitude.
+    """
+    c = math.cos(ephi)
+    if abs(c) < cos_min:
+        c = math.copysign(cos_min, c)
+    uc = np.asarray(ubar, dtype=float) + np.asarray(ref_u, dtype=float)
+    uc[0] = uc[0] / c
+    return uc
+
+
+class MPCStep(NamedTuple):
+    """Record of one MPC step.
+
+    Attributes
+    ----------
+    ubar : ndarray, shape (m,)
+        Applied ``ū(t) = ū(t−1) + Δū*(t)`` (eq. 28).
+    dubar : ndarray, shape (m,)
+        Applied move ``Δū*(t)``.
+    ok : bool
+        The solver returned an optimal solution (False: the fallback was used).
+    status : int
+        The solver's raw exit flag (DAQP: 1 optimal, negative: failure).
+    iterations : int
+        Solver iterations.
+    solve_time : float
+        Wall time of build + solve [s].
+    slack : float
+        The slack ε at the optimum (0 unless a softened constraint is active).
+    fallback : str
+        "" if the QP was solved, "shifted_plan" or "hold" if a fallback move was used.
+    """
+
+    ubar: np.ndarray
+    dubar: np.ndarray
+    ok: bool
+    status: int
+    iterations: int
+    solve_time: float
+    slack: float
+    fallback: str
+
+
+@dataclass
+class MPCController:
+    """The LTV-MPC posture controller of eqs. 21–28.
+
+    Parameters
+    ----------
+    settings : MPCSettings
+        Horizons, weights, bounds and solver.
+    kind : {"active", "passive"}
+        Active: state ``[ex, ey, ephi, etheta]`` and inputs ``[v, w1, w2]``; passive: state
+        ``[ex, ey, ephi]`` and inputs ``[v, w1]`` (SPEC §10.5).
+
+    Notes
+    -----
+    The controller keeps the previous optimal plan, used as a fallback (shifted by one sample,
+    clipped to the bounds) if the solver fails; if no plan is left, ``ū`` is held (Δū = 0, which is
+    always feasible). Every fallback is reported in :class:`MPCStep`.
+
+    Examples
+    --------
+    >>> mpc = MPCController(MPCSettings.paper(), kind="active")
+    >>> step = mpc.step([0.1, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0], vr=0.12, w1r=0.1)
+    >>> bool(step.ok), step.dubar.shape
+    (True, (3,))
+    """
+
+    settings: MPCSettings = field(default_factory=MPCSettings)
+    kind: str = "active"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("active", "passive"):
+            raise SettingsError(
+                f"MPCController.kind = {self.kind!r} is invalid: choose 'active' or 'passive'"
+            )
+        s = self.settings
+        n = 4 if self.kind == "active" else 3
+        m = n - 1
+        if self.kind == "passive" and s.hitch_angle_limit is not None:
+            raise SettingsError(
+                "MPCSettings.hitch_angle_limit is set, but the passive vehicle's MPC has no "
+                "trailer state to bound: set it to None for the passive vehicle"
+            )
+        self.n, self.m = n, m
+        Np, Nc = s.Np, s.Nc
+        self._Qdiag = np.tile(np.asarray(s.Q[:n]), Np)  # Q = blockdiag over the horizon
+        self._Rdiag = np.tile(np.asarray(s.R[:m]), Nc)
+        self._ubar_min = np.asarray(s.ubar_min[:m])
+        self._ubar_max = np.asarray(s.ubar_max[:m])
+        nz = Nc * m + 1  # z = [ΔU; ε]
+        # simple bounds on z: the moves (eq. 26) and ε >= 0
+        self._lb = np.concatenate([np.tile(s.dubar_min[:m], Nc), [0.0]])
+        self._ub = np.concatenate([np.tile(s.dubar_max[:m], Nc), [_INF]])
+        # cumulative-sum matrix 𝒜 = tril(ones(Nc)) ⊗ I_m (eq. 26)
+        self._Acum = np.kron(np.tril(np.ones((Nc, Nc))), np.eye(m))
+        self._nz = nz
+        self._plan: np.ndarray | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan (start of a new run)."""
+        self._plan = None
+
+    # -- prediction matrices (eqs. 21–24) -------------------------------------------------
+    def prediction_matrices(self, vr: float, w1r: float) -> tuple[np.ndarray, np.ndarray]:
+        """Ψ and Θ of the stacked prediction ``Y = Ψ ξ + Θ ΔU`` (eq. 24), frozen at (vr, w1r).
+
+        Returns
+        -------
+        Psi : ndarray, shape (Np n, n + m)
+        Theta : ndarray, shape (Np n, Nc m)
+        """
+        s = self.settings
+        n, m, Np, Nc, T = self.n, self.m, s.Np, s.Nc, s.T
+        A, B = error_model(vr, w1r, n)
+        Ak = np.eye(n) + A * T  # eq. 20
+        Bk = B * T
+        Abar = np.zeros((n + m, n + m))  # eq. 22
+        Abar[:n, :n] = Ak
+        Abar[:n, n:] = Bk
+        Abar[n:, n:] = np.eye(m)
+        Bbar = np.vstack([Bk, np.eye(m)])
+        Psi = np.empty((Np * n, n + m))
+        CAB = np.empty((Np, n, m))  # C̄ Ā^i B̄, i = 0 … Np−1
+        P = np.eye(n + m)
+        for i in range(Np):
+            CAB[i] = (P @ Bbar)[:n]
+            P = Abar @ P
+            Psi[i * n : (i + 1) * n] = P[:n]
+        Theta = np.zeros((Np * n, Nc * m))
+        for i in range(Np):  # η(t+i+1) depends on Δū(t+j), j ≤ i
+            for j in range(min(i + 1, Nc)):
+                Theta[i * n : (i + 1) * n, j * m : (j + 1) * m] = CAB[i - j]
+        return Psi, Theta
+
+    def build_qp(
+        self,
+        qe: np.ndarray,
+        ubar_prev: np.ndarray,
+        vr: float,
+        w1r: float,
+        hitch_ref: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, ...]:
+        """The QP of eq. 27 for the current step.
+
+        Returns ``(Hz, fz, lb, ub, A, bl, bu)`` in the form of :func:`solve_qp`.
+        """
+        s = self.settings
+        n, m, Nc = self.n, self.m, s.Nc
+        xi = np.concatenate([qe, ubar_prev])  # eq. 21
+        Psi, Theta = self.prediction_matrices(vr, w1r)
+        QTheta = self._Qdiag[:, None] * Theta
+        H = 2.0 * (Theta.T @ QTheta)  # eq. 27
+        H[np.diag_indices_from(H)] += 2.0 * self._Rdiag
+        e = Psi @ xi  # η_ref = 0
+        g = 2.0 * (QTheta.T @ e)
+        nz = self._nz
+        Hz = np.zeros((nz, nz))
+        Hz[:-1, :-1] = H
+        Hz[-1, -1] = 2.0 * s.rho
+        fz = np.concatenate([g, [0.0]])
+        # cumulative ū bounds (eq. 26)
+        base = np.tile(ubar_prev, Nc)
+        umin = np.tile(self._ubar_min, Nc) - base
+        umax = np.tile(self._ubar_max, Nc) - base
+        rows, bl, bu = [], [], []
+        if s.soft_ubar_bounds:
+            col = np.ones((Nc * m, 1))
+            rows += [np.hstack([self._Acum, -col]), np.hstack([self._Acum, col])]
+            bl += [np.full(Nc * m, -_INF), umin]
+            bu += [umax, np.full(Nc * m, _INF)]
+        else:
+            rows.append(np.hstack([self._Acum, np.zeros((Nc * m, 1))]))
+            bl.append(umin)
+            bu.append(umax)
+        if s.hitch_angle_limit is not None:
+            if hitch_ref is None:
+                raise SettingsError(
+                    "hitch_angle_limit is set: pass hitch_ref, the reference hitch angle "
+                    f"φr − θr at the {s.Np} predicted samples"
+                )
+            # predicted hitch angle φ − θ = (ephi − etheta) + (φr − θr) at t + i T
+            c = np.zeros(n)
+            c[2], c[3] = 1.0, -1.0
+            Crow = np.kron(np.eye(s.Np), c)
+            hfree = Crow @ e + np.asarray(hitch_ref, dtype=float)
+            HT = Crow @ Theta
+            col = np.ones((s.Np, 1))
+            lim = s.hitch_angle_limit
+            rows += [np.hstack([HT, -col]), np.hstack([HT, col])]
+            bl += [np.full(s.Np, -_INF), -lim - hfree]
+            bu += [lim - hfree, np.full(s.Np, _INF)]
+        A = np.vstack(rows)
+        return Hz, fz, self._lb, self._ub, A, np.concatenate(bl), np.concatenate(bu)
+
+    def step(
+        self,
+        qe,
+        ubar_prev,
+        vr: float,
+        w1r: float,
+        hitch_ref=None,
+        *,
+        force_failure: bool = False,
+    ) -> MPCStep:
+        """One MPC step: build and solve the QP, apply the first move (eq. 28).
+
+        Parameters
+        ----------
+        qe : array_like, shape (n,)
+            Tracking error (eq. 17) with angles wrapped to (−π, π] [m, m, rad(, rad)].
+        ubar_prev : array_like, shape (m,)
+            ``ū(t−1)``.
+        vr, w1r : float
+            Reference speed and yaw rate at time t (the model is frozen over the horizon, eq. 23).
+        hitch_ref : array_like, shape (Np,), optional
+            Reference hitch angle at the predicted samples (only with ``hitch_angle_limit``).
+        force_failure : bool
+            Treat the solver as failed (for testing the fallback).
+
+        Returns
+        -------
+        MPCStep
+        """
+        t0 = time.perf_counter()
+        qe = np.asarray(qe, dtype=float)
+        ubar_prev = np.asarray(ubar_prev, dtype=float)
+        if qe.shape != (self.n,) or ubar_prev.shape != (self.m,):
+            raise ValueError(
+                f"MPCController.step: qe must have shape ({self.n},) and ubar_prev ({self.m},) "
+                f"for the {self.kind} vehicle, got {qe.shape} and {ubar_prev.shape}"
+            )
+        s = self.settings
+        m = self.m
+        qp = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
+        res = solve_qp(*qp, solver=s.solver, max_iterations=s.max_iterations)
+        ok = res.ok and not force_failure and bool(np.all(np.isfinite(res.x)))
+        if ok:
+            z = res.x
+            plan = z[:-1].reshape(s.Nc, m)
+            self._plan = plan
+            dubar = plan[0].copy()
+            slack = float(z[-1])
+            fallback = ""
+        else:
+            slack = 0.0
+            if self._plan is not None and self._plan.shape[0] > 1:
+                plan = self._plan[1:]
+                self._plan = plan
+                dubar = plan[0].copy()
+                fallback = "shifted_plan"
+            else:
+                self._plan = None
+                dubar = np.zeros(m)
+                fallback = "hold"
+            # keep the fallback move within the move and ū bounds (always feasible: Δū = 0 is)
+            dubar = np.clip(dubar, self._lb[:m], self._ub[:m])
+            dubar = np.clip(dubar, self._ubar_min - ubar_prev, self._ubar_max - ubar_prev)
+        ubar = ubar_prev + dubar  # eq. 28
+        return MPCStep(
+            ubar=ubar,
+            dubar=dubar,
+            ok=ok,
+            status=res.flag if not force_failure else -100,
+            iterations=res.iterations,
+            solve_time=time.perf_counter() - t0,
+            slack=slack,
+            fallback=fallback,
+        )
