@@ -1,0 +1,204 @@
+"""Error indices of the paper (eqs. 48–49) and further measures of a closed-loop run.
+
+The paper defines (Section 6) ``|e|`` as "the absolute value of the area between the error curve
+and the time axis". That reads two ways which differ a lot on oscillating errors (SPEC §10.1), so
+both are reported, named plainly:
+
+- ``signed_area``: ``|∫ e dt|``, the absolute value of the signed area;
+- ``iae``: ``∫ |e| dt``, the integral of the absolute error.
+
+Position errors are world-frame: ``x1 − xr, y1 − yr`` for the tractor point P, ``x2 − x2r,
+y2 − y2r`` for the trailer point K; heading errors are wrapped to (−π, π]. The indices are
+
+    ef = 100 |ex1| + 100 |ey1| + 10 |eφ|          (eq. 48, tractor)
+    er = 100 |ex2| + 100 |ey2| + 10 |eθ|          (eq. 48, trailer)
+    em = 100 (|ev| + |ew1| + |ew2|)              (eq. 49, velocities)
+
+with velocity errors against the reference, ``u_r − u`` (Table 5 is most consistent with
+``∫ |u_r − u| dt``); ``em_smc`` is the same index for the SMC's own error ``uc − u``. For the
+passive vehicle ``w2`` is the trailer's actual yaw rate ``θ̇ = v sin(φ − θ) / d``, compared with
+``w2r``, and ``em_smc`` has no w2 term (the passive SMC has no third channel).
+
+Beyond the paper: RMS, largest and final-window errors, the hitch-angle error, the trailer's
+largest distance from the reference path, the swept-path width, peak torques, the MPC's
+largest ``|ū|`` and ``|Δū|``, QP statistics, and — for the passive trailer — the errors against
+its natural reference (the trailer a passive hitch drags behind a tractor that follows P_r
+exactly, SPEC §10.5).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["compute_metrics", "path_offsets", "ERROR_KEYS", "index_weights"]
+
+ERROR_KEYS = ("x1", "y1", "phi", "x2", "y2", "theta", "v", "w1", "w2")
+
+#: The weights g1 … g6 of eq. 48 and the factor of eq. 49.
+index_weights = {"position": 100.0, "angle": 10.0, "velocity": 100.0}
+
+
+def _trapz(y: np.ndarray, t: np.ndarray) -> float:
+    if y.size < 2:
+        return 0.0
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.remainder(a + math.pi, 2 * math.pi) - math.pi
+
+
+def _indices(areas: dict[str, float]) -> dict[str, float]:
+    gp, ga, gv = index_weights["position"], index_weights["angle"], index_weights["velocity"]
+    out = dict(areas)
+    out["ef"] = gp * areas["x1"] + gp * areas["y1"] + ga * areas["phi"]  # eq. 48
+    out["er"] = gp * areas["x2"] + gp * areas["y2"] + ga * areas["theta"]
+    out["em"] = gv * (areas["v"] + areas["w1"] + areas["w2"])  # eq. 49
+    return out
+
+
+def error_signals(result) -> dict[str, np.ndarray]:
+    """The world-frame error signals of a run, keyed by :data:`ERROR_KEYS` (plus hitch)."""
+    q, qr = result.q, result.q_ref
+    d = result.scenario.params.d
+    u, ur = result.u, result.u_ref
+    if u.shape[1] == 3:
+        w2 = u[:, 2]
+    else:  # passive: the trailer's actual yaw rate (SPEC §2)
+        w2 = u[:, 0] * np.sin(q[:, 2] - q[:, 3]) / d
+    return {
+        "x1": q[:, 0] - qr[:, 0],
+        "y1": q[:, 1] - qr[:, 1],
+        "phi": _wrap(q[:, 2] - qr[:, 2]),
+        "x2": result.trailer[:, 0] - result.trailer_ref[:, 0],
+        "y2": result.trailer[:, 1] - result.trailer_ref[:, 1],
+        "theta": _wrap(q[:, 3] - qr[:, 3]),
+        "v": ur[:, 0] - u[:, 0],
+        "w1": ur[:, 1] - u[:, 1],
+        "w2": ur[:, 2] - w2,
+        "hitch": _wrap((q[:, 2] - q[:, 3]) - (qr[:, 2] - qr[:, 3])),
+    }
+
+
+def path_offsets(path_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Signed lateral offset of ``points`` from the polyline ``path_xy`` (left of travel > 0).
+
+    Parameters
+    ----------
+    path_xy : ndarray, shape (M, 2)
+        Densely sampled path, in the direction of travel.
+    points : ndarray, shape (N, 2)
+        Points to measure.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Distance to the nearest point of the polyline [m], signed by the side.
+    """
+    from scipy.spatial import cKDTree
+
+    path_xy = np.asarray(path_xy, dtype=float)
+    points = np.asarray(points, dtype=float)
+    tree = cKDTree(path_xy)
+    _, idx = tree.query(points)
+    best = np.full(points.shape[0], np.inf)
+    signed = np.zeros(points.shape[0])
+    # project on the two segments adjacent to the nearest vertex
+    for shift in (-1, 0):
+        i0 = np.clip(idx + shift, 0, path_xy.shape[0] - 2)
+        a, b = path_xy[i0], path_xy[i0 + 1]
+        ab = b - a
+        L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+        s = np.clip(np.einsum("ij,ij->i", points - a, ab) / L2, 0.0, 1.0)
+        foot = a + s[:, None] * ab
+        rel = points - foot
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        side = np.sign(ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0])
+        better = dist < best
+        best[better] = dist[better]
+        signed[better] = (side * dist)[better]
+    return signed
+
+
+def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0) -> dict:
+    """Metrics of one run.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    transient : float
+        Time [s] after which the swept-path width and trailer offset are measured (the initial
+        error of the paper's experiment takes tens of seconds to vanish, SPEC §11).
+    final_window : float
+        Length [s] of the final window over which ``final_window_rms`` is taken.
+
+    Returns
+    -------
+    dict
+        ``signed_area`` and ``iae``: ``{x1, y1, phi, x2, y2, theta, v, w1, w2, ef, er, em}``;
+        ``em_smc``: ``{signed_area, iae}``; ``rms``, ``max_abs``, ``final_window_rms`` per error;
+        ``hitch_error_rms_rad``, ``hitch_error_max_rad``; ``swept_path_width_m``,
+        ``max_trailer_offset_m``, ``max_tractor_offset_m``; ``max_abs_ubar``, ``max_abs_dubar``,
+        ``peak_torque_Nm`` (one number per input); ``qp``: ``{solves, failures, fallbacks,
+        median_solve_us, p99_solve_us, max_iterations, max_slack}``; for the passive vehicle
+        ``natural``: the trailer errors against its natural reference; and ``status``,
+        ``duration_s``, ``transient_s``.
+    """
+    t = result.t
+    e = error_signals(result)
+    signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
+    iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
+    eps = result.uc - result.u
+    smc_signed = 100.0 * sum(abs(_trapz(eps[:, i], t)) for i in range(eps.shape[1]))
+    smc_iae = 100.0 * sum(_trapz(np.abs(eps[:, i]), t) for i in range(eps.shape[1]))
+    late = t >= min(transient, t[-1])
+    fw = t >= t[-1] - final_window
+    ref_path = result.q_ref[:, :2]
+    off_p = path_offsets(ref_path, result.q[late, :2])
+    off_k = path_offsets(ref_path, result.trailer[late])
+    both = np.concatenate([off_p, off_k])
+    sol = result.qp_solve_time[np.isfinite(result.qp_solve_time)]
+    out = {
+        "status": result.status,
+        "duration_s": float(t[-1]),
+        "transient_s": float(transient),
+        "signed_area": _indices(signed),
+        "iae": _indices(iae),
+        "em_smc": {"signed_area": smc_signed, "iae": smc_iae},
+        "rms": {k: float(np.sqrt(np.mean(e[k] ** 2))) for k in ERROR_KEYS},
+        "max_abs": {k: float(np.max(np.abs(e[k]))) for k in ERROR_KEYS},
+        "final_window_rms": {k: float(np.sqrt(np.mean(e[k][fw] ** 2))) for k in ERROR_KEYS},
+        "hitch_error_rms_rad": float(np.sqrt(np.mean(e["hitch"][late] ** 2))),
+        "hitch_error_max_rad": float(np.max(np.abs(e["hitch"][late]))),
+        "swept_path_width_m": float(both.max() - both.min()) if both.size else 0.0,
+        "max_trailer_offset_m": float(np.max(np.abs(off_k))) if off_k.size else 0.0,
+        "max_tractor_offset_m": float(np.max(np.abs(off_p))) if off_p.size else 0.0,
+        "max_abs_ubar": [float(x) for x in np.nanmax(np.abs(result.ubar), axis=0)],
+        "max_abs_dubar": [float(x) for x in np.nanmax(np.abs(result.dubar), axis=0)],
+        "peak_torque_Nm": [float(x) for x in np.nanmax(np.abs(result.tau), axis=0)],
+        "qp": {
+            "solves": int(result.qp_ok.size),
+            "failures": int(np.sum(~result.qp_ok)),
+            "fallbacks": int(np.sum(result.qp_fallback != "")),
+            "median_solve_us": float(np.median(sol) * 1e6) if sol.size else None,
+            "p99_solve_us": float(np.percentile(sol, 99) * 1e6) if sol.size else None,
+            "max_iterations": int(result.qp_iterations.max()) if result.qp_iterations.size else 0,
+            "max_slack": float(np.nanmax(result.qp_slack)) if result.qp_slack.size else 0.0,
+        },
+    }
+    if result.vehicle == "passive":
+        ex2 = result.trailer[:, 0] - result.natural_trailer[:, 0]
+        ey2 = result.trailer[:, 1] - result.natural_trailer[:, 1]
+        eth = _wrap(result.q[:, 3] - result.natural_theta)
+        nat = {}
+        for name, fn in (("signed_area", lambda y: abs(_trapz(y, t))),
+                         ("iae", lambda y: _trapz(np.abs(y), t))):
+            a = {"x2": fn(ex2), "y2": fn(ey2), "theta": fn(eth)}
+            a["er"] = 100.0 * a["x2"] + 100.0 * a["y2"] + 10.0 * a["theta"]
+            nat[name] = a
+        nat["final_window_rms_theta"] = float(np.sqrt(np.mean(eth[fw] ** 2)))
+        out["natural"] = nat
+    return out

@@ -1,0 +1,570 @@
+"""The closed loop of Fig. 4: reference → MPC posture controller → SMC torque controller → vehicle.
+
+:func:`simulate` runs a :class:`Scenario` and returns a :class:`SimulationResult`. The loop is
+multi-rate:
+
+- every ``T`` (0.1 s) the MPC measures the posture error ``qe`` (eq. 17) and updates ``ū``, held
+  between samples (zero-order hold);
+- every plant step ``h`` (1 ms) the desired velocities ``uc`` (eq. 29) are formed from the held ``ū``
+  and the current reference, the SMC computes the torque (eq. 33), the disturbance is sampled, and
+  the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step with torque and
+  disturbance held over the step.
+
+A numerical failure (a NaN state, a position error beyond ``divergence_bound``, the QP solver
+failing for longer than the fallback can bridge) ends the run: the result keeps everything up to
+that instant and says why in ``status`` and ``message``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.smc import SMCController, SMCSettings
+from trailersim.disturbance import Disturbance, PaperDisturbance
+from trailersim.errors import SettingsError
+from trailersim.params import VehicleParams
+from trailersim.paths import Lotus, Path
+from trailersim.reference import ReferenceTrajectory
+from trailersim.vehicle import ActiveVehicle, PassiveVehicle, rk4_step
+
+__all__ = ["Scenario", "SimulationResult", "simulate", "wrap_angle", "PAPER_INITIAL_ERROR"]
+
+#: qe(0) of Section 6, in the reference frame (SPEC §9): [ex, ey, ephi, etheta] [m, m, rad, rad].
+PAPER_INITIAL_ERROR = (-0.4, -0.2, math.pi / 5, math.pi / 20)
+
+VEHICLES = ("active", "passive")
+PLANNERS = ("paper", "exact")
+INITIAL_VELOCITIES = ("reference", "rest")
+
+
+def wrap_angle(a):
+    """Wrap an angle (or array of angles) to (−π, π]."""
+    w = np.remainder(np.asarray(a, dtype=float) + math.pi, 2 * math.pi) - math.pi
+    w = np.where(w == -math.pi, math.pi, w)
+    return float(w) if np.ndim(w) == 0 else w
+
+
+def _number(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SettingsError(f"Scenario.{name} = {value!r} is invalid: must be a number")
+    value = float(value)
+    if not math.isfinite(value) or (positive and value <= 0) or (nonneg and value < 0):
+        cond = " > 0" if positive else (" >= 0" if nonneg else "")
+        raise SettingsError(f"Scenario.{name} = {value!r} is invalid: must be a finite number{cond}")
+    return value
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one closed-loop run needs; immutable.
+
+    Attributes
+    ----------
+    vehicle : {"active", "passive"}
+        Active articulation (steering motor at the hitch, mecanum trailer wheels) or the
+        traditional passive trailer.
+    params : VehicleParams
+        The plant's parameters (the controller uses the same unless ``model_params`` is given).
+    path : Path
+        Path of the tractor point P as a function of time (default: the lotus, eq. 46).
+    planner : {"paper", "exact"}
+        Reference planner: eq. 14, or the exact same-path planner.
+    duration : float
+        Simulated time [s] (paper: 80).
+    initial_error : tuple of 4 floats
+        ``qe(0) = [ex, ey, ephi, etheta]`` in the reference frame [m, m, rad, rad]
+        (paper: [−0.4, −0.2, π/5, π/20]).
+    initial_velocity : {"reference", "rest"}
+        ``u(0)``: the reference velocities at t = 0, or zero (SPEC §10.6).
+    mpc : MPCSettings
+        Posture controller settings (paper defaults).
+    smc : SMCSettings
+        Torque controller settings (paper defaults, disturbance unknown).
+    disturbance : Disturbance
+        The disturbance ``τd(t)`` (default: eq. 47).
+    seed : int
+        Seed of every random draw of the run (disturbance noise).
+    plant_step : float
+        Step of the plant integrator and rate of the SMC [s] (default 1 ms); ``mpc.T`` must be an
+        integer multiple of it.
+    divergence_bound : float
+        The run stops as diverged when the distance of P from its reference exceeds this [m].
+    model_params : VehicleParams or None
+        The controller's model of the vehicle, if different from the plant (model mismatch).
+    """
+
+    vehicle: str = "active"
+    params: VehicleParams = field(default_factory=VehicleParams.paper)
+    path: Path = field(default_factory=Lotus)
+    planner: str = "paper"
+    duration: float = 80.0
+    initial_error: tuple[float, ...] = PAPER_INITIAL_ERROR
+    initial_velocity: str = "reference"
+    mpc: MPCSettings = field(default_factory=MPCSettings)
+    smc: SMCSettings = field(default_factory=SMCSettings)
+    disturbance: Disturbance = field(default_factory=PaperDisturbance)
+    seed: int = 0
+    plant_step: float = 1e-3
+    divergence_bound: float = 5.0
+    model_params: VehicleParams | None = None
+
+    def __post_init__(self) -> None:
+        if self.vehicle not in VEHICLES:
+            raise SettingsError(
+                f"Scenario.vehicle = {self.vehicle!r} is invalid: choose one of {VEHICLES}"
+            )
+        if self.planner not in PLANNERS:
+            raise SettingsError(
+                f"Scenario.planner = {self.planner!r} is invalid: choose one of {PLANNERS}"
+            )
+        if self.initial_velocity not in INITIAL_VELOCITIES:
+            raise SettingsError(
+                f"Scenario.initial_velocity = {self.initial_velocity!r} is invalid: choose one "
+                f"of {INITIAL_VELOCITIES}"
+            )
+        if not isinstance(self.params, VehicleParams):
+            raise SettingsError(
+                f"Scenario.params = {self.params!r} is invalid: must be a VehicleParams"
+            )
+        if self.model_params is not None and not isinstance(self.model_params, VehicleParams):
+            raise SettingsError(
+                f"Scenario.model_params = {self.model_params!r} is invalid: must be None or a "
+                "VehicleParams"
+            )
+        if not isinstance(self.mpc, MPCSettings):
+            raise SettingsError(f"Scenario.mpc = {self.mpc!r} is invalid: must be MPCSettings")
+        if not isinstance(self.smc, SMCSettings):
+            raise SettingsError(f"Scenario.smc = {self.smc!r} is invalid: must be SMCSettings")
+        if not isinstance(self.disturbance, Disturbance):
+            raise SettingsError(
+                f"Scenario.disturbance = {self.disturbance!r} is invalid: must be a Disturbance"
+            )
+        if not hasattr(self.path, "evaluate"):
+            raise SettingsError(
+                f"Scenario.path = {self.path!r} is invalid: must be a trailersim.paths path"
+            )
+        object.__setattr__(self, "duration", _number("duration", self.duration, positive=True))
+        h = _number("plant_step", self.plant_step, positive=True)
+        object.__setattr__(self, "plant_step", h)
+        ratio = self.mpc.T / h
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            raise SettingsError(
+                f"Scenario.plant_step = {h} is invalid: the MPC sample time T = {self.mpc.T} s "
+                "must be an integer multiple of it (e.g. 1e-3 or 5e-4)"
+            )
+        object.__setattr__(
+            self, "divergence_bound", _number("divergence_bound", self.divergence_bound,
+                                              positive=True)
+        )
+        e0 = np.asarray(self.initial_error, dtype=float)
+        if e0.shape != (4,) or not np.all(np.isfinite(e0)):
+            raise SettingsError(
+                f"Scenario.initial_error = {self.initial_error!r} is invalid: give 4 finite "
+                "numbers [ex, ey, ephi, etheta] (m, m, rad, rad)"
+            )
+        object.__setattr__(self, "initial_error", tuple(float(x) for x in e0))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or (
+            self.seed < 0
+        ):
+            raise SettingsError(f"Scenario.seed = {self.seed!r} is invalid: must be an integer >= 0")
+
+    @classmethod
+    def paper(cls, vehicle: str = "active", **changes) -> Scenario:
+        """The experiment of Section 6: lotus path, qe(0) = [−0.4, −0.2, π/5, π/20], 80 s,
+        eq. 47's disturbance, the paper's MPC and SMC settings (disturbance unknown to the SMC
+        unless ``smc=SMCSettings(known_disturbance=True)``)."""
+        return cls(vehicle=vehicle).replace(**changes) if changes else cls(vehicle=vehicle)
+
+    def replace(self, **changes) -> Scenario:
+        """A modified copy (validated); unknown fields are refused."""
+        valid = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - valid)
+        if unknown:
+            raise SettingsError(
+                f"Scenario has no field {unknown[0]!r}; valid fields: {sorted(valid)}"
+            )
+        return replace(self, **changes)
+
+    def make_vehicle(self, params: VehicleParams | None = None):
+        """The vehicle model of this scenario's kind with ``params`` (default: the plant's)."""
+        cls = ActiveVehicle if self.vehicle == "active" else PassiveVehicle
+        return cls(params if params is not None else self.params)
+
+    def make_reference(self) -> ReferenceTrajectory:
+        """The reference trajectory of this scenario (validated over the run, plus the MPC's
+        look-ahead when the hitch-angle limit needs future reference values)."""
+        horizon = self.duration
+        if self.mpc.hitch_angle_limit is not None:
+            horizon += self.mpc.Np * self.mpc.T
+        return ReferenceTrajectory(self.path, self.params, planner=self.planner, duration=horizon)
+
+
+@dataclass
+class SimulationResult:
+    """Time series of one closed-loop run (every plant step), with names and units.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    status : str
+        "ok", or why the run ended early: "diverged", "nan", "solver_failed", "interrupted".
+    message : str
+        Human-readable explanation of the status.
+    t : ndarray, shape (N,)
+        Time [s].
+    q : ndarray, shape (N, 4)
+        Configuration ``[x1, y1, phi, theta]`` [m, m, rad, rad] (angles continuous).
+    u : ndarray, shape (N, m)
+        Velocities ``[v, w1(, w2)]`` [m/s, rad/s(, rad/s)]; m = 3 active, 2 passive.
+    q_ref : ndarray, shape (N, 4)
+        Reference ``[xr, yr, phir, thetar]``.
+    u_ref : ndarray, shape (N, 3)
+        Reference velocities ``[vr, w1r, w2r]``.
+    trailer : ndarray, shape (N, 2)
+        The trailer point K ``[x2, y2]`` [m].
+    trailer_ref : ndarray, shape (N, 2)
+        The reference trailer point K_r ``[x2r, y2r]`` [m].
+    qe : ndarray, shape (N, 4)
+        Posture error (eq. 17) ``[ex, ey, ephi, etheta]`` in the reference frame, angles wrapped.
+    uc : ndarray, shape (N, m)
+        Desired velocities of eq. 29.
+    ubar : ndarray, shape (N, m)
+        The held MPC output ū.
+    dubar : ndarray, shape (K, m)
+        The MPC moves Δū, one per MPC step.
+    tau : ndarray, shape (N, m)
+        Torques ``[tau_r, tau_l(, tau_m)]`` [N m].
+    tau_d : ndarray, shape (N, 3)
+        Disturbance as the active vehicle's generalised force (for the passive vehicle the plant
+        receives its projection).
+    surface : ndarray, shape (N, m)
+        Sliding surfaces s of the SMC.
+    natural_theta : ndarray, shape (N,)
+        Heading of the trailer a passive hitch would drag behind a tractor following P_r exactly
+        (the passive trailer's natural reference, SPEC §10.5), starting at θr(0).
+    natural_trailer : ndarray, shape (N, 2)
+        Its axle point.
+    t_mpc : ndarray, shape (K,)
+        Times of the MPC steps [s].
+    qp_ok, qp_status, qp_iterations, qp_solve_time, qp_slack, qp_fallback : ndarray, shape (K,)
+        Per MPC step: solved, solver flag, iterations, build+solve wall time [s], slack ε, and the
+        fallback used ("" when solved).
+    compute_time : float
+        Wall time of the loop [s].
+    """
+
+    scenario: Scenario
+    status: str
+    message: str
+    t: np.ndarray
+    q: np.ndarray
+    u: np.ndarray
+    q_ref: np.ndarray
+    u_ref: np.ndarray
+    trailer: np.ndarray
+    trailer_ref: np.ndarray
+    qe: np.ndarray
+    uc: np.ndarray
+    ubar: np.ndarray
+    dubar: np.ndarray
+    tau: np.ndarray
+    tau_d: np.ndarray
+    surface: np.ndarray
+    natural_theta: np.ndarray
+    natural_trailer: np.ndarray
+    t_mpc: np.ndarray
+    qp_ok: np.ndarray
+    qp_status: np.ndarray
+    qp_iterations: np.ndarray
+    qp_solve_time: np.ndarray
+    qp_slack: np.ndarray
+    qp_fallback: np.ndarray
+    compute_time: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        """True when the run completed."""
+        return self.status == "ok"
+
+    @property
+    def vehicle(self) -> str:
+        return self.scenario.vehicle
+
+    def metrics(self, **kwargs) -> dict:
+        """The error indices and further measures: see :func:`trailersim.metrics.compute_metrics`."""
+        from trailersim.metrics import compute_metrics
+
+        return compute_metrics(self, **kwargs)
+
+    def columns(self) -> dict[str, tuple[np.ndarray, str]]:
+        """Named columns with units, for export: ``{name: (array (N,), unit)}``."""
+        m = self.u.shape[1]
+        names_u = ["v", "w1", "w2"][:m]
+        units_u = ["m/s", "rad/s", "rad/s"][:m]
+        names_tau = ["tau_r", "tau_l", "tau_m"][:m]
+        cols: dict[str, tuple[np.ndarray, str]] = {"t": (self.t, "s")}
+        for i, (n, un) in enumerate(zip(["x1", "y1", "phi", "theta"], ["m", "m", "rad", "rad"])):
+            cols[n] = (self.q[:, i], un)
+        for i, (n, un) in enumerate(zip(["xr", "yr", "phir", "thetar"], ["m", "m", "rad", "rad"])):
+            cols[n] = (self.q_ref[:, i], un)
+        cols["x2"], cols["y2"] = (self.trailer[:, 0], "m"), (self.trailer[:, 1], "m")
+        cols["x2r"], cols["y2r"] = (self.trailer_ref[:, 0], "m"), (self.trailer_ref[:, 1], "m")
+        for i, n in enumerate(["ex", "ey", "ephi", "etheta"]):
+            cols[n] = (self.qe[:, i], "m" if i < 2 else "rad")
+        for i, (n, un) in enumerate(zip(names_u, units_u)):
+            cols[n] = (self.u[:, i], un)
+        for i, (n, un) in enumerate(zip(["vr", "w1r", "w2r"], ["m/s", "rad/s", "rad/s"])):
+            cols[n] = (self.u_ref[:, i], un)
+        for i, (n, un) in enumerate(zip(names_u, units_u)):
+            cols[n + "c"] = (self.uc[:, i], un)
+        for i, (n, un) in enumerate(zip(names_u, units_u)):
+            cols["ubar_" + n] = (self.ubar[:, i], un)
+        for i, n in enumerate(names_tau):
+            cols[n] = (self.tau[:, i], "N m")
+        for i in range(3):
+            cols[f"tau_d{i + 1}"] = (self.tau_d[:, i], "N m")
+        if self.vehicle == "passive":
+            cols["theta_natural"] = (self.natural_theta, "rad")
+        return cols
+
+    def to_csv(self, path, every: int = 10) -> FsPath:
+        """Write the time series as CSV (every ``every``-th plant step; header ``name [unit]``).
+
+        The file is written atomically (a temporary file, then a rename).
+        """
+        from trailersim.io import atomic_write_text
+
+        cols = self.columns()
+        header = ",".join(f"{n} [{u}]" for n, (_, u) in cols.items())
+        data = np.column_stack([a for a, _ in cols.values()])[::every]
+        import io
+
+        buf = io.StringIO()
+        np.savetxt(buf, data, delimiter=",", header=header, comments="", fmt="%.9g")
+        return atomic_write_text(path, buf.getvalue())
+
+    def plot(self, kind: str = "trajectory", ax=None):
+        """Plot via :mod:`trailersim.plotting` (``kind``: trajectory, errors, velocities, hitch,
+        torques). Returns the figure."""
+        from trailersim import plotting
+
+        return plotting.plot_result(self, kind=kind, ax=ax)
+
+
+def _natural_trailer(t, q_ref, u_ref, theta0: float, d: float) -> np.ndarray:
+    """Integrate θn' = vr sin(φr − θn) / d along the reference (RK4 on every other sample)."""
+    n = t.size
+    th = np.empty(n)
+    th[0] = theta0
+    phir, vr = q_ref[:, 2], u_ref[:, 0]
+    j = 0
+    while j + 2 < n:
+        H = t[j + 2] - t[j]
+        f = lambda k, x: vr[k] * math.sin(phir[k] - x) / d  # noqa: E731
+        k1 = f(j, th[j])
+        k2 = f(j + 1, th[j] + 0.5 * H * k1)
+        k3 = f(j + 1, th[j] + 0.5 * H * k2)
+        k4 = f(j + 2, th[j] + H * k3)
+        th[j + 2] = th[j] + H / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        th[j + 1] = th[j] + 0.5 * H * (k1 + (k2 + k3) / 2)  # midpoint estimate (O(H²) accurate)
+        j += 2
+    if j + 1 < n:
+        H = t[j + 1] - t[j]
+        th[j + 1] = th[j] + H * vr[j] * math.sin(phir[j] - th[j]) / d
+    return th
+
+
+def _posture_error(q: np.ndarray, qr: np.ndarray) -> tuple[float, float, float, float]:
+    """qe = T (q − qr) with T = blockdiag(Γ(−φr), I2) (eq. 17), angle errors wrapped."""
+    dx, dy = q[0] - qr[0], q[1] - qr[1]
+    cr, sr = math.cos(qr[2]), math.sin(qr[2])
+    return (
+        cr * dx + sr * dy,
+        -sr * dx + cr * dy,
+        wrap_angle(q[2] - qr[2]),
+        wrap_angle(q[3] - qr[3]),
+    )
+
+
+def simulate(scenario: Scenario, *, fail_mpc_at: set[int] | None = None) -> SimulationResult:
+    """Run one closed-loop simulation of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to simulate.
+    fail_mpc_at : set of int, optional
+        MPC step indices at which the QP is treated as failed (to exercise the fallback in tests).
+
+    Returns
+    -------
+    SimulationResult
+        The time series up to the end, or up to the failure (see ``status``).
+    """
+    sc = scenario
+    plant = sc.make_vehicle()
+    model = sc.make_vehicle(sc.model_params)
+    active = sc.vehicle == "active"
+    m = plant.n_u
+    ref = sc.make_reference()
+    h = sc.plant_step
+    T = sc.mpc.T
+    K = int(round(T / h))
+    n_mpc = int(math.floor(sc.duration / T + 1e-9))
+    N = n_mpc * K + 1  # samples, t = 0 … n_mpc T
+    t = np.arange(N) * h
+    r = ref.at(t)
+    q_ref = np.column_stack([r.x, r.y, r.phi, r.theta])
+    u_ref = np.column_stack([r.v, r.w1, r.w2])
+    udot_ref = np.column_stack([r.v_dot, r.w1_dot, r.w2_dot])
+    trailer_ref = np.column_stack([r.x2, r.y2])
+    tau_d_all = sc.disturbance.sample(t, sc.seed)
+
+    mpc = MPCController(sc.mpc, kind=sc.vehicle)
+    smc = SMCController(model, sc.smc)
+    hitch_limit = sc.mpc.hitch_angle_limit is not None
+    if hitch_limit:
+        tf = (np.arange(n_mpc)[:, None] + np.arange(1, sc.mpc.Np + 1)[None, :]) * T
+        rf = ref.at(tf.ravel())
+        hitch_future = (rf.phi - rf.theta).reshape(tf.shape)
+
+    # initial state: qe(0) in the reference frame (SPEC §10.6)
+    ex0, ey0, ephi0, eth0 = sc.initial_error
+    c0, s0 = math.cos(q_ref[0, 2]), math.sin(q_ref[0, 2])
+    q = np.array([
+        q_ref[0, 0] + c0 * ex0 - s0 * ey0,
+        q_ref[0, 1] + s0 * ex0 + c0 * ey0,
+        q_ref[0, 2] + ephi0,
+        q_ref[0, 3] + eth0,
+    ])
+    u = u_ref[0, :m].copy() if sc.initial_velocity == "reference" else np.zeros(m)
+    ubar = np.zeros(m)  # ū(−1) = 0
+
+    Q = np.full((N, 4), np.nan)
+    U = np.full((N, m), np.nan)
+    UC = np.full((N, m), np.nan)
+    UB = np.full((N, m), np.nan)
+    TAU = np.full((N, m), np.nan)
+    SURF = np.full((N, m), np.nan)
+    QE = np.full((N, 4), np.nan)
+    dub = np.full((n_mpc + 1, m), np.nan)
+    qp_ok = np.zeros(n_mpc + 1, dtype=bool)
+    qp_status = np.zeros(n_mpc + 1, dtype=np.int64)
+    qp_it = np.zeros(n_mpc + 1, dtype=np.int64)
+    qp_time = np.full(n_mpc + 1, np.nan)
+    qp_slack = np.full(n_mpc + 1, np.nan)
+    qp_fb = np.full(n_mpc + 1, "", dtype=object)
+
+    status, message = "ok", "completed"
+    fail_mpc_at = fail_mpc_at or set()
+    max_consecutive_failures = sc.mpc.Nc + 5  # the shifted plan lasts Nc − 1 steps, then hold
+    consecutive = 0
+    d = sc.params.d
+    last = N - 1
+    k_mpc = 0
+    start = time.perf_counter()
+    try:
+        for j in range(N):
+            qr = q_ref[j]
+            qe_now = _posture_error(q, qr)  # eq. 17
+            ephi = qe_now[2]
+            QE[j] = qe_now
+            if j % K == 0 and j < N - 1:
+                k_mpc = j // K
+                step = mpc.step(
+                    np.asarray(qe_now[: 4 if active else 3]),
+                    ubar,
+                    float(u_ref[j, 0]),
+                    float(u_ref[j, 1]),
+                    hitch_future[k_mpc] if hitch_limit else None,
+                    force_failure=k_mpc in fail_mpc_at,
+                )
+                ubar = step.ubar
+                dub[k_mpc] = step.dubar
+                qp_ok[k_mpc], qp_status[k_mpc] = step.ok, step.status
+                qp_it[k_mpc], qp_time[k_mpc] = step.iterations, step.solve_time
+                qp_slack[k_mpc], qp_fb[k_mpc] = step.slack, step.fallback
+                consecutive = 0 if step.ok else consecutive + 1
+                if consecutive > max_consecutive_failures:
+                    status = "solver_failed"
+                    message = (
+                        f"the QP solver failed {consecutive} times in a row (last flag "
+                        f"{step.status}) at t = {t[j]:.2f} s; the fallback (shifted plan, then "
+                        "hold) cannot bridge longer"
+                    )
+                    last = j - 1
+                    break
+            # desired velocities, eq. 29 (guarded cos, SPEC §10.7)
+            c = math.cos(ephi)
+            if abs(c) < 0.1:
+                c = math.copysign(0.1, c)
+            uc = ubar + u_ref[j, :m]
+            uc[0] = (ubar[0] + u_ref[j, 0]) / c
+            ucdot = SMCController.uc_derivative(
+                sc.smc.ucdot, ubar[0], u_ref[j, 0], udot_ref[j, :m], ephi, u[1] - u_ref[j, 1]
+            )
+            tau_d = plant.project_disturbance(q, tau_d_all[j])
+            tau, s = smc.torque(q, u, uc, ucdot, tau_d, h)
+            Q[j], U[j], UC[j], UB[j], TAU[j], SURF[j] = q, u, uc, ubar, tau, s
+            if j == N - 1:
+                break
+            q, u = rk4_step(plant, q, u, tau, tau_d, h)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(u))):
+                status, message = "nan", f"the state became NaN/inf at t = {t[j + 1]:.3f} s"
+                last = j
+                break
+            dist = math.hypot(q[0] - q_ref[j + 1, 0], q[1] - q_ref[j + 1, 1])
+            if dist > sc.divergence_bound:
+                status = "diverged"
+                message = (
+                    f"P is {dist:.2f} m from its reference at t = {t[j + 1]:.3f} s, beyond "
+                    f"divergence_bound = {sc.divergence_bound} m"
+                )
+                last = j
+                break
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"interrupted by the user at t = {t[j]:.3f} s"
+        last = max(j - 1, 0)
+    compute_time = time.perf_counter() - start
+
+    n = last + 1
+    Qn = Q[:n]
+    trailer = Qn[:, :2] - d * np.column_stack([np.cos(Qn[:, 3]), np.sin(Qn[:, 3])])
+    nat = _natural_trailer(t[:n], q_ref[:n], u_ref[:n], float(q_ref[0, 3]), d)
+    nat_pt = q_ref[:n, :2] - d * np.column_stack([np.cos(nat), np.sin(nat)])
+    kk = min(k_mpc + 1, n_mpc)
+    return SimulationResult(
+        scenario=sc,
+        status=status,
+        message=message,
+        t=t[:n],
+        q=Qn,
+        u=U[:n],
+        q_ref=q_ref[:n],
+        u_ref=u_ref[:n],
+        trailer=trailer,
+        trailer_ref=trailer_ref[:n],
+        qe=QE[:n],
+        uc=UC[:n],
+        ubar=UB[:n],
+        dubar=dub[:kk],
+        tau=TAU[:n],
+        tau_d=tau_d_all[:n],
+        surface=SURF[:n],
+        natural_theta=nat,
+        natural_trailer=nat_pt,
+        t_mpc=np.arange(kk) * T,
+        qp_ok=qp_ok[:kk],
+        qp_status=qp_status[:kk],
+        qp_iterations=qp_it[:kk],
+        qp_solve_time=qp_time[:kk],
+        qp_slack=qp_slack[:kk],
+        qp_fallback=qp_fb[:kk],
+        compute_time=compute_time,
+    )
