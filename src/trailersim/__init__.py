@@ -1,0 +1,46 @@
+"""trailersim: active- and passive-articulated tractor-trailer vehicles, planned, controlled, simulated.
+
+Reproduces and extends Liu, Yue, Guo, Zhang, "Trajectory planning and robust tracking control for
+a class of active articulated tractor-trailer vehicle with on-axle structure", European Journal of
+Control (2020), doi:10.1016/j.ejcon.2019.12.003.
+
+>>> import trailersim
+>>> result = trailersim.simulate(trailersim.Scenario.paper(duration=2.0))
+>>> result.status
+'ok'
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from trailersim import paths
+from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.smc import SMCController, SMCSettings
+from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
+from trailersim.params import VehicleParams
+from trailersim.reference import ReferenceState, ReferenceTrajectory
+from trailersim.simulation import Scenario, SimulationResult, simulate
+from trailersim.vehicle import ActiveVehicle, PassiveVehicle, rk4_step
+
+__all__ = [
+    "__version__",
+    "paths",
+    "VehicleParams",
+    "ActiveVehicle",
+    "PassiveVehicle",
+    "rk4_step",
+    "ReferenceTrajectory",
+    "ReferenceState",
+    "MPCSettings",
+    "MPCController",
+    "SMCSettings",
+    "SMCController",
+    "Scenario",
+    "SimulationResult",
+    "simulate",
+    "TrailersimError",
+    "ParameterError",
+    "PathError",
+    "SettingsError",
+]

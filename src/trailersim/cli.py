@@ -1,0 +1,80 @@
+"""The ``trailersim`` command line.
+
+``trailersim paper`` runs the experiment of Section 6 for both vehicles, prints Tables 4 and 5
+beside the paper's values and writes metrics, time series and Figs. 5–12.
+
+Bad input is reported in one or two lines, without a traceback, with exit status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from trailersim import __version__
+from trailersim.errors import TrailersimError
+
+__all__ = ["main"]
+
+
+def _fail(message: str) -> None:
+    click.echo(f"trailersim: error: {message}", err=True)
+    sys.exit(2)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="trailersim")
+def main() -> None:
+    """Trajectory planning, MPC/SMC tracking control and simulation of active- and
+    passive-articulated tractor-trailer vehicles (Liu et al., European Journal of Control, 2020)."""
+
+
+@main.command()
+@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("results/paper"),
+              show_default=True, help="Folder for metrics.json, the CSV time series and figures.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the random part of the disturbance (eq. 47).")
+@click.option("--known-disturbance", is_flag=True,
+              help="Use the paper's torque law with the true disturbance (τ̂d = τd); by default "
+                   "the controller does not know it.")
+@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=80.0,
+              show_default=True, help="Simulated time [s] (the paper: 80).")
+@click.option("--no-figures", is_flag=True, help="Skip Figs. 5–12.")
+@click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
+def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_figures: bool,
+          force: bool) -> None:
+    """Run the paper's experiment (Section 6) for both vehicles and print Tables 4 and 5."""
+    from trailersim.paper import format_tables, run_paper
+    from trailersim.report import check_out_dir, run_record, write_run
+
+    run_id = run_record("paper", seed=seed, known_disturbance=known_disturbance,
+                        duration=duration)
+    t0 = time.perf_counter()
+    try:
+        check_out_dir(out, run_id, force)
+        run = run_paper(seed=seed, known_disturbance=known_disturbance, duration=duration)
+    except TrailersimError as exc:
+        _fail(str(exc))
+    compute = time.perf_counter() - t0
+    metrics = dict(run.metrics)
+    metrics["run"] = run_id
+    metrics["compute_time_s"] = {"active": run.active.compute_time,
+                                 "passive": run.passive.compute_time, "total": compute}
+    click.echo(format_tables(metrics))
+    paths = write_run(out, {"active": run.active, "passive": run.passive}, metrics,
+                      figures=None if no_figures else "paper")
+    click.echo(f"\nsimulated 2 × {duration:g} s in {compute:.1f} s; wrote {len(paths)} files to "
+               f"{out}/")
+    for res in (run.active, run.passive):
+        if not res.ok:
+            click.echo(f"warning: the {res.vehicle} run ended early: {res.status}: "
+                       f"{res.message} (partial results kept)", err=True)
+    if not run.ok:
+        sys.exit(1)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,239 @@
+"""Figures of a run and of the paper's experiment (Figs. 5–12). The only module importing matplotlib.
+
+Every function takes an optional ``ax`` (or creates its own figure), returns the figure, and never
+calls ``plt.show()``. matplotlib is imported inside the functions, so importing trailersim never
+pulls it in.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "plot_trajectory",
+    "plot_errors",
+    "plot_velocity_errors",
+    "plot_hitch_angle",
+    "plot_torques",
+    "plot_result",
+    "paper_figures",
+    "run_figures",
+    "PAPER_FIGURES",
+]
+
+#: File names of the paper's figures, in order.
+PAPER_FIGURES = {
+    "fig05_trajectory_passive": "Fig. 5 — trajectory tracking, passive articulation",
+    "fig06_trajectory_active": "Fig. 6 — trajectory tracking, active articulation",
+    "fig07_tractor_position_errors": "Fig. 7 — posture tracking error (a): tractor point P",
+    "fig08_trailer_position_errors": "Fig. 8 — posture tracking error (b): trailer point K",
+    "fig09_heading_errors": "Fig. 9 — posture tracking error (c): headings",
+    "fig10_velocity_errors": "Fig. 10 — velocity tracking error u_r − u",
+    "fig11_hitch_angle": "Fig. 11 — hitch angle φ − θ and its reference, active articulation",
+    "fig12_torques": "Fig. 12 — control torques, active articulation",
+}
+
+_ACTIVE = {"color": "tab:red", "lw": 1.2}
+_PASSIVE = {"color": "tab:blue", "lw": 1.0, "ls": "--"}
+
+
+def _plt():
+    # matplotlib picks a non-interactive backend by itself on a machine without a display
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _new(ax, nrows=1, figsize=(7, 4.5), sharex=True):
+    plt = _plt()
+    if ax is not None:
+        axes = np.atleast_1d(ax)
+        return axes[0].figure, axes
+    fig, axes = plt.subplots(nrows, 1, figsize=figsize, sharex=sharex, squeeze=False,
+                             layout="constrained")
+    return fig, axes[:, 0]
+
+
+def _mark_disturbance(ax, result) -> None:
+    d = result.scenario.disturbance
+    start, end = getattr(d, "start", None), getattr(d, "end", None)
+    if start is not None and end is not None and np.isfinite(end):
+        ax.axvspan(start, end, color="0.9", zorder=0, lw=0, label="disturbance window")
+
+
+def plot_trajectory(result, ax=None, title: str | None = None):
+    """Paths of P and K against the reference path (Figs. 5, 6)."""
+    fig, (ax,) = _new(ax, 1, figsize=(6.2, 6.2))
+    ax.plot(result.q_ref[:, 0], result.q_ref[:, 1], color="tab:blue", ls="-.", lw=1.2,
+            label="reference path of P")
+    ax.plot(result.q[:, 0], result.q[:, 1], color="tab:red", lw=1.2, label="tractor P")
+    ax.plot(result.trailer[:, 0], result.trailer[:, 1], color="k", ls=":", lw=1.4,
+            label="trailer K")
+    ax.plot(result.q[0, 0], result.q[0, 1], "o", color="tab:red", ms=5)
+    ax.plot(result.trailer[0, 0], result.trailer[0, 1], "s", color="k", ms=5)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title or f"Trajectory tracking, {result.vehicle} articulation")
+    return fig
+
+
+def _compare(results, keys, labels, ylabels, title, ax=None):
+    from trailersim.metrics import error_signals
+
+    fig, axes = _new(ax, len(keys), figsize=(7.5, 2.3 * len(keys) + 0.6))
+    for axi, key, label, ylab in zip(axes, keys, labels, ylabels):
+        for res in results:
+            e = error_signals(res)[key]
+            style = _ACTIVE if res.vehicle == "active" else _PASSIVE
+            axi.plot(res.t, e, label=f"{res.vehicle}: {label}", **style)
+        _mark_disturbance(axi, results[0])
+        axi.axhline(0.0, color="0.5", lw=0.6)
+        axi.set_ylabel(ylab)
+        axi.grid(True, alpha=0.3)
+        axi.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(title)
+    return fig
+
+
+def plot_errors(results, which: str = "tractor", ax=None):
+    """Posture errors of one or more runs against time (Figs. 7–9).
+
+    ``which``: "tractor" (x1 − xr, y1 − yr), "trailer" (x2 − x2r, y2 − y2r) or "heading"
+    (φ − φr, θ − θr). World-frame errors, as in eq. 48.
+    """
+    results = list(np.atleast_1d(results))
+    spec = {
+        "tractor": (("x1", "y1"), ("x1 − xr", "y1 − yr"), ("e_x1 [m]", "e_y1 [m]"),
+                    "Posture tracking error (a): tractor point P"),
+        "trailer": (("x2", "y2"), ("x2 − x2r", "y2 − y2r"), ("e_x2 [m]", "e_y2 [m]"),
+                    "Posture tracking error (b): trailer point K"),
+        "heading": (("phi", "theta"), ("φ − φr", "θ − θr"), ("e_φ [rad]", "e_θ [rad]"),
+                    "Posture tracking error (c): headings"),
+    }[which]
+    return _compare(results, *spec, ax=ax)
+
+
+def plot_velocity_errors(results, ax=None):
+    """Velocity errors ``u_r − u`` of one or more runs (Fig. 10)."""
+    results = list(np.atleast_1d(results))
+    return _compare(
+        results,
+        ("v", "w1", "w2"),
+        ("vr − v", "w1r − w1", "w2r − w2"),
+        ("e_v [m/s]", "e_w1 [rad/s]", "e_w2 [rad/s]"),
+        "Velocity tracking error (passive w2 = its trailer's yaw rate)",
+        ax=ax,
+    )
+
+
+def plot_hitch_angle(result, ax=None):
+    """Hitch angle φ − θ against the reference φr − θr (Fig. 11)."""
+    fig, (ax,) = _new(ax, 1)
+    ax.plot(result.t, result.q_ref[:, 2] - result.q_ref[:, 3], color="tab:blue", ls=":", lw=1.6,
+            label="reference φr − θr")
+    ax.plot(result.t, result.q[:, 2] - result.q[:, 3], color="tab:red", lw=1.1,
+            label=f"{result.vehicle}: φ − θ")
+    if result.vehicle == "passive":
+        ax.plot(result.t, result.q_ref[:, 2] - result.natural_theta, color="tab:green", lw=1.0,
+                ls="--", label="natural (dragged) reference")
+    _mark_disturbance(ax, result)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("hitch angle [rad]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"Hitch angle, {result.vehicle} articulation")
+    return fig
+
+
+def plot_torques(result, ax=None, clip_percentile: float | None = 99.5):
+    """Control torques against time (Fig. 12).
+
+    The first instants carry large transients (the initial error); the y-range is set to the
+    ``clip_percentile`` of |τ| so that the rest stays readable (None: full range).
+    """
+    fig, (ax,) = _new(ax, 1)
+    names = ["τr", "τl", "τm"][: result.tau.shape[1]]
+    colors = ["tab:red", "tab:blue", "tab:green"]
+    for i, name in enumerate(names):
+        ax.plot(result.t, result.tau[:, i], color=colors[i], lw=0.9, label=name)
+    _mark_disturbance(ax, result)
+    if clip_percentile is not None:
+        lim = np.nanpercentile(np.abs(result.tau), clip_percentile) * 1.2
+        if np.isfinite(lim) and lim > 0:
+            ax.set_ylim(-lim, lim)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("torque [N m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"Control torques, {result.vehicle} articulation")
+    return fig
+
+
+def plot_result(result, kind: str = "trajectory", ax=None):
+    """One figure of one run: ``kind`` in trajectory, tractor, trailer, heading, velocities,
+    hitch, torques."""
+    kinds = {
+        "trajectory": lambda: plot_trajectory(result, ax=ax),
+        "tractor": lambda: plot_errors([result], "tractor", ax=ax),
+        "trailer": lambda: plot_errors([result], "trailer", ax=ax),
+        "heading": lambda: plot_errors([result], "heading", ax=ax),
+        "errors": lambda: plot_errors([result], "tractor", ax=ax),
+        "velocities": lambda: plot_velocity_errors([result], ax=ax),
+        "hitch": lambda: plot_hitch_angle(result, ax=ax),
+        "torques": lambda: plot_torques(result, ax=ax),
+    }
+    if kind not in kinds:
+        raise ValueError(f"kind = {kind!r} is invalid: choose one of {sorted(kinds)}")
+    return kinds[kind]()
+
+
+def paper_figures(active, passive, out_dir, dpi: int = 130) -> list[Path]:
+    """Write Figs. 5–12 of the paper as PNG files into ``out_dir``; returns the paths.
+
+    Each file is written atomically.
+    """
+    out_dir = Path(out_dir)
+    makers = {
+        "fig05_trajectory_passive": lambda: plot_trajectory(
+            passive, title=PAPER_FIGURES["fig05_trajectory_passive"]),
+        "fig06_trajectory_active": lambda: plot_trajectory(
+            active, title=PAPER_FIGURES["fig06_trajectory_active"]),
+        "fig07_tractor_position_errors": lambda: plot_errors([active, passive], "tractor"),
+        "fig08_trailer_position_errors": lambda: plot_errors([active, passive], "trailer"),
+        "fig09_heading_errors": lambda: plot_errors([active, passive], "heading"),
+        "fig10_velocity_errors": lambda: plot_velocity_errors([active, passive]),
+        "fig11_hitch_angle": lambda: plot_hitch_angle(active),
+        "fig12_torques": lambda: plot_torques(active),
+    }
+    paths = []
+    for name, make in makers.items():
+        fig = make()
+        fig.axes[0].set_title(PAPER_FIGURES[name])
+        paths.append(_save(fig, out_dir / f"{name}.png", dpi))
+    return paths
+
+
+def _save(fig, path, dpi: int) -> Path:
+    import io
+
+    from trailersim.io import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    _plt().close(fig)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def run_figures(result, out_dir, prefix: str = "run", dpi: int = 110) -> list[Path]:
+    """Write the standard figures of one run (trajectory, posture and velocity errors, hitch
+    angle, torques) as ``<prefix>_<kind>.png`` into ``out_dir``; returns the paths."""
+    out_dir = Path(out_dir)
+    kinds = ("trajectory", "tractor", "trailer", "heading", "velocities", "hitch", "torques")
+    return [_save(plot_result(result, kind), out_dir / f"{prefix}_{kind}.png", dpi)
+            for kind in kinds]
