@@ -28,6 +28,7 @@ from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.disturbance import Disturbance, PaperDisturbance
 from trailersim.errors import SettingsError
+from trailersim.faults import Faults
 from trailersim.params import VehicleParams
 from trailersim.paths import Lotus, Path
 from trailersim.reference import ReferenceTrajectory
@@ -97,6 +98,9 @@ class Scenario:
         The run stops as diverged when the distance of P from its reference exceeds this [m].
     model_params : VehicleParams or None
         The controller's model of the vehicle, if different from the plant (model mismatch).
+    faults : Faults
+        Faults to inject (sensor noise and delay, actuator limits, model scaling, QP failures);
+        none by default.
     """
 
     vehicle: str = "active"
@@ -113,8 +117,11 @@ class Scenario:
     plant_step: float = 1e-3
     divergence_bound: float = 5.0
     model_params: VehicleParams | None = None
+    faults: Faults = field(default_factory=Faults)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.faults, Faults):
+            raise SettingsError(f"Scenario.faults = {self.faults!r} is invalid: must be Faults")
         if self.vehicle not in VEHICLES:
             raise SettingsError(
                 f"Scenario.vehicle = {self.vehicle!r} is invalid: choose one of {VEHICLES}"
@@ -195,6 +202,12 @@ class Scenario:
         """The vehicle model of this scenario's kind with ``params`` (default: the plant's)."""
         cls = ActiveVehicle if self.vehicle == "active" else PassiveVehicle
         return cls(params if params is not None else self.params)
+
+    def controller_params(self) -> VehicleParams:
+        """The parameters of the controller's model: ``model_params`` (or the plant's), with the
+        masses and inertias scaled by ``faults.model_mass_scale``."""
+        base = self.model_params if self.model_params is not None else self.params
+        return self.faults.model_params(base)
 
     def make_reference(self) -> ReferenceTrajectory:
         """The reference trajectory of this scenario (validated over the run, plus the MPC's
@@ -357,30 +370,7 @@ class SimulationResult:
         return plotting.plot_result(self, kind=kind, ax=ax)
 
 
-def _natural_trailer(t, q_ref, u_ref, theta0: float, d: float) -> np.ndarray:
-    """Integrate θn' = vr sin(φr − θn) / d along the reference (RK4 on every other sample)."""
-    n = t.size
-    th = np.empty(n)
-    th[0] = theta0
-    phir, vr = q_ref[:, 2], u_ref[:, 0]
-    j = 0
-    while j + 2 < n:
-        H = t[j + 2] - t[j]
-        f = lambda k, x: vr[k] * math.sin(phir[k] - x) / d  # noqa: E731
-        k1 = f(j, th[j])
-        k2 = f(j + 1, th[j] + 0.5 * H * k1)
-        k3 = f(j + 1, th[j] + 0.5 * H * k2)
-        k4 = f(j + 2, th[j] + H * k3)
-        th[j + 2] = th[j] + H / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        th[j + 1] = th[j] + 0.5 * H * (k1 + (k2 + k3) / 2)  # midpoint estimate (O(H²) accurate)
-        j += 2
-    if j + 1 < n:
-        H = t[j + 1] - t[j]
-        th[j + 1] = th[j] + H * vr[j] * math.sin(phir[j] - th[j]) / d
-    return th
-
-
-def _posture_error(q: np.ndarray, qr: np.ndarray) -> tuple[float, float, float, float]:
+def _posture_error(q, qr) -> tuple[float, float, float, float]:
     """qe = T (q − qr) with T = blockdiag(Γ(−φr), I2) (eq. 17), angle errors wrapped."""
     dx, dy = q[0] - qr[0], q[1] - qr[1]
     cr, sr = math.cos(qr[2]), math.sin(qr[2])
@@ -392,59 +382,131 @@ def _posture_error(q: np.ndarray, qr: np.ndarray) -> tuple[float, float, float, 
     )
 
 
-def simulate(scenario: Scenario, *, fail_mpc_at: set[int] | None = None) -> SimulationResult:
+def _natural_trailer(t, q_ref, u_ref, theta0: float, d: float) -> np.ndarray:
+    """θn' = vr sin(φr − θn) / d along the reference: the trailer a passive hitch drags behind a
+    tractor on P_r (SPEC §10.5). RK4 over pairs of plant steps (the middle sample is the
+    reference's midpoint), the middle sample itself by a second-order estimate."""
+    from trailersim._kernels import natural_trailer
+
+    return natural_trailer(np.ascontiguousarray(t), np.ascontiguousarray(q_ref[:, 2]),
+                           np.ascontiguousarray(u_ref[:, 0]), float(theta0), float(d))
+
+
+_REF_CACHE: dict = {}
+
+
+def _reference_grid(sc: Scenario, t: np.ndarray):
+    """The reference at the plant's time grid; cached per (path, d, planner, horizon, grid), since
+    the active and the passive run of an experiment share it."""
+    ref = None
+    try:
+        key = (sc.path, sc.params.d, sc.planner, sc.duration, sc.mpc.hitch_angle_limit is not None,
+               sc.mpc.Np * sc.mpc.T, t.size, sc.plant_step)
+        hash(key)
+    except TypeError:
+        key = None
+    if key is not None and key in _REF_CACHE:
+        return _REF_CACHE[key]
+    ref = sc.make_reference()
+    r = ref.at(t)
+    arrays = (
+        ref,
+        np.ascontiguousarray(np.column_stack([r.x, r.y, r.phi, r.theta])),
+        np.ascontiguousarray(np.column_stack([r.v, r.w1, r.w2])),
+        np.ascontiguousarray(np.column_stack([r.v_dot, r.w1_dot, r.w2_dot])),
+        np.ascontiguousarray(np.column_stack([r.x2, r.y2])),
+    )
+    for a in arrays[1:]:
+        a.setflags(write=False)
+    if key is not None:
+        if len(_REF_CACHE) > 8:
+            _REF_CACHE.clear()
+        _REF_CACHE[key] = arrays
+    return arrays
+
+
+ENGINES = ("fast", "reference")
+_COS_MIN = 0.1  # guard of eq. 29 (SPEC §10.7): |cos eφ| >= 0.1
+
+
+def simulate(scenario: Scenario, *, engine: str = "fast",
+             fail_mpc_at: set[int] | None = None) -> SimulationResult:
     """Run one closed-loop simulation of ``scenario``.
 
     Parameters
     ----------
     scenario : Scenario
         What to simulate.
+    engine : {"fast", "reference"}
+        "fast" (default): compiled kernels (numba) for the plant, the SMC and the QP build;
+        "reference": the readable path through :class:`~trailersim.vehicle.ActiveVehicle`,
+        :class:`~trailersim.control.smc.SMCController` and
+        :meth:`~trailersim.control.mpc.MPCController.build_qp`. Both give the same trajectories
+        (tested to 1e-9); the fast one is about 50 times quicker.
     fail_mpc_at : set of int, optional
-        MPC step indices at which the QP is treated as failed (to exercise the fallback in tests).
+        MPC step indices at which the QP is treated as failed, in addition to
+        ``scenario.faults.qp_failures`` (to exercise the fallback).
 
     Returns
     -------
     SimulationResult
-        The time series up to the end, or up to the failure (see ``status``).
+        The time series up to the end, or up to the failure (see ``status``). A numerical
+        failure never raises: it ends the run and is reported.
     """
+    if engine not in ENGINES:
+        raise SettingsError(f"engine = {engine!r} is invalid: choose one of {ENGINES}")
     sc = scenario
+    fast = engine == "fast"
     plant = sc.make_vehicle()
-    model = sc.make_vehicle(sc.model_params)
+    model = sc.make_vehicle(sc.controller_params())
     active = sc.vehicle == "active"
     m = plant.n_u
-    ref = sc.make_reference()
     h = sc.plant_step
     T = sc.mpc.T
     K = int(round(T / h))
     n_mpc = int(math.floor(sc.duration / T + 1e-9))
     N = n_mpc * K + 1  # samples, t = 0 … n_mpc T
     t = np.arange(N) * h
-    r = ref.at(t)
-    q_ref = np.column_stack([r.x, r.y, r.phi, r.theta])
-    u_ref = np.column_stack([r.v, r.w1, r.w2])
-    udot_ref = np.column_stack([r.v_dot, r.w1_dot, r.w2_dot])
-    trailer_ref = np.column_stack([r.x2, r.y2])
-    tau_d_all = sc.disturbance.sample(t, sc.seed)
-
-    mpc = MPCController(sc.mpc, kind=sc.vehicle)
-    smc = SMCController(model, sc.smc)
+    ref, q_ref, u_ref, udot_ref, trailer_ref = _reference_grid(sc, t)
+    tau_d_all = np.ascontiguousarray(sc.disturbance.sample(t, sc.seed))
     hitch_limit = sc.mpc.hitch_angle_limit is not None
     if hitch_limit:
         tf = (np.arange(n_mpc)[:, None] + np.arange(1, sc.mpc.Np + 1)[None, :]) * T
         rf = ref.at(tf.ravel())
         hitch_future = (rf.phi - rf.theta).reshape(tf.shape)
 
+    # faults: measurement noise and delay, QP failures (each its own seeded stream)
+    fl = sc.faults
+    NQ = np.zeros((N, 4))
+    NU = np.zeros((N, m))
+    if any(fl.q_noise_std) or any(fl.u_noise_std[:m]):
+        rng = np.random.default_rng([sc.seed, 1])
+        NQ = rng.normal(size=(N, 4)) * np.asarray(fl.q_noise_std)
+        NU = rng.normal(size=(N, m)) * np.asarray(fl.u_noise_std[:m])
+    delay = int(round(fl.measurement_delay / h))
+    fails = set(fl.qp_failures) | set(fail_mpc_at or ())
+    if fl.qp_failure_rate > 0:
+        draws = np.random.default_rng([sc.seed, 2]).random(n_mpc)
+        fails |= {int(k) for k in np.flatnonzero(draws < fl.qp_failure_rate)}
+    tau_lim = np.asarray(fl.torque_limit[:m] if fl.torque_limit else np.full(m, np.inf))
+    rate_lim = np.asarray(fl.torque_rate_limit[:m] if fl.torque_rate_limit else np.full(m, np.inf))
+
+    mpc = MPCController(sc.mpc, kind=sc.vehicle, fast=fast)
+    smc = SMCController(model, sc.smc)
+
     # initial state: qe(0) in the reference frame (SPEC §10.6)
     ex0, ey0, ephi0, eth0 = sc.initial_error
     c0, s0 = math.cos(q_ref[0, 2]), math.sin(q_ref[0, 2])
-    q = np.array([
+    x = np.empty(4 + m)
+    x[:4] = (
         q_ref[0, 0] + c0 * ex0 - s0 * ey0,
         q_ref[0, 1] + s0 * ex0 + c0 * ey0,
         q_ref[0, 2] + ephi0,
         q_ref[0, 3] + eth0,
-    ])
-    u = u_ref[0, :m].copy() if sc.initial_velocity == "reference" else np.zeros(m)
+    )
+    x[4:] = u_ref[0, :m] if sc.initial_velocity == "reference" else 0.0
     ubar = np.zeros(m)  # ū(−1) = 0
+    tau_prev = np.zeros(m)
 
     Q = np.full((N, 4), np.nan)
     U = np.full((N, m), np.nan)
@@ -453,92 +515,147 @@ def simulate(scenario: Scenario, *, fail_mpc_at: set[int] | None = None) -> Simu
     TAU = np.full((N, m), np.nan)
     SURF = np.full((N, m), np.nan)
     QE = np.full((N, 4), np.nan)
-    dub = np.full((n_mpc + 1, m), np.nan)
-    qp_ok = np.zeros(n_mpc + 1, dtype=bool)
-    qp_status = np.zeros(n_mpc + 1, dtype=np.int64)
-    qp_it = np.zeros(n_mpc + 1, dtype=np.int64)
-    qp_time = np.full(n_mpc + 1, np.nan)
-    qp_slack = np.full(n_mpc + 1, np.nan)
-    qp_fb = np.full(n_mpc + 1, "", dtype=object)
+    dub = np.full((n_mpc, m), np.nan)
+    qp_ok = np.zeros(n_mpc, dtype=bool)
+    qp_status = np.zeros(n_mpc, dtype=np.int64)
+    qp_it = np.zeros(n_mpc, dtype=np.int64)
+    qp_time = np.full(n_mpc, np.nan)
+    qp_slack = np.full(n_mpc, np.nan)
+    qp_fb = np.full(n_mpc, "", dtype=object)
+
+    def measured(j: int) -> tuple[np.ndarray, np.ndarray]:
+        """What the controllers see at sample j: the state ``delay`` steps ago, plus noise."""
+        jd = j - delay
+        if jd >= j or (jd < 0 and j == 0):
+            base_q, base_u = x[:4], x[4:]
+        else:
+            base_q, base_u = Q[max(jd, 0)], U[max(jd, 0)]
+        return base_q + NQ[j], base_u + NU[j]
+
+    if fast:
+        from trailersim import _kernels
+
+        kp = np.asarray(plant._k, dtype=float)
+        km = np.asarray(model._k, dtype=float)
+        s_ = sc.smc
+        gains = np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain])
+        ucdot_mode = {"exact": 0, "reference": 1, "none": 2}[s_.ucdot]
+        tau_lim3 = np.concatenate([tau_lim, np.full(3 - m, np.inf)])
+        rate_lim3 = np.concatenate([rate_lim, np.full(3 - m, np.inf)])
+        integ = np.zeros(m)
+
+        def segment(j0: int, j1: int) -> tuple[int, int]:
+            return _kernels.run_segment(
+                active, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, km, gains, ucdot_mode,
+                s_.known_disturbance, _COS_MIN, fl.torque_limit is not None, tau_lim3,
+                fl.torque_rate_limit is not None, rate_lim3, fl.limits_known, delay, NQ, NU,
+                q_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
+                sc.divergence_bound)
+    else:
+        def segment(j0: int, j1: int) -> tuple[int, int]:
+            return _segment_reference(j0, j1)
+
+    def _segment_reference(j0: int, j1: int) -> tuple[int, int]:
+        """The readable loop: one plant step at a time through the public models."""
+        nonlocal x
+        for j in range(j0, j1):
+            qm, um = measured(j)
+            qr = q_ref[j]
+            QE[j] = _posture_error(x, qr)
+            ephi = wrap_angle(qm[2] - qr[2])
+            # desired velocities, eq. 29 (guarded cos, SPEC §10.7)
+            c = math.cos(ephi)
+            if abs(c) < _COS_MIN:
+                c = math.copysign(_COS_MIN, c)
+            uc = ubar + u_ref[j, :m]
+            uc[0] = (ubar[0] + u_ref[j, 0]) / c
+            ucdot = SMCController.uc_derivative(
+                sc.smc.ucdot, ubar[0], u_ref[j, 0], udot_ref[j, :m], ephi, um[1] - u_ref[j, 1],
+                _COS_MIN,
+            )
+            tau_d = plant.project_disturbance(x[:4], tau_d_all[j])
+            tau, s, eps = smc.compute(qm, um, uc, ucdot, tau_d)
+            # actuator limits: rate, then magnitude
+            lo, hi = tau_prev - rate_lim * h, tau_prev + rate_lim * h
+            clipped = np.clip(np.clip(tau, lo, hi), -tau_lim, tau_lim)
+            saturated = bool(np.any(clipped != tau))
+            tau = clipped
+            tau_prev[:] = tau
+            if not (fl.limits_known and saturated):
+                smc.integrate(eps, h)  # anti-windup: frozen while saturated, if told
+            Q[j], U[j], UC[j], UB[j], TAU[j], SURF[j] = x[:4], x[4:], uc, ubar, tau, s
+            if j == N - 1:
+                return 0, j
+            qn, un = rk4_step(plant, x[:4], x[4:], tau, tau_d, h)
+            x = np.concatenate([qn, un])
+            if not np.all(np.isfinite(x)):
+                return 1, j
+            if math.hypot(x[0] - q_ref[j + 1, 0], x[1] - q_ref[j + 1, 1]) > sc.divergence_bound:
+                return 2, j
+        return 0, j1 - 1
 
     status, message = "ok", "completed"
-    fail_mpc_at = fail_mpc_at or set()
     max_consecutive_failures = sc.mpc.Nc + 5  # the shifted plan lasts Nc − 1 steps, then hold
     consecutive = 0
-    d = sc.params.d
-    last = N - 1
-    k_mpc = 0
+    last = -1
+    k_done = 0
     start = time.perf_counter()
     try:
-        for j in range(N):
-            qr = q_ref[j]
-            qe_now = _posture_error(q, qr)  # eq. 17
-            ephi = qe_now[2]
-            QE[j] = qe_now
-            if j % K == 0 and j < N - 1:
-                k_mpc = j // K
+        for k in range(n_mpc + 1):
+            j0 = k * K
+            if k < n_mpc:
+                qm, _ = measured(j0)
+                qe_m = _posture_error(qm, q_ref[j0])
                 step = mpc.step(
-                    np.asarray(qe_now[: 4 if active else 3]),
+                    qe_m[: 4 if active else 3],
                     ubar,
-                    float(u_ref[j, 0]),
-                    float(u_ref[j, 1]),
-                    hitch_future[k_mpc] if hitch_limit else None,
-                    force_failure=k_mpc in fail_mpc_at,
+                    float(u_ref[j0, 0]),
+                    float(u_ref[j0, 1]),
+                    hitch_future[k] if hitch_limit else None,
+                    force_failure=k in fails,
                 )
-                ubar = step.ubar
-                dub[k_mpc] = step.dubar
-                qp_ok[k_mpc], qp_status[k_mpc] = step.ok, step.status
-                qp_it[k_mpc], qp_time[k_mpc] = step.iterations, step.solve_time
-                qp_slack[k_mpc], qp_fb[k_mpc] = step.slack, step.fallback
+                ubar[:] = step.ubar
+                dub[k] = step.dubar
+                qp_ok[k], qp_status[k] = step.ok, step.status
+                qp_it[k], qp_time[k] = step.iterations, step.solve_time
+                qp_slack[k], qp_fb[k] = step.slack, step.fallback
+                k_done = k + 1
                 consecutive = 0 if step.ok else consecutive + 1
                 if consecutive > max_consecutive_failures:
                     status = "solver_failed"
                     message = (
                         f"the QP solver failed {consecutive} times in a row (last flag "
-                        f"{step.status}) at t = {t[j]:.2f} s; the fallback (shifted plan, then "
-                        "hold) cannot bridge longer"
+                        f"{step.status}) at t = {t[j0]:.2f} s; the fallback (shifted plan, "
+                        "then hold) cannot bridge longer"
                     )
-                    last = j - 1
                     break
-            # desired velocities, eq. 29 (guarded cos, SPEC §10.7)
-            c = math.cos(ephi)
-            if abs(c) < 0.1:
-                c = math.copysign(0.1, c)
-            uc = ubar + u_ref[j, :m]
-            uc[0] = (ubar[0] + u_ref[j, 0]) / c
-            ucdot = SMCController.uc_derivative(
-                sc.smc.ucdot, ubar[0], u_ref[j, 0], udot_ref[j, :m], ephi, u[1] - u_ref[j, 1]
-            )
-            tau_d = plant.project_disturbance(q, tau_d_all[j])
-            tau, s = smc.torque(q, u, uc, ucdot, tau_d, h)
-            Q[j], U[j], UC[j], UB[j], TAU[j], SURF[j] = q, u, uc, ubar, tau, s
-            if j == N - 1:
+                j1 = j0 + K
+            else:
+                j1 = j0 + 1  # the final sample
+            code, last = segment(j0, j1)
+            if code == 1:
+                status, message = "nan", f"the state became NaN/inf at t = {t[last + 1]:.3f} s"
                 break
-            q, u = rk4_step(plant, q, u, tau, tau_d, h)
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(u))):
-                status, message = "nan", f"the state became NaN/inf at t = {t[j + 1]:.3f} s"
-                last = j
-                break
-            dist = math.hypot(q[0] - q_ref[j + 1, 0], q[1] - q_ref[j + 1, 1])
-            if dist > sc.divergence_bound:
+            if code == 2:
                 status = "diverged"
                 message = (
-                    f"P is {dist:.2f} m from its reference at t = {t[j + 1]:.3f} s, beyond "
-                    f"divergence_bound = {sc.divergence_bound} m"
+                    f"P left its reference by more than divergence_bound = "
+                    f"{sc.divergence_bound} m at t = {t[last + 1]:.3f} s"
                 )
-                last = j
                 break
     except KeyboardInterrupt:
-        status, message = "interrupted", f"interrupted by the user at t = {t[j]:.3f} s"
-        last = max(j - 1, 0)
+        status = "interrupted"
+        last = int(np.flatnonzero(np.isfinite(Q[:, 0]))[-1]) if np.isfinite(Q[0, 0]) else -1
+        message = f"interrupted by the user at t = {t[max(last, 0)]:.3f} s"
     compute_time = time.perf_counter() - start
 
     n = last + 1
     Qn = Q[:n]
+    d = sc.params.d
     trailer = Qn[:, :2] - d * np.column_stack([np.cos(Qn[:, 3]), np.sin(Qn[:, 3])])
     nat = _natural_trailer(t[:n], q_ref[:n], u_ref[:n], float(q_ref[0, 3]), d)
     nat_pt = q_ref[:n, :2] - d * np.column_stack([np.cos(nat), np.sin(nat)])
-    kk = min(k_mpc + 1, n_mpc)
+    kk = k_done
     return SimulationResult(
         scenario=sc,
         status=status,

@@ -396,6 +396,7 @@ class MPCController:
 
     settings: MPCSettings = field(default_factory=MPCSettings)
     kind: str = "active"
+    fast: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in ("active", "passive"):
@@ -424,6 +425,19 @@ class MPCController:
         self._Acum = np.kron(np.tril(np.ones((Nc, Nc))), np.eye(m))
         self._nz = nz
         self._plan: np.ndarray | None = None
+        # the compiled build covers the paper's formulation (hard ū bounds, no hitch limit)
+        self._compiled = bool(self.fast) and not s.soft_ubar_bounds and s.hitch_angle_limit is None
+        if self._compiled:
+            ncm = Nc * m
+            self._H = np.zeros((nz, nz))
+            self._f = np.zeros(nz)
+            self._A = np.ascontiguousarray(np.hstack([self._Acum, np.zeros((ncm, 1))]))
+            self._bu_all = np.concatenate([self._ub, np.zeros(ncm)])
+            self._bl_all = np.concatenate([self._lb, np.zeros(ncm)])
+            self._Qd = np.ascontiguousarray(s.Q[:n], dtype=float)
+            self._Rd = np.ascontiguousarray(s.R[:m], dtype=float)
+            self._G = np.zeros((Np, n, m))
+            self._E = np.zeros((Np, n))
         self.reset()
 
     def reset(self) -> None:
@@ -522,6 +536,24 @@ class MPCController:
         A = np.vstack(rows)
         return Hz, fz, self._lb, self._ub, A, np.concatenate(bl), np.concatenate(bu)
 
+    def _solve_compiled(self, qe, ubar_prev, vr, w1r) -> QPResult:
+        """Build the QP with the compiled kernel (same equations as :meth:`build_qp`) and solve it
+        with DAQP, reusing preallocated arrays."""
+        import daqp
+
+        from trailersim._kernels import mpc_build
+
+        s = self.settings
+        nz = self._nz
+        bl = self._bl_all[nz:]
+        bu = self._bu_all[nz:]
+        mpc_build(float(vr), float(w1r), qe, ubar_prev, self.n, self.m, s.Np, s.Nc, s.T,
+                  self._Qd, self._Rd, s.rho, self._ubar_min, self._ubar_max, self._H, self._f,
+                  bl, bu, self._G, self._E)
+        x, _fval, flag, info = daqp.solve(self._H, self._f, self._A, self._bu_all, self._bl_all,
+                                          iter_limit=s.max_iterations)
+        return QPResult(x, flag == 1, flag, info["iterations"])
+
     def step(
         self,
         qe,
@@ -552,8 +584,10 @@ class MPCController:
         MPCStep
         """
         t0 = time.perf_counter()
-        qe = np.asarray(qe, dtype=float)
-        ubar_prev = np.asarray(ubar_prev, dtype=float)
+        if type(qe) is not np.ndarray or qe.dtype != np.float64:
+            qe = np.asarray(qe, dtype=float)
+        if type(ubar_prev) is not np.ndarray or ubar_prev.dtype != np.float64:
+            ubar_prev = np.asarray(ubar_prev, dtype=float)
         if qe.shape != (self.n,) or ubar_prev.shape != (self.m,):
             raise ValueError(
                 f"MPCController.step: qe must have shape ({self.n},) and ubar_prev ({self.m},) "
@@ -561,8 +595,17 @@ class MPCController:
             )
         s = self.settings
         m = self.m
-        qp = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
-        res = solve_qp(*qp, solver=s.solver, max_iterations=s.max_iterations)
+        if self._compiled and s.solver == "daqp":
+            res = self._solve_compiled(qe, ubar_prev, vr, w1r)
+            if res.ok and not force_failure:  # the hot path: DAQP's optimum is finite
+                z = res.x
+                self._plan = z[:-1].reshape(s.Nc, m)
+                dubar = z[:m].copy()
+                return MPCStep(ubar_prev + dubar, dubar, True, res.flag, res.iterations,
+                               time.perf_counter() - t0, float(z[-1]), "")
+        else:
+            qp = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
+            res = solve_qp(*qp, solver=s.solver, max_iterations=s.max_iterations)
         ok = res.ok and not force_failure and bool(np.all(np.isfinite(res.x)))
         if ok:
             z = res.x

@@ -143,6 +143,50 @@ class SMCController:
         """The PI sliding surface ``s = ε + Φ ∫ ε`` (eqs. 35–37) at the current integral."""
         return eps + self._phi * self.integral
 
+    def compute(
+        self,
+        q: np.ndarray,
+        u: np.ndarray,
+        uc: np.ndarray,
+        uc_dot: np.ndarray,
+        tau_d_hat: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Torque of eq. 33 at the current integral, without advancing it.
+
+        Parameters
+        ----------
+        q : ndarray, shape (4,)
+            Configuration (as measured) [m, m, rad, rad].
+        u : ndarray, shape (m,)
+            Velocities (as measured).
+        uc, uc_dot : ndarray, shape (m,)
+            Desired velocities (eq. 29) and their time derivative.
+        tau_d_hat : ndarray, shape (m,) or None
+            The controller's estimate of the disturbance (None: zero). Only used when the
+            settings say ``known_disturbance``; the simulator passes the true one then.
+
+        Returns
+        -------
+        tau : ndarray, shape (m,)
+            Torques [N m].
+        s : ndarray, shape (m,)
+            The sliding surfaces at this instant.
+        eps : ndarray, shape (m,)
+            The velocity error ``uc − u``, to pass to :meth:`integrate`.
+        """
+        eps = uc - u
+        s = eps + self._phi * self.integral
+        udot_des = uc_dot + self._phi * eps + self._sigma * np.tanh(s) + self._k * s  # eq. 33
+        Mbar, Cbar, _ = self.model.reduced_matrices(q, u)
+        rhs = Mbar @ udot_des + Cbar @ u
+        if tau_d_hat is not None and self.settings.known_disturbance:
+            rhs = rhs + tau_d_hat
+        return self._Nbar_inv @ rhs, s, eps
+
+    def integrate(self, eps: np.ndarray, dt: float) -> None:
+        """Advance the integral of the PI surfaces: ``∫ε += ε dt`` (forward Euler)."""
+        self.integral = self.integral + eps * dt
+
     def torque(
         self,
         q: np.ndarray,
@@ -152,38 +196,9 @@ class SMCController:
         tau_d_hat: np.ndarray | None,
         dt: float,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Torque of eq. 33 for the current state, then advance the surface integral by ``dt``.
-
-        Parameters
-        ----------
-        q : ndarray, shape (4,)
-            Configuration [m, m, rad, rad].
-        u : ndarray, shape (m,)
-            Measured velocities.
-        uc, uc_dot : ndarray, shape (m,)
-            Desired velocities (eq. 29) and their time derivative.
-        tau_d_hat : ndarray, shape (m,) or None
-            The controller's estimate of the disturbance (None: zero). Only used when the
-            settings say ``known_disturbance``; the simulator passes the true one then.
-        dt : float
-            Controller period [s]: the integral ``∫ ε`` is advanced by ``ε dt``.
-
-        Returns
-        -------
-        tau : ndarray, shape (m,)
-            Torques [N m].
-        s : ndarray, shape (m,)
-            The sliding surfaces at this instant.
-        """
-        eps = uc - u
-        s = eps + self._phi * self.integral
-        udot_des = uc_dot + self._phi * eps + self._sigma * np.tanh(s) + self._k * s  # eq. 33
-        Mbar, Cbar, _ = self.model.reduced_matrices(q, u)
-        rhs = Mbar @ udot_des + Cbar @ u
-        if tau_d_hat is not None and self.settings.known_disturbance:
-            rhs = rhs + tau_d_hat
-        tau = self._Nbar_inv @ rhs
-        self.integral = self.integral + eps * dt
+        """:meth:`compute` the torque, then :meth:`integrate` over ``dt``; returns (tau, s)."""
+        tau, s, eps = self.compute(q, u, uc, uc_dot, tau_d_hat)
+        self.integrate(eps, dt)
         return tau, s
 
     @staticmethod

@@ -1,0 +1,77 @@
+"""The fast engine (compiled kernels) against the readable reference path: same trajectories."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.smc import SMCSettings
+from trailersim.disturbance import PaperDisturbance, Sinusoid
+from trailersim.faults import Faults
+from trailersim.paths import Circle
+from trailersim.simulation import Scenario, simulate
+
+FIELDS = ("q", "u", "uc", "ubar", "tau", "qe", "surface", "dubar", "natural_theta")
+
+VARIANTS = {
+    "paper-active": dict(),
+    "paper-passive": dict(vehicle="passive"),
+    "known-disturbance": dict(smc=SMCSettings(known_disturbance=True)),
+    "ucdot-reference": dict(smc=SMCSettings(ucdot="reference")),
+    "ucdot-none-passive": dict(vehicle="passive", smc=SMCSettings(ucdot="none")),
+    "at-rest-exact-planner": dict(initial_velocity="rest", planner="exact"),
+    "noise-delay": dict(faults=Faults(q_noise_std=(0.002, 0.002, 0.01, 0.01),
+                                      u_noise_std=0.01, measurement_delay=0.02)),
+    "limits-told": dict(faults=Faults(torque_limit=(0.3, 0.3, 0.05), torque_rate_limit=20.0,
+                                      limits_known=True)),
+    "limits-untold-passive": dict(vehicle="passive", faults=Faults(torque_limit=0.2)),
+    "mismatch": dict(faults=Faults(model_mass_scale=1.2),
+                     disturbance=Sinusoid((0.1, 0.02, 0.02), omega=2.0)),
+    "circle-soft-bounds": dict(path=Circle(radius=1.0, speed=0.15),
+                               mpc=MPCSettings(soft_ubar_bounds=True, ubar_max=(0.2, 1.2, 1.2))),
+}
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_fast_engine_matches_reference_engine(name):
+    sc = Scenario.paper(duration=3.0, disturbance=PaperDisturbance(start=0.5, end=2.0))
+    sc = sc.replace(**VARIANTS[name])
+    fast = simulate(sc, engine="fast")
+    ref = simulate(sc, engine="reference")
+    assert fast.status == ref.status == "ok"
+    assert fast.t.shape == ref.t.shape
+    for f in FIELDS:
+        a, b = getattr(fast, f), getattr(ref, f)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=f"{name}: {f}")
+    np.testing.assert_array_equal(fast.qp_ok, ref.qp_ok)
+
+
+def test_fast_engine_matches_reference_over_the_whole_paper_run():
+    sc = Scenario.paper(duration=40.0)
+    fast, ref = simulate(sc), simulate(sc, engine="reference")
+    for f in ("q", "u", "tau"):
+        np.testing.assert_allclose(getattr(fast, f), getattr(ref, f), rtol=0, atol=1e-8)
+    mf, mr = fast.metrics(), ref.metrics()
+    for reading in ("signed_area", "iae"):
+        for k, v in mr[reading].items():
+            assert mf[reading][k] == pytest.approx(v, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["active", "passive"])
+def test_compiled_qp_build_equals_numpy_build(kind):
+    rng = np.random.default_rng(11)
+    fast = MPCController(MPCSettings(), kind=kind, fast=True)
+    ref = MPCController(MPCSettings(), kind=kind)
+    for _ in range(100):
+        qe = rng.normal(size=fast.n) * 0.3
+        up = rng.uniform(-0.5, 0.5, fast.m)
+        vr, w1r = rng.uniform(0.02, 0.5), rng.uniform(-1, 1)
+        a, b = fast.step(qe, up, vr, w1r), ref.step(qe, up, vr, w1r)
+        Hz, fz, lb, ub, A, bl, bu = ref.build_qp(qe, up, vr, w1r)
+        np.testing.assert_allclose(fast._H, Hz, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast._f, fz, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast._A, A)
+        np.testing.assert_allclose(fast._bl_all, np.concatenate([lb, bl]))
+        np.testing.assert_allclose(fast._bu_all, np.concatenate([ub, bu]))
+        np.testing.assert_allclose(a.dubar, b.dubar, atol=1e-10)
