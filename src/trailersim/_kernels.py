@@ -81,12 +81,30 @@ def rk4(active, k, x, tau, td, h, k1, k2, k3, k4, tmp):
         x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
+@njit(cache=True, inline="always")
+def _measure(j, x, Q, U, NQ, NU, delay, nx, qm, um):
+    """What the controllers see at sample j: the state ``delay`` steps ago plus noise (the
+    current state when there is no delay, the initial one before the first recorded sample)."""
+    jd = j - delay
+    for i in range(nx):
+        if jd >= j or (jd < 0 and j == 0):
+            base = x[i]
+        elif i < 4:
+            base = Q[max(jd, 0), i]
+        else:
+            base = U[max(jd, 0), i - 4]
+        if i < 4:
+            qm[i] = base + NQ[j, i]
+        else:
+            um[i - 4] = base + NU[j, i - 4]
+
+
 @njit(cache=True)
 def run_segment(
     active, j0, j1, jlast, h, x, ubar, integ, tau_prev,
     kp, km, g, ucdot_mode, known, cos_min,
     has_lim, tau_lim, has_rate, rate_lim, limits_known, delay, NQ, NU,
-    q_ref, u_ref, udot_ref, taud,
+    q_ref, cs_ref, u_ref, udot_ref, taud,
     Q, U, UC, UB, TAU, SURF, QE, bound,
 ):
     """Plant steps j0 … j1−1 (and the final sample if j1 − 1 == jlast) with ū held.
@@ -119,21 +137,10 @@ def run_segment(
     dplant = kp[7]
     for j in range(j0, j1):
         # --- measurement: delayed, noisy (the true state is recorded in Q, U) -------------
-        jd = j - delay
-        for i in range(nx):
-            if jd >= j or (jd < 0 and j == 0):
-                base = x[i]  # no delay, or nothing recorded yet: the current (initial) state
-            elif i < 4:
-                base = Q[max(jd, 0), i]
-            else:
-                base = U[max(jd, 0), i - 4]
-            if i < 4:
-                qm[i] = base + NQ[j, i]
-            else:
-                um[i - 4] = base + NU[j, i - 4]
+        _measure(j, x, Q, U, NQ, NU, delay, nx, qm, um)
         # --- posture error (eq. 17), true for the record, measured for the controller ----
-        cr = math.cos(q_ref[j, 2])
-        sr = math.sin(q_ref[j, 2])
+        cr = cs_ref[j, 0]  # cos φr, sin φr (precomputed)
+        sr = cs_ref[j, 1]
         dx = x[0] - q_ref[j, 0]
         dy = x[1] - q_ref[j, 1]
         QE[j, 0] = cr * dx + sr * dy
@@ -142,7 +149,8 @@ def run_segment(
         QE[j, 3] = _wrap(x[3] - q_ref[j, 3])
         ephi = _wrap(qm[2] - q_ref[j, 2])
         # --- desired velocities (eq. 29) and their derivative ----------------------------
-        c = math.cos(ephi)
+        ce = math.cos(ephi)
+        c = ce
         if abs(c) < cos_min:
             c = math.copysign(cos_min, c)
         uc[0] = (ubar[0] + u_ref[j, 0]) / c
@@ -156,10 +164,9 @@ def run_segment(
         else:
             ucd[1] = udot_ref[j, 1]
             ucd[2] = udot_ref[j, 2]
-            if ucdot_mode == 1 or abs(math.cos(ephi)) < cos_min:
+            if ucdot_mode == 1 or abs(ce) < cos_min:
                 ucd[0] = udot_ref[j, 0] / (1.0 if ucdot_mode == 1 else c)
             else:
-                ce = math.cos(ephi)
                 ucd[0] = (udot_ref[j, 0] * ce + (ubar[0] + u_ref[j, 0]) * math.sin(ephi)
                           * (um[1] - u_ref[j, 1])) / (ce * ce)
         # --- disturbance acting on the plant (projected for the passive vehicle) ---------
@@ -332,6 +339,29 @@ def mpc_build(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, 
         for i in range(m):
             bl[kk * m + i] = umin[i] - ubar_prev[i]
             bu[kk * m + i] = umax[i] - ubar_prev[i]
+
+
+@njit(cache=True)
+def mpc_prepare(active, j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T, Qd, Rd, rho,
+                umin, umax, H, f, bl, bu, G, E):
+    """Measure at sample j, form the posture error (eq. 17) and build the MPC's QP (eq. 27)."""
+    m = 3 if active else 2
+    n = m + 1
+    qm = np.empty(4)
+    um = np.empty(3)
+    _measure(j, x, Q, U, NQ, NU, delay, 4 + m, qm, um)
+    cr = math.cos(q_ref[j, 2])
+    sr = math.sin(q_ref[j, 2])
+    dx = qm[0] - q_ref[j, 0]
+    dy = qm[1] - q_ref[j, 1]
+    qe = np.empty(n)
+    qe[0] = cr * dx + sr * dy
+    qe[1] = -sr * dx + cr * dy
+    qe[2] = _wrap(qm[2] - q_ref[j, 2])
+    if active:
+        qe[3] = _wrap(qm[3] - q_ref[j, 3])
+    mpc_build(u_ref[j, 0], u_ref[j, 1], qe, ubar, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax,
+              H, f, bl, bu, G, E)
 
 
 @njit(cache=True)

@@ -159,27 +159,46 @@ class _Harmonic:
     c1: float = 0.0
     terms: tuple[tuple[float, float, float], ...] = ()  # (A, w, psi)
 
-    def jet(self, t: np.ndarray) -> np.ndarray:
-        """Derivatives of orders 0..4, shape ``t.shape + (5,)``."""
-        out = np.zeros(t.shape + (N_DERIVATIVES,))
-        out[..., 0] = self.c0 + self.c1 * t
-        out[..., 1] = self.c1
+    def jet(self, t: np.ndarray, cache: dict | None = None) -> np.ndarray:
+        """Derivatives of orders 0..4, shape ``t.shape + (5,)``.
+
+        ``cache`` maps ω to ``(cos ωt, sin ωt)``, shared between the two coordinates of a path
+        (the phase enters by the angle-addition formula), which halves the trigonometry.
+        """
+        # one contiguous row per order (strided writes into the last axis are slow)
+        rows = np.zeros((N_DERIVATIVES,) + t.shape)
+        rows[0] = self.c0 + self.c1 * t
+        rows[1] = self.c1
         # Term by term, elementwise (no reductions), so that a value does not depend on the
         # shape of the array it is computed in.
         for amp, omega, psi in self.terms:
-            arg = omega * t + psi
-            c = np.cos(arg)
-            s = np.sin(arg)
+            if cache is None:
+                arg = omega * t + psi
+                c = np.cos(arg)
+                s = np.sin(arg)
+            else:
+                if omega not in cache:
+                    cache[omega] = (np.cos(omega * t), np.sin(omega * t))
+                cw, sw = cache[omega]
+                if psi == 0.0:
+                    c, s = cw, sw
+                else:
+                    cp, sp = math.cos(psi), math.sin(psi)
+                    c = cw * cp - sw * sp
+                    s = sw * cp + cw * sp
             # cos(x + k pi/2) for k = 0..4: cos, -sin, -cos, sin, cos
-            basis = (c, -s, -c, s, c)
-            for k in range(N_DERIVATIVES):
-                out[..., k] += (amp * omega**k) * basis[k]
-        return out
+            rows[0] += amp * c
+            rows[1] -= (amp * omega) * s
+            rows[2] -= (amp * omega**2) * c
+            rows[3] += (amp * omega**3) * s
+            rows[4] += (amp * omega**4) * c
+        return np.moveaxis(rows, 0, -1)
 
 
 def _evaluate_harmonic(x: _Harmonic, y: _Harmonic, t: ArrayLike) -> np.ndarray:
     t = np.asarray(t, dtype=float)
-    return np.stack([x.jet(t), y.jet(t)], axis=-1)
+    cache: dict = {}
+    return np.stack([x.jet(t, cache), y.jet(t, cache)], axis=-1)
 
 
 # --------------------------------------------------------------------------------------------

@@ -46,6 +46,9 @@ INITIAL_VELOCITIES = ("reference", "rest")
 
 def wrap_angle(a):
     """Wrap an angle (or array of angles) to (−π, π]."""
+    if isinstance(a, float):
+        w = (a + math.pi) % (2 * math.pi) - math.pi
+        return math.pi if w == -math.pi else w
     w = np.remainder(np.asarray(a, dtype=float) + math.pi, 2 * math.pi) - math.pi
     w = np.where(w == -math.pi, math.pi, w)
     return float(w) if np.ndim(w) == 0 else w
@@ -289,8 +292,6 @@ class SimulationResult:
     tau: np.ndarray
     tau_d: np.ndarray
     surface: np.ndarray
-    natural_theta: np.ndarray
-    natural_trailer: np.ndarray
     t_mpc: np.ndarray
     qp_ok: np.ndarray
     qp_status: np.ndarray
@@ -299,6 +300,22 @@ class SimulationResult:
     qp_slack: np.ndarray
     qp_fallback: np.ndarray
     compute_time: float = 0.0
+    _natural: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def natural_theta(self) -> np.ndarray:
+        """Heading of the passive trailer's natural reference (computed on first use)."""
+        if self._natural is None:
+            self._natural = _natural_trailer(self.t, self.q_ref, self.u_ref,
+                                             float(self.q_ref[0, 3]), self.scenario.params.d)
+        return self._natural
+
+    @property
+    def natural_trailer(self) -> np.ndarray:
+        """Axle point of the natural reference, shape (N, 2) [m]."""
+        th = self.natural_theta
+        return self.q_ref[:, :2] - self.scenario.params.d * np.column_stack([np.cos(th),
+                                                                              np.sin(th)])
 
     @property
     def ok(self) -> bool:
@@ -508,13 +525,14 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
     ubar = np.zeros(m)  # ū(−1) = 0
     tau_prev = np.zeros(m)
 
-    Q = np.full((N, 4), np.nan)
-    U = np.full((N, m), np.nan)
-    UC = np.full((N, m), np.nan)
-    UB = np.full((N, m), np.nan)
-    TAU = np.full((N, m), np.nan)
-    SURF = np.full((N, m), np.nan)
-    QE = np.full((N, 4), np.nan)
+    # records (only the rows up to the last recorded sample are returned)
+    Q = np.empty((N, 4))
+    U = np.empty((N, m))
+    UC = np.empty((N, m))
+    UB = np.empty((N, m))
+    TAU = np.empty((N, m))
+    SURF = np.empty((N, m))
+    QE = np.empty((N, 4))
     dub = np.full((n_mpc, m), np.nan)
     qp_ok = np.zeros(n_mpc, dtype=bool)
     qp_status = np.zeros(n_mpc, dtype=np.int64)
@@ -543,13 +561,14 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
         tau_lim3 = np.concatenate([tau_lim, np.full(3 - m, np.inf)])
         rate_lim3 = np.concatenate([rate_lim, np.full(3 - m, np.inf)])
         integ = np.zeros(m)
+        cs_ref = np.column_stack([np.cos(q_ref[:, 2]), np.sin(q_ref[:, 2])])
 
         def segment(j0: int, j1: int) -> tuple[int, int]:
             return _kernels.run_segment(
                 active, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, km, gains, ucdot_mode,
                 s_.known_disturbance, _COS_MIN, fl.torque_limit is not None, tau_lim3,
                 fl.torque_rate_limit is not None, rate_lim3, fl.limits_known, delay, NQ, NU,
-                q_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
+                q_ref, cs_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
                 sc.divergence_bound)
     else:
         def segment(j0: int, j1: int) -> tuple[int, int]:
@@ -594,6 +613,8 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
                 return 2, j
         return 0, j1 - 1
 
+    fused = fast and mpc._compiled and sc.mpc.solver == "daqp"
+    ws = mpc.workspace() if fused else None
     status, message = "ok", "completed"
     max_consecutive_failures = sc.mpc.Nc + 5  # the shifted plan lasts Nc − 1 steps, then hold
     consecutive = 0
@@ -604,16 +625,24 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
         for k in range(n_mpc + 1):
             j0 = k * K
             if k < n_mpc:
-                qm, _ = measured(j0)
-                qe_m = _posture_error(qm, q_ref[j0])
-                step = mpc.step(
-                    qe_m[: 4 if active else 3],
-                    ubar,
-                    float(u_ref[j0, 0]),
-                    float(u_ref[j0, 1]),
-                    hitch_future[k] if hitch_limit else None,
-                    force_failure=k in fails,
-                )
+                if fused:  # measurement, eq. 17 and the QP build in one compiled call
+                    t_step = time.perf_counter()
+                    _kernels.mpc_prepare(active, j0, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar,
+                                         sc.mpc.Np, sc.mpc.Nc, T, ws["Qd"], ws["Rd"],
+                                         sc.mpc.rho, ws["umin"], ws["umax"], ws["H"], ws["f"],
+                                         ws["bl"], ws["bu"], ws["G"], ws["E"])
+                    step = mpc.step_prepared(ubar, t_step, force_failure=k in fails)
+                else:
+                    qm, _ = measured(j0)
+                    qe_m = _posture_error(qm, q_ref[j0])
+                    step = mpc.step(
+                        qe_m[: 4 if active else 3],
+                        ubar,
+                        float(u_ref[j0, 0]),
+                        float(u_ref[j0, 1]),
+                        hitch_future[k] if hitch_limit else None,
+                        force_failure=k in fails,
+                    )
                 ubar[:] = step.ubar
                 dub[k] = step.dubar
                 qp_ok[k], qp_status[k] = step.ok, step.status
@@ -645,16 +674,15 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
                 break
     except KeyboardInterrupt:
         status = "interrupted"
-        last = int(np.flatnonzero(np.isfinite(Q[:, 0]))[-1]) if np.isfinite(Q[0, 0]) else -1
-        message = f"interrupted by the user at t = {t[max(last, 0)]:.3f} s"
+        # ``last`` is the end of the last completed segment: everything up to it is recorded
+        message = (f"interrupted by the user; the result holds the run up to "
+                   f"t = {t[max(last, 0)]:.3f} s")
     compute_time = time.perf_counter() - start
 
     n = last + 1
     Qn = Q[:n]
     d = sc.params.d
     trailer = Qn[:, :2] - d * np.column_stack([np.cos(Qn[:, 3]), np.sin(Qn[:, 3])])
-    nat = _natural_trailer(t[:n], q_ref[:n], u_ref[:n], float(q_ref[0, 3]), d)
-    nat_pt = q_ref[:n, :2] - d * np.column_stack([np.cos(nat), np.sin(nat)])
     kk = k_done
     return SimulationResult(
         scenario=sc,
@@ -674,8 +702,6 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
         tau=TAU[:n],
         tau_d=tau_d_all[:n],
         surface=SURF[:n],
-        natural_theta=nat,
-        natural_trailer=nat_pt,
         t_mpc=np.arange(kk) * T,
         qp_ok=qp_ok[:kk],
         qp_status=qp_status[:kk],

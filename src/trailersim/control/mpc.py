@@ -536,23 +536,66 @@ class MPCController:
         A = np.vstack(rows)
         return Hz, fz, self._lb, self._ub, A, np.concatenate(bl), np.concatenate(bu)
 
-    def _solve_compiled(self, qe, ubar_prev, vr, w1r) -> QPResult:
-        """Build the QP with the compiled kernel (same equations as :meth:`build_qp`) and solve it
-        with DAQP, reusing preallocated arrays."""
-        import daqp
-
+    def _build_compiled(self, qe, ubar_prev, vr, w1r) -> None:
+        """Build the QP with the compiled kernel (same equations as :meth:`build_qp`) into the
+        preallocated arrays that :meth:`step_prepared` solves."""
         from trailersim._kernels import mpc_build
 
         s = self.settings
         nz = self._nz
-        bl = self._bl_all[nz:]
-        bu = self._bu_all[nz:]
         mpc_build(float(vr), float(w1r), qe, ubar_prev, self.n, self.m, s.Np, s.Nc, s.T,
                   self._Qd, self._Rd, s.rho, self._ubar_min, self._ubar_max, self._H, self._f,
-                  bl, bu, self._G, self._E)
-        x, _fval, flag, info = daqp.solve(self._H, self._f, self._A, self._bu_all, self._bl_all,
-                                          iter_limit=s.max_iterations)
-        return QPResult(x, flag == 1, flag, info["iterations"])
+                  self._bl_all[nz:], self._bu_all[nz:], self._G, self._E)
+
+    def workspace(self) -> dict:
+        """The preallocated QP arrays of the compiled path, for a caller that builds the QP itself
+        (the fast simulation engine fuses the build into its compiled loop)."""
+        if not self._compiled:
+            raise SettingsError("workspace() needs MPCController(fast=True) with the paper's "
+                                "formulation (no soft bounds, no hitch limit)")
+        nz = self._nz
+        return {"H": self._H, "f": self._f, "bl": self._bl_all[nz:], "bu": self._bu_all[nz:],
+                "G": self._G, "E": self._E, "Qd": self._Qd, "Rd": self._Rd,
+                "umin": self._ubar_min, "umax": self._ubar_max}
+
+    def fallback_move(self, ubar_prev: np.ndarray) -> tuple[np.ndarray, str]:
+        """The move used when the QP fails: the previous plan shifted by one sample, or, when no
+        plan is left, holding ū (Δū = 0, always feasible); clipped to the bounds of eq. 26."""
+        m = self.m
+        if self._plan is not None and self._plan.shape[0] > 1:
+            self._plan = self._plan[1:]
+            dubar = self._plan[0].copy()
+            fallback = "shifted_plan"
+        else:
+            self._plan = None
+            dubar = np.zeros(m)
+            fallback = "hold"
+        dubar = np.clip(dubar, self._lb[:m], self._ub[:m])
+        dubar = np.clip(dubar, self._ubar_min - ubar_prev, self._ubar_max - ubar_prev)
+        return dubar, fallback
+
+    def step_prepared(self, ubar_prev: np.ndarray, t0: float,
+                      force_failure: bool = False) -> MPCStep:
+        """Solve the QP already built in the workspace (compiled path) and apply the first move;
+        ``t0`` is the ``time.perf_counter()`` at which the step (its build) began."""
+        import daqp
+
+        s = self.settings
+        m = self.m
+        if force_failure:
+            flag, iterations = -100, 0
+        else:
+            z, _fval, flag, info = daqp.solve(self._H, self._f, self._A, self._bu_all,
+                                              self._bl_all, iter_limit=s.max_iterations)
+            iterations = info["iterations"]
+            if flag == 1:  # DAQP's optimum is finite
+                self._plan = z[:-1].reshape(s.Nc, m)
+                dubar = z[:m].copy()
+                return MPCStep(ubar_prev + dubar, dubar, True, flag, iterations,
+                               time.perf_counter() - t0, float(z[-1]), "")
+        dubar, fallback = self.fallback_move(ubar_prev)
+        return MPCStep(ubar_prev + dubar, dubar, False, flag, iterations,
+                       time.perf_counter() - t0, 0.0, fallback)
 
     def step(
         self,
@@ -596,16 +639,10 @@ class MPCController:
         s = self.settings
         m = self.m
         if self._compiled and s.solver == "daqp":
-            res = self._solve_compiled(qe, ubar_prev, vr, w1r)
-            if res.ok and not force_failure:  # the hot path: DAQP's optimum is finite
-                z = res.x
-                self._plan = z[:-1].reshape(s.Nc, m)
-                dubar = z[:m].copy()
-                return MPCStep(ubar_prev + dubar, dubar, True, res.flag, res.iterations,
-                               time.perf_counter() - t0, float(z[-1]), "")
-        else:
-            qp = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
-            res = solve_qp(*qp, solver=s.solver, max_iterations=s.max_iterations)
+            self._build_compiled(qe, ubar_prev, vr, w1r)
+            return self.step_prepared(ubar_prev, t0, force_failure)
+        qp = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
+        res = solve_qp(*qp, solver=s.solver, max_iterations=s.max_iterations)
         ok = res.ok and not force_failure and bool(np.all(np.isfinite(res.x)))
         if ok:
             z = res.x
@@ -616,18 +653,7 @@ class MPCController:
             fallback = ""
         else:
             slack = 0.0
-            if self._plan is not None and self._plan.shape[0] > 1:
-                plan = self._plan[1:]
-                self._plan = plan
-                dubar = plan[0].copy()
-                fallback = "shifted_plan"
-            else:
-                self._plan = None
-                dubar = np.zeros(m)
-                fallback = "hold"
-            # keep the fallback move within the move and ū bounds (always feasible: Δū = 0 is)
-            dubar = np.clip(dubar, self._lb[:m], self._ub[:m])
-            dubar = np.clip(dubar, self._ubar_min - ubar_prev, self._ubar_max - ubar_prev)
+            dubar, fallback = self.fallback_move(ubar_prev)
         ubar = ubar_prev + dubar  # eq. 28
         return MPCStep(
             ubar=ubar,
