@@ -76,5 +76,25 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
         sys.exit(1)
 
 
+@main.command()
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Also write the measurements as JSON to this file.")
+@click.option("--quick", is_flag=True, help="Fewer repetitions (a smoke test, noisier numbers).")
+@click.option("--no-peers", is_flag=True, help="Skip cvxpy and do-mpc.")
+@click.option("--no-cli", is_flag=True, help="Skip timing the command line in fresh processes.")
+def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> None:
+    """Measure the fast core: MPC step, the paper experiment, the CLI, batch throughput, and the
+    same MPC in cvxpy and do-mpc (install them with: pip install '.[bench]')."""
+    from trailersim.bench.suite import format_table, run_benchmarks
+    from trailersim.io import atomic_write_json
+
+    result = run_benchmarks(quick=quick, peers=not no_peers, cli=not no_cli,
+                            progress=lambda line: click.echo(line, err=True))
+    click.echo(format_table(result))
+    if json_path is not None:
+        atomic_write_json(json_path, result)
+        click.echo(f"\nwrote {json_path}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -122,6 +122,9 @@ def path_offsets(path_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
     return signed
 
 
+_OFFSET_STRIDE = 10
+
+
 def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0) -> dict:
     """Metrics of one run.
 
@@ -156,9 +159,12 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
     smc_iae = 100.0 * sum(_trapz(np.abs(eps[:, i]), t) for i in range(eps.shape[1]))
     late = t >= min(transient, t[-1])
     fw = t >= t[-1] - final_window
-    ref_path = result.q_ref[:, :2]
-    off_p = path_offsets(ref_path, result.q[late, :2])
-    off_k = path_offsets(ref_path, result.trailer[late])
+    # offsets from the reference path: the polyline through every 10th reference sample (chord
+    # error ~ (v 10 h)² / 8R, below 1e-6 m at the paper's speeds), measured every 10th sample
+    k = _OFFSET_STRIDE
+    ref_path = np.concatenate([result.q_ref[::k, :2], result.q_ref[-1:, :2]])
+    off_p = path_offsets(ref_path, result.q[late, :2][::k])
+    off_k = path_offsets(ref_path, result.trailer[late][::k])
     both = np.concatenate([off_p, off_k])
     sol = result.qp_solve_time[np.isfinite(result.qp_solve_time)]
     out = {

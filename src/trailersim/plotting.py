@@ -46,6 +46,23 @@ def _plt():
     return plt
 
 
+_THIN_FIELDS = ("t", "q", "u", "q_ref", "u_ref", "trailer", "trailer_ref", "qe", "uc", "ubar",
+                "tau", "tau_d", "surface")
+
+
+def _thin(result, max_points: int = 8000):
+    """A copy of ``result`` with every k-th sample, at most ``max_points`` per line (drawing
+    80,000-point lines costs seconds and shows nothing more at figure resolution)."""
+    import dataclasses
+
+    k = max(1, int(np.ceil(result.t.size / max_points)))
+    if k == 1:
+        return result
+    changes = {f: getattr(result, f)[::k] for f in _THIN_FIELDS}
+    natural = result.natural_theta[::k] if result.vehicle == "passive" else None
+    return dataclasses.replace(result, **changes, _natural=natural)
+
+
 def _new(ax, nrows=1, figsize=(7, 4.5), sharex=True):
     plt = _plt()
     if ax is not None:
@@ -65,6 +82,7 @@ def _mark_disturbance(ax, result) -> None:
 
 def plot_trajectory(result, ax=None, title: str | None = None):
     """Paths of P and K against the reference path (Figs. 5, 6)."""
+    result = _thin(result)
     fig, (ax,) = _new(ax, 1, figsize=(6.2, 6.2))
     ax.plot(result.q_ref[:, 0], result.q_ref[:, 1], color="tab:blue", ls="-.", lw=1.2,
             label="reference path of P")
@@ -85,6 +103,7 @@ def plot_trajectory(result, ax=None, title: str | None = None):
 def _compare(results, keys, labels, ylabels, title, ax=None):
     from trailersim.metrics import error_signals
 
+    results = [_thin(r) for r in results]
     fig, axes = _new(ax, len(keys), figsize=(7.5, 2.3 * len(keys) + 0.6))
     for axi, key, label, ylab in zip(axes, keys, labels, ylabels):
         for res in results:
@@ -134,6 +153,7 @@ def plot_velocity_errors(results, ax=None):
 
 def plot_hitch_angle(result, ax=None):
     """Hitch angle φ − θ against the reference φr − θr (Fig. 11)."""
+    result = _thin(result)
     fig, (ax,) = _new(ax, 1)
     ax.plot(result.t, result.q_ref[:, 2] - result.q_ref[:, 3], color="tab:blue", ls=":", lw=1.6,
             label="reference φr − θr")
@@ -157,6 +177,7 @@ def plot_torques(result, ax=None, clip_percentile: float | None = 99.5):
     The first instants carry large transients (the initial error); the y-range is set to the
     ``clip_percentile`` of |τ| so that the rest stays readable (None: full range).
     """
+    result = _thin(result, max_points=20000)
     fig, (ax,) = _new(ax, 1)
     names = ["τr", "τl", "τm"][: result.tau.shape[1]]
     colors = ["tab:red", "tab:blue", "tab:green"]

@@ -1,0 +1,234 @@
+"""The benchmark suite behind ``trailersim bench``: every speed claim of the docs comes from here.
+
+Measured on the machine it runs on, in one run:
+
+- one MPC step (build + solve, the public ``MPCController.step`` of the product's fast path),
+  replayed over the 800 steps of the paper's active run: median and p99;
+- the paper's experiment (active and passive, 80 s each, plant at 1 ms) as compute time —
+  ``simulate`` twice, the reference cache emptied first so nothing is carried over — for the fast
+  engine and, once, for the readable reference engine (the ratio);
+- the CLI's wall time, ``trailersim paper`` in a fresh process with figures: cold (an empty
+  compilation cache: import, numba compilation, figures) and warm (cache filled);
+- batch throughput: closed-loop paper runs per second over a Monte Carlo batch on all cores;
+- the peers (``pip install '.[bench]'``): the same MPC in cvxpy and in do-mpc on the same 800 QPs,
+  checked to give the same moves, timed interleaved with ours; the ratio is peer ÷ ours.
+
+Timings on a shared machine are noisy: medians over repetitions are reported, never a best case
+alone.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+__all__ = ["run_benchmarks", "format_table", "TARGETS"]
+
+#: The targets of the fast core (issue "Fast"), for the table's verdict column.
+TARGETS = {
+    "mpc_step_us_median": 30.0,
+    "mpc_step_us_p99": 80.0,
+    "paper_compute_ms": 150.0,
+    "cli_warm_s": 5.0,
+    "ratio_cvxpy": 50.0,
+    "ratio_do_mpc": 150.0,
+}
+
+
+def _machine() -> dict:
+    info = {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+    }
+    try:
+        import numba
+        import numpy
+
+        info["numpy"] = numpy.__version__
+        info["numba"] = numba.__version__
+    except ImportError:  # pragma: no cover
+        pass
+    return info
+
+
+def _paper_compute(engine: str, repeats: int) -> list[float]:
+    from trailersim import simulation
+    from trailersim.simulation import Scenario, simulate
+
+    times = []
+    for _ in range(repeats):
+        simulation._REF_CACHE.clear()
+        t0 = time.perf_counter()
+        for vehicle in ("active", "passive"):
+            res = simulate(Scenario.paper(vehicle=vehicle), engine=engine)
+            if not res.ok:
+                raise RuntimeError(f"benchmark run failed: {res.status}: {res.message}")
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def _mpc_steps(inputs, repeats: int = 3) -> np.ndarray:
+    from trailersim.control.mpc import MPCController, MPCSettings
+
+    per_step = np.empty((repeats, len(inputs)))
+    for r in range(repeats):
+        mpc = MPCController(MPCSettings(), kind="active", fast=True)
+        for i, (qe, up, vr, w1r) in enumerate(inputs):
+            t0 = time.perf_counter()
+            mpc.step(qe, up, vr, w1r)
+            per_step[r, i] = time.perf_counter() - t0
+    return np.median(per_step, axis=0)
+
+
+def _cli_time(out_dir: str, cache_dir: str) -> float:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, MPLBACKEND="Agg")
+    exe = shutil.which("trailersim", path=os.path.dirname(sys.executable)) or "trailersim"
+    t0 = time.perf_counter()
+    subprocess.run([exe, "paper", "--out", out_dir, "--force"], env=env, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def _one_run(seed: int) -> float:
+    from trailersim.simulation import Scenario, simulate
+
+    res = simulate(Scenario.paper(seed=seed))
+    return res.metrics()["iae"]["er"]
+
+
+def _batch(n_runs: int, workers: int) -> float:
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        list(pool.map(_one_run, range(workers)))  # start and warm the workers (compile cache)
+        t0 = time.perf_counter()
+        list(pool.map(_one_run, range(100, 100 + n_runs)))
+        return n_runs / (time.perf_counter() - t0)
+
+
+def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
+                   progress=print) -> dict:
+    """Run the suite; returns the dict written by ``trailersim bench --json``.
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer repetitions, do-mpc on 100 of the 800 steps, a smaller batch (for a smoke test).
+    peers : bool
+        Measure cvxpy and do-mpc (if installed).
+    cli : bool
+        Time the command line in fresh processes.
+    progress : callable
+        Called with a line of text before each part.
+    """
+    from trailersim import simulation
+    from trailersim.bench.peers import compare_peers, mpc_inputs_from_result
+    from trailersim.simulation import Scenario, simulate
+
+    out: dict = {"machine": _machine(), "quick": quick}
+    progress("warming up (compilation cache) …")
+    simulate(Scenario.paper(duration=1.0))
+
+    progress("MPC step: replaying the 800 steps of the paper's active run …")
+    simulation._REF_CACHE.clear()
+    result = simulate(Scenario.paper())
+    inputs = mpc_inputs_from_result(result, check=True, tol=1e-9)
+    steps = _mpc_steps(inputs, repeats=2 if quick else 5)
+    out["mpc_step_us"] = {"median": float(np.median(steps) * 1e6),
+                          "p99": float(np.percentile(steps, 99) * 1e6),
+                          "n_steps": len(inputs)}
+
+    progress("paper experiment, compute time (fast engine, then reference engine) …")
+    fast = _paper_compute("fast", repeats=3 if quick else 7)
+    ref = _paper_compute("reference", repeats=1)
+    out["paper_compute_ms"] = float(np.median(fast) * 1e3)
+    out["paper_compute_ms_all"] = [float(x * 1e3) for x in fast]
+    out["paper_compute_reference_engine_ms"] = float(ref[0] * 1e3)
+    out["engine_ratio"] = float(ref[0] / np.median(fast))
+
+    if cli:
+        progress("command line: cold (empty compilation cache) and warm …")
+        with tempfile.TemporaryDirectory() as tmp:
+            cache = os.path.join(tmp, "numba-cache")
+            cold = _cli_time(os.path.join(tmp, "cold"), cache)
+            warm = [_cli_time(os.path.join(tmp, f"warm{i}"), cache)
+                    for i in range(1 if quick else 3)]
+        out["cli_cold_s"] = cold
+        out["cli_warm_s"] = float(np.median(warm))
+        out["cli_cold_extra_s"] = cold - float(np.median(warm))
+
+    workers = os.cpu_count() or 1
+    n_runs = 4 * workers if quick else 16 * workers
+    progress(f"batch: {n_runs} paper runs (different seeds) on {workers} processes …")
+    out["batch_runs_per_s"] = _batch(n_runs, workers)
+    out["batch"] = {"runs": n_runs, "workers": workers}
+
+    if peers:
+        progress("peers: cvxpy and do-mpc on the same QPs …")
+        res = compare_peers(inputs, kind="active", max_steps=100 if quick else None)
+        out["peers"] = {}
+        for name in ("cvxpy", "do_mpc"):
+            p = res.get(name, {"available": False, "reason": "not measured"})
+            if p.get("available"):
+                out["peers"][name] = {
+                    "mpc_step_us_median": p["mpc_step_us_median"],
+                    "mpc_step_us_p99": p["mpc_step_us_p99"],
+                    "ratio": p["ratio_median"],
+                    "max_move_diff": p["max_move_diff"],
+                    "n_steps": p["n_steps"],
+                }
+            else:
+                out["peers"][name] = {"available": False, "reason": p.get("reason", "")}
+        out["peers"]["ours_interleaved_us_median"] = res.get("ours", {}).get(
+            "mpc_step_us_median")
+    return out
+
+
+def format_table(r: dict) -> str:
+    """The benchmark as a table with the targets and a verdict."""
+    lines = [f"trailersim bench — {r['machine']['processor']}, {r['machine']['cpus']} cores, "
+             f"Python {r['machine']['python']}", ""]
+    lines.append(f"  {'measure':44s} {'value':>12s} {'target':>10s}  ok")
+
+    def row(label, value, unit, target=None, smaller=True):
+        if value is None:
+            return
+        verdict = ""
+        if target is not None:
+            good = value <= target if smaller else value >= target
+            verdict = "yes" if good else "NO"
+        tgt = "" if target is None else (f"≤ {target:g}" if smaller else f"≥ {target:g}")
+        lines.append(f"  {label:44s} {value:10.1f} {unit:1s} {tgt:>10s}  {verdict}")
+
+    row("MPC step (build + solve), median [µs]", r["mpc_step_us"]["median"], "",
+        TARGETS["mpc_step_us_median"])
+    row("MPC step (build + solve), p99 [µs]", r["mpc_step_us"]["p99"], "",
+        TARGETS["mpc_step_us_p99"])
+    row("paper experiment, both vehicles [ms]", r["paper_compute_ms"], "",
+        TARGETS["paper_compute_ms"])
+    row("  same, reference engine [ms]", r["paper_compute_reference_engine_ms"], "")
+    row("  fast ÷ reference engine speed-up [×]", r["engine_ratio"], "")
+    if "cli_warm_s" in r:
+        row("trailersim paper, warm, with figures [s]", r["cli_warm_s"], "", TARGETS["cli_warm_s"])
+        row("trailersim paper, cold (compilation) [s]", r["cli_cold_s"], "")
+    row(f"batch, paper runs per second ({r['batch']['workers']} processes)",
+        r["batch_runs_per_s"], "")
+    for name, key in (("cvxpy", "ratio_cvxpy"), ("do_mpc", "ratio_do_mpc")):
+        p = r.get("peers", {}).get(name)
+        if not p:
+            continue
+        if p.get("available") is False:
+            lines.append(f"  {name:44s} not measured: {p.get('reason', '')}")
+            continue
+        row(f"{name}: MPC step median [µs]", p["mpc_step_us_median"], "")
+        row(f"{name}: ratio to ours [×]", p["ratio"], "", TARGETS[key], smaller=False)
+        lines.append(f"  {name + ': largest move difference':44s} {p['max_move_diff']:12.1e}")
+    return "\n".join(lines)
