@@ -23,7 +23,7 @@ OK, NAN, DIVERGED = 0, 1, 2
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _wrap(a):
     w = (a + math.pi) % TWO_PI - math.pi
     if w == -math.pi:
@@ -31,7 +31,7 @@ def _wrap(a):
     return w
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rhs(active, k, q0, q1, q2, q3, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
     """Plant right-hand side (eqs. 3 and 9); writes [ẋ1, ẏ1, φ̇, θ̇, v̇, ẇ1, (ẇ2)] into out."""
     m0, A, Iphi, Ith, m1l, b, r, d = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7]
@@ -58,7 +58,7 @@ def _rhs(active, k, q0, q1, q2, q3, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
         out[5] = f1 / Iphi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4(active, k, x, tau, td, h, k1, k2, k3, k4, tmp):
     """One RK4 step of the plant state x = [q; u] in place, τ and τd held."""
     n = x.size
@@ -81,7 +81,7 @@ def rk4(active, k, x, tau, td, h, k1, k2, k3, k4, tmp):
         x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _measure(j, x, Q, U, NQ, NU, delay, nx, qm, um):
     """What the controllers see at sample j: the state ``delay`` steps ago plus noise (the
     current state when there is no delay, the initial one before the first recorded sample)."""
@@ -99,7 +99,7 @@ def _measure(j, x, Q, U, NQ, NU, delay, nx, qm, um):
             um[i - 4] = base + NU[j, i - 4]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_segment(
     active, j0, j1, jlast, h, x, ubar, integ, tau_prev,
     kp, km, g, ucdot_mode, known, cos_min,
@@ -253,7 +253,7 @@ def run_segment(
     return OK, j1 - 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mpc_build(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, H, f, bl, bu,
               G, E):
     """The QP of eq. 27 (default formulation: hard ū bounds, no hitch limit), in place.
@@ -341,7 +341,7 @@ def mpc_build(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, 
             bu[kk * m + i] = umax[i] - ubar_prev[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mpc_prepare(active, j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T, Qd, Rd, rho,
                 umin, umax, H, f, bl, bu, G, E):
     """Measure at sample j, form the posture error (eq. 17) and build the MPC's QP (eq. 27)."""
@@ -364,7 +364,7 @@ def mpc_prepare(active, j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T
               H, f, bl, bu, G, E)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def natural_trailer(t, phir, vr, theta0, d):
     """θn' = vr sin(φr − θn)/d along the reference, RK4 over pairs of samples (see simulation)."""
     n = t.size

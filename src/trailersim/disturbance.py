@@ -156,15 +156,15 @@ class PaperDisturbance(Disturbance):
 
     def sample(self, t, seed=None) -> np.ndarray:
         t = np.asarray(t, dtype=float).reshape(-1)
-        rho = _uniform_draws(self.seed if self.seed is not None else seed, t, self.hold, self.start)
-        s = np.sin(0.05 * t)  # eq. 47
-        out = np.column_stack(
-            [0.1 + 0.2 * s + 0.02 * rho[:, 0],
-             0.05 + 0.1 * s + 0.01 * rho[:, 1],
-             0.05 + 0.1 * s + 0.01 * rho[:, 2]]
-        )
+        out = np.zeros((t.size, 3))
         inside = (t >= self.start) & (t <= self.end)
-        out[~inside] = 0.0
+        ti = t[inside]
+        rho = _uniform_draws(self.seed if self.seed is not None else seed, ti, self.hold,
+                             self.start)
+        s = np.sin(0.05 * ti)  # eq. 47
+        out[inside, 0] = 0.1 + 0.2 * s + 0.02 * rho[:, 0]
+        out[inside, 1] = 0.05 + 0.1 * s + 0.01 * rho[:, 1]
+        out[inside, 2] = 0.05 + 0.1 * s + 0.01 * rho[:, 2]
         return out
 
 
