@@ -58,6 +58,10 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
         run = run_paper(seed=seed, known_disturbance=known_disturbance, duration=duration)
     except TrailersimError as exc:
         _fail(str(exc))
+    except KeyboardInterrupt:
+        click.echo(f"trailersim: interrupted; nothing was written to {out}/ (files there are "
+                   "untouched)", err=True)
+        sys.exit(130)
     compute = time.perf_counter() - t0
     metrics = dict(run.metrics)
     metrics["run"] = run_id
@@ -74,6 +78,71 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
                        f"{res.message} (partial results kept)", err=True)
     if not run.ok:
         sys.exit(1)
+
+
+@main.command()
+@click.option("--out", "out", type=click.Path(path_type=Path),
+              default=Path("results/robustness"), show_default=True,
+              help="Folder for robustness.csv, robustness.json and robustness_summary.png.")
+@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=80.0,
+              show_default=True, help="Simulated time of every case [s].")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Processes (default: all cores).")
+@click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
+def robustness(out: Path, duration: float, workers: int | None, force: bool) -> None:
+    """Run the documented grid of faults (model mismatch, sensor noise and delay, torque limits,
+    larger disturbances, QP failures) on the paper's experiment and on a figure eight."""
+    import csv
+    import io
+
+    from trailersim.io import atomic_write_json, atomic_write_text
+    from trailersim.report import check_out_dir, run_record
+    from trailersim.robustness import (
+        CONVERGED_K_M,
+        CONVERGED_P_M,
+        FINAL_WINDOW_S,
+        default_cases,
+        format_table,
+        plot_summary,
+        run_robustness,
+    )
+
+    run_id = run_record("robustness", duration=duration)
+    try:
+        check_out_dir(out, run_id, force)
+    except TrailersimError as exc:
+        _fail(str(exc))
+    cases = default_cases(duration=duration)
+    with click.progressbar(length=len(cases), label="cases", file=sys.stderr) as bar:
+        done = [0]
+
+        def progress(i, n):
+            bar.update(i - done[0])
+            done[0] = i
+
+        rows = run_robustness(cases, workers=workers, progress=progress)
+    click.echo(format_table(rows))
+    out.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in ("path", "case"), k))
+    writer = csv.DictWriter(buf, fieldnames=keys)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(out / "robustness.csv", buf.getvalue())
+    fig = plot_summary(rows)
+    fig.savefig(buf2 := io.BytesIO(), format="png", dpi=110)
+    from trailersim.io import atomic_write_bytes
+
+    atomic_write_bytes(out / "robustness_summary.png", buf2.getvalue())
+    clean = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
+             for r in rows]
+    atomic_write_json(out / "robustness.json", {
+        "run": run_id,
+        "criteria": {"converged_P_rms_m": CONVERGED_P_M, "converged_K_rms_m": CONVERGED_K_M,
+                     "final_window_s": FINAL_WINDOW_S},
+        "cases": clean,
+    })
+    click.echo(f"\nwrote robustness.csv, robustness.json, robustness_summary.png to {out}/")
 
 
 @main.command()

@@ -73,6 +73,8 @@ def run_paper(seed: int = 0, known_disturbance: bool = False, **changes) -> Pape
     for vehicle in ("active", "passive"):
         sc = Scenario.paper(vehicle=vehicle, seed=seed, smc=smc, **changes)
         results[vehicle] = simulate(sc)
+        if results[vehicle].status == "interrupted":  # Ctrl-C: stop here, run nothing more
+            raise KeyboardInterrupt
     ma, mp = results["active"].metrics(), results["passive"].metrics()
     imp = {}
     for reading in ("signed_area", "iae"):
