@@ -18,13 +18,31 @@ from trailersim import paths
 from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
+from trailersim.faults import Faults
 from trailersim.params import VehicleParams
 from trailersim.reference import ReferenceState, ReferenceTrajectory
 from trailersim.simulation import Scenario, SimulationResult, simulate
 from trailersim.vehicle import ActiveVehicle, PassiveVehicle, rk4_step
 
+
+def __getattr__(name: str):
+    # the file layer (pydantic) and the study engine load on first use
+    if name == "load_scenario":
+        from trailersim.scenario_file import load_scenario
+
+        return load_scenario
+    if name in ("load_study", "run_study"):
+        from trailersim import study
+
+        return getattr(study, name)
+    raise AttributeError(f"module 'trailersim' has no attribute {name!r}")
+
+
 __all__ = [
     "__version__",
+    "load_scenario",
+    "load_study",
+    "run_study",
     "paths",
     "VehicleParams",
     "ActiveVehicle",
@@ -39,6 +57,7 @@ __all__ = [
     "Scenario",
     "SimulationResult",
     "simulate",
+    "Faults",
     "TrailersimError",
     "ParameterError",
     "PathError",

@@ -165,5 +165,14 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> 
         click.echo(f"\nwrote {json_path}")
 
 
+def _register_study_commands() -> None:
+    from trailersim.cli_study import run, sweep
+
+    main.add_command(run)
+    main.add_command(sweep)
+
+
+_register_study_commands()
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -1,0 +1,164 @@
+"""``trailersim run`` (one scenario file) and ``trailersim sweep`` (a study file).
+
+Registered on the ``trailersim`` group by :mod:`trailersim.cli`. Bad input is reported in one line
+per problem, ``trailersim: error: <file>: <key>: ...``, without a traceback, with exit status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from trailersim.errors import PathError, TrailersimError
+
+__all__ = ["run", "sweep"]
+
+
+def _fail(message: str, status: int = 2) -> None:
+    for line in str(message).splitlines() or [""]:
+        click.echo(f"trailersim: error: {line}", err=True)
+    sys.exit(status)
+
+
+#: Metrics printed by ``trailersim run``: (key in metrics(), label).
+_RUN_METRICS = (
+    ("iae.ef", "tractor index ef = ∫(100|ex1| + 100|ey1| + 10|eφ|) (eq. 48)"),
+    ("iae.er", "trailer index er = ∫(100|ex2| + 100|ey2| + 10|eθ|) (eq. 48)"),
+    ("iae.em", "velocity index em = ∫100(|ev| + |ew1| + |ew2|) (eq. 49)"),
+    ("final_window_rms.x1", "final-window RMS ex1 [m]"),
+    ("final_window_rms.y1", "final-window RMS ey1 [m]"),
+    ("final_window_rms.x2", "final-window RMS ex2 [m]"),
+    ("final_window_rms.y2", "final-window RMS ey2 [m]"),
+    ("max_trailer_offset_m", "largest trailer offset from the path after the transient [m]"),
+    ("swept_path_width_m", "swept-path width after the transient [m]"),
+    ("qp.failures", "QP failures"),
+)
+
+
+def _get(metrics: dict, dotted: str):
+    cur = metrics
+    for part in dotted.split("."):
+        if not isinstance(cur, dict) or part not in cur:
+            return None
+        cur = cur[part]
+    return cur
+
+
+@click.command()
+@click.argument("scenario_file", metavar="SCENARIO.toml",
+                type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--out", "out", type=click.Path(path_type=Path), default=None,
+              help="Folder for metrics.json, the CSV time series, the figures and the scenario "
+                   "as run (default: results/<file name>).")
+@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Simulated time [s], overriding the file's.")
+@click.option("--no-figures", is_flag=True, help="Skip the figures.")
+@click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
+def run(scenario_file: Path, out: Path | None, duration: float | None, no_figures: bool,
+        force: bool) -> None:
+    """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
+    from trailersim.report import check_out_dir, run_record, write_run
+    from trailersim.scenario_file import dump_scenario, load_scenario, scenario_id
+    from trailersim.simulation import simulate
+
+    out = out if out is not None else Path("results") / scenario_file.stem
+    try:
+        scenario = load_scenario(scenario_file)
+        if duration is not None:
+            scenario = scenario.replace(duration=duration)
+        run_id = run_record("run", scenario=str(scenario_file),
+                            scenario_id=scenario_id(scenario))
+        check_out_dir(out, run_id, force)
+    except TrailersimError as exc:
+        _fail(str(exc))
+    t0 = time.perf_counter()
+    try:
+        result = simulate(scenario)
+    except PathError as exc:  # the reference planner refuses the path
+        _fail(f"{scenario_file}: path: {exc}")
+    except TrailersimError as exc:
+        _fail(f"{scenario_file}: {exc}")
+    compute = time.perf_counter() - t0
+    metrics = result.metrics()
+    metrics["run"] = run_id
+    metrics["compute_time_s"] = {"simulation": result.compute_time, "total": compute}
+    name = scenario.vehicle
+    click.echo(f"{scenario_file}: {scenario.vehicle} vehicle, planner {scenario.planner!r}, "
+               f"{scenario.duration:g} s; path: {scenario.path.describe()}")
+    for key, label in _RUN_METRICS:
+        value = _get(metrics, key)
+        if value is not None:
+            click.echo(f"  {label:<66} {value:10.4g}")
+    dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks completion)
+    paths = write_run(out, {name: result}, metrics, figures=None if no_figures else "generic")
+    click.echo(f"\nsimulated {scenario.duration:g} s in {compute:.1f} s; wrote {len(paths) + 1} "
+               f"files to {out}/")
+    if not result.ok:
+        click.echo(f"warning: the run ended early: {result.status}: {result.message} (partial "
+                   "results kept)", err=True)
+        sys.exit(1)
+
+
+@click.command()
+@click.argument("study_file", metavar="STUDY.toml", type=click.Path(path_type=Path,
+                                                                      dir_okay=False))
+@click.option("--out", "out", type=click.Path(path_type=Path), default=None,
+              help="Folder for runs.jsonl, results.parquet/.csv, summary.csv and the plots "
+                   "(default: results/<file name>).")
+@click.option("--scheduler", default=None, metavar="ADDRESS|local",
+              help="Run on a Dask cluster: the scheduler's address (tcp://host:8786), or "
+                   "'local' for a LocalCluster on this machine. Default: local processes.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes (default: all cores); ignored for an existing cluster.")
+@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Simulated time of every run [s], overriding the base scenario's.")
+@click.option("--no-resume", is_flag=True,
+              help="Recompute every run, ignoring the finished ones recorded in --out.")
+@click.option("--no-plots", is_flag=True, help="Skip the plots.")
+@click.option("--force", is_flag=True,
+              help="Replace the tables of a different study in --out.")
+def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: int | None,
+          duration: float | None, no_resume: bool, no_plots: bool, force: bool) -> None:
+    """Run a study: a grid or random sample over scenario fields (format: docs/scenarios.md).
+
+    One row per run goes to results.parquet and results.csv; an interrupted study resumes
+    where it stopped when the same command is run again.
+    """
+    from trailersim.report import OutputExistsError
+    from trailersim.study import format_summary, load_study, run_study
+
+    out = out if out is not None else Path("results") / study_file.stem
+    try:
+        study = load_study(study_file)
+        if duration is not None:
+            study = study.with_base({"duration": duration})
+    except TrailersimError as exc:
+        _fail(str(exc))
+    engine = "dask" if scheduler else "processes"
+    where = (f"Dask scheduler {scheduler}" if scheduler and scheduler != "local" else
+             "a Dask LocalCluster" if scheduler else "local processes")
+    click.echo(f"{study_file}: {study.mode} over {', '.join(study.axis_names)}; running on "
+               f"{where}", err=True)
+    try:
+        df = run_study(study, engine=engine, scheduler=scheduler, out=out,
+                       resume=not no_resume, progress=True, workers=workers, force=force,
+                       plots=not no_plots)
+    except OutputExistsError as exc:
+        _fail(str(exc))
+    except TrailersimError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        click.echo(f"\ninterrupted; the finished runs are in {out}/runs.jsonl: run the same "
+                   "command again to resume", err=True)
+        sys.exit(130)
+    timing = df.attrs.get("timing", {})
+    click.echo(format_summary(df, study))
+    rate = timing.get("runs_per_s")
+    click.echo(
+        f"\n{timing.get('computed', 0)} runs computed"
+        + (f" ({rate:.2f} runs/s)" if rate else "")
+        + f", {timing.get('reused', 0)} reused from an earlier run; wrote results.parquet, "
+          f"results.csv, summary.csv to {out}/")
