@@ -26,7 +26,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -99,19 +98,27 @@ def _cli_time(out_dir: str, cache_dir: str) -> float:
     return time.perf_counter() - t0
 
 
-def _one_run(seed: int) -> float:
-    from trailersim.simulation import Scenario, simulate
+def _study_throughput(n_runs: int, workers: int) -> dict:
+    """Runs per second of a Monte Carlo study over disturbance seeds of the paper's scenario,
+    through the study engine (trailersim sweep), on local processes and on a Dask LocalCluster;
+    engine start-up included."""
+    from trailersim.study import benchmark_study, study_from_dict
 
-    res = simulate(Scenario.paper(seed=seed))
-    return res.metrics()["iae"]["er"]
-
-
-def _batch(n_runs: int, workers: int) -> float:
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        list(pool.map(_one_run, range(workers)))  # start and warm the workers (compile cache)
-        t0 = time.perf_counter()
-        list(pool.map(_one_run, range(100, 100 + n_runs)))
-        return n_runs / (time.perf_counter() - t0)
+    study = study_from_dict({
+        "name": "bench-seeds",
+        "base": {},  # the paper's scenario
+        "sweep": {"mode": "grid", "axis": [{"field": "seed", "values": list(range(n_runs))}]},
+    })
+    out = {}
+    for engine in ("processes", "dask"):
+        try:
+            t = benchmark_study(study, engine=engine, workers=workers, out=None)
+        except Exception as exc:  # noqa: BLE001 - an engine that cannot start is reported
+            out[engine] = {"available": False, "reason": f"{type(exc).__name__}: {exc}"}
+            continue
+        out[engine] = {"runs_per_s": t["runs_per_s"], "runs": t["runs"], "ok": t["ok"],
+                       "wall_s": t["wall_s"], "workers": workers}
+    return out
 
 
 def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
@@ -166,9 +173,12 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
         out["cli_cold_extra_s"] = cold - float(np.median(warm))
 
     workers = os.cpu_count() or 1
-    n_runs = 4 * workers if quick else 16 * workers
-    progress(f"batch: {n_runs} paper runs (different seeds) on {workers} processes …")
-    out["batch_runs_per_s"] = _batch(n_runs, workers)
+    n_runs = 8 * workers if quick else 50 * workers
+    progress(f"batch: a study of {n_runs} paper runs (seeds) on {workers} processes, then on a "
+             "Dask LocalCluster …")
+    st = _study_throughput(n_runs, workers)
+    out["study_runs_per_s"] = st
+    out["batch_runs_per_s"] = st["processes"].get("runs_per_s")
     out["batch"] = {"runs": n_runs, "workers": workers}
 
     if peers:
@@ -219,8 +229,11 @@ def format_table(r: dict) -> str:
     if "cli_warm_s" in r:
         row("trailersim paper, warm, with figures [s]", r["cli_warm_s"], "", TARGETS["cli_warm_s"])
         row("trailersim paper, cold (compilation) [s]", r["cli_cold_s"], "")
-    row(f"batch, paper runs per second ({r['batch']['workers']} processes)",
+    row(f"study of paper runs, runs/s ({r['batch']['workers']} processes)",
         r["batch_runs_per_s"], "")
+    dk = r.get("study_runs_per_s", {}).get("dask", {})
+    if "runs_per_s" in dk:
+        row(f"  same through Dask LocalCluster ({dk['workers']} workers)", dk["runs_per_s"], "")
     for name, key in (("cvxpy", "ratio_cvxpy"), ("do_mpc", "ratio_do_mpc")):
         p = r.get("peers", {}).get(name)
         if not p:
