@@ -15,6 +15,7 @@ from pathlib import Path
 import click
 
 from trailersim import __version__
+from trailersim.cli_types import SafePath
 from trailersim.errors import TrailersimError
 
 __all__ = ["main"]
@@ -33,7 +34,7 @@ def main() -> None:
 
 
 @main.command()
-@click.option("--out", "out", type=click.Path(path_type=Path), default=Path("results/paper"),
+@click.option("--out", "out", type=SafePath(path_type=Path), default=Path("results/paper"),
               show_default=True, help="Folder for metrics.json, the CSV time series and figures.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed of the random part of the disturbance (eq. 47).")
@@ -68,8 +69,11 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
     metrics["compute_time_s"] = {"active": run.active.compute_time,
                                  "passive": run.passive.compute_time, "total": compute}
     click.echo(format_tables(metrics))
-    paths = write_run(out, {"active": run.active, "passive": run.passive}, metrics,
-                      figures=None if no_figures else "paper")
+    try:
+        paths = write_run(out, {"active": run.active, "passive": run.passive}, metrics,
+                          figures=None if no_figures else "paper")
+    except TrailersimError as exc:
+        _fail(str(exc))
     click.echo(f"\nsimulated 2 × {duration:g} s in {compute:.1f} s; wrote {len(paths)} files to "
                f"{out}/")
     for res in (run.active, run.passive):
@@ -81,7 +85,7 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
 
 
 @main.command()
-@click.option("--out", "out", type=click.Path(path_type=Path),
+@click.option("--out", "out", type=SafePath(path_type=Path),
               default=Path("results/robustness"), show_default=True,
               help="Folder for robustness.csv, robustness.json and robustness_summary.png.")
 @click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=80.0,
@@ -146,7 +150,7 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
 
 
 @main.command()
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+@click.option("--json", "json_path", type=SafePath(dir_okay=False, path_type=Path),
               default=None, help="Also write the measurements as JSON to this file.")
 @click.option("--quick", is_flag=True, help="Fewer repetitions (a smoke test, noisier numbers).")
 @click.option("--no-peers", is_flag=True, help="Skip cvxpy and do-mpc.")

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import click
 
+from trailersim.cli_types import SafePath
 from trailersim.errors import PathError, TrailersimError
 
 __all__ = ["run", "sweep"]
@@ -49,8 +50,8 @@ def _get(metrics: dict, dotted: str):
 
 @click.command()
 @click.argument("scenario_file", metavar="SCENARIO.toml",
-                type=click.Path(path_type=Path, dir_okay=False))
-@click.option("--out", "out", type=click.Path(path_type=Path), default=None,
+                type=SafePath(path_type=Path, dir_okay=False))
+@click.option("--out", "out", type=SafePath(path_type=Path), default=None,
               help="Folder for metrics.json, the CSV time series, the figures and the scenario "
                    "as run (default: results/<file name>).")
 @click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=None,
@@ -103,9 +104,9 @@ def run(scenario_file: Path, out: Path | None, duration: float | None, no_figure
 
 
 @click.command()
-@click.argument("study_file", metavar="STUDY.toml", type=click.Path(path_type=Path,
+@click.argument("study_file", metavar="STUDY.toml", type=SafePath(path_type=Path,
                                                                       dir_okay=False))
-@click.option("--out", "out", type=click.Path(path_type=Path), default=None,
+@click.option("--out", "out", type=SafePath(path_type=Path), default=None,
               help="Folder for runs.jsonl, results.parquet/.csv, summary.csv and the plots "
                    "(default: results/<file name>).")
 @click.option("--scheduler", default=None, metavar="ADDRESS|local",

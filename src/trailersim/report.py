@@ -35,12 +35,18 @@ def check_out_dir(out, run_id: dict, force: bool = False) -> None:
     OutputExistsError
         Naming the folder, what it holds and the fix.
     """
-    out = Path(out)
-    if force or not out.exists():
+    try:
+        out = Path(out)
+        exists = out.exists()
+        if exists and out.is_dir():
+            entries = [p for p in out.iterdir() if not p.name.startswith(".")]
+    except (OSError, ValueError) as exc:  # e.g. an embedded NUL, a name too long, no access
+        raise OutputExistsError(f"--out {str(out)!r}: cannot be used as an output folder "
+                                f"({exc}); choose another path") from None
+    if force or not exists:
         return
     if not out.is_dir():
         raise OutputExistsError(f"--out {out}: exists and is not a folder; choose another path")
-    entries = [p for p in out.iterdir() if not p.name.startswith(".")]
     if not entries:
         return
     previous = out / "metrics.json"
@@ -84,7 +90,11 @@ def write_run(out, results: dict, metrics: dict, figures: str | None = "generic"
     from trailersim.io import atomic_write_json
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as exc:
+        raise OutputExistsError(f"--out {out}: cannot create the folder ({exc}); choose another "
+                                "path") from None
     paths = [res.to_csv(out / f"timeseries_{name}.csv") for name, res in results.items()]
     if figures == "paper":
         from trailersim.plotting import paper_figures

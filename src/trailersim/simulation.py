@@ -39,6 +39,9 @@ __all__ = ["Scenario", "SimulationResult", "simulate", "wrap_angle", "PAPER_INIT
 #: qe(0) of Section 6, in the reference frame (SPEC §9): [ex, ey, ephi, etheta] [m, m, rad, rad].
 PAPER_INITIAL_ERROR = (-0.4, -0.2, math.pi / 5, math.pi / 20)
 
+#: Longest run, in plant steps (every step is recorded: about 200 bytes each).
+MAX_SAMPLES = 2e7
+
 VEHICLES = ("active", "passive")
 PLANNERS = ("paper", "exact")
 INITIAL_VELOCITIES = ("reference", "rest")
@@ -162,6 +165,13 @@ class Scenario:
         object.__setattr__(self, "duration", _number("duration", self.duration, positive=True))
         h = _number("plant_step", self.plant_step, positive=True)
         object.__setattr__(self, "plant_step", h)
+        samples = self.duration / h
+        if samples > MAX_SAMPLES:
+            raise SettingsError(
+                f"Scenario.duration = {self.duration:g} s is too long for plant_step = {h:g} s: "
+                f"{samples:.3g} samples exceed the limit of {MAX_SAMPLES:.0e} (every sample is "
+                "recorded); shorten the run or split it"
+            )
         ratio = self.mpc.T / h
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise SettingsError(
