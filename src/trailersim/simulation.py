@@ -60,11 +60,20 @@ def wrap_angle(a):
 def _number(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise SettingsError(f"Scenario.{name} = {value!r} is invalid: must be a number")
-    value = float(value)
+    shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+    try:
+        value = float(value)
+    except OverflowError:  # an int beyond the float range
+        value = math.inf
     if not math.isfinite(value) or (positive and value <= 0) or (nonneg and value < 0):
         cond = " > 0" if positive else (" >= 0" if nonneg else "")
-        raise SettingsError(f"Scenario.{name} = {value!r} is invalid: must be a finite number{cond}")
+        raise SettingsError(f"Scenario.{name} = {shown} is invalid: must be a finite number{cond}")
     return value
+
+
+def _choice(name: str, value, options: tuple[str, ...]) -> None:
+    if not isinstance(value, str) or value not in options:
+        raise SettingsError(f"Scenario.{name} = {value!r} is invalid: choose one of {options}")
 
 
 @dataclass(frozen=True)
@@ -128,19 +137,9 @@ class Scenario:
     def __post_init__(self) -> None:
         if not isinstance(self.faults, Faults):
             raise SettingsError(f"Scenario.faults = {self.faults!r} is invalid: must be Faults")
-        if self.vehicle not in VEHICLES:
-            raise SettingsError(
-                f"Scenario.vehicle = {self.vehicle!r} is invalid: choose one of {VEHICLES}"
-            )
-        if self.planner not in PLANNERS:
-            raise SettingsError(
-                f"Scenario.planner = {self.planner!r} is invalid: choose one of {PLANNERS}"
-            )
-        if self.initial_velocity not in INITIAL_VELOCITIES:
-            raise SettingsError(
-                f"Scenario.initial_velocity = {self.initial_velocity!r} is invalid: choose one "
-                f"of {INITIAL_VELOCITIES}"
-            )
+        _choice("vehicle", self.vehicle, VEHICLES)
+        _choice("planner", self.planner, PLANNERS)
+        _choice("initial_velocity", self.initial_velocity, INITIAL_VELOCITIES)
         if not isinstance(self.params, VehicleParams):
             raise SettingsError(
                 f"Scenario.params = {self.params!r} is invalid: must be a VehicleParams"
@@ -165,6 +164,11 @@ class Scenario:
         object.__setattr__(self, "duration", _number("duration", self.duration, positive=True))
         h = _number("plant_step", self.plant_step, positive=True)
         object.__setattr__(self, "plant_step", h)
+        if self.duration < self.mpc.T:
+            raise SettingsError(
+                f"Scenario.duration = {self.duration:g} s is invalid: it must be at least one "
+                f"MPC sample (mpc.T = {self.mpc.T:g} s)"
+            )
         samples = self.duration / h
         if samples > MAX_SAMPLES:
             raise SettingsError(
@@ -173,7 +177,9 @@ class Scenario:
                 "recorded); shorten the run or split it"
             )
         ratio = self.mpc.T / h
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * ratio or (
+            round(ratio) < 1
+        ):
             raise SettingsError(
                 f"Scenario.plant_step = {h} is invalid: the MPC sample time T = {self.mpc.T} s "
                 "must be an integer multiple of it (e.g. 1e-3 or 5e-4)"
@@ -182,13 +188,25 @@ class Scenario:
             self, "divergence_bound", _number("divergence_bound", self.divergence_bound,
                                               positive=True)
         )
-        e0 = np.asarray(self.initial_error, dtype=float)
-        if e0.shape != (4,) or not np.all(np.isfinite(e0)):
+        e0 = self.initial_error
+        try:
+            bad = isinstance(e0, (str, bytes)) or np.ndim(e0) != 1 or len(e0) != 4
+        except (TypeError, ValueError):  # no length, or a ragged nesting
+            bad = True
+        if not bad:
+            bad = any(isinstance(x, (bool, np.bool_)) or not isinstance(
+                x, (int, float, np.integer, np.floating)) for x in e0)
+        if not bad:
+            try:
+                e0 = tuple(float(x) for x in e0)
+            except OverflowError:
+                bad = True
+        if bad or not all(math.isfinite(x) for x in e0):
             raise SettingsError(
                 f"Scenario.initial_error = {self.initial_error!r} is invalid: give 4 finite "
                 "numbers [ex, ey, ephi, etheta] (m, m, rad, rad)"
             )
-        object.__setattr__(self, "initial_error", tuple(float(x) for x in e0))
+        object.__setattr__(self, "initial_error", e0)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or (
             self.seed < 0
         ):
@@ -615,7 +633,11 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
             Q[j], U[j], UC[j], UB[j], TAU[j], SURF[j] = x[:4], x[4:], uc, ubar, tau, s
             if j == N - 1:
                 return 0, j
-            qn, un = rk4_step(plant, x[:4], x[4:], tau, tau_d, h)
+            try:
+                with np.errstate(all="ignore"):
+                    qn, un = rk4_step(plant, x[:4], x[4:], tau, tau_d, h)
+            except (ValueError, OverflowError):  # math.cos(inf) and the like: a NaN state
+                return 1, j
             x = np.concatenate([qn, un])
             if not np.all(np.isfinite(x)):
                 return 1, j
