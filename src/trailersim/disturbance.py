@@ -25,6 +25,7 @@ Compose with ``+`` (a :class:`Sum`), ``*`` by a number (:class:`Scaled`) and :cl
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,8 +47,28 @@ __all__ = [
 ]
 
 
+def _real_array(value) -> np.ndarray | None:
+    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
+    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
+    the float range."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        return value.astype(float)
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        obj = np.asarray(value, dtype=object)
+        if not all(
+            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
+        ):
+            return None
+        return obj.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
 def _vec3(owner: str, name: str, value) -> tuple[float, float, float]:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    arr = _real_array(value)
+    arr = np.full(3, np.nan) if arr is None else np.atleast_1d(arr)
     if arr.size == 1:
         arr = np.repeat(arr, 3)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
@@ -58,16 +79,31 @@ def _vec3(owner: str, name: str, value) -> tuple[float, float, float]:
     return tuple(float(x) for x in arr)  # type: ignore[return-value]
 
 
-def _finite(owner: str, name: str, value, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+def _finite(owner: str, name: str, value, positive: bool = False, inf_ok: bool = False) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise SettingsError(f"{owner}.{name} = {value!r} is invalid: must be a number")
-    value = float(value)
-    if not math.isfinite(value) or (positive and value <= 0):
+    try:
+        out = float(value)
+    except OverflowError:  # an int beyond the float range
+        out = math.nan
+    if math.isnan(out) or (math.isinf(out) and not inf_ok) or (positive and out <= 0):
         raise SettingsError(
-            f"{owner}.{name} = {value!r} is invalid: must be a finite number"
+            f"{owner}.{name} = {value!r} is invalid: must be a "
+            + ("number (inf allowed, NaN not)" if inf_ok else "finite number")
             + (" > 0" if positive else "")
         )
-    return value
+    return out
+
+
+def _seed(owner: str, value) -> None:
+    """A seed is None (the scenario's) or an integer >= 0 (numpy's default_rng)."""
+    if value is None:
+        return
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or value < 0:
+        raise SettingsError(
+            f"{owner}.seed = {value!r} is invalid: must be None (use the scenario's seed) or an "
+            "integer >= 0"
+        )
 
 
 def _uniform_draws(seed, t: np.ndarray, hold: float, start: float = 0.0) -> np.ndarray:
@@ -146,6 +182,7 @@ class PaperDisturbance(Disturbance):
     end: float = 40.0
 
     def __post_init__(self) -> None:
+        _seed("PaperDisturbance", self.seed)
         _finite("PaperDisturbance", "hold", self.hold, positive=True)
         _finite("PaperDisturbance", "start", self.start)
         _finite("PaperDisturbance", "end", self.end)
@@ -247,6 +284,7 @@ class UniformNoise(Disturbance):
         object.__setattr__(self, "low", _vec3("UniformNoise", "low", self.low))
         object.__setattr__(self, "high", _vec3("UniformNoise", "high", self.high))
         _finite("UniformNoise", "hold", self.hold, positive=True)
+        _seed("UniformNoise", self.seed)
         for i, (lo, hi) in enumerate(zip(self.low, self.high)):
             if lo > hi:
                 raise SettingsError(
@@ -272,6 +310,7 @@ class Window(Disturbance):
         if not isinstance(self.inner, Disturbance):
             raise SettingsError(f"Window.inner = {self.inner!r} is invalid: must be a Disturbance")
         _finite("Window", "start", self.start)
+        _finite("Window", "end", self.end, inf_ok=True)
         if not (self.end > self.start):
             raise SettingsError(
                 f"Window.end = {self.end} is invalid: must be after start = {self.start}"
@@ -291,7 +330,17 @@ class Sum(Disturbance):
     terms: tuple[Disturbance, ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "terms", tuple(self.terms))
+        if isinstance(self.terms, (Disturbance, str, bytes)):
+            raise SettingsError(
+                f"Sum.terms = {self.terms!r} is invalid: give a sequence of Disturbances "
+                "(or add them with +)"
+            )
+        try:
+            object.__setattr__(self, "terms", tuple(self.terms))
+        except TypeError:
+            raise SettingsError(
+                f"Sum.terms = {self.terms!r} is invalid: give a sequence of Disturbances"
+            ) from None
         for i, term in enumerate(self.terms):
             if not isinstance(term, Disturbance):
                 raise SettingsError(f"Sum.terms[{i}] = {term!r} is invalid: must be a Disturbance")

@@ -25,6 +25,8 @@ unknown to the controller unless ``SMCSettings.known_disturbance``.
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -34,12 +36,53 @@ from trailersim.errors import SettingsError
 __all__ = ["Faults"]
 
 
+def _real_array(value) -> np.ndarray | None:
+    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
+    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
+    the float range."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        return value.astype(float)
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        obj = np.asarray(value, dtype=object)
+        if not all(
+            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
+        ):
+            return None
+        return obj.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def _real(value) -> float | None:
+    """``float(value)`` for a real number that is not a bool (NaN for an int beyond the float
+    range); None otherwise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return None
+    try:
+        return float(value)
+    except OverflowError:
+        return math.nan
+
+
+def _step_index(k) -> bool:
+    """An MPC step index: an integer >= 0 (or an integral float), not a bool."""
+    if isinstance(k, (bool, np.bool_)) or not isinstance(k, numbers.Real):
+        return False
+    if isinstance(k, numbers.Integral):
+        return k >= 0
+    return float(k).is_integer() and k >= 0
+
+
 def _vec(name: str, value, n: int, allow_none: bool = False):
     if value is None:
         if allow_none:
             return None
         raise SettingsError(f"Faults.{name} = None is invalid: give {n} numbers")
-    arr = np.atleast_1d(np.asarray(value, dtype=float)) if not isinstance(value, str) else None
+    arr = _real_array(value)
+    if arr is not None:
+        arr = np.atleast_1d(arr)
     if arr is None or arr.ndim != 1 or arr.size not in (1, n) or not np.all(np.isfinite(arr)):
         raise SettingsError(
             f"Faults.{name} = {value!r} is invalid: give one or {n} finite numbers"
@@ -91,55 +134,51 @@ class Faults:
     qp_failure_rate: float = 0.0
 
     def __post_init__(self) -> None:
-        s = self.model_mass_scale
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s)
-                                                                           and s > 0):
+        s = _real(self.model_mass_scale)
+        if s is None or not (math.isfinite(s) and s > 0):
             raise SettingsError(
-                f"Faults.model_mass_scale = {s!r} is invalid: must be a finite number > 0 "
-                "(1 = the controller's model is exact)"
+                f"Faults.model_mass_scale = {self.model_mass_scale!r} is invalid: must be a "
+                "finite number > 0 (1 = the controller's model is exact)"
             )
-        object.__setattr__(self, "model_mass_scale", float(s))
+        object.__setattr__(self, "model_mass_scale", s)
         object.__setattr__(self, "q_noise_std", _vec("q_noise_std", self.q_noise_std, 4))
         object.__setattr__(self, "u_noise_std", _vec("u_noise_std", self.u_noise_std, 3))
         object.__setattr__(self, "torque_limit",
                            _vec("torque_limit", self.torque_limit, 3, allow_none=True))
         object.__setattr__(self, "torque_rate_limit",
                            _vec("torque_rate_limit", self.torque_rate_limit, 3, allow_none=True))
-        dly = self.measurement_delay
-        if isinstance(dly, bool) or not isinstance(dly, (int, float)) or not (
-            math.isfinite(dly) and 0 <= dly <= 10
-        ):
+        dly = _real(self.measurement_delay)
+        if dly is None or not (math.isfinite(dly) and 0 <= dly <= 10):
             raise SettingsError(
-                f"Faults.measurement_delay = {dly!r} is invalid: must be a number of seconds in "
-                "[0, 10]"
+                f"Faults.measurement_delay = {self.measurement_delay!r} is invalid: must be a "
+                "number of seconds in [0, 10]"
             )
-        object.__setattr__(self, "measurement_delay", float(dly))
+        object.__setattr__(self, "measurement_delay", dly)
         if not isinstance(self.limits_known, bool):
             raise SettingsError(
                 f"Faults.limits_known = {self.limits_known!r} is invalid: must be true or false"
             )
         try:
-            steps = tuple(int(k) for k in self.qp_failures)
-        except (TypeError, ValueError):
-            raise SettingsError(
-                f"Faults.qp_failures = {self.qp_failures!r} is invalid: give a list of MPC step "
-                "indices (integers >= 0)"
-            ) from None
-        if any(k < 0 for k in steps) or any(
-            isinstance(k, bool) or (isinstance(k, float) and not float(k).is_integer())
-            for k in self.qp_failures
-        ):
+            items = (
+                None
+                if isinstance(self.qp_failures, (str, bytes, Mapping))
+                else tuple(self.qp_failures)
+            )
+        except TypeError:  # not iterable
+            items = None
+        if items is None or not all(_step_index(k) for k in items):
             raise SettingsError(
                 f"Faults.qp_failures = {self.qp_failures!r} is invalid: give a list of MPC step "
                 "indices (integers >= 0)"
             )
-        object.__setattr__(self, "qp_failures", steps)
-        r = self.qp_failure_rate
-        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (0 <= r < 1):
+        object.__setattr__(self, "qp_failures", tuple(int(k) for k in items))
+        r = _real(self.qp_failure_rate)
+        if r is None or not (0 <= r < 1):
             raise SettingsError(
-                f"Faults.qp_failure_rate = {r!r} is invalid: must be a probability in [0, 1)"
+                f"Faults.qp_failure_rate = {self.qp_failure_rate!r} is invalid: must be a "
+                "probability in [0, 1)"
             )
-        object.__setattr__(self, "qp_failure_rate", float(r))
+        object.__setattr__(self, "qp_failure_rate", r)
 
     @property
     def any(self) -> bool:

@@ -69,8 +69,9 @@ class VehicleParams:
     ------
     trailersim.errors.ParameterError
         If a field is not a finite real number (``bool``, ``str``, complex, NaN and ±inf are
-        refused), is outside its range above, or ``a >= d``. The message names the field, the
-        value and the valid range.
+        refused), is outside its range above, or ``a >= d``, or if the fields are so large that
+        a derived quantity (m0, A, Iφ, Iθ or m0 Iθ − A²) overflows. The message names the
+        field(s), the value(s) and the valid range.
 
     Notes
     -----
@@ -147,15 +148,40 @@ class VehicleParams:
                 f"VehicleParams.a = {self.a!r} m is invalid with d = {self.d!r} m: the trailer "
                 f"centroid Kc must lie between the trailer axle K and the hitch P, 0 <= a < d"
             )
+        # Finite fields can still overflow the derived quantities (``b = 1e308`` gives
+        # b**2 = inf, which Python's float power raises as OverflowError): refuse them, naming
+        # the fields each derived quantity is made of.
+        for name, formula, used in _DERIVED:
+            try:
+                value = float(getattr(self, name))
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value):
+                values = ", ".join(f"{f} = {getattr(self, f)!r}" for f in used)
+                raise ParameterError(
+                    f"VehicleParams.{name} = {formula} overflows with {values}: these fields "
+                    f"are far outside any physical range; give values whose derived "
+                    f"quantities are finite"
+                )
         # Implied by the ranges above; kept as a guard on the formulas (see Notes).
         for name, value in (("m0", self.m0), ("I_phi", self.I_phi), ("I_theta", self.I_theta)):
             if not value > 0.0:  # pragma: no cover - unreachable with valid fields
                 raise ParameterError(
                     f"VehicleParams.{name} = {value!r} (derived) is invalid: must be > 0"
                 )
-        if not self.m0 * self.I_theta - self.A**2 > 0.0:  # pragma: no cover - as above
+        try:
+            det = self.m0 * self.I_theta - self.A**2
+        except OverflowError:
+            det = math.inf
+        if not math.isfinite(det):
             raise ParameterError(
-                f"VehicleParams: m0 * I_theta - A**2 = {self.m0 * self.I_theta - self.A**2!r} "
+                f"VehicleParams: m0 * I_theta - A**2 overflows with m0 = {self.m0!r}, "
+                f"I_theta = {self.I_theta!r}, A = {self.A!r}: the masses and lengths are far "
+                f"outside any physical range; give values whose derived quantities are finite"
+            )
+        if not det > 0.0:  # pragma: no cover - unreachable with valid fields
+            raise ParameterError(
+                f"VehicleParams: m0 * I_theta - A**2 = {det!r} "
                 f"is invalid: the reduced inertia matrix must be positive definite (> 0)"
             )
 
@@ -285,6 +311,19 @@ class VehicleParams:
         return cls(**dict(mapping))
 
 
+# derived quantity -> (formula, fields it is made of), for the overflow check
+_DERIVED: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("m0", "m1 + m2 + 2 m3 + 2 m4", ("m1", "m2", "m3", "m4")),
+    ("A", "m2 (d - a) + 2 m4 d", ("m2", "m4", "d", "a")),
+    ("I_phi", "m1 l^2 + J1 + 2 m3 b^2 + 2 Iw", ("m1", "l", "J1", "m3", "b", "Iw")),
+    (
+        "I_theta",
+        "m2 (d - a)^2 + J2 + 2 m4 d^2 + 2 m4 b^2 + 2 Itw",
+        ("m2", "d", "a", "J2", "m4", "b", "Itw"),
+    ),
+)
+
+
 def _field_names() -> tuple[str, ...]:
     """Names of the thirteen fields, in declaration order."""
     return tuple(f.name for f in dataclasses.fields(VehicleParams))
@@ -304,7 +343,13 @@ def _as_real(name: str, value: object) -> float:
             f"VehicleParams.{name} = {value!r} is invalid: must be a finite real number "
             f"(int or float), got {type(value).__name__}"
         )
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the float range, e.g. 10**400
+        raise ParameterError(
+            f"VehicleParams.{name} = {value!r} is invalid: too large for a float; give a "
+            f"finite real number"
+        ) from None
 
 
 def _check_keys(keys: Mapping[str, Any], where: str) -> None:

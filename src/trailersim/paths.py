@@ -106,9 +106,12 @@ class Path(Protocol):
 
 def _real(owner: str, name: str, value: object) -> float:
     """``value`` as a finite float, or PathError naming ``owner.name``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise PathError(f"{owner}.{name} must be a finite real number, got {value!r}")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # an int beyond the float range
+        out = math.inf
     if not math.isfinite(out):
         raise PathError(f"{owner}.{name} must be a finite real number, got {value!r}")
     return out
@@ -128,11 +131,29 @@ def _nonnegative(owner: str, name: str, value: object, unit: str) -> float:
     return out
 
 
-def _point(owner: str, name: str, value: object) -> tuple[float, float]:
+def _real_array(value: object) -> np.ndarray | None:
+    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
+    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
+    the float range."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        return value.astype(float)
+    if isinstance(value, (str, bytes)):
+        return None
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PathError(f"{owner}.{name} must be a point (x, y) [m], got {value!r}") from None
+        obj = np.asarray(value, dtype=object)
+        if not all(
+            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
+        ):
+            return None
+        return obj.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def _point(owner: str, name: str, value: object) -> tuple[float, float]:
+    arr = _real_array(value)
+    if arr is None:
+        raise PathError(f"{owner}.{name} must be a point (x, y) [m], got {value!r}")
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise PathError(f"{owner}.{name} must be a finite point (x, y) [m], got {value!r}")
     return (float(arr[0]), float(arr[1]))
@@ -602,7 +623,8 @@ class Waypoints(Path):
     Parameters
     ----------
     points : array_like, shape (N, 2)
-        Points to pass through, in order [m]. ``N >= 2``; finite; consecutive points distinct.
+        Points to pass through, in order [m]. ``N >= 2``; finite, every coordinate within
+        ``+-1e9`` m (:attr:`MAX_COORDINATE`); consecutive points distinct.
     speed : float
         Speed along the curve [m/s]. ``> 0``.
     degree : {5, 7}
@@ -621,8 +643,9 @@ class Waypoints(Path):
     Raises
     ------
     trailersim.errors.PathError
-        Fewer than 2 points, wrong shape, a NaN/inf (naming the point's index), two equal
-        consecutive points (naming both indices), ``speed <= 0``, a degree other than 5 or 7,
+        Fewer than 2 points, wrong shape, entries that are not real numbers (bool, str,
+        complex, None), a NaN/inf or a coordinate beyond 1e9 m (naming the point's index), two
+        equal consecutive points (naming both indices), ``speed <= 0``, a degree other than 5 or 7,
         or a fitted curve that (nearly) stops (``|g'(u)|`` near zero, naming the span).
     """
 
@@ -639,22 +662,26 @@ class Waypoints(Path):
     _waypoint_times: np.ndarray = dataclasses.field(init=False, repr=False)
 
     MIN_POINTS = 2  # the two end conditions per end make 2 points (a segment) well posed
+    MAX_COORDINATE = 1e9  # [m] |x|, |y| of every point
     _NEWTON_STEPS = 1
 
     def __post_init__(self) -> None:
         from scipy.interpolate import make_interp_spline
 
         _set(self, "speed", _positive("Waypoints", "speed", self.speed, "m/s"))
-        if isinstance(self.degree, bool) or self.degree not in (5, 7):
+        if (
+            isinstance(self.degree, (bool, np.bool_))
+            or not isinstance(self.degree, numbers.Real)
+            or self.degree not in (5, 7)
+        ):
             raise PathError(f"Waypoints.degree must be 5 or 7, got {self.degree!r}")
         _set(self, "degree", int(self.degree))
-        try:
-            pts = np.array(self.points, dtype=float)
-        except (TypeError, ValueError):
+        pts = _real_array(self.points)
+        if pts is None:
             raise PathError(
-                "Waypoints.points must be an array of shape (N, 2) of numbers [m], "
+                "Waypoints.points must be an array of shape (N, 2) of real numbers [m], "
                 f"got {self.points!r}"
-            ) from None
+            )
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise PathError(f"Waypoints.points must have shape (N, 2), got shape {pts.shape}")
         n = pts.shape[0]
@@ -669,6 +696,14 @@ class Waypoints(Path):
             raise PathError(
                 f"Waypoints.points[{i}] = {pts[i].tolist()} is not finite (NaN or inf); "
                 "every point must be a finite (x, y) [m]"
+            )
+        far = np.flatnonzero(np.max(np.abs(pts), axis=1) > self.MAX_COORDINATE)
+        if far.size:
+            i = int(far[0])
+            raise PathError(
+                f"Waypoints.points[{i}] = {pts[i].tolist()} is out of range: every coordinate "
+                f"must be within +-{self.MAX_COORDINATE:g} m (beyond, the spline and its arc "
+                "length lose their precision to rounding, and eventually overflow)"
             )
         chords = np.hypot(*np.diff(pts, axis=0).T)
         scale = max(float(np.ptp(pts, axis=0).max()), 1.0)
@@ -701,6 +736,12 @@ class Waypoints(Path):
         # du/ds = h = |g'|^-1, d2u/ds2 = h dh/du = -(g'.g'') h^4
         _set(self, "_duds_tab", 1.0 / dsdu_tab)
         _set(self, "_d2uds2_tab", -np.einsum("ij,ij->i", g1_tab, g2_tab) / dsdu_tab**4)
+        if not math.isfinite(self.duration):
+            raise PathError(
+                f"Waypoints.speed = {self.speed!r} m/s is too small for a path of length "
+                f"{self.length:.4g} m: its duration length / speed overflows; give a speed "
+                f"above {self.length / 1e300:.3g} m/s"
+            )
         _set(self, "_waypoint_times", s_tab[np.searchsorted(u_tab, u)] / self.speed)
 
     def _arc_length_table(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

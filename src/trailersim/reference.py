@@ -299,10 +299,10 @@ class ReferenceTrajectory:
             raise PathError(
                 f"path must have a method evaluate(t) -> array (..., 5, 2), got {path!r}"
             )
-        if planner not in PLANNERS:
+        if not isinstance(planner, str) or planner not in PLANNERS:
             raise SettingsError(f"planner must be one of {PLANNERS}, got {planner!r}")
         d = getattr(params, "d", None)
-        if isinstance(d, bool) or not isinstance(d, numbers.Real) or not math.isfinite(d) or d <= 0:
+        if not _finite_positive(d):
             raise ParameterError(
                 "params.d (distance from the hitch P to the trailer axle midpoint K) must be a "
                 f"finite number > 0 m, got {d!r}"
@@ -314,25 +314,25 @@ class ReferenceTrajectory:
                     f"the path {_describe(path)} is unbounded (duration None): pass "
                     "duration=<seconds> to ReferenceTrajectory"
                 )
-        if (
-            isinstance(duration, bool)
-            or not isinstance(duration, numbers.Real)
-            or not math.isfinite(duration)
-            or duration <= 0
-        ):
+        if not _finite_positive(duration):
             raise PathError(f"duration must be a finite number > 0 s, got {duration!r}")
-        if (
-            isinstance(grid_step, bool)
-            or not isinstance(grid_step, numbers.Real)
-            or not math.isfinite(grid_step)
-            or grid_step <= 0
-        ):
+        if not _finite_positive(grid_step):
             raise SettingsError(f"grid_step must be a finite number > 0 s, got {grid_step!r}")
+        if not float(duration) / float(grid_step) < _MAX_GRID_POINTS - 1:
+            raise PathError(
+                f"duration = {duration!r} s is too long for grid_step = {grid_step!r} s: the "
+                f"reference grid would need more than {_MAX_GRID_POINTS} points; give "
+                f"duration / grid_step < {_MAX_GRID_POINTS - 1} (a shorter duration or a "
+                "larger grid_step)"
+            )
         self._path = path
         self._d = float(d)
         self._planner = planner
         self._duration = float(duration)
-        self._build(float(grid_step))
+        # Overflow in the path's formulas (huge speeds or rates) is not a warning here: the
+        # output is checked to be finite, and the check names where it is not.
+        with np.errstate(all="ignore"):
+            self._build(float(grid_step))
 
     # -- read-only attributes -----------------------------------------------------------------
 
@@ -382,6 +382,8 @@ class ReferenceTrajectory:
             need = float(np.max(np.abs(tr.w1))) * dt / _MAX_TURN_PER_NODE
             if self._planner == "exact":
                 need = max(need, float(np.max(tr.v)) * dt / (0.1 * d))
+            if not math.isfinite(need):  # v_r or w1_r not finite: |P'|**2 over- or underflows
+                self._check_finite(t, D, tr)
             if need <= 1.0:
                 if self._planner == "paper":
                     self._check_radius(t, D, tr)
@@ -400,15 +402,17 @@ class ReferenceTrajectory:
                 need = float(np.max(np.abs(w2))) * dt / _MAX_TURN_PER_NODE
                 if need <= 1.0:
                     break
-            n = math.ceil(n * need * 1.1)
-            if n + 1 > _MAX_GRID_POINTS:
+            n_new = n * need * 1.1
+            if not n_new + 1 <= _MAX_GRID_POINTS:  # (also catches inf and NaN)
                 i = int(np.argmax(np.abs(tr.w1)))
                 raise PathError(
                     f"the reference turns too fast to be resolved: yaw rate up to "
-                    f"{np.max(np.abs(tr.w1)):.3g} rad/s near {_fmt_where(t[i], D[i, 0])} would "
-                    f"need a grid of more than {_MAX_GRID_POINTS} points over {T:g} s; a cusp or "
-                    "a speed that nearly vanishes? Smooth the path"
+                    f"{np.max(np.abs(tr.w1)):.3g} rad/s near {_fmt_where(t[i], D[i, 0])} (speed "
+                    f"up to {np.max(tr.v):.3g} m/s) would need a grid of more than "
+                    f"{_MAX_GRID_POINTS} points over {T:g} s; a cusp or a speed that nearly "
+                    "vanishes? Smooth the path"
                 )
+            n = math.ceil(n_new)
         # Unwrapped angles on the grid; phi_r(0) in (-pi, pi].
         phi0 = float(tr.phi_wrapped[0])
         if phi0 <= -math.pi:
@@ -430,7 +434,13 @@ class ReferenceTrajectory:
             self._s_dot = ex.s_dot
 
     def _evaluate_checked(self, t: np.ndarray, where: str) -> np.ndarray:
-        D = np.asarray(self._path.evaluate(t), dtype=float)
+        try:
+            D = np.asarray(self._path.evaluate(t), dtype=float)
+        except (OverflowError, FloatingPointError) as exc:
+            raise PathError(
+                f"the path output overflows {where} (t from {t.min():.6g} s to {t.max():.6g} s): "
+                f"{exc}; its speeds, rates or sizes are far outside any physical range"
+            ) from None
         if D.shape != t.shape + (5, 2):
             raise PathError(
                 f"path.evaluate(t) must return shape np.shape(t) + (5, 2) (derivatives 0..4 of "
@@ -492,14 +502,21 @@ class ReferenceTrajectory:
                 "use a smaller d"
             )
 
-    def _check_finite(self, t: np.ndarray, D: np.ndarray, tr: _Tractor, w2: np.ndarray) -> None:
-        values = np.stack([tr.v, tr.w1, tr.v_dot, tr.w1_dot, w2], axis=-1)
+    def _check_finite(
+        self, t: np.ndarray, D: np.ndarray, tr: _Tractor, w2: np.ndarray | None = None
+    ) -> None:
+        """PathError at the first grid node where the reference is not finite (``w2`` is
+        left out while it has not been computed)."""
+        names = "v, w1, v_dot, w1_dot" + ("" if w2 is None else ", w2")
+        columns = [tr.v, tr.w1, tr.v_dot, tr.w1_dot] + ([] if w2 is None else [w2])
+        values = np.stack(columns, axis=-1)
         bad = ~np.all(np.isfinite(values), axis=-1)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])
             raise PathError(
                 f"the reference is not finite at {_fmt_where(t[i], D[i, 0])} "
-                f"(v, w1, v_dot, w1_dot, w2 = {values[i].tolist()}); the path is too sharp there"
+                f"({names} = {values[i].tolist()}); the path is too sharp (or too fast or too "
+                "slow for floating point) there"
             )
 
     # -- exact planner ------------------------------------------------------------------------
@@ -515,19 +532,33 @@ class ReferenceTrajectory:
         back_D: list[np.ndarray] = []
         covered, t_end = 0.0, 0.0
         v_min = float(np.min(tr.v))
+        n_back = 0
         for _ in range(64):
-            m = int(min(max(math.ceil(1.2 * (lookback - covered) / (v_min * dt)), 16), 200_000))
+            step = v_min * dt  # [m] arc length per node, at the slowest
+            if not step > 0.0 or n_back >= _MAX_GRID_POINTS:
+                break  # hopeless (or too costly) to cover the look-back: decided below
+            nodes = 1.2 * (lookback - covered) / step  # (inf if step is subnormal)
+            m = int(min(max(math.ceil(min(nodes, 1e9)), 16), 200_000))
             tb = t_end - dt * np.arange(1, m + 1)
             Db = self._evaluate_checked(
                 tb, f"before t=0 (the exact planner looks back up to {_LOOKBACK:g} d of path)"
             )
             back_t.append(tb)
             back_D.append(Db)
+            n_back += m
             vb = np.hypot(Db[:, 1, 0], Db[:, 1, 1])
             covered += float(np.sum(vb)) * dt
             t_end = float(tb[-1])
             if covered >= lookback:
                 break
+        if not covered >= d:  # the chord |P(0) - P(s)| is at most the arc length: no s* at 0
+            raise PathError(
+                f"exact planner: no trailer point s* exists at {_fmt_where(0.0, D[0, 0])}: going "
+                f"back {n_back} grid steps of {dt:.3g} s before t=0, the path covers only "
+                f"{covered:.3g} m of arc length, less than d = {d:g} m (speed down to "
+                f"{v_min:.3g} m/s): the path is too slow for its time span; use planner='paper', "
+                "a longer duration or a faster path"
+            )
         tb = np.concatenate(back_t)[::-1]
         Db = np.concatenate(back_D)[::-1]
         T_all = np.concatenate([tb, t])
@@ -730,6 +761,16 @@ class ReferenceTrajectory:
         if scalar:
             return ReferenceState(*(float(f[0]) for f in fields))
         return ReferenceState(*(np.reshape(f, shape) for f in fields))
+
+
+def _finite_positive(value: object) -> bool:
+    """True for a real number (not a bool) that is finite and > 0."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value) and value > 0
+    except OverflowError:  # an int beyond the float range
+        return False
 
 
 def _describe(path: object) -> str:

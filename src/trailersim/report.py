@@ -7,6 +7,7 @@ written atomically, and a folder holding a different run is never overwritten wi
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from trailersim import __version__
@@ -43,7 +44,17 @@ def check_out_dir(out, run_id: dict, force: bool = False) -> None:
     except (OSError, ValueError) as exc:  # e.g. an embedded NUL, a name too long, no access
         raise OutputExistsError(f"--out {str(out)!r}: cannot be used as an output folder "
                                 f"({exc}); choose another path") from None
-    if force or not exists:
+    if not exists:
+        parent = out.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputExistsError(
+                f"--out {out}: cannot be created: {parent} is not a writable folder; choose "
+                "another path"
+            )
+        return
+    if force:
         return
     if not out.is_dir():
         raise OutputExistsError(f"--out {out}: exists and is not a folder; choose another path")

@@ -92,7 +92,8 @@ class Scenario:
     planner : {"paper", "exact"}
         Reference planner: eq. 14, or the exact same-path planner.
     duration : float
-        Simulated time [s] (paper: 80).
+        Simulated time [s] (paper: 80); at least one MPC sample, and rounded down to a whole
+        number of MPC samples (``mpc.T``).
     initial_error : tuple of 4 floats
         ``qe(0) = [ex, ey, ephi, etheta]`` in the reference frame [m, m, rad, rad]
         (paper: [−0.4, −0.2, π/5, π/20]).

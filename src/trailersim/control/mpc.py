@@ -36,6 +36,7 @@ eqs. 17–29.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field, fields, replace
 from typing import NamedTuple
@@ -56,11 +57,49 @@ __all__ = [
 ]
 
 QP_SOLVERS = ("daqp", "quadprog")
+_MAX_ITERATIONS = 2**31 - 1  # the solvers' iteration limit is a C int
+_MAX_NP = 10_000  # prediction steps (1000 s at T = 0.1 s)
+_MAX_NC = 1_000  # moves: a dense QP of 3000 variables
 _INF = 1e30  # DAQP's "no bound"
 
 
+def _real_array(value) -> np.ndarray | None:
+    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
+    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
+    the float range."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        return value.astype(float)
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        obj = np.asarray(value, dtype=object)
+        if not all(
+            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
+        ):
+            return None
+        return obj.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def _finite_real(value) -> bool:
+    """A real number (not a bool) that is finite."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
 def _as_tuple(name: str, value, length: int) -> tuple[float, ...]:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    arr = _real_array(value)
+    if arr is None:
+        raise SettingsError(
+            f"MPCSettings.{name} = {value!r} is invalid: give one real number or {length} real "
+            "numbers"
+        )
+    arr = np.atleast_1d(arr)
     if arr.ndim != 1 or arr.size not in (1, length):
         raise SettingsError(
             f"MPCSettings.{name} = {value!r} is invalid: give one number or {length} numbers"
@@ -79,9 +118,10 @@ class MPCSettings:
     Attributes
     ----------
     Np : int
-        Prediction horizon, steps (paper: 15).
+        Prediction horizon, steps (paper: 15); ``1 <= Np <= 10000``.
     Nc : int
-        Control horizon, moves (paper: 5); ``1 <= Nc <= Np``.
+        Control horizon, moves (paper: 5); ``1 <= Nc <= Np`` and ``Nc <= 1000`` (the QP is dense
+        in its ``3 Nc`` moves).
     T : float
         Sample time of the controller [s] (paper: 0.1).
     Q : float or tuple of 4 floats
@@ -106,7 +146,7 @@ class MPCSettings:
         the default, chosen by measurement (see docs/performance.md); quadprog is the
         Goldfarb–Idnani reference used to cross-check it.
     max_iterations : int
-        Iteration limit passed to the solver.
+        Iteration limit passed to the solver, in ``[1, 2**31 - 1]``.
     """
 
     Np: int = 15
@@ -131,6 +171,16 @@ class MPCSettings:
                 raise SettingsError(
                     f"MPCSettings.{name} = {val!r} is invalid: must be an integer >= 1"
                 )
+        for name, top, why in (
+            ("Np", _MAX_NP, "the prediction is built as dense matrices"),
+            ("Nc", _MAX_NC, "the QP is dense in its 3 Nc moves"),
+            ("max_iterations", _MAX_ITERATIONS, "the solvers take a C int"),
+        ):
+            if getattr(self, name) > top:
+                raise SettingsError(
+                    f"MPCSettings.{name} = {getattr(self, name)!r} is invalid: must be an integer "
+                    f"in [1, {top}] ({why})"
+                )
         if self.Nc > self.Np:
             raise SettingsError(
                 f"MPCSettings.Nc = {self.Nc} is invalid: the control horizon must not exceed "
@@ -138,12 +188,11 @@ class MPCSettings:
             )
         for name in ("T", "rho"):
             val = getattr(self, name)
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (
-                math.isfinite(val) and val > 0
-            ):
+            if not (_finite_real(val) and val > 0):
                 raise SettingsError(
                     f"MPCSettings.{name} = {val!r} is invalid: must be a finite number > 0"
                 )
+            object.__setattr__(self, name, float(val))
         object.__setattr__(self, "Q", _as_tuple("Q", self.Q, 4))
         object.__setattr__(self, "R", _as_tuple("R", self.R, 3))
         if min(self.Q) < 0:
@@ -176,16 +225,20 @@ class MPCSettings:
                     f"MPCSettings.dubar_min[{i}] = {a}, dubar_max[{i}] = {b} are invalid: the "
                     "range must contain 0 (holding ū must always be allowed)"
                 )
+        if not isinstance(self.soft_ubar_bounds, bool):
+            raise SettingsError(
+                f"MPCSettings.soft_ubar_bounds = {self.soft_ubar_bounds!r} is invalid: must be "
+                "True or False"
+            )
         if self.hitch_angle_limit is not None:
             h = self.hitch_angle_limit
-            if isinstance(h, bool) or not isinstance(h, (int, float)) or not (
-                math.isfinite(h) and 0 < h < math.pi
-            ):
+            if not (_finite_real(h) and 0 < h < math.pi):
                 raise SettingsError(
                     f"MPCSettings.hitch_angle_limit = {h!r} is invalid: must be None or an "
                     "angle in (0, π) rad"
                 )
-        if self.solver not in QP_SOLVERS:
+            object.__setattr__(self, "hitch_angle_limit", float(h))
+        if not isinstance(self.solver, str) or self.solver not in QP_SOLVERS:
             raise SettingsError(
                 f"MPCSettings.solver = {self.solver!r} is invalid: choose one of {QP_SOLVERS}"
             )

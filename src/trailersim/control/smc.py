@@ -26,6 +26,7 @@ Liu, Yue, Guo, Zhang, European Journal of Control (2020), eqs. 30–45.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -37,8 +38,28 @@ __all__ = ["SMCSettings", "SMCController", "UCDOT_MODES"]
 UCDOT_MODES = ("exact", "reference", "none")
 
 
+def _real_array(value) -> np.ndarray | None:
+    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
+    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
+    the float range."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        return value.astype(float)
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        obj = np.asarray(value, dtype=object)
+        if not all(
+            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
+        ):
+            return None
+        return obj.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
 def _gains(name: str, value) -> tuple[float, float, float]:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    arr = _real_array(value)
+    arr = np.full(3, np.nan) if arr is None else np.atleast_1d(arr)
     if arr.ndim != 1 or arr.size not in (1, 3) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise SettingsError(
             f"SMCSettings.{name} = {value!r} is invalid: give one or three finite numbers >= 0 "
@@ -87,7 +108,7 @@ class SMCSettings:
                 f"SMCSettings.known_disturbance = {self.known_disturbance!r} is invalid: "
                 "must be true or false"
             )
-        if self.ucdot not in UCDOT_MODES:
+        if not isinstance(self.ucdot, str) or self.ucdot not in UCDOT_MODES:
             raise SettingsError(
                 f"SMCSettings.ucdot = {self.ucdot!r} is invalid: choose one of {UCDOT_MODES}"
             )
