@@ -79,7 +79,8 @@ def test_cvxpy_soft_bounds_and_passive_vehicle(steps):
     """Soft ū bounds (ε active: ū(t−1) outside tight bounds) and the passive vehicle."""
     pytest.importorskip("cvxpy")
     soft = MPCSettings(soft_ubar_bounds=True, ubar_min=-0.3, ubar_max=0.3)
-    assert compare_peers(steps, soft, peers=("cvxpy",), max_steps=20)["cvxpy"]["max_move_diff"] < TOL
+    res = compare_peers(steps, soft, peers=("cvxpy",), max_steps=20)
+    assert res["cvxpy"]["max_move_diff"] < TOL
     res = compare_peers(_passive_cases(), kind="passive", peers=("cvxpy",))
     assert res["cvxpy"]["max_move_diff"] < TOL
 

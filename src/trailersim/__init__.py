@@ -1,4 +1,4 @@
-"""trailersim: active- and passive-articulated tractor-trailer vehicles, planned, controlled, simulated.
+"""trailersim: active- and passive-articulated tractor-trailers, planned, controlled, simulated.
 
 Reproduces and extends Liu, Yue, Guo, Zhang, "Trajectory planning and robust tracking control for
 a class of active articulated tractor-trailer vehicle with on-axle structure", European Journal of

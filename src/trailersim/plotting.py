@@ -1,4 +1,6 @@
-"""Figures of a run and of the paper's experiment (Figs. 5–12). The only module importing matplotlib.
+"""Figures of a run and of the paper's experiment (Figs. 5–12).
+
+The only module importing matplotlib.
 
 Every function takes an optional ``ax`` (or creates its own figure), returns the figure, and never
 calls ``plt.show()``. matplotlib is imported inside the functions, so importing trailersim never

@@ -8,7 +8,8 @@ computes the reference posture ``q_r = [x_r, y_r, phi_r, theta_r]``, the referen
 Tractor part (both planners, eqs. 10-11, 15)::
 
     v_r = |dP/dt|,   phi_r = atan2(dy_r/dt, dx_r/dt),   w1_r = (x' y'' - y' x'') / v_r^2
-    dv_r/dt = (x' x'' + y' y'') / v_r,   dw1_r/dt = (x' y''' - y' x''') / v_r^2 - 2 (P'.P'') w1_r / v_r^2
+    dv_r/dt = (x' x'' + y' y'') / v_r,
+    dw1_r/dt = (x' y''' - y' x''') / v_r^2 - 2 (P'.P'') w1_r / v_r^2
 
 Two planners for the trailer
 ----------------------------

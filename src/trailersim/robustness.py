@@ -195,7 +195,8 @@ def format_table(rows: list[dict]) -> str:
 
 
 def plot_summary(rows: list[dict]):
-    """One figure: final-window RMS trailer error per case and path (log scale), converged or not."""
+    """One figure: final-window RMS trailer error per case and path (log scale), converged or not.
+    """
     import matplotlib.pyplot as plt
 
     paths = sorted({r["path"] for r in rows}, key=[r["path"] for r in rows].index)

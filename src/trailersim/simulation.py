@@ -5,10 +5,10 @@ multi-rate:
 
 - every ``T`` (0.1 s) the MPC measures the posture error ``qe`` (eq. 17) and updates ``ū``, held
   between samples (zero-order hold);
-- every plant step ``h`` (1 ms) the desired velocities ``uc`` (eq. 29) are formed from the held ``ū``
-  and the current reference, the SMC computes the torque (eq. 33), the disturbance is sampled, and
-  the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step with torque and
-  disturbance held over the step.
+- every plant step ``h`` (1 ms) the desired velocities ``uc`` (eq. 29) are formed from the held
+  ``ū`` and the current reference, the SMC computes the torque (eq. 33), the disturbance is
+  sampled, and the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step with
+  torque and disturbance held over the step.
 
 A numerical failure (a NaN state, a position error beyond ``divergence_bound``, the QP solver
 failing for longer than the fallback can bridge) ends the run: the result keeps everything up to
@@ -211,7 +211,9 @@ class Scenario:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or (
             self.seed < 0
         ):
-            raise SettingsError(f"Scenario.seed = {self.seed!r} is invalid: must be an integer >= 0")
+            raise SettingsError(
+                f"Scenario.seed = {self.seed!r} is invalid: must be an integer >= 0"
+            )
 
     @classmethod
     def paper(cls, vehicle: str = "active", **changes) -> Scenario:
@@ -356,7 +358,7 @@ class SimulationResult:
         return self.scenario.vehicle
 
     def metrics(self, **kwargs) -> dict:
-        """The error indices and further measures: see :func:`trailersim.metrics.compute_metrics`."""
+        """The error indices and further measures (:func:`trailersim.metrics.compute_metrics`)."""
         from trailersim.metrics import compute_metrics
 
         return compute_metrics(self, **kwargs)

@@ -304,7 +304,7 @@ class _Vehicle:
 
 @dataclasses.dataclass(frozen=True)
 class ActiveVehicle(_Vehicle):
-    """Active articulated tractor-trailer: tractor wheels nonholonomic, mecanum trailer, hitch motor.
+    """Active articulated tractor-trailer: nonholonomic tractor, mecanum trailer, hitch motor.
 
     Parameters
     ----------
@@ -704,7 +704,8 @@ def rk4_step(
     Examples
     --------
     >>> veh = ActiveVehicle()
-    >>> q, u = rk4_step(veh, [0.0, 0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    >>> zero = [0.0, 0.0, 0.0]
+    >>> q, u = rk4_step(veh, [0.0, 0.0, 0.0, 0.0], [0.1, 0.0, 0.0], zero, zero)
     >>> q.round(12).tolist(), u.tolist()  # 1 ms at 0.1 m/s along x
     ([0.0001, 0.0, 0.0, 0.0], [0.1, 0.0, 0.0])
     """

@@ -148,7 +148,7 @@ class CvxpyMPC:
             self.ubar_prev, (1, m), order="C"
         )  # ū(t+k) = ū(t−1) + Σ_{j≤k} Δū(t+j)
         # bounds as (Nc, m) constants: cvxpy's broadcast of an (m,) vector is an atom that its
-        # C++ canonicalisation backend does not support (it would fall back to SciPy, with a warning)
+        # C++ canonicalisation backend does not support (it would fall back to SciPy, warning)
         def rows(v):
             return np.tile(np.asarray(v[:m], dtype=float), (Nc, 1))
 
@@ -156,8 +156,8 @@ class CvxpyMPC:
         cons = [
             self.dU >= rows(s.dubar_min),  # eq. 26
             self.dU <= rows(s.dubar_max),
-            U >= rows(s.ubar_min) - slack,
-            U <= rows(s.ubar_max) + slack,
+            rows(s.ubar_min) - slack <= U,
+            rows(s.ubar_max) + slack >= U,
         ]
         self.problem = cp.Problem(cp.Minimize(cost), cons)
         if not self.problem.is_dpp():  # pragma: no cover - a property of the formulation

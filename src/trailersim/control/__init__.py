@@ -1,4 +1,4 @@
-"""The two-level controller of the paper (Fig. 4): MPC posture controller and SMC torque controller."""
+"""The two-level controller of the paper (Fig. 4): MPC posture and SMC torque controllers."""
 
 from __future__ import annotations
 

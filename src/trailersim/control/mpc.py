@@ -245,7 +245,8 @@ class MPCSettings:
 
     @classmethod
     def paper(cls) -> MPCSettings:
-        """The paper's settings (Section 6): Np = 15, Nc = 5, T = 0.1 s, Q = 100 I, R = I, ρ = 10."""
+        """The paper's settings (Section 6): Np = 15, Nc = 5, T = 0.1 s, Q = 100 I, R = I, ρ = 10.
+        """
         return cls()
 
     def replace(self, **changes) -> MPCSettings:
@@ -260,7 +261,7 @@ class MPCSettings:
 
 
 class QPResult(NamedTuple):
-    """Solution of one QP: ``x``, solver ``status`` (True = optimal), raw ``flag``, ``iterations``."""
+    """Solution of one QP: ``x``, ``ok`` (True = optimal), the raw ``flag``, ``iterations``."""
 
     x: np.ndarray
     ok: bool
