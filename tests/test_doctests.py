@@ -1,0 +1,23 @@
+"""The examples in the docstrings run (on the installed package)."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import pkgutil
+
+import pytest
+
+import trailersim
+
+MODULES = sorted(
+    m.name for m in pkgutil.walk_packages(trailersim.__path__, "trailersim.")
+    if not m.name.startswith("trailersim.bench.")  # the peers import optional packages
+)
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name):
+    module = importlib.import_module(name)
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.failed == 0, f"{result.failed} of {result.attempted} examples failed in {name}"
