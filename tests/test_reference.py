@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 import types
 
 import numpy as np
@@ -249,15 +248,14 @@ def test_lotus_angles_continuous_across_pi(lotus_refs, planner):
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_at_is_fast(lotus_refs, planner):
+def test_at_handles_a_whole_plant_grid(lotus_refs, planner):
+    """One vectorised call over 160,000 points (the simulator's use); its speed is measured by
+    ``trailersim bench``, not asserted here (timings are noisy on shared machines)."""
     ref = lotus_refs[planner]
     t = np.arange(0.0, 80.0, 5e-4)  # 160,000 points
-    start = time.perf_counter()
     s = ref.at(t)
-    elapsed = time.perf_counter() - start
-    print(f"{planner}: .at over {t.size} points in {elapsed:.3f} s")
     assert s.x.shape == (160000,)
-    assert elapsed < 1.0
+    assert np.all(np.isfinite(np.column_stack(s)))
 
 
 def test_outside_window_extends_continuously(lotus_refs):

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
 __all__ = [
@@ -45,25 +46,6 @@ __all__ = [
     "Sum",
     "Scaled",
 ]
-
-
-def _real_array(value) -> np.ndarray | None:
-    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
-    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
-    the float range."""
-    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
-        return value.astype(float)
-    if isinstance(value, (str, bytes)):
-        return None
-    try:
-        obj = np.asarray(value, dtype=object)
-        if not all(
-            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
-        ):
-            return None
-        return obj.astype(float)
-    except (TypeError, ValueError, OverflowError):
-        return None
 
 
 def _vec3(owner: str, name: str, value) -> tuple[float, float, float]:

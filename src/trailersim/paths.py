@@ -48,6 +48,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from trailersim._validate import real_array as _real_array
 from trailersim.errors import PathError
 
 __all__ = ["Circle", "FigureEight", "LaneChange", "Lotus", "Path", "StraightLine", "Waypoints"]
@@ -129,25 +130,6 @@ def _nonnegative(owner: str, name: str, value: object, unit: str) -> float:
     if out < 0.0:
         raise PathError(f"{owner}.{name} must be >= 0 {unit}, got {value!r}")
     return out
-
-
-def _real_array(value: object) -> np.ndarray | None:
-    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
-    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
-    the float range."""
-    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
-        return value.astype(float)
-    if isinstance(value, (str, bytes)):
-        return None
-    try:
-        obj = np.asarray(value, dtype=object)
-        if not all(
-            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
-        ):
-            return None
-        return obj.astype(float)
-    except (TypeError, ValueError, OverflowError):
-        return None
 
 
 def _point(owner: str, name: str, value: object) -> tuple[float, float]:

@@ -36,13 +36,14 @@ eqs. 17–29.
 from __future__ import annotations
 
 import math
-import numbers
 import time
 from dataclasses import dataclass, field, fields, replace
 from typing import NamedTuple
 
 import numpy as np
 
+from trailersim._validate import finite_real as _finite_real
+from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
 __all__ = [
@@ -61,35 +62,6 @@ _MAX_ITERATIONS = 2**31 - 1  # the solvers' iteration limit is a C int
 _MAX_NP = 10_000  # prediction steps (1000 s at T = 0.1 s)
 _MAX_NC = 1_000  # moves: a dense QP of 3000 variables
 _INF = 1e30  # DAQP's "no bound"
-
-
-def _real_array(value) -> np.ndarray | None:
-    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
-    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
-    the float range."""
-    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
-        return value.astype(float)
-    if isinstance(value, (str, bytes)):
-        return None
-    try:
-        obj = np.asarray(value, dtype=object)
-        if not all(
-            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
-        ):
-            return None
-        return obj.astype(float)
-    except (TypeError, ValueError, OverflowError):
-        return None
-
-
-def _finite_real(value) -> bool:
-    """A real number (not a bool) that is finite."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # an int beyond the float range
-        return False
 
 
 def _as_tuple(name: str, value, length: int) -> tuple[float, ...]:

@@ -26,35 +26,16 @@ Liu, Yue, Guo, Zhang, European Journal of Control (2020), eqs. 30–45.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
 __all__ = ["SMCSettings", "SMCController", "UCDOT_MODES"]
 
 UCDOT_MODES = ("exact", "reference", "none")
-
-
-def _real_array(value) -> np.ndarray | None:
-    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
-    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
-    the float range."""
-    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
-        return value.astype(float)
-    if isinstance(value, (str, bytes)):
-        return None
-    try:
-        obj = np.asarray(value, dtype=object)
-        if not all(
-            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
-        ):
-            return None
-        return obj.astype(float)
-    except (TypeError, ValueError, OverflowError):
-        return None
 
 
 def _gains(name: str, value) -> tuple[float, float, float]:

@@ -1,0 +1,39 @@
+"""Shared checks of user-supplied numbers (used by every validating ``__post_init__``)."""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+__all__ = ["real_array", "finite_real"]
+
+
+def real_array(value) -> np.ndarray | None:
+    """``value`` (a number or a nested sequence of numbers) as a new float array; None if it is
+    anything else: a str, None, a bool or complex entry, a ragged nesting, or an entry beyond
+    the float range."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        return value.astype(float)
+    if isinstance(value, (str, bytes)):
+        return None
+    try:
+        obj = np.asarray(value, dtype=object)
+        if not all(
+            isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in obj.flat
+        ):
+            return None
+        return obj.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def finite_real(value) -> bool:
+    """A real number (not a bool) that is finite."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the float range
+        return False
