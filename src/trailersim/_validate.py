@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 
 import numpy as np
 
-__all__ = ["real_array", "finite_real"]
+__all__ = ["real_array", "finite_real", "checked_replace"]
 
 
 def real_array(value) -> np.ndarray | None:
@@ -37,3 +38,17 @@ def finite_real(value) -> bool:
         return math.isfinite(value)
     except OverflowError:  # an int beyond the float range
         return False
+
+
+def checked_replace(obj, changes: dict):
+    """``dataclasses.replace(obj, **changes)`` (so ``__post_init__`` validates the copy), refusing
+    a field the dataclass does not have with a :class:`SettingsError` that lists the valid ones."""
+    from trailersim.errors import SettingsError
+
+    valid = {f.name for f in dataclasses.fields(obj) if f.init}
+    unknown = sorted(set(changes) - valid)
+    if unknown:
+        raise SettingsError(
+            f"{type(obj).__name__} has no field {unknown[0]!r}; valid fields: {sorted(valid)}"
+        )
+    return dataclasses.replace(obj, **changes)

@@ -27,10 +27,11 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim._validate import checked_replace
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
@@ -169,12 +170,7 @@ class Faults:
 
     def replace(self, **changes) -> Faults:
         """A modified copy (validated); unknown fields are refused."""
-        valid = {f.name for f in fields(self)}
-        unknown = sorted(set(changes) - valid)
-        if unknown:
-            raise SettingsError(f"Faults has no field {unknown[0]!r}; valid fields: "
-                                f"{sorted(valid)}")
-        return replace(self, **changes)
+        return checked_replace(self, changes)
 
     def model_params(self, params):
         """The controller's model parameters: masses and inertias scaled (a, b, d, l, r kept)."""

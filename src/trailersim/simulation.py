@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 import numpy as np
 
+from trailersim._validate import checked_replace
 from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.disturbance import Disturbance, PaperDisturbance
@@ -224,13 +225,7 @@ class Scenario:
 
     def replace(self, **changes) -> Scenario:
         """A modified copy (validated); unknown fields are refused."""
-        valid = {f.name for f in fields(self)}
-        unknown = sorted(set(changes) - valid)
-        if unknown:
-            raise SettingsError(
-                f"Scenario has no field {unknown[0]!r}; valid fields: {sorted(valid)}"
-            )
-        return replace(self, **changes)
+        return checked_replace(self, changes)
 
     def make_vehicle(self, params: VehicleParams | None = None):
         """The vehicle model of this scenario's kind with ``params`` (default: the plant's)."""

@@ -37,11 +37,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
+from trailersim._validate import checked_replace
 from trailersim._validate import finite_real as _finite_real
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
@@ -222,14 +223,8 @@ class MPCSettings:
         return cls()
 
     def replace(self, **changes) -> MPCSettings:
-        """Return a copy with ``changes`` applied (validated)."""
-        valid = {f.name for f in fields(self)}
-        unknown = sorted(set(changes) - valid)
-        if unknown:
-            raise SettingsError(
-                f"MPCSettings has no field {unknown[0]!r}; valid fields: {sorted(valid)}"
-            )
-        return replace(self, **changes)
+        """A modified copy (validated); unknown fields are refused."""
+        return checked_replace(self, changes)
 
 
 class QPResult(NamedTuple):

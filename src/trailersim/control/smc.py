@@ -26,10 +26,11 @@ Liu, Yue, Guo, Zhang, European Journal of Control (2020), eqs. 30–45.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim._validate import checked_replace
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
@@ -100,14 +101,8 @@ class SMCSettings:
         return cls()
 
     def replace(self, **changes) -> SMCSettings:
-        """Return a copy with ``changes`` applied (validated)."""
-        valid = {f.name for f in fields(self)}
-        unknown = sorted(set(changes) - valid)
-        if unknown:
-            raise SettingsError(
-                f"SMCSettings has no field {unknown[0]!r}; valid fields: {sorted(valid)}"
-            )
-        return replace(self, **changes)
+        """A modified copy (validated); unknown fields are refused."""
+        return checked_replace(self, changes)
 
 
 class SMCController:
