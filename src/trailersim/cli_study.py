@@ -128,7 +128,6 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
     One row per run goes to results.parquet and results.csv; an interrupted study resumes
     where it stopped when the same command is run again.
     """
-    from trailersim.report import OutputExistsError
     from trailersim.study import format_summary, load_study, run_study
 
     out = out if out is not None else Path("results") / study_file.stem
@@ -147,9 +146,7 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
         df = run_study(study, engine=engine, scheduler=scheduler, out=out,
                        resume=not no_resume, progress=True, workers=workers, force=force,
                        plots=not no_plots)
-    except OutputExistsError as exc:
-        _fail(str(exc))
-    except TrailersimError as exc:
+    except TrailersimError as exc:  # OutputExistsError included
         _fail(str(exc))
     except KeyboardInterrupt:
         click.echo(f"\ninterrupted; the finished runs are in {out}/runs.jsonl: run the same "

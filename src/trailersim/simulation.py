@@ -25,7 +25,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from trailersim._validate import checked_replace
-from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.mpc import MPCController, MPCSettings, desired_velocities
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.disturbance import Disturbance, PaperDisturbance
 from trailersim.errors import SettingsError
@@ -608,12 +608,7 @@ def simulate(scenario: Scenario, *, engine: str = "fast",
             qr = q_ref[j]
             QE[j] = _posture_error(x, qr)
             ephi = wrap_angle(qm[2] - qr[2])
-            # desired velocities, eq. 29 (guarded cos, SPEC §10.7)
-            c = math.cos(ephi)
-            if abs(c) < _COS_MIN:
-                c = math.copysign(_COS_MIN, c)
-            uc = ubar + u_ref[j, :m]
-            uc[0] = (ubar[0] + u_ref[j, 0]) / c
+            uc = desired_velocities(ubar, u_ref[j, :m], ephi, _COS_MIN)  # eq. 29, guarded
             ucdot = SMCController.uc_derivative(
                 sc.smc.ucdot, ubar[0], u_ref[j, 0], udot_ref[j, :m], ephi, um[1] - u_ref[j, 1],
                 _COS_MIN,

@@ -136,10 +136,6 @@ class SMCController:
         """Zero the integral of the PI surfaces (start of a new run)."""
         self.integral = np.zeros(self.m)
 
-    def surface(self, eps: np.ndarray) -> np.ndarray:
-        """The PI sliding surface ``s = ε + Φ ∫ ε`` (eqs. 35–37) at the current integral."""
-        return eps + self._phi * self.integral
-
     def compute(
         self,
         q: np.ndarray,
