@@ -10,7 +10,7 @@ from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import PaperDisturbance, Sinusoid
 from trailersim.faults import Faults
 from trailersim.paths import Circle
-from trailersim.simulation import Scenario, simulate
+from trailersim.sim import Scenario, simulate
 
 FIELDS = ("q", "u", "uc", "ubar", "tau", "qe", "surface", "dubar", "natural_theta")
 

@@ -12,7 +12,7 @@ import pytest
 from trailersim.bench.peers import compare_peers, mpc_inputs_from_result
 from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.errors import SettingsError
-from trailersim.simulation import Scenario, simulate
+from trailersim.sim import Scenario, simulate
 
 TOL = 1e-5  # same formulation: moves agree to this (measured ~1e-9 cvxpy, ~2e-7 do-mpc)
 
@@ -48,7 +48,8 @@ def test_reconstructed_inputs_reproduce_the_runs_moves(paper_run, steps):
     moves = np.array([mpc.step(*s).dubar for s in steps])
     np.testing.assert_allclose(moves, paper_run.dubar, rtol=0, atol=1e-12)
     # an off-by-one in the reconstruction is caught by the helper's own replay check
-    shifted = dataclasses.replace(paper_run, dubar=np.roll(paper_run.dubar, 1, axis=0))
+    shifted = dataclasses.replace(
+        paper_run, info={**paper_run.info, "dubar": np.roll(paper_run.dubar, 1, axis=0)})
     with pytest.raises(ValueError, match="cannot be replayed"):
         mpc_inputs_from_result(shifted)
 

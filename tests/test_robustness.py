@@ -10,11 +10,11 @@ import pytest
 from click.testing import CliRunner
 
 from trailersim import io as tio
-from trailersim import simulation
 from trailersim.cli import main
+from trailersim.control.mpc import MPCController
 from trailersim.faults import Faults
 from trailersim.robustness import CONVERGED_K_M, CONVERGED_P_M, Case, default_cases, run_case
-from trailersim.simulation import Scenario, simulate
+from trailersim.sim import Scenario, simulate
 
 
 @pytest.mark.parametrize("scale", [0.8, 1.2])
@@ -122,7 +122,7 @@ def test_atomic_writer_leaves_old_file_on_interruption(tmp_path, monkeypatch):
 
 def test_interrupted_simulation_keeps_the_completed_part(monkeypatch):
     calls = {"n": 0}
-    real = simulation.MPCController.step_prepared
+    real = MPCController.step_prepared
 
     def interrupt_at_20(self, *a, **k):
         calls["n"] += 1
@@ -130,7 +130,7 @@ def test_interrupted_simulation_keeps_the_completed_part(monkeypatch):
             raise KeyboardInterrupt
         return real(self, *a, **k)
 
-    monkeypatch.setattr(simulation.MPCController, "step_prepared", interrupt_at_20)
+    monkeypatch.setattr(MPCController, "step_prepared", interrupt_at_20)
     res = simulate(Scenario.paper(duration=5.0))
     assert res.status == "interrupted" and "interrupted" in res.message
     assert res.t[-1] == pytest.approx(1.899, abs=1e-9)  # 19 segments of 100 plant steps done

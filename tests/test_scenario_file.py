@@ -38,7 +38,7 @@ from trailersim.scenario_file import (
     scenario_id,
     scenario_to_dict,
 )
-from trailersim.simulation import Scenario, simulate
+from trailersim.sim import Scenario, simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCENARIO_EXAMPLES = ["paper", "warehouse_route", "s_bend_limit", "big_vehicle"]
@@ -55,8 +55,11 @@ def _arrays(result) -> dict[str, np.ndarray]:
     out = {}
     for f in dataclasses.fields(result):
         value = getattr(result, f.name)
-        if isinstance(value, np.ndarray) and f.name != "qp_solve_time":
+        if isinstance(value, np.ndarray):
             out[f.name] = value
+    for name, value in result.info.items():  # the controller's records
+        if isinstance(value, np.ndarray) and name != "qp_solve_time":
+            out["info." + name] = value
     return out
 
 

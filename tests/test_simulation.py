@@ -11,9 +11,10 @@ from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import NoDisturbance, PaperDisturbance
 from trailersim.errors import SettingsError
+from trailersim.model import wrap_angle
 from trailersim.paper import run_paper
 from trailersim.paths import Circle
-from trailersim.simulation import Scenario, simulate, wrap_angle
+from trailersim.sim import Scenario, simulate
 
 
 @pytest.fixture(scope="module")

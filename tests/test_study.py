@@ -181,7 +181,7 @@ def test_an_unexpected_exception_is_a_row(monkeypatch):
     def boom(scenario):
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr("trailersim.simulation.simulate", boom)
+    monkeypatch.setattr("trailersim.sim.simulate", boom)
     row = run_one(spec)
     assert row["status"] == "error" and row["message"] == "RuntimeError: solver exploded"
 

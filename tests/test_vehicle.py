@@ -1,4 +1,4 @@
-"""Tests of trailersim.vehicle.
+"""Tests of trailersim.model.
 
 (a) Matrices against an independent symbolic derivation from the Lagrangian (the kinetic energy
 of the bodies and wheels, virtual work of the wheel and hitch torques), and the constrained
@@ -17,8 +17,8 @@ import pytest
 import sympy as sp
 
 from trailersim.errors import ParameterError
+from trailersim.model import DEFAULT_PLANT_STEP, ActiveVehicle, PassiveVehicle, rk4_step
 from trailersim.params import VehicleParams
-from trailersim.vehicle import DEFAULT_PLANT_STEP, ActiveVehicle, PassiveVehicle, rk4_step
 
 N_STATES = 50
 
@@ -622,8 +622,8 @@ def test_methods_do_not_mutate_inputs(kind):
 
 def test_class_attributes_and_defaults():
     a, p = ActiveVehicle(), PassiveVehicle()
-    assert (a.n_q, a.n_u, a.n_tau, a.kind) == (4, 3, 3, "active")
-    assert (p.n_q, p.n_u, p.n_tau, p.kind) == (4, 2, 2, "passive")
+    assert (a.n_q, a.n_u, a.n_tau, a.name) == (4, 3, 3, "active")
+    assert (p.n_q, p.n_u, p.n_tau, p.name) == (4, 2, 2, "passive")
     assert a.input_names == ("v", "w1", "w2") and p.input_names == ("v", "w1")
     assert a.torque_names == ("tau_r", "tau_l", "tau_m") and p.torque_names == ("tau_r", "tau_l")
     assert a.params == VehicleParams.paper() == p.params

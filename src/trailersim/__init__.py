@@ -15,14 +15,16 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from trailersim import paths
+from trailersim.control.base import Controller, ControllerFailure, Observation
+from trailersim.control.cascade import Cascade, MPCPosture, SlidingModeTorque
 from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
 from trailersim.faults import Faults
+from trailersim.model import ActiveVehicle, PassiveVehicle, VehicleModel, register_vehicle, rk4_step
 from trailersim.params import VehicleParams
 from trailersim.reference import ReferenceState, ReferenceTrajectory
-from trailersim.simulation import Scenario, SimulationResult, simulate
-from trailersim.vehicle import ActiveVehicle, PassiveVehicle, rk4_step
+from trailersim.sim import Scenario, SimulationResult, Status, simulate
 
 
 def __getattr__(name: str):
@@ -45,6 +47,8 @@ __all__ = [
     "run_study",
     "paths",
     "VehicleParams",
+    "VehicleModel",
+    "register_vehicle",
     "ActiveVehicle",
     "PassiveVehicle",
     "rk4_step",
@@ -54,6 +58,13 @@ __all__ = [
     "MPCController",
     "SMCSettings",
     "SMCController",
+    "Controller",
+    "ControllerFailure",
+    "Observation",
+    "Cascade",
+    "MPCPosture",
+    "SlidingModeTorque",
+    "Status",
     "Scenario",
     "SimulationResult",
     "simulate",

@@ -1,13 +1,13 @@
 """Compiled kernels of the fast simulation engine (numba).
 
-These are the same equations as the readable reference path — :mod:`trailersim.vehicle`
-(``reduced_matrices``, ``rhs``, :func:`~trailersim.vehicle.rk4_step`),
+These are the same equations as the readable reference path — :mod:`trailersim.model`
+(``reduced_matrices``, ``rhs``, :func:`~trailersim.model.rk4_step`),
 :class:`~trailersim.control.smc.SMCController` and :meth:`MPCController.build_qp` — written as
 scalar loops that numba compiles. ``tests/test_fast.py`` checks that the fast engine reproduces
 the reference engine's trajectories to tight tolerance; keep the two in step when editing either.
 
 Constants are packed into arrays: ``k = [m0, A, Iφ, Iθ, m1 l, b, r, d]`` (see
-``trailersim.vehicle``); torque-controller gains ``g = [φ1, φ2, φ3, σ1, σ2, σ3, k1, k2, k3]``.
+``trailersim.model``); torque-controller gains ``g = [φ1, φ2, φ3, σ1, σ2, σ3, k1, k2, k3]``.
 """
 
 from __future__ import annotations

@@ -63,7 +63,7 @@ def run(scenario_file: Path, out: Path | None, duration: float | None, no_figure
     """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
     from trailersim.report import check_out_dir, run_record, write_run
     from trailersim.scenario_file import dump_scenario, load_scenario, scenario_id
-    from trailersim.simulation import simulate
+    from trailersim.sim import simulate
 
     out = out if out is not None else Path("results") / scenario_file.stem
     try:

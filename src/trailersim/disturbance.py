@@ -5,7 +5,7 @@ A disturbance is the active vehicle's generalised force ``τd = [τd1, τd2, τd
 disturbance here is vectorised: ``dist.sample(t, seed)`` takes an array of times, shape ``(N,)``,
 and returns shape ``(N, 3)``; ``dist(t, seed)`` is the same for one time, shape ``(3,)``.
 For the passive vehicle the simulator projects it with
-:meth:`trailersim.vehicle.PassiveVehicle.project_disturbance`.
+:meth:`trailersim.model.PassiveVehicle.project_disturbance`.
 
 Random components are seeded and held piecewise constant over ``hold`` seconds, so the same seed
 gives the same draws whatever the simulation's time step (which makes step-halving tests

@@ -28,9 +28,9 @@ exactly, SPEC §10.5).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
+
+from trailersim.model import wrap_angle
 
 __all__ = ["compute_metrics", "path_offsets", "ERROR_KEYS", "index_weights"]
 
@@ -46,10 +46,6 @@ def _trapz(y: np.ndarray, t: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.remainder(a + math.pi, 2 * math.pi) - math.pi
-
-
 def _indices(areas: dict[str, float]) -> dict[str, float]:
     gp, ga, gv = index_weights["position"], index_weights["angle"], index_weights["velocity"]
     out = dict(areas)
@@ -62,23 +58,19 @@ def _indices(areas: dict[str, float]) -> dict[str, float]:
 def error_signals(result) -> dict[str, np.ndarray]:
     """The world-frame error signals of a run, keyed by :data:`ERROR_KEYS` (plus hitch)."""
     q, qr = result.q, result.q_ref
-    d = result.scenario.params.d
     u, ur = result.u, result.u_ref
-    if u.shape[1] == 3:
-        w2 = u[:, 2]
-    else:  # passive: the trailer's actual yaw rate (SPEC §2)
-        w2 = u[:, 0] * np.sin(q[:, 2] - q[:, 3]) / d
+    w2 = result.model.trailer_yaw_rate(q, u)  # passive: θ̇ = v sin(φ − θ)/d (docs/model.md §2)
     return {
         "x1": q[:, 0] - qr[:, 0],
         "y1": q[:, 1] - qr[:, 1],
-        "phi": _wrap(q[:, 2] - qr[:, 2]),
+        "phi": wrap_angle(q[:, 2] - qr[:, 2]),
         "x2": result.trailer[:, 0] - result.trailer_ref[:, 0],
         "y2": result.trailer[:, 1] - result.trailer_ref[:, 1],
-        "theta": _wrap(q[:, 3] - qr[:, 3]),
+        "theta": wrap_angle(q[:, 3] - qr[:, 3]),
         "v": ur[:, 0] - u[:, 0],
         "w1": ur[:, 1] - u[:, 1],
         "w2": ur[:, 2] - w2,
-        "hitch": _wrap((q[:, 2] - q[:, 3]) - (qr[:, 2] - qr[:, 3])),
+        "hitch": wrap_angle((q[:, 2] - q[:, 3]) - (qr[:, 2] - qr[:, 3])),
     }
 
 
@@ -154,9 +146,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
     e = error_signals(result)
     signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
     iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
-    eps = result.uc - result.u
-    smc_signed = 100.0 * sum(abs(_trapz(eps[:, i], t)) for i in range(eps.shape[1]))
-    smc_iae = 100.0 * sum(_trapz(np.abs(eps[:, i]), t) for i in range(eps.shape[1]))
+    info = result.info
     late = t >= min(transient, t[-1])
     fw = t >= t[-1] - final_window
     # offsets from the reference path: the polyline through every 10th reference sample (chord
@@ -166,14 +156,12 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
     off_p = path_offsets(ref_path, result.q[late, :2][::k])
     off_k = path_offsets(ref_path, result.trailer[late][::k])
     both = np.concatenate([off_p, off_k])
-    sol = result.qp_solve_time[np.isfinite(result.qp_solve_time)]
     out = {
         "status": result.status,
         "duration_s": float(t[-1]),
         "transient_s": float(transient),
         "signed_area": _indices(signed),
         "iae": _indices(iae),
-        "em_smc": {"signed_area": smc_signed, "iae": smc_iae},
         "rms": {k: float(np.sqrt(np.mean(e[k] ** 2))) for k in ERROR_KEYS},
         "max_abs": {k: float(np.max(np.abs(e[k]))) for k in ERROR_KEYS},
         "final_window_rms": {k: float(np.sqrt(np.mean(e[k][fw] ** 2))) for k in ERROR_KEYS},
@@ -182,23 +170,33 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
         "swept_path_width_m": float(both.max() - both.min()) if both.size else 0.0,
         "max_trailer_offset_m": float(np.max(np.abs(off_k))) if off_k.size else 0.0,
         "max_tractor_offset_m": float(np.max(np.abs(off_p))) if off_p.size else 0.0,
-        "max_abs_ubar": [float(x) for x in np.nanmax(np.abs(result.ubar), axis=0)],
-        "max_abs_dubar": [float(x) for x in np.nanmax(np.abs(result.dubar), axis=0)],
         "peak_torque_Nm": [float(x) for x in np.nanmax(np.abs(result.tau), axis=0)],
-        "qp": {
-            "solves": int(result.qp_ok.size),
-            "failures": int(np.sum(~result.qp_ok)),
-            "fallbacks": int(np.sum(result.qp_fallback != "")),
+    }
+    if "uc" in info and info["uc"].shape == result.u.shape:  # a velocity-level controller
+        eps = info["uc"] - result.u
+        out["em_smc"] = {
+            "signed_area": 100.0 * sum(abs(_trapz(eps[:, i], t)) for i in range(eps.shape[1])),
+            "iae": 100.0 * sum(_trapz(np.abs(eps[:, i]), t) for i in range(eps.shape[1])),
+        }
+    for key in ("ubar", "dubar"):
+        if info.get(key) is not None and np.size(info[key]):
+            out[f"max_abs_{key}"] = [float(x) for x in np.nanmax(np.abs(info[key]), axis=0)]
+    if "qp_ok" in info:  # the MPC's solver statistics
+        sol = info["qp_solve_time"][np.isfinite(info["qp_solve_time"])]
+        out["qp"] = {
+            "solves": int(info["qp_ok"].size),
+            "failures": int(np.sum(~info["qp_ok"])),
+            "fallbacks": int(np.sum(info["qp_fallback"] != "")),
             "median_solve_us": float(np.median(sol) * 1e6) if sol.size else None,
             "p99_solve_us": float(np.percentile(sol, 99) * 1e6) if sol.size else None,
-            "max_iterations": int(result.qp_iterations.max()) if result.qp_iterations.size else 0,
-            "max_slack": float(np.nanmax(result.qp_slack)) if result.qp_slack.size else 0.0,
-        },
-    }
-    if result.vehicle == "passive":
+            "max_iterations": int(info["qp_iterations"].max()) if info["qp_iterations"].size
+            else 0,
+            "max_slack": float(np.nanmax(info["qp_slack"])) if info["qp_slack"].size else 0.0,
+        }
+    if not result.model.steered_trailer:  # a towed trailer: its natural reference
         ex2 = result.trailer[:, 0] - result.natural_trailer[:, 0]
         ey2 = result.trailer[:, 1] - result.natural_trailer[:, 1]
-        eth = _wrap(result.q[:, 3] - result.natural_theta)
+        eth = wrap_angle(result.q[:, 3] - result.natural_theta)
         nat = {}
         for name, fn in (("signed_area", lambda y: abs(_trapz(y, t))),
                          ("iae", lambda y: _trapz(np.abs(y), t))):

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from trailersim.control.smc import SMCSettings
-from trailersim.simulation import Scenario, SimulationResult, simulate
+from trailersim.sim import Scenario, SimulationResult, simulate
 
 __all__ = ["PAPER_REPORTED", "PaperRun", "run_paper", "format_tables", "improvement"]
 

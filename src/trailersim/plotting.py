@@ -48,8 +48,7 @@ def _plt():
     return plt
 
 
-_THIN_FIELDS = ("t", "q", "u", "q_ref", "u_ref", "trailer", "trailer_ref", "qe", "uc", "ubar",
-                "tau", "tau_d", "surface")
+_THIN_FIELDS = ("t", "q", "u", "q_ref", "u_ref", "trailer", "trailer_ref", "qe", "tau", "tau_d")
 
 
 def _thin(result, max_points: int = 8000):
@@ -60,8 +59,11 @@ def _thin(result, max_points: int = 8000):
     k = max(1, int(np.ceil(result.t.size / max_points)))
     if k == 1:
         return result
+    n = result.t.size
     changes = {f: getattr(result, f)[::k] for f in _THIN_FIELDS}
-    natural = result.natural_theta[::k] if result.vehicle == "passive" else None
+    changes["info"] = {name: (a[::k] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == n
+                              else a) for name, a in result.info.items()}
+    natural = result.natural_theta[::k] if not result.model.steered_trailer else None
     return dataclasses.replace(result, **changes, _natural=natural)
 
 
@@ -110,7 +112,7 @@ def _compare(results, keys, labels, ylabels, title, ax=None):
     for axi, key, label, ylab in zip(axes, keys, labels, ylabels):
         for res in results:
             e = error_signals(res)[key]
-            style = _ACTIVE if res.vehicle == "active" else _PASSIVE
+            style = _ACTIVE if res.model.steered_trailer else _PASSIVE
             axi.plot(res.t, e, label=f"{res.vehicle}: {label}", **style)
         _mark_disturbance(axi, results[0])
         axi.axhline(0.0, color="0.5", lw=0.6)
@@ -161,7 +163,7 @@ def plot_hitch_angle(result, ax=None):
             label="reference φr − θr")
     ax.plot(result.t, result.q[:, 2] - result.q[:, 3], color="tab:red", lw=1.1,
             label=f"{result.vehicle}: φ − θ")
-    if result.vehicle == "passive":
+    if not result.model.steered_trailer:
         ax.plot(result.t, result.q_ref[:, 2] - result.natural_theta, color="tab:green", lw=1.0,
                 ls="--", label="natural (dragged) reference")
     _mark_disturbance(ax, result)

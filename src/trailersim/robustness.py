@@ -38,7 +38,7 @@ import numpy as np
 from trailersim.disturbance import PaperDisturbance, Scaled, Sinusoid, Step
 from trailersim.faults import Faults
 from trailersim.paths import FigureEight, Lotus
-from trailersim.simulation import Scenario, simulate
+from trailersim.sim import Scenario, simulate
 
 __all__ = ["Case", "default_cases", "run_case", "run_robustness", "format_table",
            "CONVERGED_P_M", "CONVERGED_K_M"]

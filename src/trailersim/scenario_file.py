@@ -66,7 +66,7 @@ from trailersim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
 from trailersim.params import VehicleParams
-from trailersim.simulation import Scenario
+from trailersim.sim import Scenario
 
 __all__ = [
     "ScenarioFileError",
@@ -323,9 +323,23 @@ def _has_default(f: dataclasses.Field) -> bool:
     return f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
 
 
+def _vehicle_name() -> _ValueType:
+    """A registered vehicle name (:data:`trailersim.model.VEHICLES`, read at each check)."""
+    from trailersim.model import VEHICLES
+
+    def check(v):
+        if isinstance(v, str) and v in VEHICLES:
+            return v
+        _fail("not one of " + ", ".join(json.dumps(x) for x in VEHICLES),
+              "one of " + ", ".join(json.dumps(x) for x in VEHICLES))
+
+    return _ValueType(check, "one of " + ", ".join(json.dumps(x) for x in VEHICLES))
+
+
 #: Value types of particular fields that the annotation alone does not say.
 _SPECIAL_VALUES = {
     (Scenario, "duration"): _one_of([_SIMPLE[float], _choice(("path",))]),
+    (Scenario, "vehicle"): _vehicle_name(),
 }
 
 
@@ -883,6 +897,14 @@ def _default_of(f: dataclasses.Field):
 
 
 def _to_plain(tp, value, key: str):
+    from trailersim.model import VEHICLES, VehicleModel
+
+    if isinstance(value, VehicleModel):  # a file names a registered vehicle
+        if VEHICLES.get(value.name) is type(value):
+            return value.name
+        raise ScenarioFileError(
+            f"<scenario>: {key}: the model {type(value).__name__} is not registered, so a file "
+            "cannot name it (expected a registered vehicle: trailersim.model.register_vehicle)")
     role = _role(tp)
     if role == "params":
         paper = VehicleParams.paper().to_dict()

@@ -679,7 +679,7 @@ def run_one(spec: RunSpec) -> dict:
         ``message``, every metric flattened (``iae.er``, ``qp.failures``, ``peak_torque_Nm.2``),
         and ``compute_time_s`` (wall time of the whole run).
     """
-    from trailersim.simulation import simulate
+    from trailersim.sim import simulate
 
     t0 = time.perf_counter()
     try:

@@ -18,7 +18,7 @@ problem?) and *time per step* (what does the hand-condensed QP buy?) on the same
   step interleaved (so they share the machine's load), and reports per-step wall times and the
   largest move difference.
 * :func:`mpc_inputs_from_result` recovers those inputs from a closed-loop
-  :class:`~trailersim.simulation.SimulationResult`.
+  :class:`~trailersim.sim.SimulationResult`.
 
 The peers are benchmark-only dependencies (the ``bench`` extra). They are imported inside the
 functions that use them, never at module import time, so this module imports without them.
@@ -55,11 +55,12 @@ CLARABEL_TIGHT = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 MPCInput = tuple[np.ndarray, np.ndarray, float, float]
 
 
-def _dims(kind: str) -> tuple[int, int]:
-    if kind not in ("active", "passive"):
-        raise SettingsError(f"kind = {kind!r} is invalid: choose 'active' or 'passive'")
-    n = 4 if kind == "active" else 3
-    return n, n - 1
+def _dims(kind) -> tuple[int, int]:
+    """(error states, inputs) of the MPC for a vehicle name or model."""
+    from trailersim.model import vehicle_model
+
+    m = vehicle_model(kind).n_u
+    return m + 1, m
 
 
 def _check_paper_formulation(settings: MPCSettings, who: str, allow_soft: bool) -> None:
@@ -354,7 +355,7 @@ def mpc_inputs_from_result(result, *, check: bool = True, tol: float = 1e-9) -> 
     Parameters
     ----------
     result : SimulationResult
-        From :func:`trailersim.simulation.simulate`.
+        From :func:`trailersim.sim.simulate`.
     check : bool
         Replay the inputs through a fresh :class:`MPCController` and raise ``ValueError`` unless
         the moves equal ``result.dubar`` to ``tol`` (about 0.3 ms per step). This catches runs

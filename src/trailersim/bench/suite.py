@@ -61,12 +61,12 @@ def _machine() -> dict:
 
 
 def _paper_compute(engine: str, repeats: int) -> list[float]:
-    from trailersim import simulation
-    from trailersim.simulation import Scenario, simulate
+    from trailersim.sim import Scenario, simulate
+    from trailersim.sim import setup as _sim_setup
 
     times = []
     for _ in range(repeats):
-        simulation._REF_CACHE.clear()
+        _sim_setup._REF_CACHE.clear()
         t0 = time.perf_counter()
         for vehicle in ("active", "passive"):
             res = simulate(Scenario.paper(vehicle=vehicle), engine=engine)
@@ -136,16 +136,16 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
     progress : callable
         Called with a line of text before each part.
     """
-    from trailersim import simulation
     from trailersim.bench.peers import compare_peers, mpc_inputs_from_result
-    from trailersim.simulation import Scenario, simulate
+    from trailersim.sim import Scenario, simulate
+    from trailersim.sim import setup as _sim_setup
 
     out: dict = {"machine": _machine(), "quick": quick}
     progress("warming up (compilation cache) …")
     simulate(Scenario.paper(duration=1.0))
 
     progress("MPC step: replaying the 800 steps of the paper's active run …")
-    simulation._REF_CACHE.clear()
+    _sim_setup._REF_CACHE.clear()
     result = simulate(Scenario.paper())
     inputs = mpc_inputs_from_result(result, check=True, tol=1e-9)
     steps = _mpc_steps(inputs, repeats=2 if quick else 5)

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -397,9 +397,10 @@ class MPCController:
     ----------
     settings : MPCSettings
         Horizons, weights, bounds and solver.
-    kind : {"active", "passive"}
-        Active: state ``[ex, ey, ephi, etheta]`` and inputs ``[v, w1, w2]``; passive: state
-        ``[ex, ey, ephi]`` and inputs ``[v, w1]`` (SPEC §10.5).
+    kind : str or VehicleModel
+        The vehicle (a registered name or a model): its ``n_u`` inputs ``[v, w1(, w2)]`` give the
+        error state ``[ex, ey, ephi(, etheta)]``. Active: 4 states, 3 inputs; passive: 3 states
+        and inputs ``[v, w1]`` (docs/model.md §10.5).
 
     Notes
     -----
@@ -416,18 +417,17 @@ class MPCController:
     """
 
     settings: MPCSettings = field(default_factory=MPCSettings)
-    kind: str = "active"
+    kind: Any = "active"
     fast: bool = False
 
     def __post_init__(self) -> None:
-        if self.kind not in ("active", "passive"):
-            raise SettingsError(
-                f"MPCController.kind = {self.kind!r} is invalid: choose 'active' or 'passive'"
-            )
+        from trailersim.model import vehicle_model
+
+        model = vehicle_model(self.kind)  # a registered name or a VehicleModel
         s = self.settings
-        n = 4 if self.kind == "active" else 3
-        m = n - 1
-        if self.kind == "passive" and s.hitch_angle_limit is not None:
+        m = model.n_u  # inputs [v, w1(, w2)]; error state [ex, ey, ephi(, etheta)]
+        n = m + 1
+        if not model.steered_trailer and s.hitch_angle_limit is not None:
             raise SettingsError(
                 "MPCSettings.hitch_angle_limit is set, but the passive vehicle's MPC has no "
                 "trailer state to bound: set it to None for the passive vehicle"
@@ -655,7 +655,7 @@ class MPCController:
         if qe.shape != (self.n,) or ubar_prev.shape != (self.m,):
             raise ValueError(
                 f"MPCController.step: qe must have shape ({self.n},) and ubar_prev ({self.m},) "
-                f"for the {self.kind} vehicle, got {qe.shape} and {ubar_prev.shape}"
+                f"for this vehicle, got {qe.shape} and {ubar_prev.shape}"
             )
         s = self.settings
         m = self.m

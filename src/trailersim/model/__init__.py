@@ -1,0 +1,80 @@
+"""Vehicle models: the protocol, the built-in vehicles, the registry of names, the integrator.
+
+``Scenario(vehicle=...)`` takes a registered name (``"active"``, ``"passive"``) or any
+:class:`VehicleModel` instance, like ``scipy.integrate.solve_ivp(method=...)`` takes a name or a
+solver class. :func:`register_vehicle` adds a name (so that scenario files can use it).
+
+>>> from trailersim.model import vehicle_model
+>>> vehicle_model("passive").n_u
+2
+"""
+
+from __future__ import annotations
+
+from trailersim.errors import SettingsError
+from trailersim.model.active import ActiveVehicle
+from trailersim.model.base import (
+    DEFAULT_PLANT_STEP,
+    TractorTrailer,
+    VehicleModel,
+    rk4_step,
+    wrap_angle,
+)
+from trailersim.model.passive import PassiveVehicle
+from trailersim.params import VehicleParams
+
+__all__ = [
+    "DEFAULT_PLANT_STEP",
+    "VehicleModel",
+    "TractorTrailer",
+    "ActiveVehicle",
+    "PassiveVehicle",
+    "VEHICLES",
+    "register_vehicle",
+    "vehicle_model",
+    "rk4_step",
+    "wrap_angle",
+]
+
+#: Registered vehicle names → model classes (what ``Scenario(vehicle="name")`` and scenario files
+#: accept).
+VEHICLES: dict[str, type[VehicleModel]] = {
+    ActiveVehicle.name: ActiveVehicle,
+    PassiveVehicle.name: PassiveVehicle,
+}
+
+
+def register_vehicle(cls: type[VehicleModel], name: str | None = None) -> type[VehicleModel]:
+    """Register a :class:`VehicleModel` subclass under ``name`` (default ``cls.name``); usable as
+    a decorator. Refuses to shadow an existing name with another class."""
+    if not (isinstance(cls, type) and issubclass(cls, VehicleModel)):
+        raise SettingsError(f"register_vehicle({cls!r}) is invalid: give a VehicleModel subclass")
+    key = cls.name if name is None else name
+    if not isinstance(key, str) or not key.isidentifier():
+        raise SettingsError(f"register_vehicle name = {key!r} is invalid: give an identifier")
+    if VEHICLES.get(key, cls) is not cls:
+        raise SettingsError(
+            f"register_vehicle name = {key!r} is taken by {VEHICLES[key].__name__}: choose another"
+        )
+    VEHICLES[key] = cls
+    return cls
+
+
+def vehicle_model(vehicle: str | VehicleModel, params: VehicleParams | None = None) -> VehicleModel:
+    """The model for a registered name or an instance, with ``params`` if given.
+
+    Raises
+    ------
+    SettingsError
+        For an unknown name or an object that is not a :class:`VehicleModel`.
+    """
+    if isinstance(vehicle, VehicleModel):
+        return vehicle if params is None or params == vehicle.params else vehicle.with_params(
+            params)
+    if isinstance(vehicle, str) and vehicle in VEHICLES:
+        cls = VEHICLES[vehicle]
+        return cls() if params is None else cls(params)
+    raise SettingsError(
+        f"vehicle = {vehicle!r} is invalid: choose one of {tuple(VEHICLES)} or give a "
+        "trailersim.model.VehicleModel instance"
+    )

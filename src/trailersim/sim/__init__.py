@@ -1,0 +1,90 @@
+"""Simulation: the scenario, the engines, the result.
+
+:func:`simulate` runs a :class:`Scenario` with a controller (the paper's two-level controller of
+Fig. 4 by default) and returns a :class:`SimulationResult`. Two engines compute the same runs:
+
+- ``"reference"``: the generic, readable loop (:mod:`trailersim.sim.loop`) — any vehicle model,
+  any controller of the protocol (:mod:`trailersim.control.base`);
+- ``"fast"``: compiled kernels (:mod:`trailersim.sim.fast`) for the paper's controller on a
+  built-in vehicle, tested against the reference engine to 1e-9.
+
+``engine="auto"`` (the default) takes the fast one whenever it applies; ``result.engine`` says
+which ran.
+"""
+
+from __future__ import annotations
+
+from trailersim.errors import SettingsError
+from trailersim.sim.result import CONTROLLER_RECORDS, SimulationResult, Status
+from trailersim.sim.scenario import PAPER_INITIAL_ERROR, Scenario
+
+__all__ = ["Scenario", "SimulationResult", "Status", "simulate", "ENGINES",
+           "PAPER_INITIAL_ERROR", "CONTROLLER_RECORDS"]
+
+ENGINES = ("auto", "fast", "reference")
+
+
+def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
+             fail_mpc_at: set[int] | None = None) -> SimulationResult:
+    """Run one closed-loop simulation of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to simulate.
+    controller : object, optional
+        Any controller of the protocol (:class:`~trailersim.control.base.Controller`: ``rate``,
+        ``output``, ``reset(scenario)``, ``step(obs)``). A ``"velocity"`` controller is tracked
+        by the scenario's torque layer (the paper's SMC with ``scenario.smc``); a ``"torque"``
+        controller is applied directly. Default: the paper's controller,
+        ``Cascade(MPCPosture(scenario.mpc), SlidingModeTorque(scenario.smc))``.
+    engine : {"auto", "fast", "reference"}
+        "auto": "fast" when the default controller runs on a built-in vehicle, else
+        "reference". "fast" refuses what it cannot run.
+    fail_mpc_at : set of int, optional
+        MPC step indices at which the QP is treated as failed (with the default controller), in
+        addition to ``scenario.faults.qp_failures``, to exercise the fallback.
+
+    Returns
+    -------
+    SimulationResult
+        The time series up to the end, or up to the failure (see ``status``). A numerical or a
+        controller's failure never raises: it ends the run and is reported.
+
+    Examples
+    --------
+    >>> import trailersim as ts
+    >>> res = ts.simulate(ts.Scenario.paper(duration=1.0))
+    >>> res.status, res.engine
+    ('ok', 'fast')
+    """
+    from trailersim.control.cascade import Cascade, SlidingModeTorque
+    from trailersim.sim import fast, loop
+
+    if not isinstance(scenario, Scenario):
+        raise SettingsError(f"scenario = {scenario!r} is invalid: give a trailersim.Scenario")
+    if not isinstance(engine, str) or engine not in ENGINES:
+        raise SettingsError(f"engine = {engine!r} is invalid: choose one of {ENGINES}")
+    if controller is not None and fail_mpc_at:
+        raise SettingsError("fail_mpc_at applies to the default controller only: give "
+                            "MPCPosture(fail_at=...) to your cascade instead")
+    can_fast = fast.eligible(scenario, controller)
+    if engine == "fast" and not can_fast:
+        why = ("a custom controller" if controller is not None
+               else f"the vehicle {scenario.vehicle_name!r} has no compiled kernel")
+        raise SettingsError(f"engine = 'fast' cannot run {why}: use engine='auto' or "
+                            "'reference'")
+    if can_fast and engine != "reference":
+        return fast.run_fast(scenario, fail_mpc_at or ())
+    if controller is None:
+        controller = Cascade.paper(scenario.mpc, scenario.smc, fail_at=fail_mpc_at or ())
+    elif getattr(controller, "output", None) == "velocity":
+        controller = Cascade(controller, SlidingModeTorque(scenario.smc))
+    try:
+        return loop.run_loop(scenario, controller)
+    except Exception as exc:
+        from trailersim.control.base import ControllerFailure
+
+        if isinstance(exc, ControllerFailure):  # failed before the first step (in reset)
+            raise SettingsError(exc.message) from None
+        raise

@@ -1,0 +1,162 @@
+"""The fast engine: the paper's controller on a built-in vehicle, in compiled kernels.
+
+The plant (RK4), the measurement, eq. 29 and the SMC (eq. 33) run as one compiled segment per
+MPC sample (``_kernels.run_segment``); for the paper's QP formulation the measurement, eq. 17 and
+the QP build are one compiled call per MPC step (``_kernels.mpc_prepare``) and DAQP is called
+directly. It computes what the generic loop (:mod:`trailersim.sim.loop`) computes with
+``Cascade(MPCPosture, SlidingModeTorque)`` — tested to 1e-9 in tests/test_fast.py.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from trailersim import _kernels
+from trailersim.control.cascade import COS_MIN, mpc_failure_steps
+from trailersim.control.mpc import MPCController
+from trailersim.sim.result import SimulationResult, Status
+from trailersim.sim.setup import prepare
+
+__all__ = ["eligible", "run_fast"]
+
+_UCDOT_MODES = {"exact": 0, "reference": 1, "none": 2}
+
+
+def eligible(scenario, controller) -> bool:
+    """The fast engine runs the default controller on a vehicle with a compiled kernel."""
+    return controller is None and scenario.model.kernel is not None
+
+
+def run_fast(sc, fail_mpc_at=()) -> SimulationResult:
+    """Run ``sc`` with the paper's controller in the compiled kernels."""
+    rs = prepare(sc)
+    plant, model = rs.plant, rs.model
+    active = plant.kernel == 0
+    m, nq = plant.n_u, plant.n_q
+    h, K, n_mpc, N, t = rs.h, rs.K, rs.n_mpc, rs.N, rs.t
+    q_ref, u_ref, udot_ref, tau_d_all = rs.q_ref, rs.u_ref, rs.udot_ref, rs.tau_d_all
+    NQ, NU, delay = rs.NQ, rs.NU, rs.delay
+    T = sc.mpc.T
+    fl = sc.faults
+    hitch_limit = sc.mpc.hitch_angle_limit is not None
+    if hitch_limit:
+        tf = (np.arange(n_mpc)[:, None] + np.arange(1, sc.mpc.Np + 1)[None, :]) * T
+        rf = rs.reference.at(tf.ravel())
+        hitch_future = (rf.phi - rf.theta).reshape(tf.shape)
+    fails = mpc_failure_steps(sc, n_mpc, fail_mpc_at)
+    mpc = MPCController(sc.mpc, kind=plant, fast=True)
+
+    x = rs.x0.copy()
+    ubar = np.zeros(m)  # ū(−1) = 0
+    tau_prev = np.zeros(m)
+    integ = np.zeros(m)
+    Q = np.empty((N, nq))
+    U = np.empty((N, m))
+    UC = np.empty((N, m))
+    UB = np.empty((N, m))
+    TAU = np.empty((N, m))
+    SURF = np.empty((N, m))
+    QE = np.empty((N, nq))
+    dub = np.full((n_mpc, m), np.nan)
+    qp_ok = np.zeros(n_mpc, dtype=bool)
+    qp_status = np.zeros(n_mpc, dtype=np.int64)
+    qp_it = np.zeros(n_mpc, dtype=np.int64)
+    qp_time = np.full(n_mpc, np.nan)
+    qp_slack = np.full(n_mpc, np.nan)
+    qp_fb = np.full(n_mpc, "", dtype=object)
+
+    kp = np.asarray(plant._k, dtype=float)
+    km = np.asarray(model._k, dtype=float)
+    s_ = sc.smc
+    gains = np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain])
+    ucdot_mode = _UCDOT_MODES[s_.ucdot]
+    tau_lim3 = np.concatenate([rs.tau_lim, np.full(3 - m, np.inf)])
+    rate_lim3 = np.concatenate([rs.rate_lim, np.full(3 - m, np.inf)])
+    cs_ref = np.column_stack([np.cos(q_ref[:, 2]), np.sin(q_ref[:, 2])])
+
+    def measured_error(j: int):
+        jd = j - delay
+        if jd >= j or (jd < 0 and j == 0):
+            base_q = x[:nq]
+        else:
+            base_q = Q[max(jd, 0)]
+        return np.array(plant.posture_error(base_q + NQ[j], q_ref[j]))[: m + 1]
+
+    fused = mpc._compiled and sc.mpc.solver == "daqp"
+    ws = mpc.workspace() if fused else None
+    status, message = Status.OK, "completed"
+    consecutive = 0
+    last = -1
+    k_done = 0
+    start = time.perf_counter()
+    try:
+        for k in range(n_mpc + 1):
+            j0 = k * K
+            if k < n_mpc:
+                if fused:  # measurement, eq. 17 and the QP build in one compiled call
+                    t_step = time.perf_counter()
+                    _kernels.mpc_prepare(active, j0, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar,
+                                         sc.mpc.Np, sc.mpc.Nc, T, ws["Qd"], ws["Rd"],
+                                         sc.mpc.rho, ws["umin"], ws["umax"], ws["H"], ws["f"],
+                                         ws["bl"], ws["bu"], ws["G"], ws["E"])
+                    step = mpc.step_prepared(ubar, t_step, force_failure=k in fails)
+                else:
+                    step = mpc.step(measured_error(j0), ubar, float(u_ref[j0, 0]),
+                                    float(u_ref[j0, 1]),
+                                    hitch_future[k] if hitch_limit else None,
+                                    force_failure=k in fails)
+                ubar[:] = step.ubar
+                dub[k] = step.dubar
+                qp_ok[k], qp_status[k] = step.ok, step.status
+                qp_it[k], qp_time[k] = step.iterations, step.solve_time
+                qp_slack[k], qp_fb[k] = step.slack, step.fallback
+                k_done = k + 1
+                consecutive = 0 if step.ok else consecutive + 1
+                if consecutive > sc.mpc.Nc + 5:  # the shifted plan lasts Nc − 1 steps, then hold
+                    status = Status.SOLVER_FAILED
+                    message = (
+                        f"the QP solver failed {consecutive} times in a row (last flag "
+                        f"{step.status}) at t = {t[j0]:.2f} s; the fallback (shifted plan, "
+                        "then hold) cannot bridge longer"
+                    )
+                    break
+                j1 = j0 + K
+            else:
+                j1 = j0 + 1  # the final sample
+            code, last = _kernels.run_segment(
+                active, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, km, gains, ucdot_mode,
+                s_.known_disturbance, COS_MIN, fl.torque_limit is not None, tau_lim3,
+                fl.torque_rate_limit is not None, rate_lim3, fl.limits_known, delay, NQ, NU,
+                q_ref, cs_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
+                sc.divergence_bound)
+            if code == _kernels.NAN:
+                status, message = Status.NAN, f"the state became NaN/inf at t = {t[last + 1]:.3f} s"
+                break
+            if code == _kernels.DIVERGED:
+                status = Status.DIVERGED
+                message = (f"P left its reference by more than divergence_bound = "
+                           f"{sc.divergence_bound} m at t = {t[last + 1]:.3f} s")
+                break
+    except KeyboardInterrupt:
+        status = Status.INTERRUPTED
+        # ``last`` is the end of the last completed segment: everything up to it is recorded
+        message = (f"interrupted by the user; the result holds the run up to "
+                   f"t = {t[max(last, 0)]:.3f} s")
+    compute_time = time.perf_counter() - start
+
+    n = last + 1
+    kk = k_done
+    info = {
+        "uc": UC[:n], "ubar": UB[:n], "surface": SURF[:n], "t_mpc": np.arange(kk) * T,
+        "dubar": dub[:kk], "qp_ok": qp_ok[:kk], "qp_status": qp_status[:kk],
+        "qp_iterations": qp_it[:kk], "qp_solve_time": qp_time[:kk], "qp_slack": qp_slack[:kk],
+        "qp_fallback": qp_fb[:kk],
+    }
+    return SimulationResult(
+        scenario=sc, status=status, message=message, t=t[:n], q=Q[:n], u=U[:n],
+        q_ref=q_ref[:n], u_ref=u_ref[:n], trailer=plant.trailer_point(Q[:n]),
+        trailer_ref=rs.trailer_ref[:n], qe=QE[:n], tau=TAU[:n], tau_d=tau_d_all[:n], info=info,
+        engine="fast", controller="Cascade(MPCPosture, SlidingModeTorque)",
+        compute_time=compute_time)

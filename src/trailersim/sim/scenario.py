@@ -1,0 +1,261 @@
+"""The scenario: everything one closed-loop run needs, immutable and validated."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from trailersim._validate import checked_replace
+from trailersim.control.mpc import MPCSettings
+from trailersim.control.smc import SMCSettings
+from trailersim.disturbance import Disturbance, PaperDisturbance
+from trailersim.errors import SettingsError
+from trailersim.faults import Faults
+from trailersim.model import VEHICLES, VehicleModel, vehicle_model
+from trailersim.params import VehicleParams
+from trailersim.paths import Lotus, Path
+from trailersim.reference import ReferenceTrajectory
+
+__all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIAL_VELOCITIES"]
+
+#: qe(0) of Section 6, in the reference frame (docs/model.md §9): [ex, ey, ephi, etheta]
+#: [m, m, rad, rad].
+PAPER_INITIAL_ERROR = (-0.4, -0.2, math.pi / 5, math.pi / 20)
+
+#: Longest run, in plant steps (every step is recorded: about 20 floats of 8 bytes a step for the
+#: active vehicle).
+MAX_SAMPLES = 2e7
+
+PLANNERS = ("paper", "exact")
+INITIAL_VELOCITIES = ("reference", "rest")
+
+
+def _number(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SettingsError(f"Scenario.{name} = {value!r} is invalid: must be a number")
+    shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+    try:
+        value = float(value)
+    except OverflowError:  # an int beyond the float range
+        value = math.inf
+    if not math.isfinite(value) or (positive and value <= 0) or (nonneg and value < 0):
+        cond = " > 0" if positive else (" >= 0" if nonneg else "")
+        raise SettingsError(f"Scenario.{name} = {shown} is invalid: must be a finite number{cond}")
+    return value
+
+
+def _choice(name: str, value, options: tuple[str, ...]) -> None:
+    if not isinstance(value, str) or value not in options:
+        raise SettingsError(f"Scenario.{name} = {value!r} is invalid: choose one of {options}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one closed-loop run needs; immutable.
+
+    Attributes
+    ----------
+    vehicle : str or VehicleModel
+        A registered name — ``"active"`` (steering motor at the hitch, mecanum trailer wheels) or
+        ``"passive"`` (the traditional trailer) — or any :class:`~trailersim.model.VehicleModel`
+        instance (its parameters become ``params``).
+    params : VehicleParams
+        The plant's parameters (the controller uses the same unless ``model_params`` is given);
+        default: the instance's, or the paper's Table 3.
+    path : Path
+        Path of the tractor point P as a function of time (default: the lotus, eq. 46).
+    planner : {"paper", "exact"}
+        Reference planner: eq. 14, or the exact same-path planner.
+    duration : float
+        Simulated time [s] (paper: 80); at least one MPC sample, and rounded down to a whole
+        number of MPC samples (``mpc.T``).
+    initial_error : tuple of 4 floats
+        ``qe(0) = [ex, ey, ephi, etheta]`` in the reference frame [m, m, rad, rad]
+        (paper: [−0.4, −0.2, π/5, π/20]).
+    initial_velocity : {"reference", "rest"}
+        ``u(0)``: the reference velocities at t = 0, or zero (docs/model.md §10.6).
+    mpc : MPCSettings
+        Posture controller settings (paper defaults).
+    smc : SMCSettings
+        Torque controller settings (paper defaults, disturbance unknown).
+    disturbance : Disturbance
+        The disturbance ``τd(t)`` (default: eq. 47).
+    seed : int
+        Seed of every random draw of the run (disturbance noise).
+    plant_step : float
+        Step of the plant integrator and rate of the SMC [s] (default 1 ms); ``mpc.T`` must be an
+        integer multiple of it.
+    divergence_bound : float
+        The run stops as diverged when the distance of P from its reference exceeds this [m].
+    model_params : VehicleParams or None
+        The controller's model of the vehicle, if different from the plant (model mismatch).
+    faults : Faults
+        Faults to inject (sensor noise and delay, actuator limits, model scaling, QP failures);
+        none by default.
+    """
+
+    vehicle: str | VehicleModel = "active"
+    params: VehicleParams | None = None
+    path: Path = field(default_factory=Lotus)
+    planner: str = "paper"
+    duration: float = 80.0
+    initial_error: tuple[float, ...] = PAPER_INITIAL_ERROR
+    initial_velocity: str = "reference"
+    mpc: MPCSettings = field(default_factory=MPCSettings)
+    smc: SMCSettings = field(default_factory=SMCSettings)
+    disturbance: Disturbance = field(default_factory=PaperDisturbance)
+    seed: int = 0
+    plant_step: float = 1e-3
+    divergence_bound: float = 5.0
+    model_params: VehicleParams | None = None
+    faults: Faults = field(default_factory=Faults)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.faults, Faults):
+            raise SettingsError(f"Scenario.faults = {self.faults!r} is invalid: must be Faults")
+        self._resolve_vehicle()
+        _choice("planner", self.planner, PLANNERS)
+        _choice("initial_velocity", self.initial_velocity, INITIAL_VELOCITIES)
+        if not isinstance(self.params, VehicleParams):
+            raise SettingsError(
+                f"Scenario.params = {self.params!r} is invalid: must be a VehicleParams"
+            )
+        if self.model_params is not None and not isinstance(self.model_params, VehicleParams):
+            raise SettingsError(
+                f"Scenario.model_params = {self.model_params!r} is invalid: must be None or a "
+                "VehicleParams"
+            )
+        if not isinstance(self.mpc, MPCSettings):
+            raise SettingsError(f"Scenario.mpc = {self.mpc!r} is invalid: must be MPCSettings")
+        if not isinstance(self.smc, SMCSettings):
+            raise SettingsError(f"Scenario.smc = {self.smc!r} is invalid: must be SMCSettings")
+        if not isinstance(self.disturbance, Disturbance):
+            raise SettingsError(
+                f"Scenario.disturbance = {self.disturbance!r} is invalid: must be a Disturbance"
+            )
+        if not hasattr(self.path, "evaluate"):
+            raise SettingsError(
+                f"Scenario.path = {self.path!r} is invalid: must be a trailersim.paths path"
+            )
+        object.__setattr__(self, "duration", _number("duration", self.duration, positive=True))
+        h = _number("plant_step", self.plant_step, positive=True)
+        object.__setattr__(self, "plant_step", h)
+        if self.duration < self.mpc.T:
+            raise SettingsError(
+                f"Scenario.duration = {self.duration:g} s is invalid: it must be at least one "
+                f"MPC sample (mpc.T = {self.mpc.T:g} s)"
+            )
+        samples = self.duration / h
+        if samples > MAX_SAMPLES:
+            raise SettingsError(
+                f"Scenario.duration = {self.duration:g} s is too long for plant_step = {h:g} s: "
+                f"{samples:.3g} samples exceed the limit of {MAX_SAMPLES:.0e} (every sample is "
+                "recorded); shorten the run or split it"
+            )
+        ratio = self.mpc.T / h
+        if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * ratio or (
+            round(ratio) < 1
+        ):
+            raise SettingsError(
+                f"Scenario.plant_step = {h} is invalid: the MPC sample time T = {self.mpc.T} s "
+                "must be an integer multiple of it (e.g. 1e-3 or 5e-4)"
+            )
+        object.__setattr__(
+            self, "divergence_bound", _number("divergence_bound", self.divergence_bound,
+                                              positive=True)
+        )
+        e0 = self.initial_error
+        nq = self.model.n_q
+        try:
+            bad = isinstance(e0, (str, bytes)) or np.ndim(e0) != 1 or len(e0) != nq
+        except (TypeError, ValueError):  # no length, or a ragged nesting
+            bad = True
+        if not bad:
+            bad = any(isinstance(x, (bool, np.bool_)) or not isinstance(
+                x, (int, float, np.integer, np.floating)) for x in e0)
+        if not bad:
+            try:
+                e0 = tuple(float(x) for x in e0)
+            except OverflowError:
+                bad = True
+        if bad or not all(math.isfinite(x) for x in e0):
+            raise SettingsError(
+                f"Scenario.initial_error = {self.initial_error!r} is invalid: give {nq} finite "
+                f"numbers {list(self.model.q_names)}, errors in the reference frame "
+                "(m, m, rad, rad)"
+            )
+        object.__setattr__(self, "initial_error", e0)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or (
+            self.seed < 0
+        ):
+            raise SettingsError(
+                f"Scenario.seed = {self.seed!r} is invalid: must be an integer >= 0"
+            )
+
+    @classmethod
+    def paper(cls, vehicle: str | VehicleModel = "active", **changes) -> Scenario:
+        """The experiment of Section 6: lotus path, qe(0) = [−0.4, −0.2, π/5, π/20], 80 s,
+        eq. 47's disturbance, the paper's MPC and SMC settings (disturbance unknown to the SMC
+        unless ``smc=SMCSettings(known_disturbance=True)``)."""
+        return cls(vehicle=vehicle).replace(**changes) if changes else cls(vehicle=vehicle)
+
+    def _resolve_vehicle(self) -> None:
+        """``vehicle`` a registered name or a model; ``params`` defaulting to the model's."""
+        v = self.vehicle
+        if isinstance(v, VehicleModel):
+            if self.params is None:
+                object.__setattr__(self, "params", v.params)
+            elif self.params != v.params:
+                raise SettingsError(
+                    "Scenario.params differs from Scenario.vehicle.params: give the parameters "
+                    "once (vehicle=model.with_params(p), or params=None)")
+        elif isinstance(v, str) and v in VEHICLES:
+            if self.params is None:
+                object.__setattr__(self, "params", VehicleParams.paper())
+        else:
+            raise SettingsError(
+                f"Scenario.vehicle = {v!r} is invalid: choose one of {tuple(VEHICLES)} or give a "
+                "trailersim.model.VehicleModel instance")
+
+    def replace(self, **changes) -> Scenario:
+        """A modified copy (validated); unknown fields are refused. With a model instance as the
+        vehicle, new ``params`` go into the model, and a new model brings its own ``params``."""
+        if "params" in changes and not isinstance(changes["params"], VehicleParams):
+            raise SettingsError(
+                f"Scenario.params = {changes['params']!r} is invalid: must be a VehicleParams")
+        if isinstance(changes.get("vehicle"), VehicleModel) and "params" not in changes:
+            changes["params"] = None
+        elif "params" in changes and "vehicle" not in changes and isinstance(
+                self.vehicle, VehicleModel) and isinstance(changes["params"], VehicleParams):
+            changes["vehicle"] = self.vehicle.with_params(changes["params"])
+        return checked_replace(self, changes)
+
+    @property
+    def model(self) -> VehicleModel:
+        """The plant's model (``vehicle`` with ``params``)."""
+        return vehicle_model(self.vehicle, self.params)
+
+    @property
+    def vehicle_name(self) -> str:
+        """The vehicle's name (the registered name, or the model's ``name``)."""
+        return self.vehicle if isinstance(self.vehicle, str) else self.vehicle.name
+
+    def make_vehicle(self, params: VehicleParams | None = None) -> VehicleModel:
+        """The vehicle model of this scenario with ``params`` (default: the plant's)."""
+        return vehicle_model(self.vehicle, params if params is not None else self.params)
+
+    def controller_params(self) -> VehicleParams:
+        """The parameters of the controller's model: ``model_params`` (or the plant's), with the
+        masses and inertias scaled by ``faults.model_mass_scale``."""
+        base = self.model_params if self.model_params is not None else self.params
+        return self.faults.model_params(base)
+
+    def make_reference(self) -> ReferenceTrajectory:
+        """The reference trajectory of this scenario (validated over the run, plus the MPC's
+        look-ahead when the hitch-angle limit needs future reference values)."""
+        horizon = self.duration
+        if self.mpc.hitch_angle_limit is not None:
+            horizon += self.mpc.Np * self.mpc.T
+        return ReferenceTrajectory(self.path, self.params, planner=self.planner, duration=horizon)

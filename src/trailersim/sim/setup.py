@@ -1,0 +1,102 @@
+"""What both engines prepare before a run: the time grid, the reference on it, the disturbance,
+the sensor-noise draws, the initial state, and the records every run keeps."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RunSetup", "prepare", "reference_grid"]
+
+_REF_CACHE: dict = {}
+
+
+def reference_grid(sc, t: np.ndarray):
+    """The reference at the plant's time grid; cached per (path, d, planner, horizon, grid), since
+    the active and the passive run of an experiment share it.
+
+    Returns ``(reference, q_ref (N, 4), u_ref (N, 3), u_dot_ref (N, 3), trailer_ref (N, 2))``,
+    the arrays read-only.
+    """
+    try:
+        key = (sc.path, sc.params.d, sc.planner, sc.duration, sc.mpc.hitch_angle_limit is not None,
+               sc.mpc.Np * sc.mpc.T, t.size, sc.plant_step)
+        hash(key)
+    except TypeError:
+        key = None
+    if key is not None and key in _REF_CACHE:
+        return _REF_CACHE[key]
+    ref = sc.make_reference()
+    r = ref.at(t)
+    arrays = (
+        ref,
+        np.ascontiguousarray(np.column_stack([r.x, r.y, r.phi, r.theta])),
+        np.ascontiguousarray(np.column_stack([r.v, r.w1, r.w2])),
+        np.ascontiguousarray(np.column_stack([r.v_dot, r.w1_dot, r.w2_dot])),
+        np.ascontiguousarray(np.column_stack([r.x2, r.y2])),
+    )
+    for a in arrays[1:]:
+        a.setflags(write=False)
+    if key is not None:
+        if len(_REF_CACHE) > 8:
+            _REF_CACHE.clear()
+        _REF_CACHE[key] = arrays
+    return arrays
+
+
+@dataclass
+class RunSetup:
+    """The prepared run (see :func:`prepare`)."""
+
+    plant: object  # the plant's VehicleModel
+    model: object  # the controller's VehicleModel (model mismatch, scaled masses)
+    h: float  # plant step [s]
+    K: int  # plant steps per MPC sample (T / h)
+    n_mpc: int  # MPC samples in the run
+    N: int  # samples recorded, t = 0 … n_mpc T
+    t: np.ndarray
+    reference: object
+    q_ref: np.ndarray
+    u_ref: np.ndarray
+    udot_ref: np.ndarray
+    trailer_ref: np.ndarray
+    tau_d_all: np.ndarray  # (N, 3) the specified disturbance
+    NQ: np.ndarray  # (N, n_q) sensor noise on q
+    NU: np.ndarray  # (N, n_u) sensor noise on u
+    delay: int  # measurement delay in plant steps
+    x0: np.ndarray  # initial state [q; u]
+    tau_lim: np.ndarray
+    rate_lim: np.ndarray
+
+
+def prepare(sc) -> RunSetup:
+    """Prepare ``sc`` (a validated Scenario) for either engine."""
+    plant = sc.make_vehicle()
+    model = sc.make_vehicle(sc.controller_params())
+    m, nq = plant.n_u, plant.n_q
+    h = sc.plant_step
+    T = sc.mpc.T
+    K = int(round(T / h))
+    n_mpc = int(math.floor(sc.duration / T + 1e-9))
+    N = n_mpc * K + 1
+    t = np.arange(N) * h
+    ref, q_ref, u_ref, udot_ref, trailer_ref = reference_grid(sc, t)
+    tau_d_all = np.ascontiguousarray(sc.disturbance.sample(t, sc.seed))
+    fl = sc.faults
+    NQ = np.zeros((N, nq))
+    NU = np.zeros((N, m))
+    if any(fl.q_noise_std) or any(fl.u_noise_std[:m]):  # its own seeded stream
+        rng = np.random.default_rng([sc.seed, 1])
+        NQ = rng.normal(size=(N, nq)) * np.asarray(fl.q_noise_std)
+        NU = rng.normal(size=(N, m)) * np.asarray(fl.u_noise_std[:m])
+    delay = int(round(fl.measurement_delay / h))
+    x0 = np.empty(nq + m)
+    x0[:nq] = plant.from_posture_error(q_ref[0], sc.initial_error)  # docs/model.md §10.6
+    x0[nq:] = plant.reference_inputs(u_ref[0]) if sc.initial_velocity == "reference" else 0.0
+    tau_lim = np.asarray(fl.torque_limit[:m] if fl.torque_limit else np.full(m, np.inf))
+    rate_lim = np.asarray(fl.torque_rate_limit[:m] if fl.torque_rate_limit
+                          else np.full(m, np.inf))
+    return RunSetup(plant, model, h, K, n_mpc, N, t, ref, q_ref, u_ref, udot_ref, trailer_ref,
+                    tau_d_all, NQ, NU, delay, x0, tau_lim, rate_lim)
