@@ -28,6 +28,8 @@ VARIANTS = {
     "limits-untold-passive": dict(vehicle="passive", faults=Faults(torque_limit=0.2)),
     "mismatch": dict(faults=Faults(model_mass_scale=1.2),
                      disturbance=Sinusoid((0.1, 0.02, 0.02), omega=2.0)),
+    "hitch-angle-limit": dict(mpc=MPCSettings(hitch_angle_limit=0.3)),
+    "known-disturbance-passive": dict(vehicle="passive", smc=SMCSettings(known_disturbance=True)),
     "circle-soft-bounds": dict(path=Circle(radius=1.0, speed=0.15),
                                mpc=MPCSettings(soft_ubar_bounds=True, ubar_max=(0.2, 1.2, 1.2))),
 }

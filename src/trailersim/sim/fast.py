@@ -132,18 +132,17 @@ def run_fast(sc, fail_mpc_at=()) -> SimulationResult:
                 q_ref, cs_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
                 sc.divergence_bound)
             if code == _kernels.NAN:
-                status, message = Status.NAN, f"the state became NaN/inf at t = {t[last + 1]:.3f} s"
+                status = Status.NAN
+                message = Status.explain(status, t[last + 1])
                 break
             if code == _kernels.DIVERGED:
                 status = Status.DIVERGED
-                message = (f"P left its reference by more than divergence_bound = "
-                           f"{sc.divergence_bound} m at t = {t[last + 1]:.3f} s")
+                message = Status.explain(status, t[last + 1], sc.divergence_bound)
                 break
     except KeyboardInterrupt:
         status = Status.INTERRUPTED
         # ``last`` is the end of the last completed segment: everything up to it is recorded
-        message = (f"interrupted by the user; the result holds the run up to "
-                   f"t = {t[max(last, 0)]:.3f} s")
+        message = Status.explain(status, t[max(last, 0)])
     compute_time = time.perf_counter() - start
 
     n = last + 1

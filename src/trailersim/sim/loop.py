@@ -116,21 +116,21 @@ def run_loop(sc, controller) -> SimulationResult:
                 with np.errstate(all="ignore"):
                     qn, un = rk4_step(plant, x[:nq], x[nq:], tau, tau_d, h)
             except (ValueError, OverflowError):  # math.cos(inf) and the like: a NaN state
-                status, message = Status.NAN, f"the state became NaN/inf at t = {t[j + 1]:.3f} s"
+                status = Status.NAN
+                message = Status.explain(status, t[j + 1])
                 break
             x = np.concatenate([qn, un])
             if not np.all(np.isfinite(x)):
-                status, message = Status.NAN, f"the state became NaN/inf at t = {t[j + 1]:.3f} s"
+                status = Status.NAN
+                message = Status.explain(status, t[j + 1])
                 break
             if math.hypot(x[0] - q_ref[j + 1, 0], x[1] - q_ref[j + 1, 1]) > sc.divergence_bound:
                 status = Status.DIVERGED
-                message = (f"P left its reference by more than divergence_bound = "
-                           f"{sc.divergence_bound} m at t = {t[j + 1]:.3f} s")
+                message = Status.explain(status, t[j + 1], sc.divergence_bound)
                 break
     except KeyboardInterrupt:
         status = Status.INTERRUPTED
-        message = (f"interrupted by the user; the result holds the run up to "
-                   f"t = {t[max(last, 0)]:.3f} s")
+        message = Status.explain(status, t[max(last, 0)])
     compute_time = time.perf_counter() - start
 
     n = last + 1

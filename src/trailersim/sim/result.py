@@ -21,6 +21,18 @@ class Status:
     INTERRUPTED = "interrupted"  # Ctrl-C
     ALL = (OK, DIVERGED, NAN, SOLVER_FAILED, CONTROLLER_FAILED, INTERRUPTED)
 
+    @staticmethod
+    def explain(status: str, t: float, divergence_bound: float = 0.0) -> str:
+        """The message of a run that ended with ``status`` at time ``t`` (both engines)."""
+        if status == Status.NAN:
+            return f"the state became NaN/inf at t = {t:.3f} s"
+        if status == Status.DIVERGED:
+            return (f"P left its reference by more than divergence_bound = {divergence_bound} m "
+                    f"at t = {t:.3f} s")
+        if status == Status.INTERRUPTED:
+            return f"interrupted by the user; the result holds the run up to t = {t:.3f} s"
+        return "completed"
+
 
 #: Records of the paper's controller (Cascade of MPCPosture and SlidingModeTorque) that the result
 #: exposes as attributes, read from ``result.info``: per plant step ``uc`` (desired velocities),
