@@ -334,9 +334,8 @@ def error_model(vr: float, w1r: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     A[1, 2] = vr
     B = np.zeros((n, n - 1))
     B[0, 0] = 1.0
-    B[2, 1] = 1.0
-    if n == 4:
-        B[3, 2] = 1.0
+    for i in range(1, n - 1):  # w1 turns ephi; each further input turns its heading (etheta)
+        B[i + 1, i] = 1.0
     return A, B
 
 

@@ -127,7 +127,7 @@ class SMCController:
         self._sigma = np.asarray(s.switching_gain[:m])
         self._k = np.asarray(s.reaching_gain[:m])
         # N̄ is constant for both vehicles (eq. 8): invert it once
-        q0 = np.zeros(4)
+        q0 = np.zeros(model.n_q)
         _, _, Nbar = model.reduced_matrices(q0, np.zeros(m))
         self._Nbar_inv = np.linalg.inv(Nbar)
         self.reset()
@@ -148,7 +148,7 @@ class SMCController:
 
         Parameters
         ----------
-        q : ndarray, shape (4,)
+        q : ndarray, shape (n_q,)
             Configuration (as measured) [m, m, rad, rad].
         u : ndarray, shape (m,)
             Velocities (as measured).
