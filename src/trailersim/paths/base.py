@@ -1,0 +1,113 @@
+"""The path protocol of :mod:`trailersim.paths` and the validation helpers its paths share.
+
+:class:`Path` is what the reference planner needs from a path of the tractor point P (the
+contract is in the docstring of :mod:`trailersim.paths`); the helpers turn a constructor argument
+into a float or a point, or raise :class:`~trailersim.errors.PathError` naming the field, the
+value and the valid range.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from trailersim._validate import real_array as _real_array
+from trailersim.errors import PathError
+
+__all__ = ["N_DERIVATIVES", "Path"]
+
+#: Number of derivative orders a path returns (0..4).
+N_DERIVATIVES = 5
+
+
+@runtime_checkable
+class Path(Protocol):
+    """What the reference planner needs from a path of the tractor point P.
+
+    Any object with ``evaluate`` and ``duration`` qualifies for the reference planner (duck
+    typing); the concrete paths of :mod:`trailersim.paths` also subclass it to inherit
+    :meth:`position` and :meth:`describe`. (``isinstance(obj, Path)`` checks all four members.)
+
+    Attributes
+    ----------
+    duration : float or None
+        Natural time span of the path from ``t = 0`` [s], or ``None`` if the path is unbounded
+        (then the reference needs an explicit duration).
+    """
+
+    @property
+    def duration(self) -> float | None:  # pragma: no cover - protocol member
+        """Natural time span from t = 0 [s], or None when unbounded."""
+        ...
+
+    def evaluate(self, t: ArrayLike) -> np.ndarray:  # pragma: no cover - protocol member
+        """Position of P and its time derivatives of orders 0..4.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) [s]. Any real value (the path is defined outside ``[0, duration]`` too).
+
+        Returns
+        -------
+        ndarray, shape ``np.shape(t) + (5, 2)``
+            ``[..., k, :]`` is the k-th time derivative of ``(x, y)`` [m/s^k].
+        """
+        ...
+
+    def position(self, t: ArrayLike) -> np.ndarray:
+        """Position of P, shape ``np.shape(t) + (2,)`` [m]."""
+        return self.evaluate(t)[..., 0, :]
+
+    def describe(self) -> str:
+        """One line describing the path, for logs."""
+        return repr(self)
+
+
+# --------------------------------------------------------------------------------------------
+# validation helpers
+
+
+def _real(owner: str, name: str, value: object) -> float:
+    """``value`` as a finite float, or PathError naming ``owner.name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise PathError(f"{owner}.{name} must be a finite real number, got {value!r}")
+    try:
+        out = float(value)
+    except OverflowError:  # an int beyond the float range
+        out = math.inf
+    if not math.isfinite(out):
+        raise PathError(f"{owner}.{name} must be a finite real number, got {value!r}")
+    return out
+
+
+def _positive(owner: str, name: str, value: object, unit: str) -> float:
+    out = _real(owner, name, value)
+    if out <= 0.0:
+        raise PathError(f"{owner}.{name} must be > 0 {unit}, got {value!r}")
+    return out
+
+
+def _nonnegative(owner: str, name: str, value: object, unit: str) -> float:
+    out = _real(owner, name, value)
+    if out < 0.0:
+        raise PathError(f"{owner}.{name} must be >= 0 {unit}, got {value!r}")
+    return out
+
+
+def _point(owner: str, name: str, value: object) -> tuple[float, float]:
+    arr = _real_array(value)
+    if arr is None:
+        raise PathError(f"{owner}.{name} must be a point (x, y) [m], got {value!r}")
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise PathError(f"{owner}.{name} must be a finite point (x, y) [m], got {value!r}")
+    return (float(arr[0]), float(arr[1]))
+
+
+def _set(obj: object, name: str, value: object) -> None:
+    """Assign to a frozen dataclass field (normalisation in ``__post_init__``)."""
+    object.__setattr__(obj, name, value)
