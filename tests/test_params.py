@@ -54,7 +54,7 @@ def test_paper_preset_is_table_3():
 
 def test_derived_quantities_match_the_paper():
     # The paper states m0 = 2.49 kg, A = 0.356 kg m, I_phi = 0.00673 kg m^2,
-    # I_theta = 0.143924 kg m^2 (text after appendix eq. 54; SPEC section 1).
+    # I_theta = 0.143924 kg m^2 (text after appendix eq. 54; docs/model.md §1).
     p = VehicleParams.paper()
     assert math.isclose(p.m0, 2.49, rel_tol=1e-12)
     assert math.isclose(p.A, 0.356, rel_tol=1e-12)

@@ -222,7 +222,7 @@ def test_lotus_trailer_point_on_path(lotus_refs):
     )
     assert dist["exact"].max() < 1e-6
     assert dist["paper"].max() > 1e-4
-    # SPEC section 11: "a few centimetres" (measured 0.0292 m)
+    # docs/model.md §11.3: "up to 2.92 cm" (measured 0.0292 m)
     assert 0.01 < dist["paper"].max() < 0.05
 
 

@@ -38,7 +38,7 @@ def test_paper_experiment_converges(paper_run):
 
 def test_active_articulation_keeps_the_trailer_on_the_path(paper_run):
     """The paper's qualitative claim: the trailer index and the swept path are far smaller with
-    active articulation (SPEC §11: the tractors track almost identically)."""
+    active articulation (docs/model.md §11.4: the tractors track almost identically)."""
     ma, mp = paper_run.metrics["active"], paper_run.metrics["passive"]
     for reading in ("signed_area", "iae"):
         assert ma[reading]["er"] < 0.5 * mp[reading]["er"]
@@ -89,7 +89,8 @@ def test_same_seed_same_numbers_other_seed_other_numbers():
 
 
 def test_known_disturbance_is_cancelled_exactly():
-    """SPEC §11: with τ̂d = τd the closed-loop states are those without disturbance."""
+    """docs/model.md §11.1: with τ̂d = τd the closed-loop states are those without the
+    disturbance."""
     base = Scenario.paper(duration=6.0, smc=SMCSettings(known_disturbance=True),
                           disturbance=PaperDisturbance(start=1.0, end=4.0))
     with_d = simulate(base)
@@ -137,8 +138,8 @@ def test_divergence_is_reported_with_partial_result():
 
 
 def test_circle_steady_state_hitch_angles():
-    """SPEC §11: on a circle of radius R the active hitch angle settles at arcsin(d/2R), the
-    passive one at arcsin(d/R)."""
+    """docs/model.md §11.5: on a circle of radius R the active hitch angle settles at
+    arcsin(d/2R), the passive one at arcsin(d/R)."""
     R, d = 1.0, 0.4
     path = Circle(radius=R, speed=0.15)
     for vehicle, want in (("active", math.asin(d / (2 * R))), ("passive", math.asin(d / R))):

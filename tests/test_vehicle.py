@@ -127,7 +127,7 @@ def symbolic_model():
         "G_active": G_active,
         "G_passive": G_passive,
     }
-    # Reduced models, eq. 8: S and S_p as in SPEC section 2, Mbar = S^T M S,
+    # Reduced models, eq. 8: S and S_p as in docs/model.md §2, Mbar = S^T M S,
     # Cbar = S^T (M S_dot + C S) with S_dot along q_dot = S u, Nbar = S^T N.
     u3 = sp.Matrix(sp.symbols("v w1 w2", real=True))
     S_a = sp.Matrix([[sp.cos(phi), 0, 0], [sp.sin(phi), 0, 0], [0, 1, 0], [0, 0, 1]])
@@ -240,7 +240,8 @@ def test_coriolis_vector_matches_lagrangian(params):
 
 @param_sets
 def test_C_is_the_christoffel_matrix(params):
-    # SPEC's C is in fact the Christoffel-symbol choice (reported, not assumed by other tests).
+    # The C of docs/model.md §3 is in fact the Christoffel-symbol choice (reported, not assumed
+    # by other tests).
     veh = ActiveVehicle(params)
     rng = np.random.default_rng(4)
     for _ in range(N_STATES):
@@ -336,7 +337,7 @@ def test_derivatives_match_constrained_lagrange_equations(kind, params):
 
 @param_sets
 def test_passive_reduced_closed_form_of_spec(params):
-    # SPEC section 3 states M̄_p, C̄_p in closed form; the code must agree with it too.
+    # docs/model.md §3 states M̄_p, C̄_p in closed form; the code must agree with it too.
     veh = PassiveVehicle(params)
     p = params
     for q, u, _, _ in random_states(10, 2):
@@ -547,7 +548,7 @@ def test_straight_towing_closed_form(kind, params):
 def test_passive_steady_circle_hitch_angle(R):
     # Kinematics q_dot = S_p(q) u with v, w1 constant: the hitch angle obeys
     # psi_dot = w1 - (v/d) sin(psi) and settles at arcsin(d / R), R = v / w1, with the trailer
-    # axle on a circle of radius sqrt(R^2 - d^2) about the tractor's centre (SPEC section 11).
+    # axle on a circle of radius sqrt(R^2 - d^2) about the tractor's centre (docs/model.md §11.5).
     from scipy.integrate import solve_ivp
 
     veh = PassiveVehicle()
