@@ -1,7 +1,7 @@
 """Error indices of the paper (eqs. 48–49) and further measures of a closed-loop run.
 
 The paper defines (Section 6) ``|e|`` as "the absolute value of the area between the error curve
-and the time axis". That reads two ways which differ a lot on oscillating errors (SPEC §10.1), so
+and the time axis". That reads two ways which differ a lot on oscillating errors (docs/model.md §10.1), so
 both are reported, named plainly:
 
 - ``signed_area``: ``|∫ e dt|``, the absolute value of the signed area;
@@ -23,7 +23,7 @@ Beyond the paper: RMS, largest and final-window errors, the hitch-angle error, t
 largest distance from the reference path, the swept-path width, peak torques, the MPC's
 largest ``|ū|`` and ``|Δū|``, QP statistics, and — for the passive trailer — the errors against
 its natural reference (the trailer a passive hitch drags behind a tractor that follows P_r
-exactly, SPEC §10.5).
+exactly, docs/model.md §10.5).
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
         The run.
     transient : float
         Time [s] after which the swept-path width and trailer offset are measured (the initial
-        error of the paper's experiment takes tens of seconds to vanish, SPEC §11).
+        error of the paper's experiment takes tens of seconds to vanish, docs/model.md §11.6).
     final_window : float
         Length [s] of the final window over which ``final_window_rms`` is taken.
 

@@ -58,7 +58,7 @@ def run_paper(seed: int = 0, known_disturbance: bool = False, **changes) -> Pape
     seed : int
         Seed of the disturbance's random part (eq. 47).
     known_disturbance : bool
-        Use the paper's torque law with the true disturbance (``τ̂d = τd``), see SPEC §11.
+        Use the paper's torque law with the true disturbance (``τ̂d = τd``), see docs/model.md §11.1.
     **changes
         Further :class:`Scenario` fields to change in both runs (e.g. ``duration``).
 

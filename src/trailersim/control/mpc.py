@@ -19,7 +19,7 @@ with ``H = 2 (Θᵀ Q Θ + R)`` and ``g = 2 Θᵀ Q (Ψ ξ)``. The first move is
 desired velocities for the dynamic level follow from eq. 29 (see :func:`desired_velocities`).
 
 The passive vehicle has no trailer input: the same controller runs on ``(ex, ey, ephi)`` with
-inputs ``(v, w1)`` (SPEC §10.5).
+inputs ``(v, w1)`` (docs/model.md §10.5).
 
 The slack ``ε`` (eq. 25) enters no constraint of the paper's formulation, so it is inert there.
 Here it softens optional limits — the ū bounds (``soft_ubar_bounds``) and a bound on the predicted
@@ -345,7 +345,8 @@ def desired_velocities(
     """Desired velocities for the dynamic level (eq. 29).
 
     ``vc = (ū1 + vr) / cos(ephi)``, ``w1c = ū2 + w1r``, ``w2c = ū3 + w2r``. The division by
-    ``cos(ephi)`` is guarded (SPEC §10.7): ``cos(ephi)`` is kept at least ``cos_min`` in magnitude.
+    ``cos(ephi)`` is guarded (docs/model.md §10.7): ``cos(ephi)`` is kept at least ``cos_min`` in
+    magnitude.
     """
     c = math.cos(ephi)
     if abs(c) < cos_min:

@@ -10,9 +10,9 @@ which the reduced model ``M̄ u̇ + C̄ u + τd = N̄ τ`` (eq. 9) turns into th
 
     τ = N̄⁻¹ [ M̄ u̇_des + C̄ u + τ̂d ].
 
-The paper puts the true disturbance into the law (``τ̂d = τd``), which cancels it exactly (SPEC §11);
-here the disturbance is unknown by default (``τ̂d = 0``) and the robust term carries it.
-``known_disturbance=True`` restores the paper's law. With ``V = ½ sᵀ s``,
+The paper puts the true disturbance into the law (``τ̂d = τd``), which cancels it exactly
+(docs/model.md §11.1); here the disturbance is unknown by default (``τ̂d = 0``) and the robust
+term carries it. ``known_disturbance=True`` restores the paper's law. With ``V = ½ sᵀ s``,
 ``V̇ = −Σ σ_i s_i tanh(s_i) − Σ k_i s_i² ≤ 0`` when the model is exact (Theorem 1).
 
 The controller keeps one piece of state, the integral ``∫ ε`` of the PI surfaces, advanced by the
@@ -66,9 +66,9 @@ class SMCSettings:
         k_i of the reaching law's proportional term [1/s] (paper: 1).
     known_disturbance : bool
         Put the true disturbance into the torque law (``τ̂d = τd``, the paper's eq. 33). Default
-        False: the controller does not know it (``τ̂d = 0``), see SPEC §11.
+        False: the controller does not know it (``τ̂d = 0``), see docs/model.md §11.1.
     ucdot : {"exact", "reference", "none"}
-        How ``u̇c`` is formed (SPEC §10.2). ``uc`` comes from the MPC at 10 Hz, so it jumps at the
+        How ``u̇c`` is formed (docs/model.md §10.2). ``uc`` comes from the MPC at 10 Hz, so it jumps at the
         samples; between samples ``ū`` is held and ``uc`` still varies through the reference and
         ``cos(ephi)``. "exact" (default) differentiates eq. 29 with ū held:
         ``v̇c = [v̇r cos eφ + (ū1 + vr) sin eφ ėφ] / cos² eφ`` with ``ėφ = w1 − w1r``,
@@ -97,7 +97,7 @@ class SMCSettings:
 
     @classmethod
     def paper(cls) -> SMCSettings:
-        """The paper's gains: φ_i = 15, σ_i = 10, k_i = 1, disturbance unknown (see SPEC §11)."""
+        """The paper's gains: φ_i = 15, σ_i = 10, k_i = 1, disturbance unknown (see docs/model.md §11.1)."""
         return cls()
 
     def replace(self, **changes) -> SMCSettings:
@@ -204,7 +204,7 @@ class SMCController:
         ephi_dot: float,
         cos_min: float = 0.1,
     ) -> np.ndarray:
-        """``u̇c`` by the rule chosen in :attr:`SMCSettings.ucdot` (SPEC §10.2).
+        """``u̇c`` by the rule chosen in :attr:`SMCSettings.ucdot` (docs/model.md §10.2).
 
         ``ref_udot`` is ``[v̇r, ẇ1r(, ẇ2r)]``.
         """
@@ -213,7 +213,7 @@ class SMCController:
         out = np.array(ref_udot, dtype=float)
         if mode == "exact":
             c = math.cos(ephi)
-            if abs(c) < cos_min:  # same guard as eq. 29 (SPEC §10.7); derivative of the clamp
+            if abs(c) < cos_min:  # same guard as eq. 29 (docs/model.md §10.7); derivative of the clamp
                 out[0] = ref_udot[0] / math.copysign(cos_min, c)
             else:
                 out[0] = (ref_udot[0] * c + (ubar0 + vr) * math.sin(ephi) * ephi_dot) / (c * c)

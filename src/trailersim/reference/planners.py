@@ -18,7 +18,7 @@ trailer is set as the chord of the *osculating* circle of the path at P, so that
 P and K lie on it. It needs ``|d w1_r / (2 v_r)| < 1`` (turning radius above d/2).
 ``K_r = P_r - d (cos theta_r, sin theta_r)`` (eq. 12) is exactly on the path only where the
 curvature is constant; on the paper's lotus it leaves the path by a few centimetres (measured in
-the tests: up to 2.92 cm, near t = 27.9 s; SPEC section 11).
+the tests: up to 2.92 cm, near t = 27.9 s; docs/model.md §11.3).
 
 ``planner="exact"`` (same-path planner): ``K_r = P(s*)`` with ``s* < t`` the latest earlier time at
 which the chord distance ``|P(t) - P(s*)|`` equals d, and ``theta_r`` the direction of that chord,
