@@ -68,8 +68,8 @@ class SMCSettings:
         Put the true disturbance into the torque law (``τ̂d = τd``, the paper's eq. 33). Default
         False: the controller does not know it (``τ̂d = 0``), see docs/model.md §11.1.
     ucdot : {"exact", "reference", "none"}
-        How ``u̇c`` is formed (docs/model.md §10.2). ``uc`` comes from the MPC at 10 Hz, so it jumps at the
-        samples; between samples ``ū`` is held and ``uc`` still varies through the reference and
+        How ``u̇c`` is formed (docs/model.md §10.2). ``uc`` comes from the MPC at 10 Hz, so it
+        jumps at the samples; between samples ``ū`` is held and ``uc`` still varies through the reference and
         ``cos(ephi)``. "exact" (default) differentiates eq. 29 with ū held:
         ``v̇c = [v̇r cos eφ + (ū1 + vr) sin eφ ėφ] / cos² eφ`` with ``ėφ = w1 − w1r``,
         ``ẇ1c = ẇ1r``, ``ẇ2c = ẇ2r``; "reference" uses ``[v̇r, ẇ1r, ẇ2r]``; "none" uses 0. The
