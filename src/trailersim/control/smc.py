@@ -69,8 +69,8 @@ class SMCSettings:
         False: the controller does not know it (``τ̂d = 0``), see docs/model.md §11.1.
     ucdot : {"exact", "reference", "none"}
         How ``u̇c`` is formed (docs/model.md §10.2). ``uc`` comes from the MPC at 10 Hz, so it
-        jumps at the samples; between samples ``ū`` is held and ``uc`` still varies through the reference and
-        ``cos(ephi)``. "exact" (default) differentiates eq. 29 with ū held:
+        jumps at the samples; between samples ``ū`` is held and ``uc`` still varies through the
+        reference and ``cos(ephi)``. "exact" (default) differentiates eq. 29 with ū held:
         ``v̇c = [v̇r cos eφ + (ū1 + vr) sin eφ ėφ] / cos² eφ`` with ``ėφ = w1 − w1r``,
         ``ẇ1c = ẇ1r``, ``ẇ2c = ẇ2r``; "reference" uses ``[v̇r, ẇ1r, ẇ2r]``; "none" uses 0. The
         jumps at the samples are left to the PI surface in all three.
