@@ -97,7 +97,8 @@ class SMCSettings:
 
     @classmethod
     def paper(cls) -> SMCSettings:
-        """The paper's gains: φ_i = 15, σ_i = 10, k_i = 1, disturbance unknown (see docs/model.md §11.1)."""
+        """The paper's gains: φ_i = 15, σ_i = 10, k_i = 1, disturbance unknown (see docs/model.md
+        §11.1)."""
         return cls()
 
     def replace(self, **changes) -> SMCSettings:
