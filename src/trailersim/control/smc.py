@@ -214,7 +214,7 @@ class SMCController:
         out = np.array(ref_udot, dtype=float)
         if mode == "exact":
             c = math.cos(ephi)
-            if abs(c) < cos_min:  # same guard as eq. 29 (docs/model.md §10.7); derivative of the clamp
+            if abs(c) < cos_min:  # eq. 29's guard (docs/model.md §10.7); derivative of the clamp
                 out[0] = ref_udot[0] / math.copysign(cos_min, c)
             else:
                 out[0] = (ref_udot[0] * c + (ubar0 + vr) * math.sin(ephi) * ephi_dot) / (c * c)
