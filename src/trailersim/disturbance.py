@@ -145,8 +145,8 @@ class PaperDisturbance(Disturbance):
         τd3 = 0.05 + 0.1 sin(0.05 t) + 0.01 ρ3
 
     and zero otherwise, with ``ρ_i`` uniform on [0, 1] (MATLAB ``rand``). The paper does not say
-    how often ρ is drawn (docs/model.md §10.6); here it is drawn every ``hold`` seconds from ``start``
-    (default 0.01 s) with a seeded generator.
+    how often ρ is drawn (docs/model.md §10.6); here it is drawn every ``hold`` seconds from
+    ``start`` (default 0.01 s) with a seeded generator.
 
     Attributes
     ----------
