@@ -1,8 +1,8 @@
 """Error indices of the paper (eqs. 48–49) and further measures of a closed-loop run.
 
 The paper defines (Section 6) ``|e|`` as "the absolute value of the area between the error curve
-and the time axis". That reads two ways which differ a lot on oscillating errors (docs/model.md §10.1), so
-both are reported, named plainly:
+and the time axis". That reads two ways which differ a lot on oscillating errors
+(docs/model.md §10.1), so both are reported, named plainly:
 
 - ``signed_area``: ``|∫ e dt|``, the absolute value of the signed area;
 - ``iae``: ``∫ |e| dt``, the integral of the absolute error.
