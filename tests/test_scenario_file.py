@@ -351,7 +351,7 @@ def test_run_command_writes_the_outputs(tmp_path):
     assert res.exit_code == 0, res.output
     assert "trailer index er" in res.output
     assert {p.name for p in out.iterdir()} == {"metrics.json", "timeseries_active.csv",
-                                               "scenario.toml"}
+                                               "scenario.toml", ".trailersim-files.json"}
     assert load_scenario(out / "scenario.toml") == Scenario.paper(duration=1.0)
     # the same run again is accepted, another one is refused without --force
     again = CliRunner().invoke(run, [str(EXAMPLES / "paper.toml"), "--out", str(out),

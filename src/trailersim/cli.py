@@ -3,11 +3,14 @@
 ``trailersim paper`` runs the experiment of Section 6 for both vehicles, prints Tables 4 and 5
 beside the paper's values and writes metrics, time series and Figs. 5–12.
 
-Bad input is reported in one or two lines, without a traceback, with exit status 2.
+Bad input is reported in one line, ``trailersim: error: …``, without a traceback, with exit
+status 2, before any work (the output folder included: it is created and proved writable first);
+Ctrl-C is one line and exit status 130 (see docs/robustness.md).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -15,18 +18,29 @@ from pathlib import Path
 import click
 
 from trailersim import __version__
-from trailersim.cli_types import SafePath
-from trailersim.errors import TrailersimError
+from trailersim.cli_types import INTERRUPTED, OneLineGroup, SafePath, Seconds, fail
+from trailersim.errors import SettingsError, TrailersimError
 
 __all__ = ["main"]
 
+def _interrupted(message: str) -> None:
+    """The Ctrl-C convention of every command: one line, exit status 130."""
+    click.echo(f"trailersim: interrupted; {message}", err=True)
+    sys.exit(INTERRUPTED)
 
-def _fail(message: str) -> None:
-    click.echo(f"trailersim: error: {message}", err=True)
-    sys.exit(2)
+
+def _check_duration(duration: float) -> None:
+    """Refuse a ``--duration`` the paper's scenario refuses (below one MPC sample, beyond the
+    plant-step limit), before any work."""
+    from trailersim.simulation import Scenario
+
+    try:
+        Scenario.paper(duration=duration)
+    except SettingsError as exc:
+        raise SettingsError(f"--duration {duration:g}: {exc}") from None
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="trailersim")
 def main() -> None:
     """Trajectory planning, MPC/SMC tracking control and simulation of active- and
@@ -41,7 +55,7 @@ def main() -> None:
 @click.option("--known-disturbance", is_flag=True,
               help="Use the paper's torque law with the true disturbance (τ̂d = τd); by default "
                    "the controller does not know it.")
-@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=80.0,
+@click.option("--duration", type=Seconds(), default=80.0,
               show_default=True, help="Simulated time [s] (the paper: 80).")
 @click.option("--no-figures", is_flag=True, help="Skip Figs. 5–12.")
 @click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
@@ -49,20 +63,24 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
           force: bool) -> None:
     """Run the paper's experiment (Section 6) for both vehicles and print Tables 4 and 5."""
     from trailersim.paper import format_tables, run_paper
-    from trailersim.report import check_out_dir, run_record, write_run
+    from trailersim.report import check_out_dir, release_out_dir, run_record, write_run
 
     run_id = run_record("paper", seed=seed, known_disturbance=known_disturbance,
                         duration=duration)
     t0 = time.perf_counter()
     try:
+        _check_duration(duration)
         check_out_dir(out, run_id, force)
+    except TrailersimError as exc:
+        fail(str(exc))
+    try:
         run = run_paper(seed=seed, known_disturbance=known_disturbance, duration=duration)
     except TrailersimError as exc:
-        _fail(str(exc))
+        release_out_dir(out)
+        fail(str(exc))
     except KeyboardInterrupt:
-        click.echo(f"trailersim: interrupted; nothing was written to {out}/ (files there are "
-                   "untouched)", err=True)
-        sys.exit(130)
+        release_out_dir(out)
+        _interrupted(f"nothing was written to {out}/ (files there are untouched)")
     compute = time.perf_counter() - t0
     metrics = dict(run.metrics)
     metrics["run"] = run_id
@@ -73,7 +91,12 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
         paths = write_run(out, {"active": run.active, "passive": run.passive}, metrics,
                           figures=None if no_figures else "paper")
     except TrailersimError as exc:
-        _fail(str(exc))
+        fail(str(exc))
+    except OSError as exc:  # the disk filled, the folder was removed meanwhile ...
+        fail(f"--out {out}: writing the results failed ({exc}); choose another folder")
+    except KeyboardInterrupt:
+        _interrupted(f"the files written so far are kept in {out}/; run the same command "
+                     "again to complete them")
     click.echo(f"\nsimulated 2 × {duration:g} s in {compute:.1f} s; wrote {len(paths)} files to "
                f"{out}/")
     for res in (run.active, run.passive):
@@ -88,7 +111,7 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
 @click.option("--out", "out", type=SafePath(path_type=Path),
               default=Path("results/robustness"), show_default=True,
               help="Folder for robustness.csv, robustness.json and robustness_summary.png.")
-@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=80.0,
+@click.option("--duration", type=Seconds(), default=80.0,
               show_default=True, help="Simulated time of every case [s].")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Processes (default: all cores).")
@@ -99,8 +122,8 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
     import csv
     import io
 
-    from trailersim.io import atomic_write_json, atomic_write_text
-    from trailersim.report import check_out_dir, run_record
+    from trailersim.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+    from trailersim.report import check_out_dir, release_out_dir, run_record, writing
     from trailersim.robustness import (
         CONVERGED_K_M,
         CONVERGED_P_M,
@@ -113,39 +136,53 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
 
     run_id = run_record("robustness", duration=duration)
     try:
+        _check_duration(duration)
+        cases = default_cases(duration=duration)
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
-        _fail(str(exc))
-    cases = default_cases(duration=duration)
-    with click.progressbar(length=len(cases), label="cases", file=sys.stderr) as bar:
-        done = [0]
+        fail(str(exc))
+    workers = min(workers or os.cpu_count() or 1, len(cases))
+    try:
+        with click.progressbar(length=len(cases), label="cases", file=sys.stderr) as bar:
+            done = [0]
 
-        def progress(i, n):
-            bar.update(i - done[0])
-            done[0] = i
+            def progress(i, n):
+                bar.update(i - done[0])
+                done[0] = i
 
-        rows = run_robustness(cases, workers=workers, progress=progress)
+            rows = run_robustness(cases, workers=workers, progress=progress)
+    except KeyboardInterrupt:
+        release_out_dir(out)
+        _interrupted(f"nothing was written to {out}/ (files there are untouched)")
     click.echo(format_table(rows))
-    out.mkdir(parents=True, exist_ok=True)
-    buf = io.StringIO()
-    keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in ("path", "case"), k))
-    writer = csv.DictWriter(buf, fieldnames=keys)
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(out / "robustness.csv", buf.getvalue())
-    fig = plot_summary(rows)
-    fig.savefig(buf2 := io.BytesIO(), format="png", dpi=110)
-    from trailersim.io import atomic_write_bytes
 
-    atomic_write_bytes(out / "robustness_summary.png", buf2.getvalue())
-    clean = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
-             for r in rows]
-    atomic_write_json(out / "robustness.json", {
-        "run": run_id,
-        "criteria": {"converged_P_rms_m": CONVERGED_P_M, "converged_K_rms_m": CONVERGED_K_M,
-                     "final_window_s": FINAL_WINDOW_S},
-        "cases": clean,
-    })
+    def write() -> list[Path]:
+        buf = io.StringIO()
+        keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in ("path", "case"), k))
+        writer = csv.DictWriter(buf, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+        paths = [atomic_write_text(out / "robustness.csv", buf.getvalue())]
+        fig = plot_summary(rows)
+        fig.savefig(png := io.BytesIO(), format="png", dpi=110)
+        paths.append(atomic_write_bytes(out / "robustness_summary.png", png.getvalue()))
+        clean = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
+                 for r in rows]
+        paths.append(atomic_write_json(out / "robustness.json", {  # last: marks completion
+            "run": run_id,
+            "criteria": {"converged_P_rms_m": CONVERGED_P_M, "converged_K_rms_m": CONVERGED_K_M,
+                         "final_window_s": FINAL_WINDOW_S},
+            "cases": clean,
+        }))
+        return paths
+
+    try:
+        writing(out, write)
+    except KeyboardInterrupt:
+        _interrupted(f"the files written so far are kept in {out}/; run the same command "
+                     "again to complete them")
+    except OSError as exc:
+        fail(f"--out {out}: writing the results failed ({exc}); choose another folder")
     click.echo(f"\nwrote robustness.csv, robustness.json, robustness_summary.png to {out}/")
 
 
@@ -160,9 +197,18 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> 
     same MPC in cvxpy and do-mpc (install them with: pip install '.[bench]')."""
     from trailersim.bench.suite import format_table, run_benchmarks
     from trailersim.io import atomic_write_json
+    from trailersim.report import prepare_out_file
 
-    result = run_benchmarks(quick=quick, peers=not no_peers, cli=not no_cli,
-                            progress=lambda line: click.echo(line, err=True))
+    if json_path is not None:
+        try:
+            prepare_out_file(json_path, "--json")
+        except TrailersimError as exc:
+            fail(str(exc))
+    try:
+        result = run_benchmarks(quick=quick, peers=not no_peers, cli=not no_cli,
+                                progress=lambda line: click.echo(line, err=True))
+    except KeyboardInterrupt:
+        _interrupted("no measurements were written")
     click.echo(format_table(result))
     if json_path is not None:
         atomic_write_json(json_path, result)

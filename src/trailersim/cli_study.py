@@ -100,7 +100,7 @@ def run(scenario_file: Path, out: Path | None, duration: float | None, no_figure
     if not result.ok:
         click.echo(f"warning: the run ended early: {result.status}: {result.message} (partial "
                    "results kept)", err=True)
-        sys.exit(1)
+        sys.exit(130 if result.status == "interrupted" else 1)
 
 
 @click.command()
@@ -135,6 +135,7 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
         study = load_study(study_file)
         if duration is not None:
             study = study.with_base({"duration": duration})
+        from trailersim.report import prepare_out_dir; prepare_out_dir(out)  # noqa: E702, I001
     except TrailersimError as exc:
         _fail(str(exc))
     engine = "dask" if scheduler else "processes"

@@ -45,6 +45,8 @@ __all__ = [
     "Window",
     "Sum",
     "Scaled",
+    "MIN_HOLD_S",
+    "MAX_DRAWS",
 ]
 
 
@@ -88,19 +90,62 @@ def _seed(owner: str, value) -> None:
         )
 
 
-def _uniform_draws(seed, t: np.ndarray, hold: float, start: float = 0.0) -> np.ndarray:
+#: Shortest ``hold`` of a random component [s]: a thousandth of the default plant step (1 ms).
+#: A shorter hold is finer than any plant step worth running, and its draw index overflows.
+MIN_HOLD_S = 1e-6
+#: Most random draws (of 3 numbers) one ``sample`` call may generate: the draws up to the last
+#: time asked for are generated in order (so they do not depend on the times asked for), in
+#: blocks, about 1 s for the limit; the memory is that of the times asked for.
+MAX_DRAWS = 100_000_000
+_BLOCK = 1 << 20
+
+
+def _hold(owner: str, value) -> float:
+    hold = _finite(owner, "hold", value, positive=True)
+    if hold < MIN_HOLD_S:
+        raise SettingsError(
+            f"{owner}.hold = {value!r} s is invalid: must be at least {MIN_HOLD_S:g} s (a "
+            "hold shorter than the plant step only costs draws nobody sees); use e.g. 0.01"
+        )
+    return hold
+
+
+def _uniform_draws(seed, t: np.ndarray, hold: float, start: float = 0.0,
+                   owner: str = "UniformNoise") -> np.ndarray:
     """Uniform [0, 1) draws, shape (N, 3), piecewise constant over ``hold`` from ``start``.
 
     Sample k covers [start + k hold, start + (k+1) hold). Draws are taken in order from a fresh
-    generator, so they do not depend on which times are asked for.
+    generator, so they do not depend on which times are asked for. At most :data:`MAX_DRAWS`
+    draws are generated (in blocks: the memory is that of ``t``).
+
+    Raises
+    ------
+    SettingsError
+        When the last time asked for needs more than :data:`MAX_DRAWS` draws.
     """
     if seed is None:
         seed = 0
-    k = np.floor((t - start) / hold + 1e-9).astype(np.int64)
-    k = np.maximum(k, 0)
-    n = int(k.max()) + 1 if k.size else 0
-    draws = np.random.default_rng(seed).random((n, 3))
-    return draws[k]
+    kf = np.maximum(np.floor((t - start) / hold + 1e-9), 0.0)
+    n = int(kf.max()) + 1 if kf.size else 0
+    if n > MAX_DRAWS:
+        span = float(np.max(t)) - start
+        raise SettingsError(
+            f"{owner}.hold = {hold:g} s over {span:g} s (from {start:g} s) needs {n:.3g} random "
+            f"draws, more than the limit of {MAX_DRAWS:.0e}; use a hold of at least "
+            f"{span / MAX_DRAWS:.3g} s"
+        )
+    k = kf.astype(np.int64)
+    rng = np.random.default_rng(seed)
+    if n <= _BLOCK:
+        return rng.random((n, 3))[k]
+    out = np.empty((k.size, 3))
+    order = np.argsort(k, kind="stable")
+    ks = k[order]
+    for lo in range(0, n, _BLOCK):
+        block = rng.random((min(_BLOCK, n - lo), 3))
+        i0, i1 = np.searchsorted(ks, [lo, lo + block.shape[0]])
+        out[order[i0:i1]] = block[ks[i0:i1] - lo]
+    return out
 
 
 class Disturbance:
@@ -153,7 +198,8 @@ class PaperDisturbance(Disturbance):
     seed : int or None
         Seed of the ρ draws (None: the scenario's seed).
     hold : float
-        Time between draws [s].
+        Time between draws [s], at least :data:`MIN_HOLD_S`; the draws from ``start`` to the
+        last time asked for are at most :data:`MAX_DRAWS`.
     start, end : float
         The window [s].
     """
@@ -165,7 +211,7 @@ class PaperDisturbance(Disturbance):
 
     def __post_init__(self) -> None:
         _seed("PaperDisturbance", self.seed)
-        _finite("PaperDisturbance", "hold", self.hold, positive=True)
+        object.__setattr__(self, "hold", _hold("PaperDisturbance", self.hold))
         _finite("PaperDisturbance", "start", self.start)
         _finite("PaperDisturbance", "end", self.end)
         if not self.end > self.start:
@@ -179,7 +225,7 @@ class PaperDisturbance(Disturbance):
         inside = (t >= self.start) & (t <= self.end)
         ti = t[inside]
         rho = _uniform_draws(self.seed if self.seed is not None else seed, ti, self.hold,
-                             self.start)
+                             self.start, owner="PaperDisturbance")
         s = np.sin(0.05 * ti)  # eq. 47
         out[inside, 0] = 0.1 + 0.2 * s + 0.02 * rho[:, 0]
         out[inside, 1] = 0.05 + 0.1 * s + 0.01 * rho[:, 1]
@@ -255,7 +301,9 @@ class Sinusoid(Disturbance):
 
 @dataclass(frozen=True)
 class UniformNoise(Disturbance):
-    """Uniform noise on ``[low, high]`` per component, redrawn every ``hold`` seconds (seeded)."""
+    """Uniform noise on ``[low, high]`` per component, redrawn every ``hold`` seconds (seeded;
+    ``hold`` at least :data:`MIN_HOLD_S`, at most :data:`MAX_DRAWS` draws from t = 0 to the last
+    time asked for)."""
 
     low: tuple[float, ...] = (0.0, 0.0, 0.0)
     high: tuple[float, ...] = (0.0, 0.0, 0.0)
@@ -265,7 +313,7 @@ class UniformNoise(Disturbance):
     def __post_init__(self) -> None:
         object.__setattr__(self, "low", _vec3("UniformNoise", "low", self.low))
         object.__setattr__(self, "high", _vec3("UniformNoise", "high", self.high))
-        _finite("UniformNoise", "hold", self.hold, positive=True)
+        object.__setattr__(self, "hold", _hold("UniformNoise", self.hold))
         _seed("UniformNoise", self.seed)
         for i, (lo, hi) in enumerate(zip(self.low, self.high)):
             if lo > hi:

@@ -12,7 +12,7 @@ unknown to the controller unless ``SMCSettings.known_disturbance``.
 - **Sensor noise**: the controllers see ``q + n_q`` and ``u + n_u``, Gaussian, independent, with the
   given standard deviations, drawn every plant step from the scenario's seed.
 - **Measurement delay**: the controllers see the state of ``measurement_delay`` seconds ago
-  (rounded to whole plant steps; the initial state before t = 0).
+  (rounded to whole plant steps; the initial state before t = 0), at most :data:`MAX_DELAY_S`.
 - **Actuator limits**: the applied torque is clipped to ``±torque_limit`` [N m] per actuator and its
   rate to ``±torque_rate_limit`` [N m/s]. With ``limits_known`` the SMC is told: it stops
   integrating its PI surface while an actuator saturates (conditional-integration anti-windup);
@@ -35,7 +35,13 @@ from trailersim._validate import checked_replace
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
-__all__ = ["Faults"]
+__all__ = ["Faults", "MAX_DELAY_S", "MAX_LISTED_QP_FAILURES"]
+
+#: Longest measurement delay [s]: the delayed state is read from the run's own record (no
+#: buffer), so the bound only keeps the value meaningful (ten times the longest tested delay).
+MAX_DELAY_S = 10.0
+#: Most MPC steps ``qp_failures`` may list (each is a set member); beyond, use the rate.
+MAX_LISTED_QP_FAILURES = 100_000
 
 
 def _real(value) -> float | None:
@@ -131,10 +137,10 @@ class Faults:
         object.__setattr__(self, "torque_rate_limit",
                            _vec("torque_rate_limit", self.torque_rate_limit, 3, allow_none=True))
         dly = _real(self.measurement_delay)
-        if dly is None or not (math.isfinite(dly) and 0 <= dly <= 10):
+        if dly is None or not (math.isfinite(dly) and 0 <= dly <= MAX_DELAY_S):
             raise SettingsError(
                 f"Faults.measurement_delay = {self.measurement_delay!r} is invalid: must be a "
-                "number of seconds in [0, 10]"
+                f"number of seconds in [0, {MAX_DELAY_S:g}]"
             )
         object.__setattr__(self, "measurement_delay", dly)
         if not isinstance(self.limits_known, bool):
@@ -149,6 +155,11 @@ class Faults:
             )
         except TypeError:  # not iterable
             items = None
+        if items is not None and len(items) > MAX_LISTED_QP_FAILURES:
+            raise SettingsError(
+                f"Faults.qp_failures lists {len(items)} MPC steps, more than the limit of "
+                f"{MAX_LISTED_QP_FAILURES}; use qp_failure_rate for failures in bulk"
+            )
         if items is None or not all(_step_index(k) for k in items):
             raise SettingsError(
                 f"Faults.qp_failures = {self.qp_failures!r} is invalid: give a list of MPC step "
@@ -162,11 +173,6 @@ class Faults:
                 "probability in [0, 1)"
             )
         object.__setattr__(self, "qp_failure_rate", r)
-
-    @property
-    def any(self) -> bool:
-        """True when anything is injected."""
-        return self != Faults()
 
     def replace(self, **changes) -> Faults:
         """A modified copy (validated); unknown fields are refused."""

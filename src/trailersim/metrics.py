@@ -133,8 +133,10 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
     result : SimulationResult
         The run.
     transient : float
-        Time [s] after which the swept-path width and trailer offset are measured (the initial
-        error of the paper's experiment takes tens of seconds to vanish, SPEC §11).
+        Time [s] after which the swept-path width, the offsets and the hitch error are measured
+        (the initial error of the paper's experiment takes tens of seconds to vanish, see
+        docs/model.md). A run that ends before it is measured over its whole length, and the
+        result then has ``after_transient_from_s = 0`` and a ``notes`` entry saying so.
     final_window : float
         Length [s] of the final window over which ``final_window_rms`` is taken.
 
@@ -157,7 +159,11 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
     eps = result.uc - result.u
     smc_signed = 100.0 * sum(abs(_trapz(eps[:, i], t)) for i in range(eps.shape[1]))
     smc_iae = 100.0 * sum(_trapz(np.abs(eps[:, i]), t) for i in range(eps.shape[1]))
-    late = t >= min(transient, t[-1])
+    # a run no longer than the transient has no "after the transient": the measures that
+    # skip it are taken over the whole run instead, and the result says so (not the last
+    # sample only)
+    short = not t[-1] > transient
+    late = t >= (0.0 if short else transient)
     fw = t >= t[-1] - final_window
     # offsets from the reference path: the polyline through every 10th reference sample (chord
     # error ~ (v 10 h)² / 8R, below 1e-6 m at the paper's speeds), measured every 10th sample
@@ -195,6 +201,12 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
             "max_slack": float(np.nanmax(result.qp_slack)) if result.qp_slack.size else 0.0,
         },
     }
+    if short:
+        out["after_transient_from_s"] = 0.0
+        out["notes"] = [
+            f"the run ({float(t[-1]):g} s) is not longer than the transient ({transient:g} s): "
+            "hitch_error_*, swept_path_width_m and max_*_offset_m are taken over the whole run"
+        ]
     if result.vehicle == "passive":
         ex2 = result.trailer[:, 0] - result.natural_trailer[:, 0]
         ey2 = result.trailer[:, 1] - result.natural_trailer[:, 1]

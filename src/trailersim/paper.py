@@ -130,8 +130,12 @@ def format_tables(metrics: dict) -> str:
             f"{imp['iae'][k]:10.1f}"
         )
     lines.append("")
-    lines.append("Beyond the paper (after the transient of "
-                 f"{metrics['active']['transient_s']:.0f} s)")
+    transient = metrics["active"]["transient_s"]
+    if "after_transient_from_s" in metrics["active"]:  # the run ended before the transient
+        lines.append(f"Beyond the paper (over the whole run: it is not longer than the "
+                     f"transient of {transient:g} s)")
+    else:
+        lines.append(f"Beyond the paper (after the transient of {transient:.0f} s)")
     lines.append(f"  {'':28s} {'active':>10s} {'passive':>10s}")
     for key, label in (("swept_path_width_m", "swept-path width [m]"),
                        ("max_trailer_offset_m", "max trailer offset [m]"),
