@@ -65,11 +65,9 @@ class OneLineGroup(click.Group):
             rv = super().main(args, prog_name or "trailersim", complete_var,
                               standalone_mode=False, **extra)
         except click.ClickException as exc:
-            hint = ""
             ctx = getattr(exc, "ctx", None)
-            if ctx is not None:
-                hint = f" (see '{ctx.command_path} --help')"
-            fail(exc.format_message() + hint)
+            where = ctx.command_path if ctx is not None else (prog_name or "trailersim")
+            fail(f"{exc.format_message()} (see '{where} --help')")
         except click.exceptions.Abort:  # Ctrl-C (click turns KeyboardInterrupt into Abort)
             click.echo("trailersim: interrupted; files written so far are kept (rerun the "
                        "same command to redo the rest)", err=True)

@@ -1,0 +1,364 @@
+"""The command line's contract (issue 10): every refusal is one line before the work, every output
+path is checked first, Ctrl-C is one line and exit 130, and no leftover blocks a rerun."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import trailersim.bench.suite as bench_suite
+import trailersim.paper as paper_mod
+import trailersim.robustness as robustness_mod
+import trailersim.simulation as simulation_mod
+import trailersim.study as study_mod
+from trailersim import disturbance as dist
+from trailersim.cli import main
+from trailersim.errors import SettingsError
+from trailersim.faults import MAX_LISTED_QP_FAILURES, Faults
+from trailersim.report import MANIFEST
+from trailersim.simulation import Scenario, simulate
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def invoke(args, **kw):
+    return CliRunner().invoke(main, [str(a) for a in args], **kw)
+
+
+def one_line_error(result, status: int = 2) -> str:
+    """Exit ``status``, exactly one non-empty line, ``trailersim: error: …``, no traceback."""
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert result.exit_code == status, (result.exit_code, result.output, result.exception)
+    assert isinstance(result.exception, SystemExit), result.exception
+    assert len(lines) == 1, result.output
+    assert lines[0].startswith("trailersim: error: ") and "Traceback" not in result.output
+    return lines[0]
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Every expensive entry point fails the test if it is reached."""
+
+    def forbidden(*a, **k):
+        raise AssertionError("the work started before the refusal")
+
+    monkeypatch.setattr(paper_mod, "run_paper", forbidden)
+    monkeypatch.setattr(robustness_mod, "run_robustness", forbidden)
+    monkeypatch.setattr(bench_suite, "run_benchmarks", forbidden)
+    monkeypatch.setattr(simulation_mod, "simulate", forbidden)
+    monkeypatch.setattr(study_mod, "run_study", forbidden)
+
+
+# -- 16: click's own usage errors are one line ----------------------------------------------
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["paper", "--bogus"], "--bogus"),
+    (["paper", "--seed", "-3"], "--seed"),
+    (["paper", "--duration"], "--duration"),
+    (["robustness", "--workers", "0"], "--workers"),
+    (["run"], "SCENARIO.toml"),
+    (["sweep", "a.toml", "b.toml"], "b.toml"),
+    (["bench", "--json", "."], "--json"),
+    (["no-such-command"], "no-such-command"),
+])
+def test_click_usage_errors_are_one_line_naming_the_option(args, fragment):
+    line = one_line_error(invoke(args))
+    assert fragment in line and "--help" in line
+
+
+@pytest.mark.xfail(reason="the plural is built in scenario_file._list_of (line ~195: "
+                   "f'...{expected}s' on an expected that is already plural), owned by the "
+                   "scenario-file split; fixed there", strict=False)
+def test_no_message_says_numberss(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('[path]\nkind = "waypoints"\nspeed = 0.2\npoints = "x"\n')
+    line = one_line_error(invoke(["run", path, "--out", tmp_path / "o"]))
+    assert "path.points" in line and "numberss" not in line
+
+
+# -- 6: robustness --duration -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", ["0.05", "nan", "inf", "1e300", "-1", "0"])
+def test_robustness_refuses_a_bad_duration_in_one_line(tmp_path, no_work, value):
+    line = one_line_error(invoke(["robustness", "--out", tmp_path / "r", "--duration", value]))
+    assert "--duration" in line and (value in line or f"{float(value):g}" in line)
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "1e300", "0.05"])
+def test_paper_refuses_a_bad_duration_in_one_line(tmp_path, no_work, value):
+    line = one_line_error(invoke(["paper", "--out", tmp_path / "p", "--duration", value]))
+    assert "--duration" in line
+
+
+# -- 4: every output path is checked before the work ------------------------------------------
+
+
+def _impossible(tmp_path: Path, kind: str) -> Path:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    return {"proc": Path("/proc/trailersim-no/out"), "sys": Path("/sys/trailersim-no"),
+            "file": blocker / "sub", "is-file": blocker}[kind]
+
+
+@pytest.mark.parametrize("kind", ["proc", "sys", "file", "is-file"])
+@pytest.mark.parametrize("command", ["paper", "robustness", "run", "sweep", "bench"])
+def test_an_impossible_output_path_is_refused_before_the_work(tmp_path, no_work, command, kind):
+    out = _impossible(tmp_path, kind)
+    args = {
+        "paper": ["paper", "--out", out, "--duration", "1"],
+        "robustness": ["robustness", "--out", out, "--duration", "1"],
+        "run": ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "1"],
+        "sweep": ["sweep", EXAMPLES / "study_seeds.toml", "--out", out],
+        "bench": ["bench", "--json", out / "b.json" if kind != "is-file" else out / "x"],
+    }[command]
+    line = one_line_error(invoke(args))
+    assert ("--out" in line or "--json" in line) and str(out) in line
+
+
+def test_bench_json_is_checked_before_the_benchmarks(tmp_path, no_work):
+    (tmp_path / "a-dir").mkdir()
+    line = one_line_error(invoke(["bench", "--json", tmp_path / "a-dir", "--quick"]))
+    assert "--json" in line
+
+
+# -- 5: robustness reruns into its own folder -------------------------------------------------
+
+
+@pytest.fixture
+def two_cases(monkeypatch):
+    real = robustness_mod.default_cases
+    monkeypatch.setattr(robustness_mod, "default_cases", lambda duration: real(duration)[:2])
+
+
+def test_robustness_reruns_into_its_own_folder_and_with_force(tmp_path, two_cases):
+    out = tmp_path / "rob"
+    args = ["robustness", "--out", out, "--duration", "0.3", "--workers", "1"]
+    assert invoke(args).exit_code == 0
+    again = invoke(args)
+    assert again.exit_code == 0, again.output
+    forced = invoke(args + ["--force"])
+    assert forced.exit_code == 0, forced.output
+    other = invoke(["robustness", "--out", out, "--duration", "0.2", "--workers", "1"])
+    assert "different run" in one_line_error(other)
+    other = invoke(["robustness", "--out", out, "--duration", "0.2", "--workers", "1", "--force"])
+    assert other.exit_code == 0, other.output
+    assert json.loads((out / "robustness.json").read_text())["run"]["duration"] == 0.2
+
+
+def test_robustness_accepts_its_output_written_before_the_manifest(tmp_path, two_cases):
+    out = tmp_path / "rob"
+    args = ["robustness", "--out", out, "--duration", "0.3", "--workers", "1"]
+    assert invoke(args).exit_code == 0
+    (out / MANIFEST).unlink()  # a folder written by an earlier version: robustness.json only
+    assert invoke(args).exit_code == 0
+
+
+# -- 11: one Ctrl-C convention, and no leftover that blocks a rerun ---------------------------
+
+
+def _interrupt(*a, **k):
+    raise KeyboardInterrupt
+
+
+def _interrupted_line(result) -> str:
+    """Exit 130 and one line on stderr (beside the progress bar's label), no traceback."""
+    lines = [line for line in result.stderr.splitlines()
+             if line.strip() and not line.startswith("cases")]
+    assert "Traceback" not in result.output
+    assert result.exit_code == 130, (result.exit_code, result.output)
+    assert len(lines) == 1 and lines[0].startswith("trailersim: interrupted"), result.output
+    return lines[0]
+
+
+def test_interrupted_run_while_writing_can_be_rerun(tmp_path, monkeypatch):
+    import trailersim.plotting as plotting
+
+    out = tmp_path / "o"
+    args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "0.3"]
+    real = plotting.run_figures
+    monkeypatch.setattr(plotting, "run_figures", _interrupt)
+    _interrupted_line(invoke(args))
+    assert (out / "scenario.toml").exists() and not (out / "metrics.json").exists()
+    monkeypatch.setattr(plotting, "run_figures", real)
+    rerun = invoke(args)
+    assert rerun.exit_code == 0, rerun.output
+    assert (out / "metrics.json").exists()
+
+
+def test_interrupted_run_simulation_exits_130_keeping_the_completed_part(tmp_path, monkeypatch):
+    calls = {"n": 0}
+    real = simulation_mod.MPCController.step_prepared
+
+    def interrupt_at_3(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(simulation_mod.MPCController, "step_prepared", interrupt_at_3)
+    out = tmp_path / "o"
+    args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "1", "--no-figures"]
+    result = invoke(args)
+    assert result.exit_code == 130, result.output
+    assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
+    monkeypatch.setattr(simulation_mod.MPCController, "step_prepared", real)
+    assert invoke(args).exit_code == 0
+
+
+def test_interrupted_paper_writes_nothing_and_leaves_no_folder(tmp_path, monkeypatch):
+    monkeypatch.setattr(paper_mod, "run_paper", _interrupt)
+    out = tmp_path / "new" / "o"
+    assert "nothing was written" in _interrupted_line(invoke(["paper", "--out", out]))
+    assert not (tmp_path / "new").exists()
+
+
+def test_interrupted_paper_in_a_used_folder_leaves_it_as_it_was(tmp_path, monkeypatch):
+    out = tmp_path / "o"
+    assert invoke(["paper", "--out", out, "--duration", "0.2", "--no-figures"]).exit_code == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    monkeypatch.setattr(paper_mod, "run_paper", _interrupt)
+    _interrupted_line(invoke(["paper", "--out", out, "--duration", "0.3", "--force"]))
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_interrupted_robustness_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(robustness_mod, "run_robustness", _interrupt)
+    out = tmp_path / "r"
+    _interrupted_line(invoke(["robustness", "--out", out, "--duration", "1"]))
+    assert not out.exists()
+
+
+def test_interrupted_bench_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench_suite, "run_benchmarks", _interrupt)
+    _interrupted_line(invoke(["bench", "--json", tmp_path / "b.json"]))
+    assert not (tmp_path / "b.json").exists()
+
+
+def test_ctrl_c_outside_a_commands_handler_is_one_line(tmp_path, monkeypatch):
+    import trailersim.scenario_file as sf
+
+    monkeypatch.setattr(sf, "load_scenario", _interrupt)
+    _interrupted_line(invoke(["run", EXAMPLES / "paper.toml", "--out", tmp_path / "o"]))
+
+
+# -- 15: after --force only the new run's files remain, never a foreign file -----------------
+
+
+def _scenario(tmp_path: Path, vehicle: str) -> Path:
+    text = (EXAMPLES / "paper.toml").read_text().replace('vehicle = "active"',
+                                                           f'vehicle = "{vehicle}"')
+    path = tmp_path / f"{vehicle}.toml"
+    path.write_text(text)
+    return path
+
+
+def test_forced_run_removes_the_previous_runs_files_and_keeps_foreign_ones(tmp_path):
+    out = tmp_path / "o"
+    first = invoke(["run", _scenario(tmp_path, "active"), "--out", out, "--duration", "0.3"])
+    assert first.exit_code == 0, first.output
+    active_files = {p.name for p in out.iterdir() if p.name.startswith(("active", "timeseries"))}
+    assert "timeseries_active.csv" in active_files and len(active_files) > 2
+    (out / "notes.txt").write_text("mine")
+    passive = ["run", _scenario(tmp_path, "passive"), "--out", out, "--duration", "0.3"]
+    assert "--force" in one_line_error(invoke(passive))
+    forced = invoke(passive + ["--force"])
+    assert forced.exit_code == 0, forced.output
+    names = {p.name for p in out.iterdir()}
+    assert not names & active_files, names & active_files
+    assert "timeseries_passive.csv" in names and "metrics.json" in names
+    assert (out / "notes.txt").read_text() == "mine"
+    assert json.loads((out / "metrics.json").read_text())["run"]["scenario"].endswith(
+        "passive.toml")
+
+
+def test_rerun_of_the_same_run_without_figures_keeps_its_figures(tmp_path):
+    out = tmp_path / "o"
+    args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "0.3"]
+    assert invoke(args).exit_code == 0
+    pngs = {p.name for p in out.glob("*.png")}
+    assert pngs and invoke(args + ["--no-figures"]).exit_code == 0
+    assert {p.name for p in out.glob("*.png")} == pngs
+
+
+def test_a_manifest_never_makes_trailersim_remove_a_file_outside_the_folder(tmp_path):
+    out = tmp_path / "o"
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep")
+    args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "0.3", "--no-figures"]
+    assert invoke(args).exit_code == 0
+    manifest = json.loads((out / MANIFEST).read_text())
+    manifest["files"] += ["../victim.txt", str(victim), ".", ".."]
+    (out / MANIFEST).write_text(json.dumps(manifest))
+    other = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "0.2", "--no-figures",
+             "--force"]
+    assert invoke(other).exit_code == 0
+    assert victim.read_text() == "keep"
+
+
+# -- 15: a run shorter than the transient -----------------------------------------------------
+
+
+def test_metrics_of_a_run_shorter_than_the_transient_use_the_whole_run_and_say_so():
+    res = simulate(Scenario.paper(duration=5.0))
+    m = res.metrics()
+    assert m["after_transient_from_s"] == 0.0 and "whole run" in m["notes"][0]
+    # the trailer starts 0.2 m off the path (eq. 46 initial error): over the whole run, not at
+    # the last sample only
+    late_only = res.metrics(transient=4.999)
+    assert m["max_trailer_offset_m"] > late_only["max_trailer_offset_m"]
+    assert "notes" not in late_only and "after_transient_from_s" not in late_only
+
+
+def test_paper_tables_say_when_the_run_is_shorter_than_the_transient(tmp_path):
+    result = invoke(["paper", "--out", tmp_path / "p", "--duration", "2", "--no-figures"])
+    assert result.exit_code == 0 and "over the whole run" in result.output
+
+
+# -- 3: knobs that multiply work or memory are bounded ---------------------------------------
+
+
+@pytest.mark.parametrize("cls", [dist.UniformNoise, dist.PaperDisturbance])
+@pytest.mark.parametrize("hold", [1e-8, 1e-300, 5e-324])
+def test_a_hold_below_the_limit_is_refused_at_construction(cls, hold):
+    with pytest.raises(SettingsError, match=rf"{cls.__name__}\.hold .*{dist.MIN_HOLD_S:g}"):
+        cls(hold=hold)
+
+
+def test_the_number_of_draws_is_bounded_with_the_fix_in_the_message():
+    with pytest.raises(SettingsError, match="more than the limit.*use a hold of at least"):
+        dist.UniformNoise(high=1.0, hold=1e-6).sample(np.array([0.0, 200.0]))
+    with pytest.raises(SettingsError, match="PaperDisturbance.hold"):
+        dist.PaperDisturbance(start=-1e9, end=1e9).sample(np.array([0.0, 80.0]))
+
+
+def test_draws_generated_in_blocks_equal_the_draws_generated_at_once():
+    t = np.linspace(0.0, 3.0, 3001)
+    got = dist.UniformNoise(high=1.0, hold=1e-6, seed=3).sample(t)
+    k = np.maximum(np.floor(t / 1e-6 + 1e-9), 0).astype(int)
+    want = np.random.default_rng(3).random((k.max() + 1, 3))[k]
+    np.testing.assert_array_equal(got, want)
+
+
+def test_a_scenario_file_with_a_tiny_hold_is_refused_in_one_line(tmp_path, no_work):
+    path = tmp_path / "s.toml"
+    path.write_text("duration = 1.0\n[[disturbance]]\nkind = \"uniform_noise\"\nhigh = 0.1\n"
+                    "hold = 1e-8\n")
+    line = one_line_error(invoke(["run", path, "--out", tmp_path / "o"]))
+    assert "hold" in line and "1e-08" in line
+
+
+def test_listed_qp_failures_are_bounded():
+    with pytest.raises(SettingsError, match="qp_failure_rate"):
+        Faults(qp_failures=range(MAX_LISTED_QP_FAILURES + 1))
+    assert len(Faults(qp_failures=range(10)).qp_failures) == 10
+
+
+def test_faults_have_no_dead_any_property():
+    assert not hasattr(Faults, "any")
