@@ -9,17 +9,18 @@ and the ``trailersim paper`` command line -- and check:
   :class:`ValueError`), with a message naming the field and the value;
 - **valid -> accepted** (so that the refusals are not vacuous), normalised to floats;
 - **anything -> accepted or refused**: for values that may or may not be in range (1e308,
-  1e-300, random objects) no other exception escapes. ``RuntimeWarning`` is an error in this
-  module, so numpy overflow inside validation counts as a crash too;
+  1e-300, random objects) no other exception escapes; the same tests also draw known-valid
+  values, which must be accepted (a layer that refused everything would fail them).
+  ``RuntimeWarning`` is an error in this module, so numpy overflow inside validation counts as
+  a crash too;
 - **numerical trouble mid-run** ends the run with ``status != "ok"`` and finite partial data;
 - the CLI exits with status 2 and one or two lines of error, no traceback;
 - a scenario file (TOML) with any value replaced by a random one, or random bytes, is refused
   with :class:`~trailersim.scenario_file.ScenarioFileError` or read, never a crash.
 
 Everything is derandomised (``derandomize=True``, no example database) so that CI is
-deterministic. Values that once escaped as another exception are pinned in ``REGRESSIONS``; the
-one known remaining gap (``--out`` below a file, found only after the run, in cli.py/report.py
-owned elsewhere) is a strict xfail, so fixing it gets noticed.
+deterministic. Values that once escaped as another exception are pinned in ``REGRESSIONS``.
+The command line as a whole is fuzzed in ``tests/test_fuzz_cli.py``.
 """
 
 from __future__ import annotations
@@ -188,13 +189,22 @@ def refused(exc_type, fn, names, value: object, *, value_shown: bool = True) -> 
     return msg
 
 
-def accepted_or_refused(exc_type, fn):
-    """``fn()`` either returns or raises ``exc_type``; nothing else (no TypeError, ...)."""
+def accepted_or_refused(exc_type, fn, valid: bool = False):
+    """``fn()`` either returns or raises ``exc_type``; nothing else (no TypeError, ...). With
+    ``valid`` (the input is known to be valid) it must return: a never-crash test that refused
+    everything would otherwise pass."""
     try:
         return fn()
     except exc_type as err:
         assert isinstance(err, ValueError) and str(err)
+        assert not valid, f"a valid input was refused: {err}"
         return None
+
+
+def anything_or(valid: st.SearchStrategy) -> st.SearchStrategy:
+    """``(value, known_valid)``: ANYTHING (in range or not: must not crash), or a value drawn
+    from ``valid`` (must be accepted)."""
+    return st.one_of(ANYTHING.map(lambda v: (v, False)), valid.map(lambda v: (v, True)))
 
 
 def field_and(table: dict, which: int) -> st.SearchStrategy:
@@ -292,9 +302,11 @@ def test_params_from_dict_refuses_non_mappings(value):
 
 
 @fast(80)
-@given(st.sampled_from(sorted(VP_FIELDS)), ANYTHING)
-def test_params_never_crash(field, value):
-    p = accepted_or_refused(ParameterError, lambda: PAPER.replace(**{field: value}))
+@given(st.sampled_from(sorted(VP_FIELDS)).flatmap(
+    lambda f: st.tuples(st.just(f), anything_or(VP_FIELDS[f][1]))))
+def test_params_never_crash(fv):
+    field, (value, valid) = fv
+    p = accepted_or_refused(ParameterError, lambda: PAPER.replace(**{field: value}), valid)
     if p is not None:  # accepted: the derived quantities are finite
         assert all(math.isfinite(x) for x in (p.m0, p.A, p.I_phi, p.I_theta))
 
@@ -412,11 +424,12 @@ def test_paths_accept_valid(case, data):
 
 
 @fast(80)
-@given(PATH_CASES, ANYTHING)
-def test_paths_never_crash(case, value):
-    cls, field = case
+@given(PATH_CASES.flatmap(
+    lambda c: st.tuples(st.just(c), anything_or(PATHS[c[0]][1][c[1]][1]))))
+def test_paths_never_crash(case_value):
+    (cls, field), (value, valid) = case_value
     required, _ = PATHS[cls]
-    accepted_or_refused(PathError, lambda: cls(**{**required, field: value}))
+    accepted_or_refused(PathError, lambda: cls(**{**required, field: value}), valid)
 
 
 @st.composite
@@ -599,19 +612,30 @@ MAGNITUDES = st.one_of(
 )
 
 
-@fast(40)
-@given(PATH_CASES, MAGNITUDES, st.sampled_from(["paper", "exact"]))
-def test_reference_of_extreme_paths_never_crashes(case, value, planner):
-    """Paths with huge speeds, rates or sizes are accepted by the path, then refused (or
-    followed) by the planner -- never an OverflowError, MemoryError or RuntimeWarning."""
+def _default_value(case):
+    """The value of ``field`` on the path built from its required arguments (a path both
+    planners follow)."""
     cls, field = case
+    return getattr(cls(**PATHS[cls][0]), field)
+
+
+@fast(40)
+@given(PATH_CASES.flatmap(lambda c: st.tuples(st.just(c), st.one_of(
+    MAGNITUDES.map(lambda v: (v, False)), st.just((_default_value(c), True))))),
+    st.sampled_from(["paper", "exact"]))
+def test_reference_of_extreme_paths_never_crashes(case_value, planner):
+    """Paths with huge speeds, rates or sizes are accepted by the path, then refused (or
+    followed) by the planner -- never an OverflowError, MemoryError or RuntimeWarning; the
+    default value of the same field is planned."""
+    (cls, field), (value, valid) = case_value
     required, _ = PATHS[cls]
-    path = accepted_or_refused(PathError, lambda: cls(**{**required, field: value}))
+    path = accepted_or_refused(PathError, lambda: cls(**{**required, field: value}), valid)
     assume(path is not None)
     duration = None if path.duration is not None and path.duration < 200 else 10.0
     accepted_or_refused(
         TrailersimError,
         lambda: trailersim.ReferenceTrajectory(path, PAPER, planner=planner, duration=duration),
+        valid,
     )
 
 
@@ -848,10 +872,11 @@ def test_disturbances_accept_valid_and_sample(case, data):
 
 
 @fast(80)
-@given(DIST_CASES, ANYTHING)
-def test_disturbances_never_crash(case, value):
-    cls, field = case
-    accepted_or_refused(SettingsError, lambda: cls(**{field: value}))
+@given(DIST_CASES.flatmap(
+    lambda c: st.tuples(st.just(c), anything_or(DISTURBANCES[c[0]][c[1]][1]))))
+def test_disturbances_never_crash(case_value):
+    (cls, field), (value, valid) = case_value
+    accepted_or_refused(SettingsError, lambda: cls(**{field: value}), valid)
 
 
 # -- the scenario ----------------------------------------------------------------------------
@@ -949,10 +974,12 @@ def test_scenario_names_unknown_fields(key, value):
 
 
 @fast(60)
-@given(st.sampled_from(sorted(SCENARIO_FIELDS)), ANYTHING)
-def test_scenario_never_crashes(field, value):
-    assume(not (field == "seed" and isinstance(value, int)))  # any int >= 0 is a valid seed
-    accepted_or_refused(SettingsError, lambda: SCENARIO.replace(**{field: value}))
+@given(st.sampled_from(sorted(SCENARIO_FIELDS)).flatmap(
+    lambda f: st.tuples(st.just(f), anything_or(SCENARIO_FIELDS[f][1]))))
+def test_scenario_never_crashes(fv):
+    field, (value, valid) = fv
+    assume(valid or not (field == "seed" and isinstance(value, int)))  # any int >= 0 is valid
+    accepted_or_refused(SettingsError, lambda: SCENARIO.replace(**{field: value}), valid)
 
 
 # -- scenario files (TOML): any key of a valid file replaced by a random TOML value ----------
@@ -992,28 +1019,52 @@ def _paper_file_dict() -> dict:
 FILE_KEYS = sorted(_leaf_paths(_paper_file_dict()), key=repr)
 
 
+def _at(data, key):
+    for k in key:
+        data = data[k]
+    return data
+
+
 @fast(80)
-@given(st.sampled_from(FILE_KEYS), TOML_VALUE)
-def test_scenario_file_values_are_refused_or_accepted_never_crash(key, value):
+@given(st.sampled_from(FILE_KEYS).flatmap(lambda key: st.tuples(st.just(key), st.one_of(
+    TOML_VALUE.map(lambda v: (v, False)), st.just((_at(_paper_file_dict(), key), True))))))
+def test_scenario_file_values_are_refused_or_accepted_never_crash(key_value):
+    """Any key replaced by a random TOML value: refused or read; replaced by its own value (a
+    valid file): read, as the paper's scenario."""
     from trailersim.scenario_file import ScenarioFileError, scenario_from_dict
 
+    key, (value, valid) = key_value
     data = _paper_file_dict()
     node = data
     for k in key[:-1]:
         node = node[k]
     node[key[-1]] = value
-    sc = accepted_or_refused(ScenarioFileError, lambda: scenario_from_dict(data, "test.toml"))
+    sc = accepted_or_refused(ScenarioFileError, lambda: scenario_from_dict(data, "test.toml"),
+                             valid)
     assert sc is None or isinstance(sc, trailersim.Scenario)
+    if valid:
+        assert sc == trailersim.Scenario.paper()
+
+
+def _valid_files() -> list[bytes]:
+    from trailersim.scenario_file import dumps_scenario
+
+    return [b"", b"duration = 5.0\n", b'vehicle = "passive"\n[mpc]\nNp = 10\n',
+            dumps_scenario(trailersim.Scenario.paper()).encode()]
 
 
 @fast(40)
-@given(st.one_of(st.binary(max_size=200), st.text(max_size=200).map(str.encode)))
-def test_scenario_file_of_random_bytes_is_refused_or_accepted(tmp_path_factory, content):
+@given(st.one_of(st.binary(max_size=200).map(lambda b: (b, False)),
+                 st.text(max_size=200).map(lambda t: (t.encode(), False)),
+                 st.sampled_from(_valid_files()).map(lambda b: (b, True))))
+def test_scenario_file_of_random_bytes_is_refused_or_accepted(tmp_path_factory, content_valid):
     from trailersim.scenario_file import ScenarioFileError, load_scenario
 
+    content, valid = content_valid
     path = tmp_path_factory.mktemp("file") / "scenario.toml"
     path.write_bytes(content)
-    accepted_or_refused(ScenarioFileError, lambda: load_scenario(path))
+    sc = accepted_or_refused(ScenarioFileError, lambda: load_scenario(path), valid)
+    assert not valid or isinstance(sc, trailersim.Scenario)
 
 
 # --------------------------------------------------------------------------------------------

@@ -274,7 +274,8 @@ def test_duration_defaults_and_override():
 
 
 def test_vehicle_params_paper():
-    params = pytest.importorskip("trailersim.params")
+    from trailersim import params
+
     vp = params.VehicleParams.paper()
     ref = ReferenceTrajectory(Lotus(), vp, planner="exact")
     assert ref.d == 0.4
