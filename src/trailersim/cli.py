@@ -40,7 +40,8 @@ def _check_duration(duration: float) -> None:
         raise SettingsError(f"--duration {duration:g}: {exc}") from None
 
 
-@click.group(cls=OneLineGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(name="trailersim", cls=OneLineGroup,
+             context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="trailersim")
 def main() -> None:
     """Trajectory planning, MPC/SMC tracking control and simulation of active- and
