@@ -71,6 +71,17 @@ def test_click_usage_errors_are_one_line_naming_the_option(args, fragment):
     assert fragment in line and "--help" in line
 
 
+def test_bare_command_shows_the_help_not_an_error_line():
+    result = invoke([])
+    assert "Usage: trailersim" in result.output and "Commands:" in result.output
+    assert "trailersim: error" not in result.output
+
+
+def test_help_and_version_still_work():
+    assert invoke(["--help"]).exit_code == 0 and invoke(["paper", "--help"]).exit_code == 0
+    assert "version" in invoke(["--version"]).output
+
+
 @pytest.mark.xfail(reason="the plural is built in scenario_file._list_of (line ~195: "
                    "f'...{expected}s' on an expected that is already plural), owned by the "
                    "scenario-file split; fixed there", strict=False)

@@ -12,6 +12,7 @@ the time are in docs/robustness.md.
 
 from __future__ import annotations
 
+import atexit
 import copy
 import shutil
 import tempfile
@@ -68,12 +69,12 @@ def no_work():
 _ROOT = Path(tempfile.mkdtemp(prefix="trailersim-fuzz-"))
 (_ROOT / "a-file").write_text("x")
 (_ROOT / "a-folder").mkdir()
+atexit.register(shutil.rmtree, _ROOT, True)
 
 
 @pytest.fixture(scope="module")
 def work_dir():
-    yield _ROOT
-    shutil.rmtree(_ROOT, ignore_errors=True)
+    return _ROOT
 
 
 def refused_in_one_line(args: list[str]) -> str:

@@ -64,6 +64,9 @@ class OneLineGroup(click.Group):
         try:
             rv = super().main(args, prog_name or "trailersim", complete_var,
                               standalone_mode=False, **extra)
+        except click.exceptions.NoArgsIsHelpError as exc:  # bare ``trailersim``: the help
+            exc.show()
+            sys.exit(exc.exit_code)
         except click.ClickException as exc:
             ctx = getattr(exc, "ctx", None)
             where = ctx.command_path if ctx is not None else (prog_name or "trailersim")
