@@ -125,8 +125,10 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
     result : SimulationResult
         The run.
     transient : float
-        Time [s] after which the swept-path width and trailer offset are measured (the initial
-        error of the paper's experiment takes tens of seconds to vanish, docs/model.md §11.6).
+        Time [s] after which the swept-path width, the offsets and the hitch error are measured
+        (the initial error of the paper's experiment takes tens of seconds to vanish,
+        docs/model.md §11.6). A run that ends before it is measured over its whole length, and the
+        result then has ``after_transient_from_s = 0`` and a ``notes`` entry saying so.
     final_window : float
         Length [s] of the final window over which ``final_window_rms`` is taken.
 
@@ -147,7 +149,11 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
     signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
     iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
     info = result.info
-    late = t >= min(transient, t[-1])
+    # a run no longer than the transient has no "after the transient": the measures that
+    # skip it are taken over the whole run instead, and the result says so (not the last
+    # sample only)
+    short = not t[-1] > transient
+    late = t >= (0.0 if short else transient)
     fw = t >= t[-1] - final_window
     # offsets from the reference path: the polyline through every 10th reference sample (chord
     # error ~ (v 10 h)² / 8R, below 1e-6 m at the paper's speeds), measured every 10th sample
@@ -193,6 +199,12 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
             else 0,
             "max_slack": float(np.nanmax(info["qp_slack"])) if info["qp_slack"].size else 0.0,
         }
+    if short:
+        out["after_transient_from_s"] = 0.0
+        out["notes"] = [
+            f"the run ({float(t[-1]):g} s) is not longer than the transient ({transient:g} s): "
+            "hitch_error_*, swept_path_width_m and max_*_offset_m are taken over the whole run"
+        ]
     if not result.model.steered_trailer:  # a towed trailer: its natural reference
         ex2 = result.trailer[:, 0] - result.natural_trailer[:, 0]
         ey2 = result.trailer[:, 1] - result.natural_trailer[:, 1]

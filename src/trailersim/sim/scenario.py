@@ -24,8 +24,9 @@ __all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIA
 #: [m, m, rad, rad].
 PAPER_INITIAL_ERROR = (-0.4, -0.2, math.pi / 5, math.pi / 20)
 
-#: Longest run, in plant steps (every step is recorded: about 20 floats of 8 bytes a step for the
-#: active vehicle).
+#: Longest run, in plant steps. Every step is recorded: with the reference, the disturbance, the
+#: noise draws and the records of the paper's controller, about 50 floats (400 bytes) a step for
+#: the active vehicle, so the limit is about 8 GB.
 MAX_SAMPLES = 2e7
 
 PLANNERS = ("paper", "exact")
