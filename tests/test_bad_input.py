@@ -14,7 +14,7 @@ and the ``trailersim paper`` command line -- and check:
 - **numerical trouble mid-run** ends the run with ``status != "ok"`` and finite partial data;
 - the CLI exits with status 2 and one or two lines of error, no traceback;
 - a scenario file (TOML) with any value replaced by a random one, or random bytes, is refused
-  with :class:`~trailersim.scenario_file.ScenarioFileError` or read, never a crash.
+  with :class:`~trailersim.errors.ScenarioFileError` or read, never a crash.
 
 Everything is derandomised (``derandomize=True``, no example database) so that CI is
 deterministic. Values that once escaped as another exception are pinned in ``REGRESSIONS``; the
@@ -984,7 +984,7 @@ def _leaf_paths(obj, prefix=()):
 
 
 def _paper_file_dict() -> dict:
-    from trailersim.scenario_file import scenario_to_dict
+    from trailersim.files import scenario_to_dict
 
     return scenario_to_dict(trailersim.Scenario.paper())
 
@@ -994,8 +994,8 @@ FILE_KEYS = sorted(_leaf_paths(_paper_file_dict()), key=repr)
 
 @fast(80)
 @given(st.sampled_from(FILE_KEYS), TOML_VALUE)
-def test_scenario_file_values_are_refused_or_accepted_never_crash(key, value):
-    from trailersim.scenario_file import ScenarioFileError, scenario_from_dict
+def test_scenario_values_are_refused_or_accepted_never_crash(key, value):
+    from trailersim.files import ScenarioFileError, scenario_from_dict
 
     data = _paper_file_dict()
     node = data
@@ -1008,8 +1008,8 @@ def test_scenario_file_values_are_refused_or_accepted_never_crash(key, value):
 
 @fast(40)
 @given(st.one_of(st.binary(max_size=200), st.text(max_size=200).map(str.encode)))
-def test_scenario_file_of_random_bytes_is_refused_or_accepted(tmp_path_factory, content):
-    from trailersim.scenario_file import ScenarioFileError, load_scenario
+def test_scenario_of_random_bytes_is_refused_or_accepted(tmp_path_factory, content):
+    from trailersim.files import ScenarioFileError, load_scenario
 
     path = tmp_path_factory.mktemp("file") / "scenario.toml"
     path.write_bytes(content)

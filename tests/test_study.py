@@ -1,4 +1,4 @@
-"""Studies: expansion, one run, engines, resume, outputs (trailersim.study)."""
+"""Studies: expansion, one run, engines, resume, outputs (trailersim.batch)."""
 
 from __future__ import annotations
 
@@ -13,25 +13,24 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-import trailersim.study as study_mod
-from trailersim.cli_study import sweep
-from trailersim.report import OutputExistsError
-from trailersim.scenario_file import ScenarioFileError, scenario_from_dict
-from trailersim.study import (
+import trailersim.batch.engines as engines
+from trailersim.batch import (
     TIMING_COLUMNS,
     Axis,
     RunSpec,
+    StudyError,
     benchmark_study,
     expand,
     format_summary,
-    load_study,
-    plot_study,
     read_rows,
     run_one,
     run_study,
-    study_from_dict,
     summarize,
 )
+from trailersim.cli_study import sweep
+from trailersim.files import ScenarioFileError, load_study, scenario_from_dict, study_from_dict
+from trailersim.plotting import plot_study
+from trailersim.report import OutputExistsError
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -191,13 +190,13 @@ def test_an_unexpected_exception_is_a_row(monkeypatch):
 
 def test_resume_skips_finished_runs(tmp_path, monkeypatch):
     calls = []
-    real = study_mod.run_one
+    real = engines.run_one
 
     def counting(spec: RunSpec):
         calls.append(spec.index)
         return real(spec)
 
-    monkeypatch.setattr(study_mod, "run_one", counting)
+    monkeypatch.setattr(engines, "run_one", counting)
     study = study_from_dict(_study([{"field": "seed", "values": [0, 1, 2, 3, 4]}]))
     out = tmp_path / "out"
     first = run_study(study, engine="serial", out=out, progress=False, plots=False)
@@ -225,7 +224,7 @@ def test_resume_skips_finished_runs(tmp_path, monkeypatch):
 
 
 def test_an_interrupted_study_resumes(tmp_path, monkeypatch):
-    real = study_mod.run_one
+    real = engines.run_one
     calls = []
 
     def interrupted_at_third(spec):
@@ -234,7 +233,7 @@ def test_an_interrupted_study_resumes(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(spec)
 
-    monkeypatch.setattr(study_mod, "run_one", interrupted_at_third)
+    monkeypatch.setattr(engines, "run_one", interrupted_at_third)
     study = study_from_dict(_study([{"field": "seed", "values": [0, 1, 2, 3]}]))
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
@@ -242,7 +241,7 @@ def test_an_interrupted_study_resumes(tmp_path, monkeypatch):
     assert sorted(r["seed"] for r in read_rows(out).values()) == [0, 1]
     assert not (out / "results.parquet").exists()
     calls.clear()
-    monkeypatch.setattr(study_mod, "run_one", lambda spec: (calls.append(spec.index),
+    monkeypatch.setattr(engines, "run_one", lambda spec: (calls.append(spec.index),
                                                             real(spec))[1])
     df = run_study(study, engine="serial", out=out, progress=False)
     assert calls == [2, 3] and df["status"].tolist() == ["ok"] * 4
@@ -309,7 +308,7 @@ def crash_on_run_1(spec: RunSpec) -> dict:
 
 def test_a_run_that_kills_its_worker_is_a_row_and_the_others_complete(small_study):
     specs = expand(small_study)[:3]
-    rows = sorted(study_mod._processes(specs, 2, func=crash_on_run_1), key=lambda r: r["run"])
+    rows = sorted(engines.run_processes(specs, 2, func=crash_on_run_1), key=lambda r: r["run"])
     assert [r["run"] for r in rows] == [0, 1, 2]
     assert [r["status"] for r in rows] == ["ok", "error", "ok"]
     assert "worker process died" in rows[1]["message"]
@@ -357,7 +356,7 @@ def test_an_unreachable_scheduler_is_a_clear_error(small_study):
     import dask
 
     with (dask.config.set({"distributed.comm.timeouts.connect": "1s"}),
-          pytest.raises(study_mod.StudyError, match="cannot reach a Dask scheduler")):
+          pytest.raises(StudyError, match="cannot reach a Dask scheduler")):
         run_study(small_study, scheduler="tcp://127.0.0.1:1", progress=False)
 
 

@@ -27,14 +27,14 @@ from trailersim.vehicle import ActiveVehicle, PassiveVehicle, rk4_step
 
 def __getattr__(name: str):
     # the file layer (pydantic) and the study engine load on first use
-    if name == "load_scenario":
-        from trailersim.scenario_file import load_scenario
+    if name in ("load_scenario", "load_study"):
+        from trailersim import files
 
-        return load_scenario
-    if name in ("load_study", "run_study"):
-        from trailersim import study
+        return getattr(files, name)
+    if name == "run_study":
+        from trailersim.batch import run_study
 
-        return getattr(study, name)
+        return run_study
     raise AttributeError(f"module 'trailersim' has no attribute {name!r}")
 
 

@@ -107,7 +107,6 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
         FINAL_WINDOW_S,
         default_cases,
         format_table,
-        plot_summary,
         run_robustness,
     )
 
@@ -133,6 +132,8 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_text(out / "robustness.csv", buf.getvalue())
+    from trailersim.plotting import plot_summary
+
     fig = plot_summary(rows)
     fig.savefig(buf2 := io.BytesIO(), format="png", dpi=110)
     from trailersim.io import atomic_write_bytes

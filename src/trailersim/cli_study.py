@@ -49,7 +49,7 @@ def _get(metrics: dict, dotted: str):
 
 
 @click.command()
-@click.argument("scenario_file", metavar="SCENARIO.toml",
+@click.argument("scenario_path", metavar="SCENARIO.toml",
                 type=SafePath(path_type=Path, dir_okay=False))
 @click.option("--out", "out", type=SafePath(path_type=Path), default=None,
               help="Folder for metrics.json, the CSV time series, the figures and the scenario "
@@ -58,19 +58,19 @@ def _get(metrics: dict, dotted: str):
               help="Simulated time [s], overriding the file's.")
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
 @click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
-def run(scenario_file: Path, out: Path | None, duration: float | None, no_figures: bool,
+def run(scenario_path: Path, out: Path | None, duration: float | None, no_figures: bool,
         force: bool) -> None:
     """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
+    from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.report import check_out_dir, run_record, write_run
-    from trailersim.scenario_file import dump_scenario, load_scenario, scenario_id
     from trailersim.simulation import simulate
 
-    out = out if out is not None else Path("results") / scenario_file.stem
+    out = out if out is not None else Path("results") / scenario_path.stem
     try:
-        scenario = load_scenario(scenario_file)
+        scenario = load_scenario(scenario_path)
         if duration is not None:
             scenario = scenario.replace(duration=duration)
-        run_id = run_record("run", scenario=str(scenario_file),
+        run_id = run_record("run", scenario=str(scenario_path),
                             scenario_id=scenario_id(scenario))
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
@@ -79,15 +79,15 @@ def run(scenario_file: Path, out: Path | None, duration: float | None, no_figure
     try:
         result = simulate(scenario)
     except PathError as exc:  # the reference planner refuses the path
-        _fail(f"{scenario_file}: path: {exc}")
+        _fail(f"{scenario_path}: path: {exc}")
     except TrailersimError as exc:
-        _fail(f"{scenario_file}: {exc}")
+        _fail(f"{scenario_path}: {exc}")
     compute = time.perf_counter() - t0
     metrics = result.metrics()
     metrics["run"] = run_id
     metrics["compute_time_s"] = {"simulation": result.compute_time, "total": compute}
     name = scenario.vehicle
-    click.echo(f"{scenario_file}: {scenario.vehicle} vehicle, planner {scenario.planner!r}, "
+    click.echo(f"{scenario_path}: {scenario.vehicle} vehicle, planner {scenario.planner!r}, "
                f"{scenario.duration:g} s; path: {scenario.path.describe()}")
     for key, label in _RUN_METRICS:
         value = _get(metrics, key)
@@ -128,7 +128,8 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
     One row per run goes to results.parquet and results.csv; an interrupted study resumes
     where it stopped when the same command is run again.
     """
-    from trailersim.study import format_summary, load_study, run_study
+    from trailersim.batch import format_summary, run_study
+    from trailersim.files import load_study
 
     out = out if out is not None else Path("results") / study_file.stem
     try:

@@ -7,7 +7,8 @@ print it in one or two lines.
 
 from __future__ import annotations
 
-__all__ = ["TrailersimError", "ParameterError", "PathError", "SettingsError"]
+__all__ = ["TrailersimError", "ParameterError", "PathError", "SettingsError", "ScenarioFileError",
+           "StudyError"]
 
 
 class TrailersimError(Exception):
@@ -24,3 +25,26 @@ class PathError(TrailersimError, ValueError):
 
 class SettingsError(TrailersimError, ValueError):
     """An invalid controller, disturbance or simulation setting."""
+
+
+class ScenarioFileError(TrailersimError, ValueError):
+    """A scenario (or study) file that cannot be used; one line per problem.
+
+    Each line reads ``<file>: <dotted.key>: <what is wrong> (got <value>; expected <...>)``.
+
+    Attributes
+    ----------
+    problems : list of str
+        The lines.
+    """
+
+    def __init__(self, problems, details=None):
+        self.problems = [problems] if isinstance(problems, str) else list(problems)
+        #: ``(dotted key, kind)`` per problem; kind is "unknown", "missing" or "value"
+        self.details = list(details) if details is not None else [
+            ("", "value") for _ in self.problems]
+        super().__init__("\n".join(self.problems))
+
+
+class StudyError(TrailersimError, ValueError):
+    """A study that cannot be run as asked (an engine or scheduler problem)."""

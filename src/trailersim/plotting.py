@@ -1,4 +1,4 @@
-"""Figures of a run and of the paper's experiment (Figs. 5–12).
+"""Figures of a run, of the paper's experiment (Figs. 5–12), of a study and of the robustness grid.
 
 The only module importing matplotlib.
 
@@ -9,9 +9,15 @@ pulls it in.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from trailersim.batch.study import Study
 
 __all__ = [
     "plot_trajectory",
@@ -22,6 +28,8 @@ __all__ = [
     "plot_result",
     "paper_figures",
     "run_figures",
+    "plot_study",
+    "plot_summary",
     "PAPER_FIGURES",
 ]
 
@@ -260,3 +268,131 @@ def run_figures(result, out_dir, prefix: str = "run", dpi: int = 110) -> list[Pa
     kinds = ("trajectory", "tractor", "trailer", "heading", "velocities", "hitch", "torques")
     return [_save(plot_result(result, kind), out_dir / f"{prefix}_{kind}.png", dpi)
             for kind in kinds]
+
+
+# ------------------------------------------------------------------------------------------------
+# studies
+
+
+def plot_study(df, study: Study | None = None, metrics: Iterable[str] | None = None, out=None,
+               dpi: int = 110):
+    """Figures of a study: each headline metric against each numeric swept parameter (one line
+    per value of a second axis, when there is one), and histograms over the seeds (an axis on
+    ``seed``, or a random study).
+
+    Only runs with status "ok" are drawn. matplotlib is imported here, not with the module.
+
+    Returns
+    -------
+    list
+        The figures; with ``out``, the PNG paths written (atomically) instead.
+    """
+    import pandas as pd
+
+    from trailersim.batch.study import DEFAULT_METRICS
+    from trailersim.batch.summary import _input_columns
+
+    plt = _plt()
+    metrics = [m for m in (metrics if metrics is not None else
+                           (study.metrics if study is not None else DEFAULT_METRICS))
+               if m in df.columns][:6]
+    ok = df[df["status"] == "ok"]
+    inputs = _input_columns(df)
+    title = study.name if study is not None else "study"
+    figures: list[tuple[str, Any]] = []
+    if not metrics or ok.empty:
+        return []
+    numeric = [c for c in inputs if pd.api.types.is_numeric_dtype(df[c])
+               and df[c].nunique() > 1]
+    seed_axes = [c for c in numeric if c.split(".")[-1] == "seed"]
+    random_study = study is not None and study.mode == "random"
+    ncols = min(3, len(metrics))
+    nrows = math.ceil(len(metrics) / ncols)
+
+    def grid():
+        fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows),
+                                 squeeze=False, layout="constrained")
+        for ax in axes.ravel()[len(metrics):]:
+            ax.set_visible(False)
+        return fig, axes.ravel()
+
+    if seed_axes or random_study or not numeric:
+        fig, axes = grid()
+        for ax, m in zip(axes, metrics):
+            x = pd.to_numeric(ok[m], errors="coerce").dropna()
+            ax.hist(x, bins=min(30, max(5, int(math.sqrt(len(x))) + 1)), color="tab:blue",
+                    alpha=0.8)
+            ax.axvline(x.mean(), color="k", lw=1, label=f"mean {x.mean():.4g}")
+            ax.set_xlabel(m)
+            ax.set_ylabel("runs")
+            ax.legend(fontsize=8)
+        fig.suptitle(f"{title}: distribution over {len(ok)} runs"
+                     + (f" ({', '.join(seed_axes)})" if seed_axes else ""))
+        figures.append(("hist", fig))
+    for axis in (c for c in numeric if c not in seed_axes):
+        others = [c for c in inputs if c != axis and c not in seed_axes and df[c].nunique() > 1]
+        group = others[0] if others and df[others[0]].nunique() <= 8 else None
+        fig, axes = grid()
+        for ax, m in zip(axes, metrics):
+            if group is None:
+                if random_study or len(others) > 0 or seed_axes:
+                    ax.plot(ok[axis], ok[m], ".", color="tab:blue", alpha=0.6)
+                mean = ok.groupby(axis)[m].mean()
+                if not random_study:
+                    ax.plot(mean.index, mean.values, "o-", color="tab:red", lw=1.2)
+            else:
+                for value, g in ok.groupby(group, sort=True):
+                    g = g.groupby(axis)[m].mean()
+                    ax.plot(g.index, g.values, "o-", lw=1.2, label=f"{group} = {value}")
+                ax.legend(fontsize=8)
+            lo, hi = ok[axis].min(), ok[axis].max()
+            if lo > 0 and hi / lo >= 50:  # values over decades (weights, gains)
+                ax.set_xscale("log")
+            ax.set_xlabel(axis)
+            ax.set_ylabel(m)
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"{title}: metrics against {axis}")
+        figures.append((f"vs_{axis}", fig))
+    if out is None:
+        return [f for _, f in figures]
+    out = Path(out)
+    return [_save(fig, out / f"plot_{_safe(name)}.png", dpi) for name, fig in figures]
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in name)
+
+
+def plot_summary(rows: list[dict]):
+    """One figure: final-window RMS trailer error per case and path (log scale), converged or not.
+    """
+    from trailersim.robustness import CONVERGED_K_M, FINAL_WINDOW_S
+
+    plt = _plt()
+
+    paths = sorted({r["path"] for r in rows}, key=[r["path"] for r in rows].index)
+    cases = [r["case"] for r in rows if r["path"] == paths[0]]
+    fig, ax = plt.subplots(figsize=(10, 0.28 * len(cases) + 1.5), layout="constrained")
+    y = np.arange(len(cases))
+    hgt = 0.8 / len(paths)
+    for i, p in enumerate(paths):
+        sub = {r["case"]: r for r in rows if r["path"] == p}
+        vals = [sub[c].get("final_rms_K_m", np.nan) if sub[c].get("status") == "ok" else np.nan
+                for c in cases]
+        colors = ["tab:green" if sub[c].get("converged") else "tab:red" for c in cases]
+        ax.barh(y + i * hgt, vals, height=hgt, color=colors, alpha=0.55 + 0.4 * i,
+                edgecolor="k", lw=0.3, label=p)
+        for yy, c in zip(y, cases):
+            if sub[c].get("status") != "ok":
+                ax.text(CONVERGED_K_M * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
+                        va="center", fontsize=7, color="tab:red")
+    ax.axvline(CONVERGED_K_M, color="k", ls="--", lw=0.8, label="convergence bound (K)")
+    ax.set_xscale("log")
+    ax.set_yticks(y + hgt * (len(paths) - 1) / 2, cases, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"trailer point K: RMS distance from its reference over the last "
+                  f"{FINAL_WINDOW_S:g} s [m]  (green: converged, red: not)")
+    ax.set_title("Robustness grid, active articulation (lighter: lotus, darker: figure eight)")
+    ax.grid(True, axis="x", alpha=0.3, which="both")
+    ax.legend(loc="lower right", fontsize=8)
+    return fig

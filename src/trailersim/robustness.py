@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,22 +145,37 @@ def run_case(case: Case) -> dict:
 
 def run_robustness(cases: list[Case] | None = None, workers: int | None = None,
                    progress=None) -> list[dict]:
-    """Run the cases (default: :func:`default_cases`) on local processes; rows in case order."""
+    """Run the cases (default: :func:`default_cases`) on the batch engines (local processes, or
+    in this process with ``workers=1``); rows in case order."""
+    from trailersim.batch.engines import run_processes, run_serial
+
     cases = default_cases() if cases is None else cases
     workers = workers or os.cpu_count() or 1
-    rows: list[dict] = []
+    items = list(enumerate(cases))
     if workers == 1:
-        for i, case in enumerate(cases):
-            rows.append(run_case(case))
-            if progress:
-                progress(i + 1, len(cases))
-        return rows
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        for i, row in enumerate(pool.map(run_case, cases)):
-            rows.append(row)
-            if progress:
-                progress(i + 1, len(cases))
+        results = run_serial(items, func=_run_numbered)
+    else:
+        results = run_processes(items, workers, func=_run_numbered, failed=_numbered_failure)
+    rows: list = [None] * len(cases)
+    for done, (i, row) in enumerate(results, start=1):
+        rows[i] = row
+        if progress:
+            progress(done, len(cases))
     return rows
+
+
+def _run_numbered(item: tuple[int, Case]) -> tuple[int, dict]:
+    """:func:`run_case` of ``(position, case)``, for the engines (which yield in completion
+    order)."""
+    i, case = item
+    return i, run_case(case)
+
+
+def _numbered_failure(item: tuple[int, Case], status: str, message: str) -> tuple[int, dict]:
+    """The row of a case whose worker process died or raised."""
+    i, case = item
+    return i, {"case": case.name, "path": case.path, "status": status, "message": message,
+               "converged": False}
 
 
 def format_table(rows: list[dict]) -> str:
@@ -192,36 +206,3 @@ def format_table(rows: list[dict]) -> str:
             lines.append(f"  not converged: {r['path']} / {r['case']}: {r['status']} — "
                          f"{r.get('message', '')}")
     return "\n".join(lines)
-
-
-def plot_summary(rows: list[dict]):
-    """One figure: final-window RMS trailer error per case and path (log scale), converged or not.
-    """
-    import matplotlib.pyplot as plt
-
-    paths = sorted({r["path"] for r in rows}, key=[r["path"] for r in rows].index)
-    cases = [r["case"] for r in rows if r["path"] == paths[0]]
-    fig, ax = plt.subplots(figsize=(10, 0.28 * len(cases) + 1.5), layout="constrained")
-    y = np.arange(len(cases))
-    hgt = 0.8 / len(paths)
-    for i, p in enumerate(paths):
-        sub = {r["case"]: r for r in rows if r["path"] == p}
-        vals = [sub[c].get("final_rms_K_m", np.nan) if sub[c].get("status") == "ok" else np.nan
-                for c in cases]
-        colors = ["tab:green" if sub[c].get("converged") else "tab:red" for c in cases]
-        ax.barh(y + i * hgt, vals, height=hgt, color=colors, alpha=0.55 + 0.4 * i,
-                edgecolor="k", lw=0.3, label=p)
-        for yy, c in zip(y, cases):
-            if sub[c].get("status") != "ok":
-                ax.text(CONVERGED_K_M * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
-                        va="center", fontsize=7, color="tab:red")
-    ax.axvline(CONVERGED_K_M, color="k", ls="--", lw=0.8, label="convergence bound (K)")
-    ax.set_xscale("log")
-    ax.set_yticks(y + hgt * (len(paths) - 1) / 2, cases, fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel(f"trailer point K: RMS distance from its reference over the last "
-                  f"{FINAL_WINDOW_S:g} s [m]  (green: converged, red: not)")
-    ax.set_title("Robustness grid, active articulation (lighter: lotus, darker: figure eight)")
-    ax.grid(True, axis="x", alpha=0.3, which="both")
-    ax.legend(loc="lower right", fontsize=8)
-    return fig

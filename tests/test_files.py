@@ -1,4 +1,4 @@
-"""Scenario files: TOML → validated models → Scenario, and back (trailersim.scenario_file)."""
+"""Scenario files: TOML → validated models → Scenario, and back (trailersim.files)."""
 
 from __future__ import annotations
 
@@ -24,10 +24,7 @@ from trailersim.disturbance import (
     Window,
 )
 from trailersim.errors import PathError
-from trailersim.metrics import path_offsets
-from trailersim.params import VehicleParams
-from trailersim.paths import Circle, FigureEight, LaneChange, StraightLine, Waypoints
-from trailersim.scenario_file import (
+from trailersim.files import (
     DISTURBANCE_KINDS,
     PATH_KINDS,
     ScenarioFileError,
@@ -38,6 +35,9 @@ from trailersim.scenario_file import (
     scenario_id,
     scenario_to_dict,
 )
+from trailersim.metrics import path_offsets
+from trailersim.params import VehicleParams
+from trailersim.paths import Circle, FigureEight, LaneChange, StraightLine, Waypoints
 from trailersim.simulation import Scenario, simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -1,0 +1,150 @@
+"""Running a study: expand it, skip the finished runs, run the rest on an engine, write the tables.
+
+Every engine gives the same table: the rows are sorted by run index. Only the wall-time columns
+(:data:`~trailersim.batch.store.TIMING_COLUMNS`) differ.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path as FsPath
+
+from trailersim.batch import engines as _engines
+from trailersim.batch.store import _prepare_out, _Recorder, _table, _write_tables
+from trailersim.batch.study import RunSpec, Study, expand
+from trailersim.batch.summary import summarize
+from trailersim.errors import SettingsError
+
+__all__ = ["run_study", "benchmark_study"]
+
+
+def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
+              resume: bool = True, progress: bool = True, workers: int | None = None,
+              force: bool = False, plots: bool = True):
+    """Run every run of ``study`` and return the table.
+
+    Parameters
+    ----------
+    study : Study
+        From :func:`load_study` (or built in Python).
+    engine : {"processes", "dask", "serial"}, optional
+        Default "dask" when ``scheduler`` is given, else "processes".
+    scheduler : str, distributed.Client or None
+        Dask only: ``"tcp://host:8786"`` (an existing scheduler), ``"local"`` or None (a
+        LocalCluster of ``workers`` processes on this machine), or a Client.
+    out : path, optional
+        Folder for ``runs.jsonl`` (each finished row, at once), ``results.parquet``,
+        ``results.csv``, ``summary.csv``, ``study.toml`` and the plots.
+    resume : bool
+        Reuse the finished rows found in ``out/runs.jsonl`` (same run id = same inputs).
+    progress : bool
+        A progress bar on stderr.
+    workers : int, optional
+        Worker processes (default: all cores); ignored for an existing Dask cluster.
+    force : bool
+        Replace the tables of a different study in ``out``.
+    plots : bool
+        Write the plots into ``out``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per run, sorted by ``run``: ``run``, ``run_id``, the inputs, ``status``,
+        ``message``, every metric, ``compute_time_s``. ``df.attrs["timing"]`` holds the engine,
+        the workers, the runs computed and reused, the wall time and runs per second.
+
+    Raises
+    ------
+    StudyError
+        When the engine cannot start (no scheduler at the address, trailersim missing on the
+        workers). A run that fails is a row, never an exception.
+    KeyboardInterrupt
+        Interrupted: the rows finished so far are in ``out/runs.jsonl``; rerun to resume.
+    """
+    if engine is None:
+        engine = "dask" if scheduler is not None else "processes"
+    if engine not in _engines.ENGINES:
+        raise SettingsError(f"engine = {engine!r} is invalid: choose one of {_engines.ENGINES}")
+    if scheduler is not None and engine != "dask":
+        raise SettingsError(f"scheduler = {scheduler!r} needs engine = 'dask' (got {engine!r})")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise SettingsError(f"workers = {workers!r} is invalid: must be an integer >= 1")
+    workers = workers or os.cpu_count() or 1
+    specs = expand(study)
+    unique: dict[str, RunSpec] = {}
+    for s in specs:
+        unique.setdefault(s.run_id, s)
+    out = FsPath(out) if out is not None else None
+    rows = _prepare_out(out, study, resume, force) if out is not None else {}
+    todo = [s for rid, s in unique.items() if rid not in rows]
+    reused = len(unique) - len(todo)
+    t0 = time.perf_counter()
+    computed = 0
+    if todo:
+        runner = {"serial": _engines.run_serial, "processes": _engines.run_processes,
+                  "dask": lambda t, w: _engines.run_dask(t, w, scheduler)}[engine]
+        bar = _progress(len(unique), reused, progress, study.name)
+        gen = runner(todo, workers)
+        try:
+            with _Recorder(out) as rec:
+                for row in gen:
+                    if row.get("status") == "interrupted":
+                        # Ctrl-C reached a simulation (in this process, or a worker): stop the
+                        # study; the run is not finished, a resume reruns it
+                        raise KeyboardInterrupt
+                    row = json.loads(json.dumps(row, allow_nan=True))  # as read back on resume
+                    rows[row["run_id"]] = row
+                    rec.write(row, unique[row["run_id"]].inputs)
+                    computed += 1
+                    if bar is not None:
+                        bar.update(1)
+        finally:
+            gen.close()
+            if bar is not None:
+                bar.close()
+    wall = time.perf_counter() - t0
+    df = _table(specs, rows)
+    df.attrs["timing"] = {
+        "engine": engine,
+        "workers": workers if not (engine == "dask" and isinstance(scheduler, str)
+                                   and scheduler != "local") else None,
+        "runs": len(specs),
+        "computed": computed,
+        "reused": reused,
+        "wall_s": wall,
+        "runs_per_s": computed / wall if computed and wall > 0 else None,
+    }
+    if out is not None:
+        summary = summarize(df)
+        _write_tables(out, df, summary)
+        if plots and (df["status"] == "ok").any():
+            from trailersim.plotting import plot_study
+
+            plot_study(df, study, out=out)
+    return df
+
+
+def _progress(total: int, done: int, enabled: bool, name: str):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None
+    return tqdm(total=total, initial=done, desc=name, unit="run", dynamic_ncols=True,
+                smoothing=0.1)
+
+
+def benchmark_study(study: Study, engine: str | None = None, **kwargs) -> dict:
+    """Run ``study`` without output or progress bar and return its timing: ``{"engine",
+    "workers", "runs", "computed", "reused", "wall_s", "runs_per_s"}`` (wall time from the first
+    submission to the last row, the engine's start-up included)."""
+    t0 = time.perf_counter()
+    df = run_study(study, engine=engine, progress=False, **kwargs)
+    timing = dict(df.attrs["timing"])
+    timing["total_s"] = time.perf_counter() - t0
+    timing["ok"] = int((df["status"] == "ok").sum())
+    return timing

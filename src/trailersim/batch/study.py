@@ -1,0 +1,313 @@
+"""Studies: many runs of one scenario with some fields swept — a grid, a random sample, seeds.
+
+A study is a base scenario and a sweep (format: ``docs/scenarios.md``)::
+
+    base = "paper.toml"            # or a [base] table (with an optional file = "...")
+
+    [sweep]
+    mode = "grid"                  # or "random" (with samples = N, seed = S)
+
+    [[sweep.axis]]
+    field = "mpc.Q"                # any scenario key, dotted
+    values = [10, 100, 1000]
+
+    [[sweep.axis]]
+    field = "params.d"
+    low = 0.3
+    high = 0.6
+    num = 4                        # grid: linspace (geomspace with log = true)
+
+:func:`expand` turns it into one :class:`RunSpec` per run, in a fixed order, each with a stable
+``run_id`` (a hash of the canonical JSON of its scenario and metric settings). Study files are read
+by :mod:`trailersim.files.study`; the runs are computed by :mod:`trailersim.batch.engines`.
+
+This module is the data model: it imports the file layer only when a study is checked or
+expanded, so that :mod:`trailersim.files.study` can build a :class:`Study` without a cycle.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from trailersim.errors import TrailersimError
+
+__all__ = ["Axis", "Study", "RunSpec", "expand", "DEFAULT_METRICS"]
+
+#: Headline metrics of the terminal summary and the plots (override with [report] metrics).
+DEFAULT_METRICS = (
+    "iae.ef",
+    "iae.er",
+    "iae.em",
+    "swept_path_width_m",
+    "max_trailer_offset_m",
+    "final_window_rms.x2",
+    "hitch_error_max_rad",
+)
+
+
+# ------------------------------------------------------------------------------------------------
+# the study
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """One swept dimension.
+
+    Attributes
+    ----------
+    fields : tuple of str
+        Dotted scenario keys (``"mpc.Q"``, ``"params.d"``, ``"seed"``, ``"path.radius"``,
+        ``"disturbance.0.seed"``). Several fields are swept together: each value is then a list
+        with one entry per field.
+    values : tuple or None
+        The values (any TOML value: numbers, lists, tables — a whole ``path`` for instance).
+    low, high : float or None
+        A range instead of values: a grid takes ``num`` points (or every integer with
+        ``integer``), a random study draws uniformly (log-uniformly with ``log``).
+    num : int or None
+        Grid points of a range.
+    log : bool
+        Geometric grid / log-uniform draws (``low > 0``).
+    integer : bool
+        Integers only (rounded grid points; draws from ``low`` … ``high`` inclusive).
+    labels : tuple of str or None
+        Names of the values, shown in the table's input column instead of the values.
+    """
+
+    fields: tuple[str, ...]
+    values: tuple | None = None
+    low: float | None = None
+    high: float | None = None
+    num: int | None = None
+    log: bool = False
+    integer: bool = False
+    labels: tuple[str, ...] | None = None
+
+    @property
+    def name(self) -> str:
+        """The input column of the axis (its fields, joined by commas)."""
+        return ",".join(self.fields)
+
+    def grid_values(self) -> list:
+        """The values of the axis in a grid study."""
+        if self.values is not None:
+            return list(self.values)
+        if self.integer and self.num is None:
+            return list(range(int(math.ceil(self.low)), int(math.floor(self.high)) + 1))
+        pts = (np.geomspace if self.log else np.linspace)(self.low, self.high, self.num)
+        return [int(round(x)) for x in pts] if self.integer else [float(x) for x in pts]
+
+    def draw(self, rng: np.random.Generator, n: int) -> list:
+        """``n`` random values (random study)."""
+        if self.values is not None:
+            idx = rng.integers(0, len(self.values), n)
+            return [self.values[i] for i in idx]
+        if self.integer:
+            return [int(x) for x in rng.integers(int(math.ceil(self.low)),
+                                                 int(math.floor(self.high)) + 1, n)]
+        if self.log:
+            return [float(x) for x in np.exp(rng.uniform(math.log(self.low),
+                                                         math.log(self.high), n))]
+        return [float(x) for x in rng.uniform(self.low, self.high, n)]
+
+    def to_dict(self) -> dict:
+        out: dict[str, Any] = {"field": self.fields[0] if len(self.fields) == 1
+                               else list(self.fields)}
+        for name in ("values", "low", "high", "num", "labels"):
+            v = getattr(self, name)
+            if v is not None:
+                out[name] = _jsonable(v)
+        if self.log:
+            out["log"] = True
+        if self.integer:
+            out["integer"] = True
+        return out
+
+
+@dataclasses.dataclass(frozen=True, eq=True)
+class Study:
+    """A base scenario and the fields to sweep over it.
+
+    Attributes
+    ----------
+    base : dict
+        The base scenario, as the content of a scenario file (self-contained: waypoint CSVs are
+        read in when the study is loaded).
+    axes : tuple of Axis
+        The swept dimensions.
+    mode : {"grid", "random"}
+        Every combination of the axes' values, or ``samples`` independent random draws.
+    samples : int or None
+        Runs of a random study.
+    seed : int
+        Seed of the random draws of a random study (the scenarios' own seeds are separate).
+    name : str
+        Shown in the summary and the plots.
+    metrics : tuple of str
+        Headline metrics (terminal summary, plots); the table holds every metric.
+    transient, final_window : float
+        Passed to :func:`trailersim.metrics.compute_metrics` [s].
+    source : str
+        Where the study came from (error messages).
+    """
+
+    base: dict
+    axes: tuple[Axis, ...]
+    mode: str = "grid"
+    samples: int | None = None
+    seed: int = 0
+    name: str = "study"
+    metrics: tuple[str, ...] = DEFAULT_METRICS
+    transient: float = 20.0
+    final_window: float = 10.0
+    source: str = "<study>"
+
+    __hash__ = None  # the base is a dict
+
+    def replace(self, **changes) -> Study:
+        """A modified copy, checked like a loaded study."""
+        from trailersim.files.study import study_from_dict
+
+        return study_from_dict(
+            dataclasses.replace(self, **changes).to_dict(), source=self.source)
+
+    def with_base(self, changes: Mapping[str, Any]) -> Study:
+        """A copy whose base has the dotted keys of ``changes`` set, e.g.
+        ``study.with_base({"duration": 5.0, "mpc.Np": 10})``."""
+        from trailersim.files.scenario import _set_dotted
+
+        base = copy.deepcopy(self.base)
+        for key, value in changes.items():
+            _set_dotted(base, key, value, self.source, "base")
+        return self.replace(base=base)
+
+    @property
+    def axis_names(self) -> list[str]:
+        return [a.name for a in self.axes]
+
+    def to_dict(self) -> dict:
+        """The study as the content of a study file (base inline)."""
+        out = {
+            "name": self.name,
+            "base": _jsonable(self.base),
+            "sweep": {"mode": self.mode, "seed": self.seed,
+                      "axis": [a.to_dict() for a in self.axes]},
+            "report": {"metrics": list(self.metrics), "transient": self.transient,
+                       "final_window": self.final_window},
+        }
+        if self.samples is not None:
+            out["sweep"]["samples"] = self.samples
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of a study: everything :func:`run_one` needs, picklable and self-contained.
+
+    Attributes
+    ----------
+    index : int
+        Position in the study (the table's ``run`` column).
+    run_id : str
+        Stable id: hash of the canonical JSON of ``scenario`` and ``metric_options``.
+    scenario : dict
+        The scenario, as the content of a scenario file.
+    inputs : dict
+        The swept values of this run, ``{axis name: value}`` (the table's input columns).
+    metric_options : dict
+        Keyword arguments of :meth:`SimulationResult.metrics`.
+    """
+
+    index: int
+    run_id: str
+    scenario: dict
+    inputs: dict
+    metric_options: dict = dataclasses.field(default_factory=dict)
+
+    __hash__ = None
+
+
+# ------------------------------------------------------------------------------------------------
+# expansion
+
+
+def _jsonable(obj):
+    """Lists for tuples, plain numbers for numpy scalars (recursively)."""
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def _column_value(v):
+    """An input value as a table cell: scalars as they are, lists and tables as JSON text."""
+    if isinstance(v, (bool, int, float, str)):
+        return v
+    return json.dumps(_jsonable(v), sort_keys=True)
+
+
+def _assignments(study: Study) -> list[list[tuple[str, Any, Any]]]:
+    """Per run: ``[(axis name, column value, [(field, value), ...]), ...]``."""
+    if study.mode == "random":
+        rng = np.random.default_rng(study.seed)
+        combos = list(zip(*[ax.draw(rng, study.samples) for ax in study.axes]))
+    else:
+        combos = list(itertools.product(*[ax.grid_values() for ax in study.axes]))
+    runs = []
+    for combo in combos:
+        items = []
+        for ax, value in zip(study.axes, combo):
+            pairs = list(zip(ax.fields, value)) if len(ax.fields) > 1 else [(ax.fields[0], value)]
+            if ax.labels is not None:
+                cell = ax.labels[list(ax.values).index(value)]
+            else:
+                cell = _column_value(value)
+            items.append((ax.name, cell, pairs))
+        runs.append(items)
+    return runs
+
+
+def expand(study: Study) -> list[RunSpec]:
+    """The runs of a study, in order (grid: first axis slowest; random: draw order).
+
+    Each scenario is built once here, so its canonical dict (every field explicit) is what the
+    run id hashes: ``Q = 100`` and ``Q = [100, 100, 100, 100]`` are the same run. A run whose
+    values are invalid keeps its raw dict and fails in :func:`run_one` as status "invalid".
+    """
+    from trailersim.files.scenario import (
+        _set_dotted,
+        canonical_json,
+        scenario_from_dict,
+        scenario_to_dict,
+    )
+
+    options = {"transient": float(study.transient), "final_window": float(study.final_window)}
+    specs = []
+    for index, items in enumerate(_assignments(study)):
+        data = copy.deepcopy(study.base)
+        for _, _, pairs in items:
+            for field, value in pairs:
+                _set_dotted(data, field, _jsonable(value), study.source, "sweep")
+        try:
+            canonical = scenario_to_dict(scenario_from_dict(data, source=f"run {index}"))
+        except TrailersimError:
+            canonical = _jsonable(data)
+        run_id = hashlib.sha256(
+            canonical_json({"scenario": canonical, "metrics": options}).encode()
+        ).hexdigest()[:16]
+        inputs = {name: cell for name, cell, _ in items}
+        specs.append(RunSpec(index, run_id, canonical, inputs, dict(options)))
+    return specs
+

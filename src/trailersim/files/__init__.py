@@ -1,0 +1,45 @@
+"""The file boundary: scenario and study files (TOML, waypoint CSV) in, checked objects out.
+
+- :mod:`trailersim.files.inputs`: reading bytes from disk (TOML, waypoint CSV);
+- :mod:`trailersim.files.schema`: the value-type language and the pydantic models generated from
+  the dataclasses;
+- :mod:`trailersim.files.scenario`: scenario files ↔ :class:`~trailersim.Scenario`;
+- :mod:`trailersim.files.study`: study files → :class:`~trailersim.batch.Study`.
+
+Format: ``docs/scenarios.md``.
+"""
+
+from __future__ import annotations
+
+from trailersim.errors import ScenarioFileError
+from trailersim.files.inputs import read_toml, read_waypoints_csv
+from trailersim.files.scenario import (
+    canonical_json,
+    dump_scenario,
+    dumps_scenario,
+    load_scenario,
+    load_scenario_dict,
+    scenario_from_dict,
+    scenario_id,
+    scenario_to_dict,
+)
+from trailersim.files.schema import DISTURBANCE_KINDS, PATH_KINDS
+from trailersim.files.study import load_study, study_from_dict
+
+__all__ = [
+    "ScenarioFileError",
+    "read_toml",
+    "read_waypoints_csv",
+    "PATH_KINDS",
+    "DISTURBANCE_KINDS",
+    "load_scenario",
+    "load_scenario_dict",
+    "scenario_from_dict",
+    "scenario_to_dict",
+    "dump_scenario",
+    "dumps_scenario",
+    "canonical_json",
+    "scenario_id",
+    "load_study",
+    "study_from_dict",
+]

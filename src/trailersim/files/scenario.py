@@ -1,0 +1,449 @@
+"""Scenario files: TOML in, a validated :class:`~trailersim.Scenario` out, and back.
+
+A scenario file mirrors the fields of :class:`~trailersim.Scenario` (see ``docs/scenarios.md``)::
+
+    vehicle = "active"
+    duration = 80.0
+
+    [params]            # the paper's vehicle (Table 3) plus overrides
+    preset = "paper"
+    d = 0.5
+
+    [path]              # a tagged union on `kind`
+    kind = "waypoints"
+    csv = "route.csv"   # relative to this file; or points = [[x, y], ...]
+    speed = 0.3
+
+    [mpc]               # any field of MPCSettings
+    Q = [100, 100, 50, 50]
+
+    [[disturbance]]     # a list of terms, summed; each may have a window and a scale
+    kind = "paper"
+
+Reading is in two stages. First the file's structure and types are checked by the pydantic models
+of :mod:`trailersim.files.schema` (``extra="forbid"``: a misspelt key is an error, with a
+suggestion); the models are generated from the dataclasses themselves (``dataclasses.fields``
+of :class:`~trailersim.MPCSettings`, :class:`~trailersim.SMCSettings`,
+:class:`~trailersim.faults.Faults`, the paths and the disturbances), so a new field of one of them
+is in the schema without a change here. Then the dataclasses are built, which check the values
+(ranges, lengths, consistency). Every problem of either stage becomes one line of a
+:class:`ScenarioFileError`::
+
+    route.toml: mpc.Qq: unknown key (got 100; expected one of Np, Nc, T, Q, ...; did you mean 'Q'?)
+
+:func:`scenario_to_dict` is the inverse (a plain dict of TOML types, every field explicit), so
+``scenario_from_dict(scenario_to_dict(s)) == s`` and :func:`dump_scenario` writes a file that
+reads back as the same scenario, bit for bit.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+import json
+from collections.abc import Mapping
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+
+from trailersim import disturbance as _dist
+from trailersim import paths as _paths
+from trailersim.errors import ParameterError, PathError, ScenarioFileError, SettingsError
+from trailersim.files.inputs import read_toml, read_waypoints_csv
+from trailersim.files.schema import (
+    _KIND_OF_CLASS,
+    DISTURBANCE_KINDS,
+    PATH_KINDS,
+    _format_validation_error,
+    _has_default,
+    _hints,
+    _init_fields,
+    _object_error,
+    _role,
+    _scenario_model,
+    _show,
+    _strip_optional,
+)
+from trailersim.params import VehicleParams
+from trailersim.simulation import Scenario
+
+__all__ = [
+    "load_scenario",
+    "load_scenario_dict",
+    "scenario_from_dict",
+    "scenario_to_dict",
+    "dump_scenario",
+    "dumps_scenario",
+    "canonical_json",
+    "scenario_id",
+]
+
+
+# ------------------------------------------------------------------------------------------------
+# reading
+
+
+def _resolve_files(data: dict, base_dir, source: str, prefix: str = "") -> dict:
+    """Replace ``path.csv`` by the points it holds (so the dict is self-contained), and a single
+    ``[disturbance]`` table by a list of one term."""
+    if isinstance(data.get("disturbance"), Mapping):
+        data = {**data, "disturbance": [data["disturbance"]]}
+    path = data.get("path")
+    if isinstance(path, Mapping) and path.get("kind") == "waypoints" and "csv" in path:
+        csv_path = path["csv"]
+        if isinstance(csv_path, str):
+            if "points" in path:
+                raise ScenarioFileError(
+                    f"{source}: {prefix}path: both points and csv given (expected one of them)")
+            full = FsPath(csv_path)
+            if not full.is_absolute() and base_dir is not None:
+                full = FsPath(base_dir) / full
+            pts = read_waypoints_csv(full, source, prefix + "path.csv")
+            path = {k: v for k, v in path.items() if k != "csv"}
+            path["points"] = pts.tolist()
+            data = {**data, "path": path}
+    return data
+
+
+def load_scenario_dict(path) -> dict:
+    """The content of a scenario file as a self-contained dict (waypoint CSVs read in), checked.
+
+    Raises
+    ------
+    ScenarioFileError
+    """
+    path = FsPath(path)
+    data = _resolve_files(read_toml(path), path.parent, str(path))
+    scenario_from_dict(data, source=str(path))  # validate
+    return data
+
+
+def load_scenario(path) -> Scenario:
+    """Read a scenario file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A TOML file (format: ``docs/scenarios.md``). A waypoints CSV named in it is read
+        relative to the file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioFileError
+        One line per problem, each naming the file, the key, the value and what is expected.
+    """
+    path = FsPath(path)
+    return scenario_from_dict(read_toml(path), source=str(path), base_dir=path.parent)
+
+
+def scenario_from_dict(mapping: Mapping, source: str = "<dict>", base_dir=None,
+                       _prefix: str = "") -> Scenario:
+    """Build a :class:`~trailersim.Scenario` from the content of a scenario file.
+
+    Parameters
+    ----------
+    mapping : Mapping
+        As parsed from TOML (or as returned by :func:`scenario_to_dict`).
+    source : str
+        Named in error messages (the file).
+    base_dir : path, optional
+        Folder against which a relative waypoints ``csv`` is resolved (default: the current one).
+
+    Raises
+    ------
+    ScenarioFileError
+    """
+    if not isinstance(mapping, Mapping):
+        raise ScenarioFileError(f"{source}: (scenario): not a table (got {_show(mapping)}; "
+                                "expected a table of keys)")
+    data = _resolve_files(dict(mapping), base_dir, source, _prefix)
+    root = _scenario_model()
+    try:
+        model = root.model_validate(data)
+    except ValidationError as exc:
+        raise _format_validation_error(exc, data, source, root, _prefix) from None
+    return _build(Scenario, model.model_dump(exclude_unset=True), source, _prefix)
+
+
+def _build(cls, values: dict, source: str, key: str):
+    """Build dataclass ``cls`` from validated ``values``; every problem collected."""
+    problems, kwargs = [], {}
+    hints = _hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    for name, value in values.items():
+        sub = f"{key}{name}" if not key or key.endswith(".") else f"{key}.{name}"
+        try:
+            kwargs[name] = _build_value(hints[name], value, source, sub)
+        except ScenarioFileError as exc:
+            problems += exc.problems
+        except (SettingsError, ParameterError, PathError) as exc:
+            section_keys = value.keys() if isinstance(value, Mapping) else ()
+            section_keys = set(section_keys) | _field_names_of(hints[name])
+            problems.append(_object_error(exc, source, sub, section_keys))
+    if problems:
+        raise ScenarioFileError(problems)
+    if cls is Scenario and kwargs.get("duration") == "path":
+        path = kwargs.get("path", Scenario().path)
+        if path.duration is None:
+            raise ScenarioFileError(
+                f"{source}: {key}duration: the path is unbounded (got \"path\"; expected a "
+                "number of seconds)")
+        kwargs["duration"] = float(path.duration)
+    try:
+        return cls(**kwargs)
+    except (SettingsError, ParameterError, PathError) as exc:
+        raise ScenarioFileError(_object_error(exc, source, key.rstrip("."), names)) from None
+
+
+def _field_names_of(tp) -> set[str]:
+    tp, _ = _strip_optional(tp)
+    if tp is VehicleParams or (isinstance(tp, type) and dataclasses.is_dataclass(tp)):
+        return {f.name for f in dataclasses.fields(tp)}
+    return set()
+
+
+def _build_value(tp, value, source: str, key: str):
+    if value is None:
+        return None
+    role = _role(tp)
+    if role == "params":
+        overrides = {k: v for k, v in value.items() if k != "preset"}
+        return VehicleParams.paper().replace(**overrides)
+    if role == "path":
+        return _build_path(value, source, key)
+    if role == "disturbance":
+        return _build_disturbance(value, source, key)
+    if role == "section":
+        return _build(_strip_optional(tp)[0], value, source, key)
+    return value
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_waypoints(points: tuple, speed: float, degree) -> _paths.Waypoints:
+    kwargs = {} if degree is None else {"degree": degree}
+    return _paths.Waypoints(np.array(points, dtype=float), speed, **kwargs)
+
+
+def _build_path(value: dict, source: str, key: str):
+    kind = value["kind"]
+    cls = PATH_KINDS[kind]
+    args = {k: v for k, v in value.items() if k != "kind"}
+    if cls is _paths.Waypoints:
+        if "csv" in args:  # only when not resolved (scenario_from_dict resolves it)
+            raise ScenarioFileError(f"{source}: {key}.csv: not read (expected points)")
+        if "points" not in args:
+            raise ScenarioFileError(
+                f"{source}: {key}: no points (expected points = [[x, y], ...] or csv = "
+                "\"file.csv\")")
+        # the spline fit takes ~0.1 s: reuse it for the runs of a study that share the path
+        return _cached_waypoints(tuple(args["points"]), args["speed"], args.get("degree"))
+    sub = {}
+    hints = _hints(cls)
+    for name, v in args.items():
+        sub[name] = _build_value(hints[name], v, source, f"{key}.{name}")
+    return cls(**sub)
+
+
+def _build_disturbance(terms: list, source: str, key: str):
+    built, problems = [], []
+    for i, term in enumerate(terms):
+        cls = DISTURBANCE_KINDS[term["kind"]]
+        args = {k: v for k, v in term.items() if k not in ("kind", "window", "scale")}
+        try:
+            d = cls(**args)
+            if "scale" in term:
+                d = _dist.Scaled(d, term["scale"])
+            if "window" in term:
+                d = _dist.Window(d, *term["window"])
+        except SettingsError as exc:
+            problems.append(_object_error(exc, source, f"{key}.{i}",
+                                          set(term) | {f.name for f in dataclasses.fields(cls)}))
+            continue
+        if not isinstance(d, _dist.NoDisturbance):
+            built.append(d)
+    if problems:
+        raise ScenarioFileError(problems)
+    if not built:
+        return _dist.NoDisturbance()
+    return built[0] if len(built) == 1 else _dist.Sum(tuple(built))
+
+
+# ------------------------------------------------------------------------------------------------
+# writing
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """The scenario as a plain dict of TOML types, every field explicit (None fields omitted).
+
+    ``scenario_from_dict(scenario_to_dict(s)) == s``; the vehicle parameters are written as the
+    preset plus the fields that differ from it.
+
+    Raises
+    ------
+    ScenarioFileError
+        For a disturbance that is not a sum of terms with optional window and scale.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario_to_dict needs a Scenario, got {type(scenario).__name__}")
+    return _dataclass_to_dict(scenario, "")
+
+
+def _dataclass_to_dict(obj, key: str) -> dict:
+    out = {}
+    hints = _hints(type(obj))
+    for f in _init_fields(type(obj)):
+        value = getattr(obj, f.name)
+        if value is None:
+            if _has_default(f) and _default_of(f) is not None:
+                raise ScenarioFileError(
+                    f"<scenario>: {key}{f.name}: None cannot be written in TOML (expected a value)")
+            continue
+        out[f.name] = _to_plain(hints[f.name], value, f"{key}{f.name}")
+    return out
+
+
+def _default_of(f: dataclasses.Field):
+    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
+
+
+def _to_plain(tp, value, key: str):
+    role = _role(tp)
+    if role == "params":
+        paper = VehicleParams.paper().to_dict()
+        return {"preset": "paper",
+                **{k: v for k, v in value.to_dict().items() if v != paper[k]}}
+    if role == "path":
+        return _path_to_dict(value, key)
+    if role == "disturbance":
+        return _disturbance_to_list(value, key)
+    if role == "section" or dataclasses.is_dataclass(value):
+        return _dataclass_to_dict(value, key + ".")
+    return _plain(value)
+
+
+def _plain(value):
+    if isinstance(value, (tuple, list, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    return value
+
+
+def _path_to_dict(path, key: str) -> dict:
+    kind = _KIND_OF_CLASS.get(type(path))
+    if kind is None:
+        raise ScenarioFileError(
+            f"<scenario>: {key}: a {type(path).__name__} cannot be written to a scenario file "
+            f"(expected one of the paths {', '.join(PATH_KINDS)})")
+    out = {"kind": kind}
+    if isinstance(path, _paths.Waypoints):
+        out.update(points=_plain(path.points), speed=float(path.speed), degree=int(path.degree))
+        return out
+    out.update(_dataclass_to_dict(path, key + "."))
+    return out
+
+
+def _disturbance_to_list(d, key: str) -> list[dict]:
+    if isinstance(d, _dist.NoDisturbance):
+        return []
+    terms = d.terms if isinstance(d, _dist.Sum) else (d,)
+    return [_term_to_dict(t, f"{key}.{i}") for i, t in enumerate(terms)]
+
+
+def _term_to_dict(t, key: str) -> dict:
+    window = scale = None
+    if isinstance(t, _dist.Window):
+        window, t = [float(t.start), float(t.end)], t.inner
+    if isinstance(t, _dist.Scaled):
+        scale, t = float(t.factor), t.inner
+    if window is None and isinstance(t, _dist.Window):  # Scaled(Window(x)): same function
+        window, t = [float(t.start), float(t.end)], t.inner
+    kind = _KIND_OF_CLASS.get(type(t))
+    if kind is None or isinstance(t, _dist.NoDisturbance) and (window or scale):
+        raise ScenarioFileError(
+            f"<scenario>: {key}: {t!r} cannot be written as a disturbance term (expected a sum "
+            f"of {', '.join(DISTURBANCE_KINDS)} terms, each with an optional window and scale)")
+    out = {"kind": kind, **_dataclass_to_dict(t, key + ".")}
+    if scale is not None:
+        out["scale"] = scale
+    if window is not None:
+        out["window"] = window
+    return out
+
+
+def canonical_json(obj) -> str:
+    """Compact JSON with sorted keys: the same content always gives the same text."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
+def scenario_id(scenario: Scenario) -> str:
+    """A stable id of a scenario: the first 16 hex digits of the SHA-256 of the canonical JSON
+    of :func:`scenario_to_dict` (equal scenarios, equal ids; any change of a field, a new id)."""
+    import hashlib
+
+    return hashlib.sha256(canonical_json(scenario_to_dict(scenario)).encode()).hexdigest()[:16]
+
+
+def dumps_scenario(scenario: Scenario) -> str:
+    """The scenario as TOML text (see :func:`scenario_to_dict`)."""
+    import tomli_w
+
+    return tomli_w.dumps(scenario_to_dict(scenario))
+
+
+def dump_scenario(scenario: Scenario, path) -> FsPath:
+    """Write the scenario as a TOML file, atomically; it reads back as the same scenario."""
+    from trailersim.io import atomic_write_text
+
+    return atomic_write_text(path, dumps_scenario(scenario))
+
+
+# ------------------------------------------------------------------------------------------------
+# scenario dicts
+
+
+def _set_dotted(data: dict, key: str, value, source: str, where: str) -> None:
+    """Set ``data[a][b]...`` for ``key = "a.b..."`` (list items by index), creating tables."""
+    parts = key.split(".")
+    if not all(parts):
+        raise ScenarioFileError(f"{source}: {where}: {key!r} is not a dotted key (expected e.g. "
+                                "\"mpc.Q\")")
+    cur: Any = data
+    for i, p in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(cur, list):
+            if not p.isdigit() or int(p) >= len(cur):
+                raise ScenarioFileError(
+                    f"{source}: {where}: {key!r}: {'.'.join(parts[:i]) or key} has "
+                    f"{len(cur)} entries (got index {p!r}; expected 0 .. {len(cur) - 1})")
+            if last:
+                cur[int(p)] = copy.deepcopy(value)
+            else:
+                cur = cur[int(p)]
+            continue
+        if not isinstance(cur, dict):
+            raise ScenarioFileError(
+                f"{source}: {where}: {key!r}: {'.'.join(parts[:i])} is not a table (got "
+                f"{_show(cur)})")
+        if last:
+            cur[p] = copy.deepcopy(value)
+        else:
+            if p == "disturbance" and not isinstance(cur.get(p), list):
+                raise ScenarioFileError(
+                    f"{source}: {where}: {key!r}: the base has no list of disturbance terms "
+                    "(expected [[base.disturbance]] terms to sweep a field of)")
+            if not isinstance(cur.get(p), (dict, list)):
+                cur[p] = {}
+            cur = cur[p]
+
