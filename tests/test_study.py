@@ -356,7 +356,7 @@ def test_an_unreachable_scheduler_is_a_clear_error(small_study):
     import dask
 
     with (dask.config.set({"distributed.comm.timeouts.connect": "1s"}),
-          pytest.raises(StudyError, match="cannot reach a Dask scheduler")):
+          pytest.raises(StudyError, match="nothing listens there")):
         run_study(small_study, scheduler="tcp://127.0.0.1:1", progress=False)
 
 

@@ -17,7 +17,13 @@ __version__ = "0.1.0"
 from trailersim import paths
 from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCController, SMCSettings
-from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
+from trailersim.errors import (
+    ParameterError,
+    PathError,
+    SettingsError,
+    TrailersimError,
+    TrailersimWarning,
+)
 from trailersim.faults import Faults
 from trailersim.params import VehicleParams
 from trailersim.reference import ReferenceState, ReferenceTrajectory
@@ -59,6 +65,7 @@ __all__ = [
     "simulate",
     "Faults",
     "TrailersimError",
+    "TrailersimWarning",
     "ParameterError",
     "PathError",
     "SettingsError",

@@ -123,7 +123,17 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
             bar.update(i - done[0])
             done[0] = i
 
-        rows = run_robustness(cases, workers=workers, progress=progress)
+        from trailersim.cli_study import Terminated, interruptible_and_quiet
+
+        try:
+            with interruptible_and_quiet():
+                rows = run_robustness(cases, workers=workers, progress=progress)
+        except TrailersimError as exc:
+            _fail(str(exc))
+        except KeyboardInterrupt as exc:
+            what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+            click.echo(f"\ntrailersim: {what}; nothing was written to {out}/", err=True)
+            sys.exit(143 if isinstance(exc, Terminated) else 130)
     click.echo(format_table(rows))
     out.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()

@@ -6,14 +6,17 @@ per problem, ``trailersim: error: <file>: <key>: ...``, without a traceback, wit
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import click
 
 from trailersim.cli_types import SafePath
-from trailersim.errors import PathError, TrailersimError
+from trailersim.errors import PathError, TrailersimError, TrailersimWarning
 
 __all__ = ["run", "sweep"]
 
@@ -22,6 +25,36 @@ def _fail(message: str, status: int = 2) -> None:
     for line in str(message).splitlines() or [""]:
         click.echo(f"trailersim: error: {line}", err=True)
     sys.exit(status)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that a study stops as after Ctrl-C: the workers
+    end, the finished rows stay recorded."""
+
+
+@contextlib.contextmanager
+def interruptible_and_quiet():
+    """Warnings as one line each (``trailersim: warning: ...``), and SIGTERM as
+    :class:`Terminated` (by default it would kill this process alone, leaving its workers)."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        click.echo(f"trailersim: warning: {message}", err=True)
+
+    def on_sigterm(signum, frame):
+        raise Terminated
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", TrailersimWarning)
+        warnings.showwarning = show
+        try:
+            previous = signal.signal(signal.SIGTERM, on_sigterm)
+        except ValueError:  # not the main thread (a test runner's): leave SIGTERM as it is
+            previous = None
+        try:
+            yield
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
 
 
 #: Metrics printed by ``trailersim run``: (key in metrics(), label).
@@ -132,27 +165,33 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
     from trailersim.files import load_study
 
     out = out if out is not None else Path("results") / study_file.stem
-    try:
-        study = load_study(study_file)
-        if duration is not None:
-            study = study.with_base({"duration": duration})
-    except TrailersimError as exc:
-        _fail(str(exc))
-    engine = "dask" if scheduler else "processes"
-    where = (f"Dask scheduler {scheduler}" if scheduler and scheduler != "local" else
-             "a Dask LocalCluster" if scheduler else "local processes")
-    click.echo(f"{study_file}: {study.mode} over {', '.join(study.axis_names)}; running on "
-               f"{where}", err=True)
-    try:
-        df = run_study(study, engine=engine, scheduler=scheduler, out=out,
-                       resume=not no_resume, progress=True, workers=workers, force=force,
-                       plots=not no_plots)
-    except TrailersimError as exc:  # OutputExistsError included
-        _fail(str(exc))
-    except KeyboardInterrupt:
-        click.echo(f"\ninterrupted; the finished runs are in {out}/runs.jsonl: run the same "
-                   "command again to resume", err=True)
-        sys.exit(130)
+    with interruptible_and_quiet():
+        try:
+            study = load_study(study_file)
+            if duration is not None:
+                study = study.with_base({"duration": duration})
+        except TrailersimError as exc:
+            _fail(str(exc))
+        engine = "dask" if scheduler else "processes"
+        where = (f"Dask scheduler {scheduler}" if scheduler and scheduler != "local" else
+                 "a Dask LocalCluster" if scheduler else "local processes")
+        click.echo(f"{study_file}: {study.mode} over {', '.join(study.axis_names)}; running on "
+                   f"{where}", err=True)
+        try:
+            df = run_study(study, engine=engine, scheduler=scheduler, out=out,
+                           resume=not no_resume, progress=True, workers=workers, force=force,
+                           plots=not no_plots)
+        except TrailersimError as exc:  # OutputExistsError included
+            _fail(str(exc))
+        except KeyboardInterrupt as exc:
+            what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+            if no_resume:
+                click.echo(f"\n{what}; {out}/runs.jsonl is unchanged (--no-resume replaces it "
+                           "only when every run has finished)", err=True)
+            else:
+                click.echo(f"\n{what}; the finished runs are in {out}/runs.jsonl: run the same "
+                           "command again to resume", err=True)
+            sys.exit(143 if isinstance(exc, Terminated) else 130)
     timing = df.attrs.get("timing", {})
     click.echo(format_summary(df, study))
     rate = timing.get("runs_per_s")

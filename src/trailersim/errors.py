@@ -8,7 +8,7 @@ print it in one or two lines.
 from __future__ import annotations
 
 __all__ = ["TrailersimError", "ParameterError", "PathError", "SettingsError", "ScenarioFileError",
-           "StudyError"]
+           "StudyError", "TrailersimWarning"]
 
 
 class TrailersimError(Exception):
@@ -48,3 +48,8 @@ class ScenarioFileError(TrailersimError, ValueError):
 
 class StudyError(TrailersimError, ValueError):
     """A study that cannot be run as asked (an engine or scheduler problem)."""
+
+
+class TrailersimWarning(UserWarning):
+    """Input that is accepted but probably not what was meant (the command line prints it as one
+    line, ``trailersim: warning: ...``)."""

@@ -148,7 +148,13 @@ def run_robustness(cases: list[Case] | None = None, workers: int | None = None,
     """Run the cases (default: :func:`default_cases`) on the batch engines (local processes, or
     in this process with ``workers=1``); rows in case order."""
     from trailersim.batch.engines import run_processes, run_serial
+    from trailersim.batch.runner import MAX_WORKERS
+    from trailersim.errors import SettingsError
 
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 1 <= workers <= MAX_WORKERS):
+        raise SettingsError(f"workers = {workers!r} is invalid: must be an integer from 1 to "
+                            f"{MAX_WORKERS} (MAX_WORKERS); one process per core is the fastest")
     cases = default_cases() if cases is None else cases
     workers = workers or os.cpu_count() or 1
     items = list(enumerate(cases))

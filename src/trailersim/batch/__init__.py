@@ -14,10 +14,19 @@ are :func:`trailersim.plotting.plot_study`.
 
 from __future__ import annotations
 
-from trailersim.batch.engines import ENGINES, run_one
-from trailersim.batch.runner import benchmark_study, run_study
-from trailersim.batch.store import RUNS_FILE, TIMING_COLUMNS, read_rows
-from trailersim.batch.study import DEFAULT_METRICS, Axis, RunSpec, Study, expand
+from trailersim.batch.engines import CONNECT_TIMEOUT_S, ENGINES, check_scheduler, run_one
+from trailersim.batch.runner import MAX_WORKERS, benchmark_study, run_study
+from trailersim.batch.store import LOCK_FILE, RUNS_FILE, TIMING_COLUMNS, read_rows
+from trailersim.batch.study import (
+    DEFAULT_METRICS,
+    MAX_INTEGER,
+    MAX_RUNS,
+    METRIC_NAMES,
+    Axis,
+    RunSpec,
+    Study,
+    expand,
+)
 from trailersim.batch.summary import format_summary, summarize
 from trailersim.errors import StudyError
 
@@ -36,5 +45,12 @@ __all__ = [
     "DEFAULT_METRICS",
     "TIMING_COLUMNS",
     "RUNS_FILE",
+    "LOCK_FILE",
     "ENGINES",
+    "MAX_RUNS",
+    "MAX_INTEGER",
+    "MAX_WORKERS",
+    "METRIC_NAMES",
+    "CONNECT_TIMEOUT_S",
+    "check_scheduler",
 ]

@@ -13,6 +13,8 @@ Each engine is a generator of rows, in completion order; each run is a pure func
 
 from __future__ import annotations
 
+import contextlib
+import re
 import time
 from collections.abc import Iterator, Mapping
 from typing import Any
@@ -21,9 +23,13 @@ from trailersim.batch.study import RunSpec, _jsonable
 from trailersim.errors import PathError, StudyError, TrailersimError
 from trailersim.files.scenario import scenario_from_dict
 
-__all__ = ["run_one", "run_serial", "run_processes", "run_dask", "ENGINES"]
+__all__ = ["run_one", "run_serial", "run_processes", "run_dask", "check_scheduler", "ENGINES",
+           "CONNECT_TIMEOUT_S"]
 
 ENGINES = ("processes", "dask", "serial")
+
+#: Seconds to wait for a Dask scheduler to accept a connection (refused: at once).
+CONNECT_TIMEOUT_S = 5.0
 
 
 def _flatten(d: Mapping, prefix: str = "") -> Iterator[tuple[str, Any]]:
@@ -97,10 +103,33 @@ def run_serial(todo: list, workers=None, func=None) -> Iterator:
         yield func(spec)
 
 
-def _ignore_sigint() -> None:  # pragma: no cover - runs in the worker processes
+def _worker_init() -> None:  # pragma: no cover - runs in the worker processes
+    """Ctrl-C is the parent's to handle (it stops the pool); and a worker whose parent is gone
+    (killed, even by SIGKILL) exits within half a second instead of living on as an orphan."""
+    import os
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="trailersim-parent-watch", daemon=True).start()
+
+
+def _terminate(ex) -> None:
+    """Stop the pool's worker processes now (the study is interrupted: the running runs are not
+    waited for; they are not recorded, and a resume reruns them)."""
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        if p.is_alive():
+            p.terminate()
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        p.join(timeout=5)
 
 
 def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
@@ -127,7 +156,7 @@ def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
         broken = []
         for batch in batches:
             n = 1 if alone else max(1, min(workers, len(batch)))
-            ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_ignore_sigint)
+            ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
             try:
                 if not alone:
                     _probe(ex)
@@ -144,6 +173,9 @@ def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
                             broken.append(i)
                     except Exception as exc:
                         yield failed(todo[i], "error", f"{type(exc).__name__}: {exc}")
+            except BaseException:  # Ctrl-C, SIGTERM, or the consumer stopped: end the workers
+                _terminate(ex)
+                raise
             finally:
                 ex.shutdown(wait=True, cancel_futures=True)
         queue, attempt = sorted(broken), attempt + 1
@@ -168,6 +200,66 @@ def _worker_version() -> str:  # runs in the workers
     return trailersim.__version__
 
 
+_ADDRESS = re.compile(r"^(?:(?P<scheme>tcp|tls|ws|wss)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|"
+                      r"[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?):(?P<port>[0-9]{1,5})$")
+
+
+def check_scheduler(scheduler) -> None:
+    """Refuse a malformed scheduler address, and an address where nothing listens, at once.
+
+    ``None``, ``"local"``, a ``Client`` or a cluster object pass. A string must read
+    ``[tcp|tls|ws|wss://]HOST:PORT``; a TCP connection to it is tried for at most
+    :data:`CONNECT_TIMEOUT_S` seconds (a refused connection fails at once).
+
+    Raises
+    ------
+    StudyError
+    """
+    import socket
+
+    if scheduler is None or not isinstance(scheduler, str) or scheduler == "local":
+        return
+    m = _ADDRESS.match(scheduler.strip())
+    port = int(m.group("port")) if m else 0
+    if m is None or not 1 <= port <= 65535:
+        raise StudyError(f"--scheduler {scheduler!r}: not a scheduler address (expected "
+                         "tcp://HOST:PORT, e.g. tcp://10.0.0.5:8786, or local)")
+    host = m.group("host").strip("[]")
+    try:
+        with socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except ConnectionRefusedError:
+        raise StudyError(f"--scheduler {scheduler}: nothing listens there (connection refused); "
+                         "start one with `dask scheduler --port "
+                         f"{port}` and workers with `dask worker {scheduler}`") from None
+    except TimeoutError:
+        raise StudyError(f"--scheduler {scheduler}: no answer within {CONNECT_TIMEOUT_S:g} s "
+                         "(expected a running Dask scheduler; is the host and port right, and "
+                         "the port open?)") from None
+    except OSError as exc:  # unknown host, unreachable network
+        raise StudyError(f"--scheduler {scheduler}: cannot connect ({exc.strerror or exc}; "
+                         "expected a reachable Dask scheduler)") from None
+
+
+@contextlib.contextmanager
+def _children_ignore_sigint():
+    """Ignore SIGINT while the LocalCluster spawns its worker processes: they inherit it, so a
+    Ctrl-C (sent by the terminal to every process of the group) reaches this process alone, which
+    stops the study and closes the cluster, instead of printing a traceback per worker. (A Ctrl-C
+    in the seconds the cluster takes to start is lost.)"""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _dask_client(scheduler, workers):
     """``(client, things to close)`` for a scheduler address, "local"/None, or a Client."""
     try:
@@ -178,8 +270,9 @@ def _dask_client(scheduler, workers):
     if isinstance(scheduler, Client):
         return scheduler, []
     if scheduler is None or scheduler == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None)
+        with _children_ignore_sigint():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None)
         client = Client(cluster)
         return client, [client, cluster]
     if isinstance(scheduler, str):
@@ -213,14 +306,25 @@ def _check_workers(client) -> None:
                          "install the same version on every worker (results would differ)")
 
 
+def _quiet_logs() -> None:
+    """Only errors from distributed's loggers (runs in the workers of a LocalCluster, and here on
+    an interruption): the runs that an interruption cancels are not warnings."""
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+
+
 def run_dask(todo: list[RunSpec], workers, scheduler=None) -> Iterator[dict]:
     """Run each spec on a Dask cluster (see :func:`_dask_client` for ``scheduler``)."""
     from distributed import as_completed
 
     client, own = _dask_client(scheduler, workers)
-    futures = []
+    local = len(own) > 1  # a LocalCluster of ours: closing it ends its runs
+    futures, interrupted = [], False
     try:
         _check_workers(client)
+        if local:
+            client.run(_quiet_logs)
         futures = client.map(run_one, todo, pure=False)
         specs = {f.key: s for f, s in zip(futures, todo)}
         for fut in as_completed(futures):
@@ -230,8 +334,13 @@ def run_dask(todo: list[RunSpec], workers, scheduler=None) -> Iterator[dict]:
             except Exception as exc:  # e.g. KilledWorker: the run is a row, the study goes on
                 yield _failed(spec, "error", f"{type(exc).__name__}: {exc}")
             fut.release()
+    except BaseException:
+        interrupted = True
+        if local:
+            _quiet_logs()
+        raise
     finally:
-        if futures:
+        if futures and not (interrupted and local):  # (cancelling makes each worker log it)
             client.cancel([f for f in futures if not f.done()])
         for thing in own:
             thing.close()

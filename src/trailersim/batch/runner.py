@@ -9,15 +9,19 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from pathlib import Path as FsPath
 
 from trailersim.batch import engines as _engines
 from trailersim.batch.store import _prepare_out, _Recorder, _table, _write_tables
 from trailersim.batch.study import RunSpec, Study, expand
 from trailersim.batch.summary import summarize
-from trailersim.errors import SettingsError
+from trailersim.errors import SettingsError, TrailersimWarning
 
-__all__ = ["run_study", "benchmark_study"]
+__all__ = ["run_study", "benchmark_study", "MAX_WORKERS"]
+
+#: Most worker processes of one study (``--workers``); more than the cores only costs memory.
+MAX_WORKERS = 256
 
 
 def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
@@ -70,17 +74,40 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
     if scheduler is not None and engine != "dask":
         raise SettingsError(f"scheduler = {scheduler!r} needs engine = 'dask' (got {engine!r})")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
-        raise SettingsError(f"workers = {workers!r} is invalid: must be an integer >= 1")
-    workers = workers or os.cpu_count() or 1
+                                or not 1 <= workers <= MAX_WORKERS):
+        raise SettingsError(f"workers = {workers!r} is invalid: must be an integer from 1 to "
+                            f"{MAX_WORKERS} (MAX_WORKERS); one process per core is the fastest")
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > cores and not _existing_cluster(engine, scheduler):
+        warnings.warn(f"workers = {workers} is more than the {cores} cores of this machine: the "
+                      "runs will not go faster, and each worker takes memory",
+                      TrailersimWarning, stacklevel=2)
+    workers = workers or cores
+    if engine == "dask":
+        _engines.check_scheduler(scheduler)  # a malformed or dead address fails here, at once
     specs = expand(study)
     unique: dict[str, RunSpec] = {}
     for s in specs:
         unique.setdefault(s.run_id, s)
     out = FsPath(out) if out is not None else None
-    rows = _prepare_out(out, study, resume, force) if out is not None else {}
+    rows, lock = _prepare_out(out, study, resume, force) if out is not None else ({}, None)
+    try:
+        return _run(study, engine, scheduler, out, resume, progress, workers, plots, specs,
+                    unique, rows)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _existing_cluster(engine: str, scheduler) -> bool:
+    return engine == "dask" and scheduler is not None and scheduler != "local"
+
+
+def _run(study, engine, scheduler, out, resume, progress, workers, plots, specs, unique, rows):
+    """The runs not in ``rows``, on the engine; then the table and the files."""
     todo = [s for rid, s in unique.items() if rid not in rows]
     reused = len(unique) - len(todo)
+    workers = max(1, min(workers, len(todo)))  # no idle processes
     t0 = time.perf_counter()
     computed = 0
     if todo:
@@ -89,7 +116,7 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
         bar = _progress(len(unique), reused, progress, study.name)
         gen = runner(todo, workers)
         try:
-            with _Recorder(out) as rec:
+            with _Recorder(out, fresh=not resume) as rec:
                 for row in gen:
                     if row.get("status") == "interrupted":
                         # Ctrl-C reached a simulation (in this process, or a worker): stop the
@@ -101,6 +128,7 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
                     computed += 1
                     if bar is not None:
                         bar.update(1)
+                rec.commit()  # every run finished: without resume, the new rows replace the old
         finally:
             gen.close()
             if bar is not None:

@@ -1,19 +1,25 @@
 """The output folder of a study: the ``runs.jsonl`` resume store, and the tables.
 
 Every finished row is appended to ``out/runs.jsonl`` at once (flushed and fsynced); a rerun skips
-the runs found there, so an interrupted study resumes where it stopped. At the end
-``results.parquet``, ``results.csv`` and ``summary.csv`` are written atomically.
+the runs found there, so an interrupted study resumes where it stopped. Without resume the new
+rows go to ``runs.jsonl.new``, which replaces ``runs.jsonl`` (atomically) only when every run has
+finished: interrupted, the old rows stay. At the end ``results.parquet``, ``results.csv`` and
+``summary.csv`` are written atomically. One study at a time writes a folder: it holds the lock
+file ``.lock`` (released when the study ends, or its process dies).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import warnings
 from pathlib import Path as FsPath
 
 from trailersim.batch.study import RunSpec, Study
+from trailersim.errors import StudyError, TrailersimWarning
 
-__all__ = ["read_rows", "RUNS_FILE", "TIMING_COLUMNS"]
+__all__ = ["read_rows", "RUNS_FILE", "LOCK_FILE", "TIMING_COLUMNS"]
 
 #: Columns that hold wall times: they differ between runs of the same spec, nothing else does.
 TIMING_COLUMNS = ("compute_time_s", "qp.median_solve_us", "qp.p99_solve_us")
@@ -23,44 +29,85 @@ _HEAD = ("run", "run_id")
 _STATUS = ("status", "message")
 
 RUNS_FILE = "runs.jsonl"
+#: The lock file of an output folder (a dot file: not counted as content).
+LOCK_FILE = ".lock"
+
+
+def _valid_row(row) -> bool:
+    inputs = row.get("_inputs", []) if isinstance(row, dict) else None
+    return (isinstance(row, dict) and isinstance(row.get("run_id"), str)
+            and isinstance(inputs, list) and all(isinstance(k, str) for k in inputs))
 
 
 def read_rows(out) -> dict[str, dict]:
-    """The finished rows recorded in ``out/runs.jsonl``, by run id (a torn last line, left by a
-    crash in the middle of a write, is ignored)."""
+    """The finished rows recorded in ``out/runs.jsonl``, by run id.
+
+    A torn last line, left by a crash in the middle of a write, is ignored; any other line that
+    is not a row (not UTF-8, not JSON, no string ``run_id``) is skipped with one
+    :class:`~trailersim.errors.TrailersimWarning` naming the first such line (its run is
+    computed again)."""
     path = FsPath(out) / RUNS_FILE
     rows: dict[str, dict] = {}
     if not path.is_file():
         return rows
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(row, dict) and "run_id" in row:
-                rows[row["run_id"]] = row
+    with open(path, "rb") as fh:
+        lines = fh.read().split(b"\n")
+    bad = []
+    for lineno, raw in enumerate(lines, start=1):
+        if not raw.strip():
+            continue
+        try:
+            row = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError, RecursionError):
+            row = None
+        if not _valid_row(row):
+            if lineno < len(lines):  # not the torn last line (lines[-1] follows the last \n)
+                bad.append(lineno)
+            continue
+        rows[row["run_id"]] = row
+    if bad:
+        warnings.warn(f"{path}: skipped {len(bad)} line(s) that are not rows of a study (first: "
+                      f"line {bad[0]}); their runs are computed again", TrailersimWarning,
+                      stacklevel=2)
     return rows
 
 
 class _Recorder:
-    """Appends each finished row to runs.jsonl, flushed and fsynced at once."""
+    """Appends each finished row to runs.jsonl, flushed and fsynced at once.
 
-    def __init__(self, out):
+    With ``fresh``, the rows go to a new file, ``runs.jsonl.new``, which :meth:`commit` moves
+    over runs.jsonl (atomically): the old rows are replaced only when the new ones exist."""
+
+    def __init__(self, out, fresh: bool = False):
         self.path = None if out is None else FsPath(out) / RUNS_FILE
+        self.fresh = fresh
         self.fh = None
 
+    @property
+    def _target(self) -> FsPath:
+        return self.path.with_name(RUNS_FILE + ".new") if self.fresh else self.path
+
     def __enter__(self):
-        if self.path is not None:
-            torn = self.path.is_file() and self.path.stat().st_size > 0 and (
-                self.path.read_bytes()[-1:] != b"\n")
+        if self.path is not None and self.fresh:
+            self.fh = open(self._target, "w", encoding="utf-8")
+        elif self.path is not None:
+            if self.path.is_file() and self.path.stat().st_size > 0:
+                data = self.path.read_bytes()
+                if data[-1:] != b"\n":  # a line torn by a crash: drop the fragment
+                    with open(self.path, "r+b") as fh:
+                        fh.truncate(data.rfind(b"\n") + 1)
             self.fh = open(self.path, "a", encoding="utf-8")
-            if torn:
-                self.fh.write("\n")
         return self
+
+    def commit(self) -> None:
+        """Every run has finished: a fresh file replaces runs.jsonl."""
+        if self.fh is None or not self.fresh:
+            return
+        self.fh.flush()
+        os.fsync(self.fh.fileno())
+        self.fh.close()
+        self.fh = None
+        os.replace(self._target, self.path)
 
     def write(self, row: dict, input_names) -> None:
         if self.fh is None:
@@ -74,7 +121,61 @@ class _Recorder:
             self.fh.close()
 
 
-def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool) -> dict[str, dict]:
+class _OutLock:
+    """An exclusive lock on the output folder (``fcntl.flock`` of ``out/.lock``; an ``O_EXCL``
+    file where there is no fcntl), so that two studies never write one folder. The kernel
+    releases a flock when its process ends, however it ends."""
+
+    def __init__(self, out: FsPath):
+        self.path = out / LOCK_FILE
+        self.fd = None
+        self.created = False
+
+    def acquire(self) -> _OutLock:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            fcntl = None
+        try:
+            if fcntl is None:  # pragma: no cover
+                self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+                self.created = True
+            else:
+                self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except (BlockingIOError, FileExistsError):
+            holder = self._holder()
+            if self.fd is not None:
+                os.close(self.fd)
+                self.fd = None
+            raise StudyError(
+                f"--out {self.path.parent}: another study is running in this folder"
+                + (f" (process {holder})" if holder else "")
+                + "; wait for it to end, or choose another --out") from None
+        os.ftruncate(self.fd, 0)
+        os.write(self.fd, f"{os.getpid()}\n".encode())
+        return self
+
+    def _holder(self) -> str:
+        try:
+            return self.path.read_text(encoding="ascii").strip()
+        except (OSError, UnicodeDecodeError):
+            return ""
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        os.close(self.fd)  # releases the flock
+        self.fd = None
+        if self.created:  # pragma: no cover - the O_EXCL fallback
+            self.path.unlink(missing_ok=True)
+
+
+def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
+    """Check the folder, lock it, record the study; ``(finished rows, lock)``.
+
+    Without ``resume`` no rows are returned and runs.jsonl is left as it is (see
+    :class:`_Recorder`)."""
     import tomli_w
 
     from trailersim.io import atomic_write_text
@@ -84,7 +185,21 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool) -> dict[s
     current = study.to_dict()
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"--out {out}: exists and is not a folder; choose another path")
-    if out.is_dir() and not force:
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _OutLock(out).acquire()
+    try:
+        _check_folder(out, record, current, force)
+        atomic_write_text(record, tomli_w.dumps(current))
+        return (read_rows(out) if resume else {}), lock
+    except BaseException:
+        lock.release()
+        raise
+
+
+def _check_folder(out: FsPath, record: FsPath, current: dict, force: bool) -> None:
+    from trailersim.report import OutputExistsError
+
+    if not force:
         if record.is_file():
             try:
                 import tomllib
@@ -100,11 +215,6 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool) -> dict[s
         elif any(not p.name.startswith(".") for p in out.iterdir()):
             raise OutputExistsError(f"--out {out}: is not empty and holds no study of trailersim; "
                                     "pass --force or choose another folder")
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(record, tomli_w.dumps(current))
-    if not resume:
-        atomic_write_text(out / RUNS_FILE, "")
-    return read_rows(out)
 
 
 def _table(specs: list[RunSpec], rows: dict[str, dict]):
@@ -138,6 +248,7 @@ def _write_tables(out: FsPath, df, summary) -> list[FsPath]:
 
     from trailersim.io import atomic_write_bytes, atomic_write_text
 
+    df = _arrow_safe(df)
     buf = io.BytesIO()
     df.to_parquet(buf, index=False)
     return [
@@ -146,3 +257,28 @@ def _write_tables(out: FsPath, df, summary) -> list[FsPath]:
         atomic_write_text(out / "summary.csv", summary.to_csv()),
     ]
 
+
+
+def _arrow_safe(df):
+    """``df`` with every column that Arrow cannot store as one type (an axis whose values are a
+    number and a list, or a number and a string) as text: JSON for lists and numbers, strings as
+    they are, missing values missing. A table is never lost to its types."""
+    import pyarrow as pa
+
+    out = df
+    for col in df.columns:
+        if df[col].dtype != object:
+            continue
+        try:
+            pa.array(df[col], from_pandas=True)
+        except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError):
+            if out is df:
+                out = df.copy()
+            out[col] = df[col].map(_as_text)
+    return out
+
+
+def _as_text(v):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return None
+    return v if isinstance(v, str) else json.dumps(v, allow_nan=True)

@@ -40,7 +40,14 @@ import numpy as np
 
 from trailersim.errors import TrailersimError
 
-__all__ = ["Axis", "Study", "RunSpec", "expand", "DEFAULT_METRICS"]
+__all__ = ["Axis", "Study", "RunSpec", "expand", "DEFAULT_METRICS", "METRIC_NAMES", "MAX_RUNS",
+           "MAX_INTEGER"]
+
+#: Most runs of one study: a larger one (``samples = 1000000000``, an integer axis over 1e9
+#: values, two axes of 1e5 values) is refused before anything is built; split it into studies.
+MAX_RUNS = 1_000_000
+#: Largest magnitude of the bounds of an integer range (exact as a float, drawn as int64).
+MAX_INTEGER = 2**53
 
 #: Headline metrics of the terminal summary and the plots (override with [report] metrics).
 DEFAULT_METRICS = (
@@ -52,6 +59,31 @@ DEFAULT_METRICS = (
     "final_window_rms.x2",
     "hitch_error_max_rad",
 )
+
+
+def _metric_names() -> frozenset[str]:
+    """Every metric column of a study's table (the flattened keys of
+    :func:`trailersim.metrics.compute_metrics`, active and passive)."""
+    from trailersim.metrics import ERROR_KEYS
+
+    indices = (*ERROR_KEYS, "ef", "er", "em")
+    names = {f"{a}.{k}" for a in ("signed_area", "iae") for k in indices}
+    names |= {f"{a}.{k}" for a in ("rms", "max_abs", "final_window_rms") for k in ERROR_KEYS}
+    names |= {"em_smc.signed_area", "em_smc.iae", "hitch_error_rms_rad", "hitch_error_max_rad",
+              "swept_path_width_m", "max_trailer_offset_m", "max_tractor_offset_m",
+              "duration_s", "transient_s", "compute_time_s"}
+    names |= {f"{a}.{i}" for a in ("max_abs_ubar", "max_abs_dubar", "peak_torque_Nm")
+              for i in range(3)}
+    names |= {f"qp.{k}" for k in ("solves", "failures", "fallbacks", "median_solve_us",
+                                  "p99_solve_us", "max_iterations", "max_slack")}
+    names |= {f"natural.{a}.{k}" for a in ("signed_area", "iae") for k in ("x2", "y2", "theta",
+                                                                             "er")}
+    names.add("natural.final_window_rms_theta")
+    return frozenset(names)
+
+
+#: Names a study's ``[report] metrics`` may use: every metric column of the table.
+METRIC_NAMES = _metric_names()
 
 
 # ------------------------------------------------------------------------------------------------
@@ -96,6 +128,18 @@ class Axis:
     def name(self) -> str:
         """The input column of the axis (its fields, joined by commas)."""
         return ",".join(self.fields)
+
+    @property
+    def size(self) -> int | None:
+        """Values of the axis in a grid (counted, not built); None for a range without ``num``
+        that is not ``integer`` (random studies only)."""
+        if self.values is not None:
+            return len(self.values)
+        if self.num is not None:
+            return self.num
+        if self.integer:
+            return max(0, math.floor(self.high) - math.ceil(self.low) + 1)
+        return None
 
     def grid_values(self) -> list:
         """The values of the axis in a grid study."""
@@ -191,6 +235,14 @@ class Study:
         return self.replace(base=base)
 
     @property
+    def run_count(self) -> int:
+        """Runs of the study (counted, not built): ``samples``, or the product of the axes'
+        sizes."""
+        if self.mode == "random":
+            return int(self.samples or 0)
+        return math.prod(a.size or 0 for a in self.axes)
+
+    @property
     def axis_names(self) -> list[str]:
         return [a.name for a in self.axes]
 
@@ -251,6 +303,11 @@ def _jsonable(obj):
     return obj
 
 
+def count_text(n: int) -> str:
+    """A run count for a message (a 400-digit count as "more than 10^15")."""
+    return f"{n:,}" if n < 10**15 else "more than 10^15"
+
+
 def _column_value(v):
     """An input value as a table cell: scalars as they are, lists and tables as JSON text."""
     if isinstance(v, (bool, int, float, str)):
@@ -286,12 +343,17 @@ def expand(study: Study) -> list[RunSpec]:
     run id hashes: ``Q = 100`` and ``Q = [100, 100, 100, 100]`` are the same run. A run whose
     values are invalid keeps its raw dict and fails in :func:`run_one` as status "invalid".
     """
+    from trailersim.errors import SettingsError
     from trailersim.files.scenario import (
         _set_dotted,
         canonical_json,
         scenario_from_dict,
         scenario_to_dict,
     )
+
+    if study.run_count > MAX_RUNS:
+        raise SettingsError(f"study {study.name!r}: {count_text(study.run_count)} runs is more "
+                            f"than the limit of {MAX_RUNS:,} (MAX_RUNS): split it into studies")
 
     options = {"transient": float(study.transient), "final_window": float(study.final_window)}
     specs = []

@@ -12,7 +12,7 @@ Format: ``docs/scenarios.md``.
 from __future__ import annotations
 
 from trailersim.errors import ScenarioFileError
-from trailersim.files.inputs import read_toml, read_waypoints_csv
+from trailersim.files.inputs import MAX_INPUT_BYTES, MAX_NESTING, read_toml, read_waypoints_csv
 from trailersim.files.scenario import (
     canonical_json,
     dump_scenario,
@@ -30,6 +30,8 @@ __all__ = [
     "ScenarioFileError",
     "read_toml",
     "read_waypoints_csv",
+    "MAX_INPUT_BYTES",
+    "MAX_NESTING",
     "PATH_KINDS",
     "DISTURBANCE_KINDS",
     "load_scenario",

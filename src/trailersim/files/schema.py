@@ -109,7 +109,10 @@ class _ValueType(typing.NamedTuple):
 
 def _v_number(v):
     if _is_number(v):
-        return float(v)
+        try:
+            return float(v)
+        except OverflowError:  # an integer of more than 308 digits
+            _fail("too large for a number", "a number of magnitude below 1.8e308")
     _fail("not a number", "a number")
 
 

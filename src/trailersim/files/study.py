@@ -19,14 +19,25 @@ loaded, not in every run.
 from __future__ import annotations
 
 import copy
+import difflib
+import math
+import warnings
 from collections.abc import Mapping
 from pathlib import Path as FsPath
 from typing import Any
 
 from pydantic import ValidationError, create_model
 
-from trailersim.batch.study import DEFAULT_METRICS, Axis, Study
-from trailersim.errors import ScenarioFileError
+from trailersim.batch.study import (
+    DEFAULT_METRICS,
+    MAX_INTEGER,
+    MAX_RUNS,
+    METRIC_NAMES,
+    Axis,
+    Study,
+    count_text,
+)
+from trailersim.errors import ScenarioFileError, TrailersimWarning
 from trailersim.files.inputs import read_toml
 from trailersim.files.scenario import (
     _resolve_files,
@@ -134,6 +145,10 @@ def study_from_dict(mapping: Mapping, source: str = "<study>", base_dir=None) ->
     if mode == "grid" and sweep.samples is not None:
         problems.append(f"{source}: sweep.samples: only for mode = \"random\" (got "
                         f"{sweep.samples}; expected no samples in a grid)")
+    if sweep.seed is not None and sweep.seed < 0:
+        problems.append(f"{source}: sweep.seed: negative (got {sweep.seed}; expected an integer "
+                        ">= 0)")
+    problems += _report_problems(report, source)
     axes = []
     for i, ax in enumerate(sweep.axis):
         axis, errs = _make_axis(ax, mode, f"{source}: sweep.axis.{i}")
@@ -146,8 +161,23 @@ def study_from_dict(mapping: Mapping, source: str = "<study>", base_dir=None) ->
                         "field in one axis; sweep fields together with field = [..])")
     if problems:
         raise ScenarioFileError(problems)
+    count = math.prod(a.size or 0 for a in axes) if mode == "grid" else sweep.samples
+    if count > MAX_RUNS:
+        what = ("sweep.samples" if mode == "random" else
+                "sweep.axis: " + " x ".join(count_text(a.size) for a in axes) + " values")
+        raise ScenarioFileError(
+            f"{source}: {what}: {count_text(count)} runs, more than the limit of {MAX_RUNS:,} "
+            "(expected fewer values or samples; split a larger study into several)")
     for i, axis in enumerate(axes):
         _check_axis_fields(base, axis, source, i)
+        if mode == "grid" and axis.integer and axis.num is not None:
+            distinct = len(set(axis.grid_values()))
+            if distinct < axis.num:
+                warnings.warn(
+                    f"{source}: sweep.axis.{i}: num = {axis.num} points of {axis.low:g} .. "
+                    f"{axis.high:g} rounded to integers are {distinct} distinct values: runs "
+                    "repeat (give num <= the integers in the range, or no num for every one)",
+                    TrailersimWarning, stacklevel=2)
     metrics = tuple(report.metrics) if report and report.metrics else DEFAULT_METRICS
     study = Study(
         base=base,
@@ -165,6 +195,26 @@ def study_from_dict(mapping: Mapping, source: str = "<study>", base_dir=None) ->
     return study
 
 
+def _report_problems(report, source: str) -> list[str]:
+    """Unknown metric names, and windows that are not finite times >= 0."""
+    problems = []
+    if report is None:
+        return problems
+    for j, name in enumerate(report.metrics or ()):
+        if name not in METRIC_NAMES:
+            close = difflib.get_close_matches(name, sorted(METRIC_NAMES), n=1, cutoff=0.6)
+            problems.append(
+                f"{source}: report.metrics.{j}: unknown metric (got {name!r}; expected a column "
+                "of the table such as 'iae.er', 'swept_path_width_m', 'qp.failures'"
+                + (f"; did you mean {close[0]!r}?)" if close else "; see docs/scenarios.md)"))
+    for key in ("transient", "final_window"):
+        value = getattr(report, key)
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            problems.append(f"{source}: report.{key}: not a finite time >= 0 (got {value}; "
+                            "expected seconds, e.g. 10.0)")
+    return problems
+
+
 def _make_axis(ax, mode: str, where: str):
     fields = (ax.field,) if isinstance(ax.field, str) else tuple(ax.field)
     problems = []
@@ -179,12 +229,22 @@ def _make_axis(ax, mode: str, where: str):
         if ax.low is None or ax.high is None:
             problems.append(f"{where}: {'high' if ax.low is not None else 'low'}: missing "
                             "(expected both low and high)")
+        elif not (math.isfinite(ax.low) and math.isfinite(ax.high)):
+            bad = "low" if not math.isfinite(ax.low) else "high"
+            problems.append(f"{where}.{bad}: not a finite number (got {getattr(ax, bad)}; "
+                            "expected a finite bound of the range)")
         elif not ax.low < ax.high:
             problems.append(f"{where}.high: not above low (got low = {ax.low}, high = "
                             f"{ax.high}; expected low < high)")
         elif ax.log and ax.low <= 0:
             problems.append(f"{where}.low: not > 0 with log = true (got {ax.low}; expected a "
                             "positive range)")
+        elif ax.integer and max(abs(ax.low), abs(ax.high)) > MAX_INTEGER:
+            problems.append(f"{where}: integer range beyond 2^53 (got low = {ax.low:g}, high = "
+                            f"{ax.high:g}; expected integer bounds within +-{MAX_INTEGER})")
+        elif ax.integer and math.floor(ax.high) < math.ceil(ax.low):
+            problems.append(f"{where}: no integer from low to high (got low = {ax.low}, high = "
+                            f"{ax.high}; expected a range holding at least one integer)")
         if len(fields) > 1:
             problems.append(f"{where}: a range sweeps one field (got field = {list(fields)}; "
                             "expected values = [[...], ...] for several fields)")
