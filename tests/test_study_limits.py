@@ -547,3 +547,16 @@ def test_a_csv_field_beyond_the_csv_module_limit_is_one_line(tmp_path):
     (tmp_path / "route.csv").write_text("x,y\n" + '"' + "1" * 200_000 + "\n")
     with pytest.raises(ScenarioFileError, match="not a CSV file"):
         read_waypoints_csv(tmp_path / "route.csv")
+
+
+@pytest.mark.parametrize("data, kept", [
+    (b"", b""), (b"a\n", b"a\n"), (b"a\nbc", b"a\n"), (b"abcdefghij", b""),
+    (b"row one\n" + b"x" * 50, b"row one\n"), (b"1\n2\n" + b"y" * 7, b"1\n2\n"),
+])
+def test_a_torn_tail_is_cut_at_the_last_newline(tmp_path, data, kept):
+    from trailersim.batch.store import _drop_torn_tail
+
+    path = tmp_path / "runs.jsonl"
+    path.write_bytes(data)
+    _drop_torn_tail(path, chunk=3)  # several chunks back
+    assert path.read_bytes() == kept

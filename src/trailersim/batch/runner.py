@@ -42,11 +42,15 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
         Folder for ``runs.jsonl`` (each finished row, at once), ``results.parquet``,
         ``results.csv``, ``summary.csv``, ``study.toml`` and the plots.
     resume : bool
-        Reuse the finished rows found in ``out/runs.jsonl`` (same run id = same inputs).
+        Reuse the finished rows found in ``out/runs.jsonl`` (same run id = same inputs). Without
+        it every run is computed again, and the new rows replace the old ones only when every
+        run has finished.
     progress : bool
         A progress bar on stderr.
     workers : int, optional
-        Worker processes (default: all cores); ignored for an existing Dask cluster.
+        Worker processes, 1 to :data:`MAX_WORKERS` (default: all cores), at most one per run to
+        compute (a :class:`~trailersim.errors.TrailersimWarning` above the cores); ignored for an
+        existing Dask cluster.
     force : bool
         Replace the tables of a different study in ``out``.
     plots : bool
@@ -61,9 +65,12 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
 
     Raises
     ------
+    SettingsError
+        An unknown engine, ``workers`` out of range, a study of more than ``MAX_RUNS`` runs.
     StudyError
-        When the engine cannot start (no scheduler at the address, trailersim missing on the
-        workers). A run that fails is a row, never an exception.
+        When the engine cannot start (a malformed scheduler address, nothing listening there,
+        trailersim missing on the workers), or another study holds the lock of ``out``; raised
+        before any run. A run that fails is a row, never an exception.
     KeyboardInterrupt
         Interrupted: the rows finished so far are in ``out/runs.jsonl``; rerun to resume.
     """

@@ -50,26 +50,46 @@ def read_rows(out) -> dict[str, dict]:
     rows: dict[str, dict] = {}
     if not path.is_file():
         return rows
-    with open(path, "rb") as fh:
-        lines = fh.read().split(b"\n")
     bad = []
-    for lineno, raw in enumerate(lines, start=1):
-        if not raw.strip():
-            continue
-        try:
-            row = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, ValueError, RecursionError):
-            row = None
-        if not _valid_row(row):
-            if lineno < len(lines):  # not the torn last line (lines[-1] follows the last \n)
-                bad.append(lineno)
-            continue
-        rows[row["run_id"]] = row
+    with open(path, "rb") as fh:
+        for lineno, raw in enumerate(fh, start=1):
+            if not raw.strip():
+                continue
+            try:
+                row = json.loads(raw.decode("utf-8"))
+            except (UnicodeDecodeError, ValueError, RecursionError):
+                row = None
+            if not _valid_row(row):
+                if raw.endswith(b"\n"):  # not the torn last line
+                    bad.append(lineno)
+                continue
+            rows[row["run_id"]] = row
     if bad:
         warnings.warn(f"{path}: skipped {len(bad)} line(s) that are not rows of a study (first: "
                       f"line {bad[0]}); their runs are computed again", TrailersimWarning,
                       stacklevel=2)
     return rows
+
+
+def _drop_torn_tail(path: FsPath, chunk: int = 1 << 16) -> None:
+    """Cut a last line without its newline (torn by a crash mid-write) off ``path``."""
+    with open(path, "r+b") as fh:
+        end = fh.seek(0, os.SEEK_END)
+        if end == 0:
+            return
+        fh.seek(end - 1)
+        if fh.read(1) == b"\n":
+            return
+        pos = end
+        while pos > 0:  # back to the last newline
+            start = max(0, pos - chunk)
+            fh.seek(start)
+            i = fh.read(pos - start).rfind(b"\n")
+            if i >= 0:
+                fh.truncate(start + i + 1)
+                return
+            pos = start
+        fh.truncate(0)
 
 
 class _Recorder:
@@ -91,11 +111,8 @@ class _Recorder:
         if self.path is not None and self.fresh:
             self.fh = open(self._target, "w", encoding="utf-8")
         elif self.path is not None:
-            if self.path.is_file() and self.path.stat().st_size > 0:
-                data = self.path.read_bytes()
-                if data[-1:] != b"\n":  # a line torn by a crash: drop the fragment
-                    with open(self.path, "r+b") as fh:
-                        fh.truncate(data.rfind(b"\n") + 1)
+            if self.path.is_file():
+                _drop_torn_tail(self.path)
             self.fh = open(self.path, "a", encoding="utf-8")
         return self
 
