@@ -16,7 +16,7 @@ and the ``trailersim paper`` command line -- and check:
 - **numerical trouble mid-run** ends the run with ``status != "ok"`` and finite partial data;
 - the CLI exits with status 2 and one or two lines of error, no traceback;
 - a scenario file (TOML) with any value replaced by a random one, or random bytes, is refused
-  with :class:`~trailersim.scenario_file.ScenarioFileError` or read, never a crash.
+  with :class:`~trailersim.errors.ScenarioFileError` or read, never a crash.
 
 Everything is derandomised (``derandomize=True``, no example database) so that CI is
 deterministic. Values that once escaped as another exception are pinned in ``REGRESSIONS``.
@@ -1011,7 +1011,7 @@ def _leaf_paths(obj, prefix=()):
 
 
 def _paper_file_dict() -> dict:
-    from trailersim.scenario_file import scenario_to_dict
+    from trailersim.files import scenario_to_dict
 
     return scenario_to_dict(trailersim.Scenario.paper())
 
@@ -1031,7 +1031,7 @@ def _at(data, key):
 def test_scenario_file_values_are_refused_or_accepted_never_crash(key_value):
     """Any key replaced by a random TOML value: refused or read; replaced by its own value (a
     valid file): read, as the paper's scenario."""
-    from trailersim.scenario_file import ScenarioFileError, scenario_from_dict
+    from trailersim.files import ScenarioFileError, scenario_from_dict
 
     key, (value, valid) = key_value
     data = _paper_file_dict()
@@ -1047,7 +1047,7 @@ def test_scenario_file_values_are_refused_or_accepted_never_crash(key_value):
 
 
 def _valid_files() -> list[bytes]:
-    from trailersim.scenario_file import dumps_scenario
+    from trailersim.files import dumps_scenario
 
     return [b"", b"duration = 5.0\n", b'vehicle = "passive"\n[mpc]\nNp = 10\n',
             dumps_scenario(trailersim.Scenario.paper()).encode()]
@@ -1058,7 +1058,7 @@ def _valid_files() -> list[bytes]:
                  st.text(max_size=200).map(lambda t: (t.encode(), False)),
                  st.sampled_from(_valid_files()).map(lambda b: (b, True))))
 def test_scenario_file_of_random_bytes_is_refused_or_accepted(tmp_path_factory, content_valid):
-    from trailersim.scenario_file import ScenarioFileError, load_scenario
+    from trailersim.files import ScenarioFileError, load_scenario
 
     content, valid = content_valid
     path = tmp_path_factory.mktemp("file") / "scenario.toml"

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import trailersim.batch as study_mod
 import trailersim.bench.suite as bench_suite
 import trailersim.paper as paper_mod
 import trailersim.robustness as robustness_mod
 import trailersim.sim as simulation_mod
-import trailersim.study as study_mod
 from trailersim import disturbance as dist
 from trailersim.cli import main
 from trailersim.control.mpc import MPCController
@@ -83,14 +83,12 @@ def test_help_and_version_still_work():
     assert "version" in invoke(["--version"]).output
 
 
-@pytest.mark.xfail(reason="the plural is built in scenario_file._list_of (line ~195: "
-                   "f'...{expected}s' on an expected that is already plural), owned by the "
-                   "scenario-file split; fixed there", strict=False)
 def test_no_message_says_numberss(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('[path]\nkind = "waypoints"\nspeed = 0.2\npoints = "x"\n')
     line = one_line_error(invoke(["run", path, "--out", tmp_path / "o"]))
-    assert "path.points" in line and "numberss" not in line
+    message = line.split("path.points", 1)[1]  # the file's path names this test
+    assert "numbers" in message and "numberss" not in message
 
 
 # -- 6: robustness --duration -----------------------------------------------------------------
@@ -254,7 +252,7 @@ def test_interrupted_bench_writes_nothing(tmp_path, monkeypatch):
 
 
 def test_ctrl_c_outside_a_commands_handler_is_one_line(tmp_path, monkeypatch):
-    import trailersim.scenario_file as sf
+    import trailersim.files as sf
 
     monkeypatch.setattr(sf, "load_scenario", _interrupt)
     _interrupted_line(invoke(["run", EXAMPLES / "paper.toml", "--out", tmp_path / "o"]))

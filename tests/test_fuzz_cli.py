@@ -25,13 +25,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import trailersim
+import trailersim.batch as study_mod
 import trailersim.bench.suite as bench_suite
 import trailersim.paper as paper_mod
 import trailersim.robustness as robustness_mod
 import trailersim.sim as simulation_mod
-import trailersim.study as study_mod
 from trailersim.cli import main
-from trailersim.scenario_file import scenario_to_dict
+from trailersim.files import scenario_to_dict
 
 #: Examples per test (the suite's total is their sum: 3,000).
 N_SCENARIO_FILES = 1200

@@ -151,7 +151,7 @@ def test_a_model_without_a_kernel_runs_in_the_generic_loop():
 
 
 def test_a_registered_vehicle_is_usable_by_name_and_in_files(tmp_path):
-    from trailersim.scenario_file import dump_scenario, load_scenario
+    from trailersim.files import dump_scenario, load_scenario
 
     with pytest.raises(Exception, match="not registered"):
         dump_scenario(Scenario.paper(vehicle=SlowCart(), duration=1.0), tmp_path / "a.toml")

@@ -19,7 +19,13 @@ from trailersim.control.base import Controller, ControllerFailure, Observation
 from trailersim.control.cascade import Cascade, MPCPosture, SlidingModeTorque
 from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCController, SMCSettings
-from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
+from trailersim.errors import (
+    ParameterError,
+    PathError,
+    SettingsError,
+    TrailersimError,
+    TrailersimWarning,
+)
 from trailersim.faults import Faults
 from trailersim.model import ActiveVehicle, PassiveVehicle, VehicleModel, register_vehicle, rk4_step
 from trailersim.params import VehicleParams
@@ -29,14 +35,14 @@ from trailersim.sim import Scenario, SimulationResult, Status, simulate
 
 def __getattr__(name: str):
     # the file layer (pydantic) and the study engine load on first use
-    if name == "load_scenario":
-        from trailersim.scenario_file import load_scenario
+    if name in ("load_scenario", "load_study"):
+        from trailersim import files
 
-        return load_scenario
-    if name in ("load_study", "run_study"):
-        from trailersim import study
+        return getattr(files, name)
+    if name == "run_study":
+        from trailersim.batch import run_study
 
-        return getattr(study, name)
+        return run_study
     raise AttributeError(f"module 'trailersim' has no attribute {name!r}")
 
 
@@ -70,6 +76,7 @@ __all__ = [
     "simulate",
     "Faults",
     "TrailersimError",
+    "TrailersimWarning",
     "ParameterError",
     "PathError",
     "SettingsError",

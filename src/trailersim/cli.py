@@ -10,7 +10,6 @@ Ctrl-C is one line and exit status 130 (see docs/robustness.md).
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -131,7 +130,6 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
         FINAL_WINDOW_S,
         default_cases,
         format_table,
-        plot_summary,
         run_robustness,
     )
 
@@ -142,7 +140,6 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
         fail(str(exc))
-    workers = min(workers or os.cpu_count() or 1, len(cases))
     try:
         with click.progressbar(length=len(cases), label="cases", file=sys.stderr) as bar:
             done = [0]
@@ -151,7 +148,19 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
                 bar.update(i - done[0])
                 done[0] = i
 
-            rows = run_robustness(cases, workers=workers, progress=progress)
+            from trailersim.cli_study import Terminated, interruptible_and_quiet
+
+            try:
+                with interruptible_and_quiet():
+                    rows = run_robustness(cases, workers=workers, progress=progress)
+            except Terminated:
+                release_out_dir(out)
+                click.echo(f"\ntrailersim: terminated; nothing was written to {out}/ (files there "
+                           "are untouched)", err=True)
+                sys.exit(143)
+    except TrailersimError as exc:
+        release_out_dir(out)
+        fail(str(exc))
     except KeyboardInterrupt:
         release_out_dir(out)
         _interrupted(f"nothing was written to {out}/ (files there are untouched)")
@@ -164,6 +173,8 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
         writer.writeheader()
         writer.writerows(rows)
         paths = [atomic_write_text(out / "robustness.csv", buf.getvalue())]
+        from trailersim.plotting import plot_summary
+
         fig = plot_summary(rows)
         fig.savefig(png := io.BytesIO(), format="png", dpi=110)
         paths.append(atomic_write_bytes(out / "robustness_summary.png", png.getvalue()))

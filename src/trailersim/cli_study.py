@@ -6,14 +6,17 @@ per problem, ``trailersim: error: <file>: <key>: ...``, without a traceback, wit
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import click
 
 from trailersim.cli_types import SafePath
-from trailersim.errors import PathError, TrailersimError
+from trailersim.errors import PathError, TrailersimError, TrailersimWarning
 
 __all__ = ["run", "sweep"]
 
@@ -22,6 +25,36 @@ def _fail(message: str, status: int = 2) -> None:
     for line in str(message).splitlines() or [""]:
         click.echo(f"trailersim: error: {line}", err=True)
     sys.exit(status)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that a study stops as after Ctrl-C: the workers
+    end, the finished rows stay recorded."""
+
+
+@contextlib.contextmanager
+def interruptible_and_quiet():
+    """Warnings as one line each (``trailersim: warning: ...``), and SIGTERM as
+    :class:`Terminated` (by default it would kill this process alone, leaving its workers)."""
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        click.echo(f"trailersim: warning: {message}", err=True)
+
+    def on_sigterm(signum, frame):
+        raise Terminated
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", TrailersimWarning)
+        warnings.showwarning = show
+        try:
+            previous = signal.signal(signal.SIGTERM, on_sigterm)
+        except ValueError:  # not the main thread (a test runner's): leave SIGTERM as it is
+            previous = None
+        try:
+            yield
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
 
 
 #: Metrics printed by ``trailersim run``: (key in metrics(), label).
@@ -49,7 +82,7 @@ def _get(metrics: dict, dotted: str):
 
 
 @click.command()
-@click.argument("scenario_file", metavar="SCENARIO.toml",
+@click.argument("scenario_path", metavar="SCENARIO.toml",
                 type=SafePath(path_type=Path, dir_okay=False))
 @click.option("--out", "out", type=SafePath(path_type=Path), default=None,
               help="Folder for metrics.json, the CSV time series, the figures and the scenario "
@@ -58,19 +91,19 @@ def _get(metrics: dict, dotted: str):
               help="Simulated time [s], overriding the file's.")
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
 @click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
-def run(scenario_file: Path, out: Path | None, duration: float | None, no_figures: bool,
+def run(scenario_path: Path, out: Path | None, duration: float | None, no_figures: bool,
         force: bool) -> None:
     """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
+    from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.report import check_out_dir, run_record, write_run
-    from trailersim.scenario_file import dump_scenario, load_scenario, scenario_id
     from trailersim.sim import simulate
 
-    out = out if out is not None else Path("results") / scenario_file.stem
+    out = out if out is not None else Path("results") / scenario_path.stem
     try:
-        scenario = load_scenario(scenario_file)
+        scenario = load_scenario(scenario_path)
         if duration is not None:
             scenario = scenario.replace(duration=duration)
-        run_id = run_record("run", scenario=str(scenario_file),
+        run_id = run_record("run", scenario=str(scenario_path),
                             scenario_id=scenario_id(scenario))
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
@@ -79,15 +112,15 @@ def run(scenario_file: Path, out: Path | None, duration: float | None, no_figure
     try:
         result = simulate(scenario)
     except PathError as exc:  # the reference planner refuses the path
-        _fail(f"{scenario_file}: path: {exc}")
+        _fail(f"{scenario_path}: path: {exc}")
     except TrailersimError as exc:
-        _fail(f"{scenario_file}: {exc}")
+        _fail(f"{scenario_path}: {exc}")
     compute = time.perf_counter() - t0
     metrics = result.metrics()
     metrics["run"] = run_id
     metrics["compute_time_s"] = {"simulation": result.compute_time, "total": compute}
     name = scenario.vehicle
-    click.echo(f"{scenario_file}: {scenario.vehicle} vehicle, planner {scenario.planner!r}, "
+    click.echo(f"{scenario_path}: {scenario.vehicle} vehicle, planner {scenario.planner!r}, "
                f"{scenario.duration:g} s; path: {scenario.path.describe()}")
     for key, label in _RUN_METRICS:
         value = _get(metrics, key)
@@ -128,31 +161,42 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
     One row per run goes to results.parquet and results.csv; an interrupted study resumes
     where it stopped when the same command is run again.
     """
-    from trailersim.study import format_summary, load_study, run_study
+    from trailersim.batch import format_summary, run_study
+    from trailersim.files import load_study
 
     out = out if out is not None else Path("results") / study_file.stem
-    try:
-        study = load_study(study_file)
-        if duration is not None:
-            study = study.with_base({"duration": duration})
-        from trailersim.report import prepare_out_dir; prepare_out_dir(out)  # noqa: E702, I001
-    except TrailersimError as exc:
-        _fail(str(exc))
-    engine = "dask" if scheduler else "processes"
-    where = (f"Dask scheduler {scheduler}" if scheduler and scheduler != "local" else
-             "a Dask LocalCluster" if scheduler else "local processes")
-    click.echo(f"{study_file}: {study.mode} over {', '.join(study.axis_names)}; running on "
-               f"{where}", err=True)
-    try:
-        df = run_study(study, engine=engine, scheduler=scheduler, out=out,
-                       resume=not no_resume, progress=True, workers=workers, force=force,
-                       plots=not no_plots)
-    except TrailersimError as exc:  # OutputExistsError included
-        _fail(str(exc))
-    except KeyboardInterrupt:
-        click.echo(f"\ninterrupted; the finished runs are in {out}/runs.jsonl: run the same "
-                   "command again to resume", err=True)
-        sys.exit(130)
+    with interruptible_and_quiet():
+        try:
+            study = load_study(study_file)
+            if duration is not None:
+                study = study.with_base({"duration": duration})
+            from trailersim.batch.engines import check_scheduler
+            from trailersim.report import prepare_out_dir
+
+            check_scheduler(scheduler)  # before the output folder is made
+            prepare_out_dir(out)
+        except TrailersimError as exc:
+            _fail(str(exc))
+        engine = "dask" if scheduler else "processes"
+        where = (f"Dask scheduler {scheduler}" if scheduler and scheduler != "local" else
+                 "a Dask LocalCluster" if scheduler else "local processes")
+        click.echo(f"{study_file}: {study.mode} over {', '.join(study.axis_names)}; running on "
+                   f"{where}", err=True)
+        try:
+            df = run_study(study, engine=engine, scheduler=scheduler, out=out,
+                           resume=not no_resume, progress=True, workers=workers, force=force,
+                           plots=not no_plots)
+        except TrailersimError as exc:  # OutputExistsError included
+            _fail(str(exc))
+        except KeyboardInterrupt as exc:
+            what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+            if no_resume:
+                click.echo(f"\n{what}; {out}/runs.jsonl is unchanged (--no-resume replaces it "
+                           "only when every run has finished)", err=True)
+            else:
+                click.echo(f"\n{what}; the finished runs are in {out}/runs.jsonl: run the same "
+                           "command again to resume", err=True)
+            sys.exit(143 if isinstance(exc, Terminated) else 130)
     timing = df.attrs.get("timing", {})
     click.echo(format_summary(df, study))
     rate = timing.get("runs_per_s")
