@@ -42,6 +42,7 @@ import trailersim
 from trailersim import disturbance as dist
 from trailersim import paths
 from trailersim.cli import main
+from trailersim.control.qp import solver_choices
 from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
 from trailersim.faults import Faults
 from trailersim.params import VehicleParams
@@ -659,7 +660,7 @@ MPC_FIELDS = {
     ),
     "solver": (
         st.one_of(
-            st.text(max_size=8).filter(lambda s: s not in ("daqp", "quadprog")),
+            st.text(max_size=8).filter(lambda s: s not in solver_choices()),
             NOT_A_NUMBER,
             st.sampled_from([["daqp"], np.array(["daqp", "x"])]),
         ),

@@ -180,7 +180,7 @@ def test_desired_velocities_eq29_and_guard():
     [
         {"Np": 0}, {"Nc": 20}, {"T": -0.1}, {"T": float("nan")}, {"rho": 0},
         {"R": 0.0}, {"Q": (1, 2)}, {"ubar_min": (1.0, -1, -1)}, {"dubar_max": (-0.5, 1, 1)},
-        {"hitch_angle_limit": 4.0}, {"solver": "osqp"}, {"Np": 2.5},
+        {"hitch_angle_limit": 4.0}, {"solver": "osqq"}, {"Np": 2.5}, {"Np": 2000, "Nc": 100},
     ],
 )
 def test_bad_settings_are_refused_with_the_field_named(change):

@@ -64,6 +64,7 @@ from pydantic_core import PydanticCustomError
 
 from trailersim import disturbance as _dist
 from trailersim import paths as _paths
+from trailersim.control.mpc import MPCSettings
 from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
 from trailersim.params import VehicleParams
 from trailersim.simulation import Scenario
@@ -326,6 +327,8 @@ def _has_default(f: dataclasses.Field) -> bool:
 #: Value types of particular fields that the annotation alone does not say.
 _SPECIAL_VALUES = {
     (Scenario, "duration"): _one_of([_SIMPLE[float], _choice(("path",))]),
+    # a file names its QP solver; a callable solver is for Python callers only
+    (MPCSettings, "solver"): _SIMPLE[str],
 }
 
 
@@ -894,6 +897,10 @@ def _to_plain(tp, value, key: str):
         return _disturbance_to_list(value, key)
     if role == "section" or dataclasses.is_dataclass(value):
         return _dataclass_to_dict(value, key + ".")
+    if callable(value):
+        raise ScenarioFileError(
+            f"<scenario>: {key}: the Python callable {getattr(value, '__name__', value)!r} cannot "
+            "be written to a scenario file (expected a name, e.g. a QP solver's)")
     return _plain(value)
 
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -45,6 +46,8 @@ import numpy as np
 from trailersim._validate import checked_replace
 from trailersim._validate import finite_real as _finite_real
 from trailersim._validate import real_array as _real_array
+from trailersim.control.qp import DIRECT_SOLVERS, QPResult, check_solver, solve_qp
+from trailersim.control.qp import INF as _INF
 from trailersim.errors import SettingsError
 
 __all__ = [
@@ -56,13 +59,17 @@ __all__ = [
     "error_model",
     "desired_velocities",
     "QP_SOLVERS",
+    "MAX_NP_NC",
 ]
 
-QP_SOLVERS = ("daqp", "quadprog")
+#: The solvers called directly; any qpsolvers backend or a callable is accepted too (see qp.py).
+QP_SOLVERS = DIRECT_SOLVERS
 _MAX_ITERATIONS = 2**31 - 1  # the solvers' iteration limit is a C int
 _MAX_NP = 10_000  # prediction steps (1000 s at T = 0.1 s)
 _MAX_NC = 1_000  # moves: a dense QP of 3000 variables
-_INF = 1e30  # DAQP's "no bound"
+#: Largest ``Np * Nc``: the dense prediction matrix Θ has ``n m Np Nc`` entries (12 Np Nc for the
+#: active vehicle, 9.6 MB at this bound) and its build costs ~``n m² Np Nc²`` operations.
+MAX_NP_NC = 100_000
 
 
 def _as_tuple(name: str, value, length: int) -> tuple[float, ...]:
@@ -94,7 +101,7 @@ class MPCSettings:
         Prediction horizon, steps (paper: 15); ``1 <= Np <= 10000``.
     Nc : int
         Control horizon, moves (paper: 5); ``1 <= Nc <= Np`` and ``Nc <= 1000`` (the QP is dense
-        in its ``3 Nc`` moves).
+        in its ``3 Nc`` moves); ``Np * Nc <= MAX_NP_NC`` (100,000: the dense prediction Θ).
     T : float
         Sample time of the controller [s] (paper: 0.1).
     Q : float or tuple of 4 floats
@@ -114,12 +121,17 @@ class MPCSettings:
     hitch_angle_limit : float or None
         If set, the predicted hitch angle ``φ − θ`` is kept within ±limit [rad], softened by ε
         (active vehicle only). Off (None) in the paper.
-    solver : {"daqp", "quadprog"}
-        QP solver. DAQP (dual active set, exact to machine precision on this small dense QP) is
-        the default, chosen by measurement (see docs/performance.md); quadprog is the
-        Goldfarb–Idnani reference used to cross-check it.
+    solver : str or callable
+        QP solver (:mod:`trailersim.control.qp`). DAQP (dual active set, exact to machine
+        precision on this small dense QP) is the default, chosen by measurement (see
+        docs/performance.md); "quadprog" is the Goldfarb–Idnani reference used to cross-check it;
+        both are called directly. Any other name that qpsolvers finds installed
+        (``qpsolvers.available_solvers``, e.g. "clarabel", "osqp") goes through
+        ``qpsolvers.solve_qp``. In Python only (a scenario file holds a name), a callable
+        ``solver(P, q, G, h, A, b, lb, ub) -> x or None`` with qpsolvers' conventions; a None, a
+        NaN or an exception counts as a failed solve (the fallback of :class:`MPCController`).
     max_iterations : int
-        Iteration limit passed to the solver, in ``[1, 2**31 - 1]``.
+        Iteration limit passed to DAQP, in ``[1, 2**31 - 1]``.
     """
 
     Np: int = 15
@@ -134,7 +146,7 @@ class MPCSettings:
     dubar_max: tuple[float, ...] = (0.5, 1.0, 1.0)
     soft_ubar_bounds: bool = False
     hitch_angle_limit: float | None = None
-    solver: str = "daqp"
+    solver: str | Callable[..., np.ndarray | None] = "daqp"
     max_iterations: int = 1000
 
     def __post_init__(self) -> None:
@@ -154,6 +166,12 @@ class MPCSettings:
                     f"MPCSettings.{name} = {getattr(self, name)!r} is invalid: must be an integer "
                     f"in [1, {top}] ({why})"
                 )
+        if self.Np * self.Nc > MAX_NP_NC:
+            raise SettingsError(
+                f"MPCSettings.Np * Nc = {self.Np} * {self.Nc} = {self.Np * self.Nc} is invalid: "
+                f"must be <= MAX_NP_NC = {MAX_NP_NC} (the prediction is a dense matrix of "
+                "12 Np Nc numbers): shorten a horizon"
+            )
         if self.Nc > self.Np:
             raise SettingsError(
                 f"MPCSettings.Nc = {self.Nc} is invalid: the control horizon must not exceed "
@@ -211,10 +229,7 @@ class MPCSettings:
                     "angle in (0, π) rad"
                 )
             object.__setattr__(self, "hitch_angle_limit", float(h))
-        if not isinstance(self.solver, str) or self.solver not in QP_SOLVERS:
-            raise SettingsError(
-                f"MPCSettings.solver = {self.solver!r} is invalid: choose one of {QP_SOLVERS}"
-            )
+        check_solver(self.solver, "MPCSettings.solver")
 
     @classmethod
     def paper(cls) -> MPCSettings:
@@ -225,91 +240,6 @@ class MPCSettings:
     def replace(self, **changes) -> MPCSettings:
         """A modified copy (validated); unknown fields are refused."""
         return checked_replace(self, changes)
-
-
-class QPResult(NamedTuple):
-    """Solution of one QP: ``x``, ``ok`` (True = optimal), the raw ``flag``, ``iterations``."""
-
-    x: np.ndarray
-    ok: bool
-    flag: int
-    iterations: int
-
-
-def solve_qp(
-    H: np.ndarray,
-    f: np.ndarray,
-    lb: np.ndarray,
-    ub: np.ndarray,
-    A: np.ndarray,
-    bl: np.ndarray,
-    bu: np.ndarray,
-    solver: str = "daqp",
-    max_iterations: int = 1000,
-) -> QPResult:
-    """Solve ``min ½ xᵀ H x + fᵀ x`` s.t. ``lb <= x <= ub`` and ``bl <= A x <= bu``.
-
-    Parameters
-    ----------
-    H : ndarray, shape (n, n)
-        Symmetric positive definite Hessian.
-    f : ndarray, shape (n,)
-        Linear term.
-    lb, ub : ndarray, shape (n,)
-        Simple bounds (use ±1e30 for none).
-    A : ndarray, shape (m, n)
-        General constraint matrix.
-    bl, bu : ndarray, shape (m,)
-        General constraint bounds.
-    solver : {"daqp", "quadprog"}
-        Which solver to use.
-    max_iterations : int
-        Iteration limit (DAQP).
-
-    Returns
-    -------
-    QPResult
-    """
-    if solver == "daqp":
-        import daqp
-
-        x, _fval, flag, info = daqp.solve(
-            H,
-            f,
-            A,
-            np.concatenate([ub, bu]),
-            np.concatenate([lb, bl]),
-            iter_limit=max_iterations,
-        )
-        return QPResult(np.asarray(x, dtype=float), flag == 1, int(flag), int(info["iterations"]))
-    if solver == "quadprog":
-        import quadprog
-
-        n = H.shape[0]
-        eye = np.eye(n)
-        rows, rhs = [], []
-        fin = ub < _INF / 2
-        rows.append(-eye[fin])
-        rhs.append(-ub[fin])
-        fin = lb > -_INF / 2
-        rows.append(eye[fin])
-        rhs.append(lb[fin])
-        fin = bu < _INF / 2
-        rows.append(-A[fin])
-        rhs.append(-bu[fin])
-        fin = bl > -_INF / 2
-        rows.append(A[fin])
-        rhs.append(bl[fin])
-        C = np.vstack(rows)
-        b = np.concatenate(rhs)
-        try:
-            x, _f, _xu, iters, _lag, _act = quadprog.solve_qp(
-                np.ascontiguousarray(H), -np.asarray(f), C.T.copy(), b, 0
-            )
-        except ValueError:  # quadprog signals infeasibility / non-convexity by raising
-            return QPResult(np.full(H.shape[0], np.nan), False, -1, 0)
-        return QPResult(np.asarray(x, dtype=float), True, 1, int(iters[0]))
-    raise SettingsError(f"solver = {solver!r} is invalid: choose one of {QP_SOLVERS}")
 
 
 def error_model(vr: float, w1r: float, n: int) -> tuple[np.ndarray, np.ndarray]:
