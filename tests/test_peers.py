@@ -1,8 +1,15 @@
-"""The benchmark's peers: the same MPC in cvxpy and do-mpc gives the same moves as ours."""
+"""The benchmark's peers: the same MPC in cvxpy and do-mpc gives the same moves as ours.
+
+The peers are in the test extra (``pip install '.[test]'``). Without them these tests skip on a
+developer's machine, but fail in CI (``CI=true``, as GitHub Actions and most CI services set it),
+so that a broken install cannot pass for a green run.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import os
 import subprocess
 import sys
 
@@ -15,6 +22,18 @@ from trailersim.errors import SettingsError
 from trailersim.simulation import Scenario, simulate
 
 TOL = 1e-5  # same formulation: moves agree to this (measured ~1e-9 cvxpy, ~2e-7 do-mpc)
+IN_CI = os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+
+
+def require(module: str):
+    """Import a peer's package: skip without it locally, fail without it in CI."""
+    if IN_CI:
+        try:
+            return importlib.import_module(module)
+        except ImportError as exc:
+            pytest.fail(f"{module} is missing in CI ({exc}): the test extra must install it, "
+                        "pip install '.[test]'")
+    return pytest.importorskip(module)
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +81,7 @@ def test_the_run_starts_on_the_move_bounds(paper_run):
 
 
 def test_cvxpy_gives_our_moves(steps):
-    pytest.importorskip("cvxpy")
+    require("cvxpy")
     from trailersim.bench.peers import CvxpyMPC
 
     assert CvxpyMPC().problem.is_dpp()
@@ -72,35 +91,39 @@ def test_cvxpy_gives_our_moves(steps):
     assert cv["max_move_diff"] < TOL
     for who in ("cvxpy", "ours"):
         assert 0 < res[who]["mpc_step_us_median"] <= res[who]["mpc_step_us_p99"]
-    assert cv["ratio_median"] > 0 and cv["setup_s"] > 0
+    assert cv["ratio_interleaved"] > 0 and cv["ratio_isolated"] > 0 and cv["setup_s"] > 0
+    alone = res["ours"]["isolated"]
+    assert 0 < alone["mpc_step_us_median"] <= alone["mpc_step_us_p99"]
+    assert cv["ratio_isolated"] == pytest.approx(
+        cv["isolated"]["mpc_step_us_median"] / alone["mpc_step_us_median"])
 
 
 def test_cvxpy_soft_bounds_and_passive_vehicle(steps):
     """Soft ū bounds (ε active: ū(t−1) outside tight bounds) and the passive vehicle."""
-    pytest.importorskip("cvxpy")
+    require("cvxpy")
     soft = MPCSettings(soft_ubar_bounds=True, ubar_min=-0.3, ubar_max=0.3)
-    res = compare_peers(steps, soft, peers=("cvxpy",), max_steps=20)
+    res = compare_peers(steps, soft, peers=("cvxpy",), max_steps=20, isolated=False)
     assert res["cvxpy"]["max_move_diff"] < TOL
-    res = compare_peers(_passive_cases(), kind="passive", peers=("cvxpy",))
+    res = compare_peers(_passive_cases(), kind="passive", peers=("cvxpy",), isolated=False)
     assert res["cvxpy"]["max_move_diff"] < TOL
 
 
 def test_do_mpc_gives_our_moves(steps):
     """With the control horizon emulated exactly (move mask), do-mpc solves our QP: 1e-5."""
-    pytest.importorskip("do_mpc")
+    require("do_mpc")
     res = compare_peers(steps, peers=("do_mpc",))
     dm = res["do_mpc"]
     assert dm["available"] and dm["failures"] == 0
     assert dm["max_move_diff"] < TOL
     assert 0 < dm["mpc_step_us_median"] <= dm["mpc_step_us_p99"]
-    passive = compare_peers(_passive_cases(10), kind="passive", peers=("do_mpc",))
+    passive = compare_peers(_passive_cases(10), kind="passive", peers=("do_mpc",), isolated=False)
     assert passive["do_mpc"]["max_move_diff"] < TOL
 
 
 def test_do_mpc_native_horizon_is_a_different_problem(steps):
     """do-mpc's own formulation (a move at each of the Np steps) differs: measured ~3e-3."""
-    pytest.importorskip("do_mpc")
-    res = compare_peers(steps, peers=("do_mpc",), max_steps=20,
+    require("do_mpc")
+    res = compare_peers(steps, peers=("do_mpc",), max_steps=20, isolated=False,
                         peer_options={"do_mpc": {"emulate_control_horizon": False}})
     assert 1e-4 < res["do_mpc"]["max_move_diff"] < 5e-2
 
@@ -120,6 +143,16 @@ def test_missing_peer_is_reported_not_raised(steps, monkeypatch):
     assert res["ours"]["n_steps"] == 3
 
 
+def test_require_fails_in_ci_and_skips_elsewhere(monkeypatch):
+    monkeypatch.setitem(sys.modules, "no_such_peer", None)  # import -> ImportError
+    monkeypatch.setattr(sys.modules[__name__], "IN_CI", True)
+    with pytest.raises(pytest.fail.Exception, match="missing in CI"):
+        require("no_such_peer")
+    monkeypatch.setattr(sys.modules[__name__], "IN_CI", False)
+    with pytest.raises(pytest.skip.Exception):
+        require("no_such_peer")
+
+
 def test_peers_are_not_imported_with_the_module():
     code = ("import sys, trailersim.bench.peers; "
             "print(sorted(m for m in ('cvxpy', 'do_mpc', 'casadi') if m in sys.modules))")
@@ -128,8 +161,8 @@ def test_peers_are_not_imported_with_the_module():
 
 
 def test_peers_refuse_what_they_do_not_implement():
-    pytest.importorskip("cvxpy")
-    pytest.importorskip("do_mpc")
+    require("cvxpy")
+    require("do_mpc")
     from trailersim.bench.peers import CvxpyMPC, DoMPC
 
     hitch = MPCSettings(hitch_angle_limit=1.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import qpsolvers
 
 from trailersim.control.mpc import MAX_NP_NC, MPCController, MPCSettings
 from trailersim.control.qp import (
@@ -19,8 +20,6 @@ from trailersim.control.qp import (
 from trailersim.errors import SettingsError
 from trailersim.scenario_file import ScenarioFileError, dumps_scenario, scenario_from_dict
 from trailersim.simulation import Scenario, simulate
-
-qpsolvers = pytest.importorskip("qpsolvers")
 
 DURATION = 20.0  # 200 MPC steps, the first ones on the Δū bounds
 

@@ -14,9 +14,10 @@ problem?) and *time per step* (what does the hand-condensed QP buy?) on the same
   penalty as do-mpc's ``rterm``, the ū bounds as input bounds and the Δū bounds as nonlinear
   constraints, solved by IPOPT through CasADi. do-mpc has neither a control horizon nor Δū bounds;
   both are emulated exactly (see the class), so the problem is ours up to a constant in the cost.
-* :func:`compare_peers` runs ours and every installed peer on the same recorded MPC inputs, step by
-  step interleaved (so they share the machine's load), and reports per-step wall times and the
-  largest move difference.
+* :func:`compare_peers` runs ours and every installed peer on the same recorded MPC inputs, and
+  reports per-step wall times two ways — each controller alone over all the steps (isolated), and
+  step by step interleaved with the others (the same load for all, but each step runs in caches
+  that the others have just used: ours is ~4× slower so) — and the largest move difference.
 * :func:`mpc_inputs_from_result` recovers those inputs from a closed-loop
   :class:`~trailersim.simulation.SimulationResult`.
 
@@ -461,6 +462,8 @@ def compare_peers(
     peers: tuple[str, ...] = PEERS,
     max_steps: int | None = None,
     peer_options: dict[str, dict[str, Any]] | None = None,
+    isolated: bool = True,
+    repeats_ours: int = 5,
 ) -> dict[str, dict[str, Any]]:
     """Run ours and each installed peer on the same MPC inputs; time the steps, compare the moves.
 
@@ -477,22 +480,32 @@ def compare_peers(
         Use at most this many steps, evenly spaced over ``steps`` (first and last included).
     peer_options : dict, optional
         Constructor options per peer, e.g. ``{"do_mpc": {"emulate_control_horizon": False}}``.
+    isolated : bool
+        Also time each controller alone (a fresh instance over all the steps).
+    repeats_ours : int
+        Isolated passes of ours (the per-step median over them; ours takes ~1 % of a peer's time,
+        so one pass would be at the mercy of a single interruption). Each peer runs once.
 
     Returns
     -------
     dict
-        ``"ours"``: ``mpc_step_us_median``, ``mpc_step_us_p99``, ``n_steps``, ``solver``.
-        Each peer: if installed, ``available`` True, ``mpc_step_us_median``, ``mpc_step_us_p99``,
-        ``ratio_median`` and ``ratio_p99`` (peer / ours), ``max_move_diff`` (max over steps of
-        ‖Δū_peer − Δū_ours‖∞, NaN moves count as inf), ``failures`` (steps the peer did not
-        solve), ``setup_s`` (construction, excluded from the step times), ``n_steps``;
-        otherwise ``available`` False and ``reason``.
+        ``"ours"``: ``mpc_step_us_median``, ``mpc_step_us_p99`` (interleaved), ``isolated``
+        (``mpc_step_us_median``, ``mpc_step_us_p99``, if ``isolated``), ``n_steps``, ``solver``.
+        Each peer: if installed, ``available`` True, ``mpc_step_us_median``, ``mpc_step_us_p99``
+        (interleaved), ``isolated`` (the same, alone), ``ratio_interleaved`` and
+        ``ratio_isolated`` (peer ÷ ours, medians; ``ratio_isolated`` only if ``isolated``),
+        ``ratio_p99_interleaved``, ``max_move_diff`` (max over steps of ‖Δū_peer − Δū_ours‖∞, NaN
+        moves count as inf), ``failures`` (steps the peer did not solve), ``setup_s``
+        (construction, excluded from the step times), ``n_steps``; otherwise ``available`` False
+        and ``reason``.
 
     Notes
     -----
-    The wall time of each step is ``time.perf_counter`` around ``step`` only. The calls are
-    interleaved — at each recorded step ours, then each peer — so all see the same load; each
-    controller keeps its own warm-start state across the steps it is given.
+    The wall time of each step is ``time.perf_counter`` around ``step`` only. Interleaved: at each
+    recorded step ours, then each peer, so all see the same load, but every step starts in caches
+    the others have just filled — which costs ours, the smallest, the most. Isolated: each
+    controller alone over the same steps, one after the other. Each controller keeps its own
+    warm-start state across the steps it is given.
     """
     s = settings if settings is not None else MPCSettings()
     n, m = _dims(kind)
@@ -545,10 +558,33 @@ def compare_peers(
         summ = _times_summary(t_peer[name])
         out[name].update(summ)
         out[name].update({
-            "ratio_median": summ["mpc_step_us_median"] / out["ours"]["mpc_step_us_median"],
-            "ratio_p99": summ["mpc_step_us_p99"] / out["ours"]["mpc_step_us_p99"],
+            "ratio_interleaved": summ["mpc_step_us_median"] / out["ours"]["mpc_step_us_median"],
+            "ratio_p99_interleaved": summ["mpc_step_us_p99"] / out["ours"]["mpc_step_us_p99"],
             "max_move_diff": diff[name],
             "failures": fails[name],
             "n_steps": len(idx),
         })
+    if not isolated:
+        return out
+    inputs = [(np.asarray(q, dtype=float)[:n], np.asarray(u, dtype=float)[:m], vr, w1r)
+              for q, u, vr, w1r in (steps[int(i)] for i in idx)]
+    alone = np.empty((max(1, int(repeats_ours)), len(inputs)))
+    for r in range(alone.shape[0]):
+        alone[r] = _time_alone(MPCController(s, kind=kind, fast=True), inputs)
+    out["ours"]["isolated"] = _times_summary(np.median(alone, axis=0))
+    for name in live:
+        peer = _make_peer(name, s, kind, peer_options.get(name, {}))
+        out[name]["isolated"] = _times_summary(_time_alone(peer, inputs))
+        out[name]["ratio_isolated"] = (out[name]["isolated"]["mpc_step_us_median"]
+                                       / out["ours"]["isolated"]["mpc_step_us_median"])
     return out
+
+
+def _time_alone(controller, inputs: list[MPCInput]) -> list[float]:
+    """Wall time of each ``controller.step`` over ``inputs``, nothing else in between [s]."""
+    times = []
+    for qe, up, vr, w1r in inputs:
+        t0 = time.perf_counter()
+        controller.step(qe, up, vr, w1r)
+        times.append(time.perf_counter() - t0)
+    return times

@@ -11,7 +11,10 @@ Measured on the machine it runs on, in one run:
   compilation cache: import, numba compilation, figures) and warm (cache filled);
 - batch throughput: closed-loop paper runs per second over a Monte Carlo batch on all cores;
 - the peers (``pip install '.[bench]'``): the same MPC in cvxpy and in do-mpc on the same 800 QPs,
-  checked to give the same moves, timed interleaved with ours; the ratio is peer ÷ ours.
+  checked to give the same moves; the ratio peer ÷ ours is reported twice: ``ratio_isolated``,
+  each controller timed alone over the 800 steps (ours included), and ``ratio_interleaved``,
+  timed step by step interleaved with ours (the same load for all, but ours then runs in caches
+  the peer has just used, about 4× slower than alone).
 
 Timings on a shared machine are noisy: medians over repetitions are reported, never a best case
 alone.
@@ -31,14 +34,15 @@ import numpy as np
 
 __all__ = ["run_benchmarks", "format_table", "TARGETS"]
 
-#: The targets of the fast core (issue "Fast"), for the table's verdict column.
+#: The targets of the fast core (issues "Fast" and 9), for the table's verdict column.
 TARGETS = {
-    "mpc_step_us_median": 30.0,
+    "mpc_step_us_median": 20.0,
     "mpc_step_us_p99": 80.0,
-    "paper_compute_ms": 150.0,
+    "paper_compute_ms": 120.0,
     "cli_warm_s": 5.0,
-    "ratio_cvxpy": 50.0,
-    "ratio_do_mpc": 150.0,
+    "ratio_isolated_cvxpy": 100.0,
+    "ratio_isolated_do_mpc": 250.0,
+    "ratio_interleaved_cvxpy": 40.0,
 }
 
 
@@ -189,16 +193,20 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
             p = res.get(name, {"available": False, "reason": "not measured"})
             if p.get("available"):
                 out["peers"][name] = {
-                    "mpc_step_us_median": p["mpc_step_us_median"],
-                    "mpc_step_us_p99": p["mpc_step_us_p99"],
-                    "ratio": p["ratio_median"],
+                    "mpc_step_us_median": p["isolated"]["mpc_step_us_median"],
+                    "mpc_step_us_p99": p["isolated"]["mpc_step_us_p99"],
+                    "mpc_step_us_median_interleaved": p["mpc_step_us_median"],
+                    "ratio_isolated": p["ratio_isolated"],
+                    "ratio_interleaved": p["ratio_interleaved"],
                     "max_move_diff": p["max_move_diff"],
                     "n_steps": p["n_steps"],
                 }
             else:
                 out["peers"][name] = {"available": False, "reason": p.get("reason", "")}
-        out["peers"]["ours_interleaved_us_median"] = res.get("ours", {}).get(
+        ours = res.get("ours", {})
+        out["peers"]["ours_isolated_us_median"] = ours.get("isolated", {}).get(
             "mpc_step_us_median")
+        out["peers"]["ours_interleaved_us_median"] = ours.get("mpc_step_us_median")
     return out
 
 
@@ -234,14 +242,21 @@ def format_table(r: dict) -> str:
     dk = r.get("study_runs_per_s", {}).get("dask", {})
     if "runs_per_s" in dk:
         row(f"  same through Dask LocalCluster ({dk['workers']} workers)", dk["runs_per_s"], "")
-    for name, key in (("cvxpy", "ratio_cvxpy"), ("do_mpc", "ratio_do_mpc")):
-        p = r.get("peers", {}).get(name)
+    peers = r.get("peers", {})
+    row("ours, timed alone / interleaved with the peers [µs]",
+        peers.get("ours_isolated_us_median"), "")
+    row("  interleaved", peers.get("ours_interleaved_us_median"), "")
+    for name in ("cvxpy", "do_mpc"):
+        p = peers.get(name)
         if not p:
             continue
         if p.get("available") is False:
             lines.append(f"  {name:44s} not measured: {p.get('reason', '')}")
             continue
-        row(f"{name}: MPC step median [µs]", p["mpc_step_us_median"], "")
-        row(f"{name}: ratio to ours [×]", p["ratio"], "", TARGETS[key], smaller=False)
+        row(f"{name}: MPC step median, alone [µs]", p["mpc_step_us_median"], "")
+        row(f"{name}: ratio to ours, both alone [×]", p["ratio_isolated"], "",
+            TARGETS.get(f"ratio_isolated_{name}"), smaller=False)
+        row(f"{name}: ratio to ours, interleaved [×]", p["ratio_interleaved"], "",
+            TARGETS.get(f"ratio_interleaved_{name}"), smaller=False)
         lines.append(f"  {name + ': largest move difference':44s} {p['max_move_diff']:12.1e}")
     return "\n".join(lines)
