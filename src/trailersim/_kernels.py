@@ -266,6 +266,11 @@ def mpc_build(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, 
     blocks are ``C̄ Ā^i B̄ = G_i = Σ_{l≤i} M_l`` and the free response is
     ``C̄ Ā^(i+1) ξ = A_k^(i+1) qe + G_i ū(t−1)``, so Θ's block (i, j) is ``G_(i−j)`` (eq. 24) and
     ``H = 2 (Θᵀ Q Θ + R)``, ``g = 2 Θᵀ Q (Ψ ξ)`` are accumulated block by block.
+
+    And the structure of eqs. 19–20: ``A_k`` mixes only (ex, ey, ephi) into (ex, ey), and the
+    angle errors integrate their own input (``B[2, 1] = B[3, 2] = 1``), so every ``G_i`` is zero
+    but for rows 0–1 in columns 0–1 and the integrator entries ``G_i[r, r − 1]`` (r ≥ 2). The
+    products skip those exact zeros (a third of the multiply-adds of the dense sums, same result).
     """
     a01 = w1r * T  # A_k = I + A T (eq. 20): the only off-diagonal entries
     a10 = -w1r * T
@@ -301,33 +306,61 @@ def mpc_build(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, 
             M[1, c] = m1
     nz = Nc * m
     # H blocks (a, b), a <= b: Σ_{i=b}^{Np−1} G_(i−a)ᵀ Q G_(i−b) = S_δ(Np − b), δ = b − a,
-    # with the cumulative sums S_δ(L) = Σ_{k<L} G_(k+δ)ᵀ Q G_k (Θ is block Toeplitz)
-    S = np.zeros((m, m))
+    # with the cumulative sums S_δ(L) = Σ_{k<L} G_(k+δ)ᵀ Q G_k (Θ is block Toeplitz).
+    # The sparsity of G_i (see the docstring) leaves 5 (active) or 3 (passive) non-zero entries
+    # of each m × m product; they are summed in the order of the dense sum over r, without its
+    # exact zeros, so the result is the same to the last bit.
+    Q0, Q1, Q2 = Qd[0], Qd[1], Qd[2]
+    Q3 = Qd[3] if n == 4 else 0.0
     for dl in range(Nc):
-        for c1 in range(m):
-            for c2 in range(m):
-                S[c1, c2] = 0.0
+        s00 = 0.0
+        s01 = 0.0
+        s10 = 0.0
+        s11 = 0.0
+        s22 = 0.0
         for k in range(Np - dl):
-            for c1 in range(m):
-                for c2 in range(m):
-                    acc = 0.0
-                    for r in range(n):
-                        acc += G[k + dl, r, c1] * Qd[r] * G[k, r, c2]
-                    S[c1, c2] += acc
+            kd = k + dl
+            w00 = G[kd, 0, 0] * Q0  # G_(k+δ)[r, c1] Q[r]
+            w10 = G[kd, 1, 0] * Q1
+            w01 = G[kd, 0, 1] * Q0
+            w11 = G[kd, 1, 1] * Q1
+            s00 += w00 * G[k, 0, 0] + w10 * G[k, 1, 0]
+            s01 += w00 * G[k, 0, 1] + w10 * G[k, 1, 1]
+            s10 += w01 * G[k, 0, 0] + w11 * G[k, 1, 0]
+            s11 += w01 * G[k, 0, 1] + w11 * G[k, 1, 1] + G[kd, 2, 1] * Q2 * G[k, 2, 1]
+            if n == 4:
+                s22 += G[kd, 3, 2] * Q3 * G[k, 3, 2]
             L = k + 1
             b = Np - L  # this S_δ(L) is block (b − δ, b) when δ <= b < Nc
             if b < Nc and b >= dl:
                 a = b - dl
-                for c1 in range(m):
+                ra = a * m
+                rb = b * m
+                H[ra, rb] = 2.0 * s00
+                # on the diagonal (δ = 0) the dense loop left its lower entry S[1, 0] in both
+                H[ra, rb + 1] = 2.0 * (s01 if dl > 0 else s10)
+                H[ra + 1, rb] = 2.0 * s10
+                H[ra + 1, rb + 1] = 2.0 * s11
+                if n == 4:
+                    H[ra, rb + 2] = 0.0
+                    H[ra + 1, rb + 2] = 0.0
+                    H[ra + 2, rb] = 0.0
+                    H[ra + 2, rb + 1] = 0.0
+                    H[ra + 2, rb + 2] = 2.0 * s22
+                for c1 in range(m):  # the symmetric block (b, a)
                     for c2 in range(m):
-                        H[a * m + c1, b * m + c2] = 2.0 * S[c1, c2]
-                        H[b * m + c2, a * m + c1] = 2.0 * S[c1, c2]
+                        H[rb + c2, ra + c1] = H[ra + c1, rb + c2]
+    # g = 2 Θᵀ Q e: column c1 of G_(i−a) meets rows 0, 1 (c1 < 2) and the integrator row c1 + 1
     for a in range(Nc):
         for c1 in range(m):
             acc = 0.0
             for i in range(a, Np):
-                for r in range(n):
-                    acc += G[i - a, r, c1] * Qd[r] * E[i, r]
+                ia = i - a
+                if c1 < 2:
+                    acc += G[ia, 0, c1] * Q0 * E[i, 0]
+                    acc += G[ia, 1, c1] * Q1 * E[i, 1]
+                if c1 >= 1:
+                    acc += G[ia, c1 + 1, c1] * Qd[c1 + 1] * E[i, c1 + 1]
             f[a * m + c1] = 2.0 * acc
     for i in range(nz):
         H[i, i] += 2.0 * Rd[i % m]

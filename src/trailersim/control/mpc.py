@@ -389,6 +389,15 @@ class MPCController:
             self._Rd = np.ascontiguousarray(s.R[:m], dtype=float)
             self._G = np.zeros((Np, n, m))
             self._E = np.zeros((Np, n))
+            self._bl_ws = self._bl_all[nz:]  # views: the cumulative bounds that the build fills
+            self._bu_ws = self._bu_all[nz:]
+            # looked up once: an import statement per step costs as much as the build itself
+            import daqp
+
+            from trailersim._kernels import mpc_build
+
+            self._daqp_solve = daqp.solve
+            self._mpc_build = mpc_build
         self.reset()
 
     def reset(self) -> None:
@@ -490,13 +499,10 @@ class MPCController:
     def _build_compiled(self, qe, ubar_prev, vr, w1r) -> None:
         """Build the QP with the compiled kernel (same equations as :meth:`build_qp`) into the
         preallocated arrays that :meth:`step_prepared` solves."""
-        from trailersim._kernels import mpc_build
-
         s = self.settings
-        nz = self._nz
-        mpc_build(float(vr), float(w1r), qe, ubar_prev, self.n, self.m, s.Np, s.Nc, s.T,
-                  self._Qd, self._Rd, s.rho, self._ubar_min, self._ubar_max, self._H, self._f,
-                  self._bl_all[nz:], self._bu_all[nz:], self._G, self._E)
+        self._mpc_build(float(vr), float(w1r), qe, ubar_prev, self.n, self.m, s.Np, s.Nc, s.T,
+                        self._Qd, self._Rd, s.rho, self._ubar_min, self._ubar_max, self._H,
+                        self._f, self._bl_ws, self._bu_ws, self._G, self._E)
 
     def workspace(self) -> dict:
         """The preallocated QP arrays of the compiled path, for a caller that builds the QP itself
@@ -504,8 +510,7 @@ class MPCController:
         if not self._compiled:
             raise SettingsError("workspace() needs MPCController(fast=True) with the paper's "
                                 "formulation (no soft bounds, no hitch limit)")
-        nz = self._nz
-        return {"H": self._H, "f": self._f, "bl": self._bl_all[nz:], "bu": self._bu_all[nz:],
+        return {"H": self._H, "f": self._f, "bl": self._bl_ws, "bu": self._bu_ws,
                 "G": self._G, "E": self._E, "Qd": self._Qd, "Rd": self._Rd,
                 "umin": self._ubar_min, "umax": self._ubar_max}
 
@@ -529,19 +534,18 @@ class MPCController:
                       force_failure: bool = False) -> MPCStep:
         """Solve the QP already built in the workspace (compiled path) and apply the first move;
         ``t0`` is the ``time.perf_counter()`` at which the step (its build) began."""
-        import daqp
-
-        s = self.settings
-        m = self.m
         if force_failure:
             flag, iterations = -100, 0
         else:
-            z, _fval, flag, info = daqp.solve(self._H, self._f, self._A, self._bu_all,
-                                              self._bl_all, iter_limit=s.max_iterations)
+            z, _fval, flag, info = self._daqp_solve(self._H, self._f, self._A, self._bu_all,
+                                                    self._bl_all,
+                                                    iter_limit=self.settings.max_iterations)
             iterations = info["iterations"]
             if flag == 1:  # DAQP's optimum is finite
-                self._plan = z[:-1].reshape(s.Nc, m)
-                dubar = z[:m].copy()
+                m = self.m
+                # z is DAQP's fresh array: the plan and the move are views of it, not copies
+                self._plan = z[:-1].reshape(-1, m)
+                dubar = z[:m]
                 return MPCStep(ubar_prev + dubar, dubar, True, flag, iterations,
                                time.perf_counter() - t0, float(z[-1]), "")
         dubar, fallback = self.fallback_move(ubar_prev)
