@@ -243,9 +243,8 @@ def format_table(r: dict) -> str:
     if "runs_per_s" in dk:
         row(f"  same through Dask LocalCluster ({dk['workers']} workers)", dk["runs_per_s"], "")
     peers = r.get("peers", {})
-    row("ours, timed alone / interleaved with the peers [µs]",
-        peers.get("ours_isolated_us_median"), "")
-    row("  interleaved", peers.get("ours_interleaved_us_median"), "")
+    row("ours on the peers' steps, alone [µs]", peers.get("ours_isolated_us_median"), "")
+    row("  same, interleaved with the peers [µs]", peers.get("ours_interleaved_us_median"), "")
     for name in ("cvxpy", "do_mpc"):
         p = peers.get(name)
         if not p:
