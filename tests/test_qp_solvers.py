@@ -159,6 +159,7 @@ def test_a_failing_solver_is_counted_in_a_run():
         (None, ["None", "solver name"]),
         (MPCSettings, ["MPCSettings", "solver name"]),
         (lambda P, q: None, ["8 positional arguments"]),
+        (np.array(["daqp", "osqp"]), ["array", "solver name"]),
     ],
 )
 def test_bad_solvers_are_refused_in_one_line(value, words):

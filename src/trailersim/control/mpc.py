@@ -298,7 +298,8 @@ class MPCStep(NamedTuple):
     ok : bool
         The solver returned an optimal solution (False: the fallback was used).
     status : int
-        The solver's raw exit flag (DAQP: 1 optimal, negative: failure).
+        The solver's raw exit flag (DAQP: 1 optimal, negative: failure; −100 a forced failure;
+        the flags of quadprog, qpsolvers and callables are in :mod:`trailersim.control.qp`).
     iterations : int
         Solver iterations.
     solve_time : float

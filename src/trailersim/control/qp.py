@@ -279,7 +279,8 @@ def solve_qp(
     >>> [round(float(v), 6) for v in solve_qp(H, f, lb, ub, A, bl, bu).x]
     [1.0, -0.5]
     """
-    if solver == "daqp":
+    direct = solver if isinstance(solver, str) else None  # (an array would compare elementwise)
+    if direct == "daqp":
         import daqp
 
         x, _fval, flag, info = daqp.solve(
@@ -292,7 +293,7 @@ def solve_qp(
         )
         return QPResult(np.asarray(x, dtype=float), flag == 1, int(flag), int(info["iterations"]),
                         "" if flag == 1 else f"DAQP exit flag {flag}")
-    if solver == "quadprog":
+    if direct == "quadprog":
         return _solve_quadprog(H, f, lb, ub, A, bl, bu)
     check_solver(solver, "solver")
     return _solve_external(solver, H, f, lb, ub, A, bl, bu)
