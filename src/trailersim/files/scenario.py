@@ -333,6 +333,10 @@ def _to_plain(tp, value, key: str):
         return _disturbance_to_list(value, key)
     if role == "section" or dataclasses.is_dataclass(value):
         return _dataclass_to_dict(value, key + ".")
+    if callable(value):
+        raise ScenarioFileError(
+            f"<scenario>: {key}: the Python callable {getattr(value, '__name__', value)!r} cannot "
+            "be written to a scenario file (expected a name, e.g. a QP solver's)")
     return _plain(value)
 
 

@@ -38,6 +38,7 @@ from pydantic_core import PydanticCustomError
 
 from trailersim import disturbance as _dist
 from trailersim import paths as _paths
+from trailersim.control.mpc import MPCSettings
 from trailersim.errors import ScenarioFileError
 from trailersim.params import VehicleParams
 from trailersim.sim import Scenario
@@ -294,6 +295,8 @@ def _vehicle_name() -> _ValueType:
 _SPECIAL_VALUES = {
     (Scenario, "duration"): _one_of([_SIMPLE[float], _choice(("path",))]),
     (Scenario, "vehicle"): _vehicle_name(),
+    # a file names its QP solver; a callable solver is for Python callers only
+    (MPCSettings, "solver"): _SIMPLE[str],
 }
 
 
