@@ -167,3 +167,22 @@ def test_bad_scenarios_are_refused(change, field):
     with pytest.raises(SettingsError) as err:
         Scenario.paper(**change)
     assert field in str(err.value)
+
+
+def test_a_run_longer_than_its_route_says_so():
+    """Issue 10 item 15: past the last waypoint the reference runs on straight; the run warns
+    and its message says so, and a run that stops at the route's end does not."""
+    import warnings
+
+    from trailersim.errors import TrailersimWarning
+    from trailersim.paths import Waypoints
+
+    route = Waypoints([[0, 0], [2, 0], [3, 1], [3, 3]], speed=0.2)
+    sc = Scenario.paper(path=route, planner="exact", duration=route.duration + 3.0)
+    with pytest.warns(TrailersimWarning, match=r"runs 3 s past the end of its path"):
+        res = simulate(sc)
+    assert res.status == "ok" and "past the end of its path" in res.message
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TrailersimWarning)
+        res = simulate(sc.replace(duration=route.duration))
+    assert res.message == "completed"

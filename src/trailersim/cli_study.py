@@ -110,7 +110,8 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
         _fail(str(exc))
     t0 = time.perf_counter()
     try:
-        result = simulate(scenario)
+        with interruptible_and_quiet():  # a warning (e.g. past the route's end) is one line
+            result = simulate(scenario)
     except PathError as exc:  # the reference planner refuses the path
         _fail(f"{scenario_path}: path: {exc}")
     except TrailersimError as exc:

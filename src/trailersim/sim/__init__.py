@@ -14,7 +14,9 @@ which ran.
 
 from __future__ import annotations
 
-from trailersim.errors import SettingsError
+import warnings
+
+from trailersim.errors import SettingsError, TrailersimWarning
 from trailersim.sim.result import CONTROLLER_RECORDS, SimulationResult, Status
 from trailersim.sim.scenario import PAPER_INITIAL_ERROR, Scenario
 
@@ -58,9 +60,6 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
     >>> res.status, res.engine
     ('ok', 'fast')
     """
-    from trailersim.control.cascade import Cascade, SlidingModeTorque
-    from trailersim.sim import fast, loop
-
     if not isinstance(scenario, Scenario):
         raise SettingsError(f"scenario = {scenario!r} is invalid: give a trailersim.Scenario")
     if not isinstance(engine, str) or engine not in ENGINES:
@@ -68,6 +67,24 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
     if controller is not None and fail_mpc_at:
         raise SettingsError("fail_mpc_at applies to the default controller only: give "
                             "MPCPosture(fail_at=...) to your cascade instead")
+    beyond = scenario.past_path_end
+    note = ""
+    if beyond > 1e-9:
+        note = (f"Scenario.duration = {scenario.duration:g} s runs {beyond:.3g} s past the end of "
+                f"its path ({scenario.path.duration:.6g} s): beyond it the reference continues "
+                "straight past the route's last point; set duration = path.duration (\"path\" "
+                "in a scenario file) to stop there")
+        warnings.warn(TrailersimWarning(note), stacklevel=2)
+    result = _run(scenario, controller, engine, fail_mpc_at)
+    if note:
+        result.message = f"{result.message}; note: {note}"
+    return result
+
+
+def _run(scenario, controller, engine, fail_mpc_at):
+    from trailersim.control.cascade import Cascade, SlidingModeTorque
+    from trailersim.sim import fast, loop
+
     can_fast = fast.eligible(scenario, controller)
     if engine == "fast" and not can_fast:
         why = ("a custom controller" if controller is not None

@@ -239,6 +239,13 @@ class Scenario:
         return vehicle_model(self.vehicle, self.params)
 
     @property
+    def past_path_end(self) -> float:
+        """Seconds the run lasts beyond the end of a bounded path (0 when it does not): the
+        reference then continues straight past the route's last point."""
+        end = getattr(self.path, "duration", None)
+        return max(0.0, self.duration - float(end)) if end is not None else 0.0
+
+    @property
     def vehicle_name(self) -> str:
         """The vehicle's name (the registered name, or the model's ``name``)."""
         return self.vehicle if isinstance(self.vehicle, str) else self.vehicle.name
