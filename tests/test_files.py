@@ -199,6 +199,7 @@ def test_s_bend_at_the_limit_is_followed():
 def test_s_bend_past_the_limit_is_refused_by_the_planner(tmp_path):
     data = scenario_to_dict(load_scenario(EXAMPLES / "s_bend_limit.toml"))
     data["path"]["length"] = 0.98  # tightest radius 0.1994 m < d/2 = 0.2 m
+    data["duration"] = "path"  # the shorter route's own length
     scenario = scenario_from_dict(data)
     with pytest.raises(PathError, match=r"turning radius 0\.199\d m .* not above d/2 = 0\.2 m"):
         simulate(scenario)

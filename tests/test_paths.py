@@ -370,3 +370,20 @@ def test_waypoints_random_points(steps, speed):
     tf = np.linspace(0.0, w.duration, 100001)
     run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(w.position(tf), axis=0).T))])
     assert np.max(np.abs(run - speed * tf)) < 1e-6 * w.length
+
+
+def test_a_route_beyond_the_point_limit_is_refused_before_the_spline(monkeypatch):
+    """Issue 10 items 3 and 16: the spline's set-up grows with the points (about 7 s for
+    100,000); beyond the limit the route is refused at once, naming the count and the limit."""
+    import scipy.interpolate
+
+    from trailersim.paths import Waypoints
+
+    def no_spline(*a, **k):
+        raise AssertionError("the spline was built for a route that is refused")
+
+    monkeypatch.setattr(scipy.interpolate, "make_interp_spline", no_spline)
+    n = Waypoints.MAX_POINTS + 1
+    pts = np.column_stack([np.arange(n) * 0.1, np.zeros(n)])
+    with pytest.raises(PathError, match=f"{n} points exceed the limit of {n - 1}"):
+        Waypoints(pts, speed=0.2)

@@ -186,3 +186,16 @@ def test_a_run_longer_than_its_route_says_so():
         warnings.simplefilter("error", TrailersimWarning)
         res = simulate(sc.replace(duration=route.duration))
     assert res.message == "completed"
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_progress_is_reported_up_to_the_end(engine):
+    """Issue 10 item 16: a long run can show progress; the reports are monotone and the last one
+    is the end of the run."""
+    calls = []
+    sc = Scenario.paper(duration=2.0)
+    simulate(sc, engine=engine, progress=lambda t, total: calls.append((t, total)))
+    assert calls[0] == (0.0, 2.0) and calls[-1] == (2.0, 2.0)
+    assert all(a[0] <= b[0] for a, b in zip(calls, calls[1:]))
+    with pytest.raises(SettingsError, match="progress = 3 is invalid"):
+        simulate(sc, progress=3)

@@ -57,6 +57,31 @@ def interruptible_and_quiet():
                 signal.signal(signal.SIGTERM, previous)
 
 
+class _LazyBar:
+    """A progress bar on stderr for a run that lasts longer than 2 s of wall time (a quick run
+    prints nothing)."""
+
+    def __init__(self, duration: float) -> None:
+        self.duration, self.start, self.bar, self.done = duration, time.perf_counter(), None, 0
+
+    def __enter__(self):
+        return self
+
+    def __call__(self, t: float, total: float) -> None:
+        if self.bar is None:
+            if time.perf_counter() - self.start < 2.0:
+                return
+            self.bar = click.progressbar(length=1000, label="simulating", file=sys.stderr)
+            self.bar.__enter__()
+        pos = int(1000 * min(t / total, 1.0)) if total > 0 else 1000
+        self.bar.update(pos - self.done)
+        self.done = pos
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+
 #: Metrics printed by ``trailersim run``: (key in metrics(), label).
 _RUN_METRICS = (
     ("iae.ef", "tractor index ef = ∫(100|ex1| + 100|ey1| + 10|eφ|) (eq. 48)"),
@@ -110,8 +135,8 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
         _fail(str(exc))
     t0 = time.perf_counter()
     try:
-        with interruptible_and_quiet():  # a warning (e.g. past the route's end) is one line
-            result = simulate(scenario)
+        with interruptible_and_quiet(), _LazyBar(scenario.duration) as bar:
+            result = simulate(scenario, progress=bar)  # warnings (past the route's end): 1 line
     except PathError as exc:  # the reference planner refuses the path
         _fail(f"{scenario_path}: path: {exc}")
     except TrailersimError as exc:

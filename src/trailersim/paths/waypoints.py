@@ -93,8 +93,9 @@ class Waypoints(Path):
     Parameters
     ----------
     points : array_like, shape (N, 2)
-        Points to pass through, in order [m]. ``N >= 2``; finite, every coordinate within
-        ``+-1e9`` m (:attr:`MAX_COORDINATE`); consecutive points distinct.
+        Points to pass through, in order [m]. ``2 <= N <= 100000`` (:attr:`MAX_POINTS`); finite,
+        every coordinate within ``+-1e9`` m (:attr:`MAX_COORDINATE`); consecutive points
+        distinct.
     speed : float
         Speed along the curve [m/s]. ``> 0``.
     degree : {5, 7}
@@ -133,6 +134,9 @@ class Waypoints(Path):
 
     MIN_POINTS = 2  # the two end conditions per end make 2 points (a segment) well posed
     MAX_COORDINATE = 1e9  # [m] |x|, |y| of every point
+    #: Most points of one route: 10 km at AutoTURN's 100 mm placement; the spline's set-up takes
+    #: about 7 s for 100,000 points on 2 cores and grows linearly.
+    MAX_POINTS = 100_000
     _NEWTON_STEPS = 1
 
     def __post_init__(self) -> None:
@@ -155,6 +159,11 @@ class Waypoints(Path):
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise PathError(f"Waypoints.points must have shape (N, 2), got shape {pts.shape}")
         n = pts.shape[0]
+        if n > self.MAX_POINTS:
+            raise PathError(
+                f"Waypoints.points: {n} points exceed the limit of {self.MAX_POINTS} (the "
+                "spline's set-up grows with them); thin the route, e.g. one point every 0.1 m"
+            )
         if n < self.MIN_POINTS:
             raise PathError(
                 f"Waypoints.points: at least {self.MIN_POINTS} points are needed for the "

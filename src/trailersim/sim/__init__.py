@@ -14,6 +14,7 @@ which ran.
 
 from __future__ import annotations
 
+import time
 import warnings
 
 from trailersim.errors import SettingsError, TrailersimWarning
@@ -27,7 +28,7 @@ ENGINES = ("auto", "fast", "reference")
 
 
 def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
-             fail_mpc_at: set[int] | None = None) -> SimulationResult:
+             fail_mpc_at: set[int] | None = None, progress=None) -> SimulationResult:
     """Run one closed-loop simulation of ``scenario``.
 
     Parameters
@@ -46,6 +47,9 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
     fail_mpc_at : set of int, optional
         MPC step indices at which the QP is treated as failed (with the default controller), in
         addition to ``scenario.faults.qp_failures``, to exercise the fallback.
+    progress : callable, optional
+        ``progress(t, duration)``, called with the simulated time reached, at most about twice a
+        second of wall time (and once at the end): for a progress bar on long runs.
 
     Returns
     -------
@@ -75,13 +79,30 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
                 "straight past the route's last point; set duration = path.duration (\"path\" "
                 "in a scenario file) to stop there")
         warnings.warn(TrailersimWarning(note), stacklevel=2)
-    result = _run(scenario, controller, engine, fail_mpc_at)
+    if progress is not None and not callable(progress):
+        raise SettingsError(f"progress = {progress!r} is invalid: give a callable(t, duration)")
+    result = _run(scenario, controller, engine, fail_mpc_at, _Throttled(progress, scenario))
     if note:
         result.message = f"{result.message}; note: {note}"
     return result
 
 
-def _run(scenario, controller, engine, fail_mpc_at):
+class _Throttled:
+    """``progress(t, duration)`` at most every 0.5 s of wall time (a no-op without one)."""
+
+    def __init__(self, fn, scenario):
+        self.fn, self.total, self.next = fn, scenario.duration, 0.0
+
+    def __call__(self, t: float, final: bool = False) -> None:
+        if self.fn is None:
+            return
+        now = time.perf_counter()
+        if final or now >= self.next:
+            self.next = now + 0.5
+            self.fn(float(t), self.total)
+
+
+def _run(scenario, controller, engine, fail_mpc_at, progress):
     from trailersim.control.cascade import Cascade, SlidingModeTorque
     from trailersim.sim import fast, loop
 
@@ -92,13 +113,13 @@ def _run(scenario, controller, engine, fail_mpc_at):
         raise SettingsError(f"engine = 'fast' cannot run {why}: use engine='auto' or "
                             "'reference'")
     if can_fast and engine != "reference":
-        return fast.run_fast(scenario, fail_mpc_at or ())
+        return fast.run_fast(scenario, fail_mpc_at or (), progress)
     if controller is None:
         controller = Cascade.paper(scenario.mpc, scenario.smc, fail_at=fail_mpc_at or ())
     elif getattr(controller, "output", None) == "velocity":
         controller = Cascade(controller, SlidingModeTorque(scenario.smc))
     try:
-        return loop.run_loop(scenario, controller)
+        return loop.run_loop(scenario, controller, progress)
     except Exception as exc:
         from trailersim.control.base import ControllerFailure
 

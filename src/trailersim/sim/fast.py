@@ -29,7 +29,7 @@ def eligible(scenario, controller) -> bool:
     return controller is None and scenario.model.kernel is not None
 
 
-def run_fast(sc, fail_mpc_at=()) -> SimulationResult:
+def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
     """Run ``sc`` with the paper's controller in the compiled kernels."""
     rs = prepare(sc)
     plant, model = rs.plant, rs.model
@@ -125,6 +125,8 @@ def run_fast(sc, fail_mpc_at=()) -> SimulationResult:
                 j1 = j0 + K
             else:
                 j1 = j0 + 1  # the final sample
+            if progress is not None:
+                progress(t[j0])
             code, last = _kernels.run_segment(
                 active, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, km, gains, ucdot_mode,
                 s_.known_disturbance, COS_MIN, fl.torque_limit is not None, tau_lim3,
@@ -144,6 +146,8 @@ def run_fast(sc, fail_mpc_at=()) -> SimulationResult:
         # ``last`` is the end of the last completed segment: everything up to it is recorded
         message = Status.explain(status, t[max(last, 0)])
     compute_time = time.perf_counter() - start
+    if progress is not None:
+        progress(t[max(last, 0)], final=True)
 
     n = last + 1
     kk = k_done

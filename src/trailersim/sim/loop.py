@@ -41,7 +41,7 @@ def _name(controller) -> str:
     return r if len(r) <= 80 and not r.startswith("<") else type(controller).__name__
 
 
-def run_loop(sc, controller) -> SimulationResult:
+def run_loop(sc, controller, progress=None) -> SimulationResult:
     """Run ``sc`` with ``controller`` (torque output; see :func:`trailersim.simulate`)."""
     rs = prepare(sc)
     plant, model = rs.plant, rs.model
@@ -80,6 +80,8 @@ def run_loop(sc, controller) -> SimulationResult:
     try:
         for j in range(N):
             tau_d = plant.project_disturbance(x[:nq], rs.tau_d_all[j])
+            if progress is not None and j % 100 == 0:
+                progress(t[j])
             if j % Kc == 0:
                 qm, um = measured(j)
                 obs = Observation(
@@ -132,6 +134,8 @@ def run_loop(sc, controller) -> SimulationResult:
         status = Status.INTERRUPTED
         message = Status.explain(status, t[max(last, 0)])
     compute_time = time.perf_counter() - start
+    if progress is not None:
+        progress(t[max(last, 0)], final=True)
 
     n = last + 1
     info = {}
