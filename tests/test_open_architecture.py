@@ -243,3 +243,37 @@ def test_the_same_controller_object_runs_twice_identically():
     a = simulate(Scenario.paper(duration=1.0), controller=ctrl)
     b = simulate(Scenario.paper(duration=1.0), controller=ctrl)
     np.testing.assert_array_equal(a.q, b.q)
+
+
+@pytest.mark.parametrize("engine", ["serial", "processes"])
+def test_a_user_controller_runs_through_a_study(engine, tmp_path):
+    from trailersim.files import study_from_dict
+
+    study = study_from_dict({
+        "name": "kinematic-seeds", "base": {"duration": 2.0},
+        "sweep": {"mode": "grid", "axis": [{"field": "seed", "values": [0, 1]}]},
+    })
+    table = ts.run_study(study, engine=engine, controller=Kinematic(), progress=False,
+                         workers=2, out=tmp_path / "out")
+    assert list(table["status"]) == ["ok", "ok"]
+    assert table["controller"].str.contains("Kinematic").all()
+    assert "qp.solves" not in table.columns  # no MPC ran
+    # each row is the run simulate gives with that controller
+    ref = simulate(Scenario.paper(duration=2.0, seed=1), controller=Kinematic())
+    assert table.loc[table["seed"] == 1, "iae.er"].item() == pytest.approx(
+        ref.metrics()["iae"]["er"], rel=1e-12)
+    default = ts.run_study(study, engine="serial", progress=False)
+    assert set(default["run_id"]).isdisjoint(table["run_id"])  # never mixed on resume
+
+
+def test_an_unpicklable_controller_is_refused_before_a_parallel_study():
+    from trailersim.files import study_from_dict
+
+    class Local(Kinematic):  # defined in a function: the spawned workers cannot import it
+        pass
+
+    study = study_from_dict({"name": "x", "base": {"duration": 1.0},
+                             "sweep": {"mode": "grid",
+                                       "axis": [{"field": "seed", "values": [0]}]}})
+    with pytest.raises(SettingsError, match="cannot be sent to the processes engine"):
+        ts.run_study(study, engine="processes", controller=Local(), progress=False)

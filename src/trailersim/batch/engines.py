@@ -75,7 +75,7 @@ def run_one(spec: RunSpec) -> dict:
     except TrailersimError as exc:
         return _row(spec, "invalid", str(exc).replace("\n", "; "), None, t0)
     try:
-        result = simulate(scenario)
+        result = simulate(scenario, controller=spec.controller)
     except PathError as exc:
         return _row(spec, "refused", str(exc), None, t0)
     except Exception as exc:  # a failed run is a row, whatever failed

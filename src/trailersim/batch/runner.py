@@ -14,7 +14,7 @@ from pathlib import Path as FsPath
 
 from trailersim.batch import engines as _engines
 from trailersim.batch.store import _prepare_out, _Recorder, _table, _write_tables
-from trailersim.batch.study import RunSpec, Study, expand
+from trailersim.batch.study import RunSpec, Study, expand, with_controller
 from trailersim.batch.summary import summarize
 from trailersim.errors import SettingsError, TrailersimWarning
 
@@ -26,7 +26,7 @@ MAX_WORKERS = 256
 
 def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
               resume: bool = True, progress: bool = True, workers: int | None = None,
-              force: bool = False, plots: bool = True):
+              force: bool = False, plots: bool = True, controller=None):
     """Run every run of ``study`` and return the table.
 
     Parameters
@@ -55,6 +55,11 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
         Replace the tables of a different study in ``out``.
     plots : bool
         Write the plots into ``out``.
+    controller : object, optional
+        The controller of every run (any controller of the protocol, see
+        :func:`trailersim.simulate`); default: the paper's. For the process and Dask engines it
+        must be picklable (a class defined at module level). The table gets a ``controller``
+        column and the run ids differ from the default controller's.
 
     Returns
     -------
@@ -93,6 +98,18 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
     if engine == "dask":
         _engines.check_scheduler(scheduler)  # a malformed or dead address fails here, at once
     specs = expand(study)
+    if controller is not None:
+        if engine != "serial":
+            import pickle
+
+            try:
+                pickle.dumps(controller)
+            except Exception as exc:
+                raise SettingsError(
+                    f"controller {type(controller).__name__} cannot be sent to the {engine} "
+                    f"engine's workers ({type(exc).__name__}: {exc}): define its class at module "
+                    "level, or use engine='serial'") from None
+        specs = with_controller(specs, controller)
     unique: dict[str, RunSpec] = {}
     for s in specs:
         unique.setdefault(s.run_id, s)

@@ -278,6 +278,9 @@ class RunSpec:
         The swept values of this run, ``{axis name: value}`` (the table's input columns).
     metric_options : dict
         Keyword arguments of :meth:`SimulationResult.metrics`.
+    controller : object or None
+        The controller of the run (:func:`trailersim.simulate`'s ``controller``; None: the
+        paper's); picklable for the process and Dask engines.
     """
 
     index: int
@@ -285,8 +288,32 @@ class RunSpec:
     scenario: dict
     inputs: dict
     metric_options: dict = dataclasses.field(default_factory=dict)
+    controller: object = None
 
     __hash__ = None
+
+
+def controller_id(controller) -> str:
+    """A stable description of a controller for run ids and tables: its class and, unless the
+    class defines its own ``__repr__``, its attributes (sorted, as JSON)."""
+    cls = type(controller)
+    name = f"{cls.__module__}.{cls.__qualname__}"
+    if cls.__repr__ is not object.__repr__:
+        return f"{name}: {controller!r}"
+    state = {k: v for k, v in sorted(vars(controller).items()) if not k.startswith("_")}
+    return f"{name}: {json.dumps(state, sort_keys=True, default=repr)}"
+
+
+def with_controller(specs: list[RunSpec], controller) -> list[RunSpec]:
+    """The runs of ``specs`` with ``controller``: a ``controller`` input column, and run ids
+    that differ from the default controller's (so a resumed study never mixes them)."""
+    cid = controller_id(controller)
+    out = []
+    for s in specs:
+        rid = hashlib.sha256(f"{s.run_id}|{cid}".encode()).hexdigest()[:16]
+        out.append(dataclasses.replace(s, run_id=rid, inputs={**s.inputs, "controller": cid},
+                                       controller=controller))
+    return out
 
 
 # ------------------------------------------------------------------------------------------------
