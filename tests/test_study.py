@@ -177,7 +177,7 @@ def test_a_failed_run_is_a_row():
 def test_an_unexpected_exception_is_a_row(monkeypatch):
     spec = expand(study_from_dict(_study([{"field": "seed", "values": [0]}])))[0]
 
-    def boom(scenario):
+    def boom(scenario, controller=None):
         raise RuntimeError("solver exploded")
 
     monkeypatch.setattr("trailersim.sim.simulate", boom)

@@ -100,10 +100,10 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
     specs = expand(study)
     if controller is not None:
         if engine != "serial":
-            import pickle
+            from multiprocessing.reduction import ForkingPickler  # what the pool sends with
 
             try:
-                pickle.dumps(controller)
+                ForkingPickler.dumps(controller)
             except Exception as exc:
                 raise SettingsError(
                     f"controller {type(controller).__name__} cannot be sent to the {engine} "
