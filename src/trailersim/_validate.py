@@ -8,7 +8,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["real_array", "finite_real", "checked_replace"]
+__all__ = ["as_real", "real_array", "finite_real", "checked_replace"]
 
 
 def real_array(value) -> np.ndarray | None:
@@ -30,14 +30,22 @@ def real_array(value) -> np.ndarray | None:
         return None
 
 
+def as_real(value) -> float | None:
+    """The one number check of trailersim: ``float(value)`` for a real number that is not a bool
+    (NaN for an integer beyond the float range, so that it fails every finiteness test); None for
+    anything else (a str, None, a complex, an array). Each caller words its own error."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return None
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the float range
+        return math.nan
+
+
 def finite_real(value) -> bool:
     """A real number (not a bool) that is finite."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # an int beyond the float range
-        return False
+    v = as_real(value)
+    return v is not None and math.isfinite(v)
 
 
 def checked_replace(obj, changes: dict):

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim._validate import as_real
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
@@ -64,12 +65,9 @@ def _vec3(owner: str, name: str, value) -> tuple[float, float, float]:
 
 
 def _finite(owner: str, name: str, value, positive: bool = False, inf_ok: bool = False) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+    out = as_real(value)
+    if out is None:
         raise SettingsError(f"{owner}.{name} = {value!r} is invalid: must be a number")
-    try:
-        out = float(value)
-    except OverflowError:  # an int beyond the float range
-        out = math.nan
     if math.isnan(out) or (math.isinf(out) and not inf_ok) or (positive and out <= 0):
         raise SettingsError(
             f"{owner}.{name} = {value!r} is invalid: must be a "

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trailersim._validate import checked_replace
+from trailersim._validate import as_real, checked_replace
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
@@ -42,17 +42,6 @@ __all__ = ["Faults", "MAX_DELAY_S", "MAX_LISTED_QP_FAILURES"]
 MAX_DELAY_S = 10.0
 #: Most MPC steps ``qp_failures`` may list (each is a set member); beyond, use the rate.
 MAX_LISTED_QP_FAILURES = 100_000
-
-
-def _real(value) -> float | None:
-    """``float(value)`` for a real number that is not a bool (NaN for an int beyond the float
-    range); None otherwise."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        return None
-    try:
-        return float(value)
-    except OverflowError:
-        return math.nan
 
 
 def _step_index(k) -> bool:
@@ -123,7 +112,7 @@ class Faults:
     qp_failure_rate: float = 0.0
 
     def __post_init__(self) -> None:
-        s = _real(self.model_mass_scale)
+        s = as_real(self.model_mass_scale)
         if s is None or not (math.isfinite(s) and s > 0):
             raise SettingsError(
                 f"Faults.model_mass_scale = {self.model_mass_scale!r} is invalid: must be a "
@@ -136,7 +125,7 @@ class Faults:
                            _vec("torque_limit", self.torque_limit, 3, allow_none=True))
         object.__setattr__(self, "torque_rate_limit",
                            _vec("torque_rate_limit", self.torque_rate_limit, 3, allow_none=True))
-        dly = _real(self.measurement_delay)
+        dly = as_real(self.measurement_delay)
         if dly is None or not (math.isfinite(dly) and 0 <= dly <= MAX_DELAY_S):
             raise SettingsError(
                 f"Faults.measurement_delay = {self.measurement_delay!r} is invalid: must be a "
@@ -166,7 +155,7 @@ class Faults:
                 "indices (integers >= 0)"
             )
         object.__setattr__(self, "qp_failures", tuple(int(k) for k in items))
-        r = _real(self.qp_failure_rate)
+        r = as_real(self.qp_failure_rate)
         if r is None or not (0 <= r < 1):
             raise SettingsError(
                 f"Faults.qp_failure_rate = {self.qp_failure_rate!r} is invalid: must be a "

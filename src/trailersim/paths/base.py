@@ -9,12 +9,12 @@ value and the valid range.
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from trailersim._validate import as_real
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import PathError
 
@@ -74,13 +74,8 @@ class Path(Protocol):
 
 def _real(owner: str, name: str, value: object) -> float:
     """``value`` as a finite float, or PathError naming ``owner.name``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise PathError(f"{owner}.{name} must be a finite real number, got {value!r}")
-    try:
-        out = float(value)
-    except OverflowError:  # an int beyond the float range
-        out = math.inf
-    if not math.isfinite(out):
+    out = as_real(value)
+    if out is None or not math.isfinite(out):
         raise PathError(f"{owner}.{name} must be a finite real number, got {value!r}")
     return out
 

@@ -26,12 +26,12 @@ References
 from __future__ import annotations
 
 import math
-import numbers
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from trailersim._validate import finite_real
 from trailersim.errors import ParameterError, PathError, SettingsError
 from trailersim.paths import Path
 from trailersim.reference.planners import (
@@ -182,7 +182,7 @@ class ReferenceTrajectory:
         if not isinstance(planner, str) or planner not in PLANNERS:
             raise SettingsError(f"planner must be one of {PLANNERS}, got {planner!r}")
         d = getattr(params, "d", None)
-        if not _finite_positive(d):
+        if not (finite_real(d) and d > 0):
             raise ParameterError(
                 "params.d (distance from the hitch P to the trailer axle midpoint K) must be a "
                 f"finite number > 0 m, got {d!r}"
@@ -194,9 +194,9 @@ class ReferenceTrajectory:
                     f"the path {_describe(path)} is unbounded (duration None): pass "
                     "duration=<seconds> to ReferenceTrajectory"
                 )
-        if not _finite_positive(duration):
+        if not (finite_real(duration) and duration > 0):
             raise PathError(f"duration must be a finite number > 0 s, got {duration!r}")
-        if not _finite_positive(grid_step):
+        if not (finite_real(grid_step) and grid_step > 0):
             raise SettingsError(f"grid_step must be a finite number > 0 s, got {grid_step!r}")
         if not float(duration) / float(grid_step) < _MAX_GRID_POINTS - 1:
             raise PathError(
@@ -451,16 +451,6 @@ class ReferenceTrajectory:
         if scalar:
             return ReferenceState(*(float(f[0]) for f in fields))
         return ReferenceState(*(np.reshape(f, shape) for f in fields))
-
-
-def _finite_positive(value: object) -> bool:
-    """True for a real number (not a bool) that is finite and > 0."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        return math.isfinite(value) and value > 0
-    except OverflowError:  # an int beyond the float range
-        return False
 
 
 def _describe(path: object) -> str:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from trailersim._validate import checked_replace
+from trailersim._validate import as_real, checked_replace
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import Disturbance, PaperDisturbance
@@ -34,13 +34,10 @@ INITIAL_VELOCITIES = ("reference", "rest")
 
 
 def _number(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise SettingsError(f"Scenario.{name} = {value!r} is invalid: must be a number")
     shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
-    try:
-        value = float(value)
-    except OverflowError:  # an int beyond the float range
-        value = math.inf
+    value = as_real(value)
+    if value is None:
+        raise SettingsError(f"Scenario.{name} = {shown} is invalid: must be a number")
     if not math.isfinite(value) or (positive and value <= 0) or (nonneg and value < 0):
         cond = " > 0" if positive else (" >= 0" if nonneg else "")
         raise SettingsError(f"Scenario.{name} = {shown} is invalid: must be a finite number{cond}")
