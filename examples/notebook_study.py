@@ -14,8 +14,8 @@ import argparse
 from pathlib import Path
 
 import trailersim
-from trailersim.batch import Axis, format_summary, run_study, summarize
-from trailersim.files import load_scenario, load_study, scenario_to_dict
+from trailersim.batch import Axis, format_summary, load_study, run_study, summarize
+from trailersim.files import load_scenario, scenario_to_dict
 from trailersim.plotting import plot_study
 
 HERE = Path(__file__).resolve().parent

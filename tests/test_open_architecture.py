@@ -247,7 +247,7 @@ def test_the_same_controller_object_runs_twice_identically():
 
 @pytest.mark.parametrize("engine", ["serial", "processes"])
 def test_a_user_controller_runs_through_a_study(engine, tmp_path):
-    from trailersim.files import study_from_dict
+    from trailersim.batch import study_from_dict
 
     study = study_from_dict({
         "name": "kinematic-seeds", "base": {"duration": 2.0},
@@ -267,7 +267,7 @@ def test_a_user_controller_runs_through_a_study(engine, tmp_path):
 
 
 def test_an_unpicklable_controller_is_refused_before_a_parallel_study():
-    from trailersim.files import study_from_dict
+    from trailersim.batch import study_from_dict
 
     class Local(Kinematic):  # defined in a function: the spawned workers cannot import it
         pass

@@ -22,13 +22,15 @@ from trailersim.batch import (
     benchmark_study,
     expand,
     format_summary,
+    load_study,
     read_rows,
     run_one,
     run_study,
+    study_from_dict,
     summarize,
 )
 from trailersim.cli_study import sweep
-from trailersim.files import ScenarioFileError, load_study, scenario_from_dict, study_from_dict
+from trailersim.files import ScenarioFileError, scenario_from_dict
 from trailersim.plotting import plot_study
 from trailersim.report import OutputExistsError
 

@@ -27,14 +27,16 @@ from trailersim.batch import (
     Axis,
     Study,
     expand,
+    load_study,
     read_rows,
     run_study,
+    study_from_dict,
 )
 from trailersim.batch.runner import MAX_WORKERS
 from trailersim.batch.store import LOCK_FILE
 from trailersim.cli import main
 from trailersim.errors import ScenarioFileError, SettingsError, StudyError, TrailersimWarning
-from trailersim.files import load_scenario, load_study, read_waypoints_csv, study_from_dict
+from trailersim.files import load_scenario, read_waypoints_csv
 from trailersim.files.inputs import MAX_INPUT_BYTES, MAX_NESTING
 
 SRC = Path(__file__).resolve().parents[1] / "src"

@@ -35,14 +35,14 @@ from trailersim.sim import Scenario, SimulationResult, Status, simulate
 
 def __getattr__(name: str):
     # the file layer (pydantic) and the study engine load on first use
-    if name in ("load_scenario", "load_study"):
-        from trailersim import files
+    if name == "load_scenario":
+        from trailersim.files import load_scenario
 
-        return getattr(files, name)
-    if name == "run_study":
-        from trailersim.batch import run_study
+        return load_scenario
+    if name in ("load_study", "run_study"):
+        from trailersim import batch
 
-        return run_study
+        return getattr(batch, name)
     raise AttributeError(f"module 'trailersim' has no attribute {name!r}")
 
 

@@ -187,8 +187,7 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
     One row per run goes to results.parquet and results.csv; an interrupted study resumes
     where it stopped when the same command is run again.
     """
-    from trailersim.batch import format_summary, run_study
-    from trailersim.files import load_study
+    from trailersim.batch import format_summary, load_study, run_study
 
     out = out if out is not None else Path("results") / study_file.stem
     with interruptible_and_quiet():

@@ -6,10 +6,10 @@
   engines;
 - :mod:`trailersim.batch.store`: the output folder (the ``runs.jsonl`` resume store, the tables);
 - :mod:`trailersim.batch.summary`: statistics and the terminal summary;
+- :mod:`trailersim.batch.study_file`: study files (TOML) → :class:`Study` (:func:`load_study`);
 - :mod:`trailersim.batch.runner`: :func:`run_study` and :func:`benchmark_study`.
 
-Study files are read by :mod:`trailersim.files` (:func:`~trailersim.files.load_study`); the plots
-are :func:`trailersim.plotting.plot_study`.
+The plots are :func:`trailersim.plotting.plot_study`.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from trailersim.batch.study import (
     Study,
     expand,
 )
+from trailersim.batch.study_file import load_study, study_from_dict
 from trailersim.batch.summary import format_summary, summarize
 from trailersim.errors import StudyError
 
@@ -35,6 +36,8 @@ __all__ = [
     "Study",
     "RunSpec",
     "expand",
+    "load_study",
+    "study_from_dict",
     "run_one",
     "run_study",
     "benchmark_study",

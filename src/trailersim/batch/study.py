@@ -19,10 +19,10 @@ A study is a base scenario and a sweep (format: ``docs/scenarios.md``)::
 
 :func:`expand` turns it into one :class:`RunSpec` per run, in a fixed order, each with a stable
 ``run_id`` (a hash of the canonical JSON of its scenario and metric settings). Study files are read
-by :mod:`trailersim.files.study`; the runs are computed by :mod:`trailersim.batch.engines`.
+by :mod:`trailersim.batch.study_file`; the runs are computed by :mod:`trailersim.batch.engines`.
 
 This module is the data model: it imports the file layer only when a study is checked or
-expanded, so that :mod:`trailersim.files.study` can build a :class:`Study` without a cycle.
+expanded, so that :mod:`trailersim.batch.study_file` can build a :class:`Study` without a cycle.
 """
 
 from __future__ import annotations
@@ -220,7 +220,7 @@ class Study:
 
     def replace(self, **changes) -> Study:
         """A modified copy, checked like a loaded study."""
-        from trailersim.files.study import study_from_dict
+        from trailersim.batch.study_file import study_from_dict
 
         return study_from_dict(
             dataclasses.replace(self, **changes).to_dict(), source=self.source)

@@ -106,8 +106,7 @@ def _study_throughput(n_runs: int, workers: int) -> dict:
     """Runs per second of a Monte Carlo study over disturbance seeds of the paper's scenario,
     through the study engine (trailersim sweep), on local processes and on a Dask LocalCluster;
     engine start-up included."""
-    from trailersim.batch import benchmark_study
-    from trailersim.files import study_from_dict
+    from trailersim.batch import benchmark_study, study_from_dict
 
     study = study_from_dict({
         "name": "bench-seeds",

@@ -3,8 +3,10 @@
 - :mod:`trailersim.files.inputs`: reading bytes from disk (TOML, waypoint CSV);
 - :mod:`trailersim.files.schema`: the value-type language and the pydantic models generated from
   the dataclasses;
-- :mod:`trailersim.files.scenario`: scenario files ↔ :class:`~trailersim.Scenario`;
-- :mod:`trailersim.files.study`: study files → :class:`~trailersim.batch.Study`.
+- :mod:`trailersim.files.scenario`: scenario files ↔ :class:`~trailersim.Scenario`.
+
+Study files are read by :mod:`trailersim.batch.study_file` (they build batch objects; the file
+layer knows nothing of studies).
 
 Format: ``docs/scenarios.md``.
 """
@@ -24,7 +26,6 @@ from trailersim.files.scenario import (
     scenario_to_dict,
 )
 from trailersim.files.schema import DISTURBANCE_KINDS, PATH_KINDS
-from trailersim.files.study import load_study, study_from_dict
 
 __all__ = [
     "ScenarioFileError",
@@ -42,6 +43,4 @@ __all__ = [
     "dumps_scenario",
     "canonical_json",
     "scenario_id",
-    "load_study",
-    "study_from_dict",
 ]
