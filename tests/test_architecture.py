@@ -64,7 +64,8 @@ def test_no_source_file_is_over_700_lines():
     assert not long, long
 
 
-_NAME_BRANCH = re.compile(r"""(==|!=)\s*["'](active|passive)["']|["'](active|passive)["']\s*(==|!=)""")
+_NAME_BRANCH = re.compile(
+    r"""(==|!=)\s*["'](active|passive)["']|["'](active|passive)["']\s*(==|!=)""")
 
 
 def test_no_module_outside_the_models_branches_on_a_vehicle_name():
