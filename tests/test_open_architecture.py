@@ -245,21 +245,22 @@ def test_the_same_controller_object_runs_twice_identically():
     np.testing.assert_array_equal(a.q, b.q)
 
 
-@pytest.mark.parametrize("engine", ["serial", "processes"])
-def test_a_user_controller_runs_through_a_study(engine, tmp_path):
+@pytest.mark.parametrize("engine, cls", [("serial", Kinematic), ("processes", Kinematic),
+                                         ("processes", ComputedTorque)])
+def test_a_user_controller_runs_through_a_study(engine, cls, tmp_path):
     from trailersim.batch import study_from_dict
 
     study = study_from_dict({
         "name": "kinematic-seeds", "base": {"duration": 2.0},
         "sweep": {"mode": "grid", "axis": [{"field": "seed", "values": [0, 1]}]},
     })
-    table = ts.run_study(study, engine=engine, controller=Kinematic(), progress=False,
+    table = ts.run_study(study, engine=engine, controller=cls(), progress=False,
                          workers=2, out=tmp_path / "out")
     assert list(table["status"]) == ["ok", "ok"]
-    assert table["controller"].str.contains("Kinematic").all()
+    assert table["controller"].str.contains(cls.__name__).all()
     assert "qp.solves" not in table.columns  # no MPC ran
     # each row is the run simulate gives with that controller
-    ref = simulate(Scenario.paper(duration=2.0, seed=1), controller=Kinematic())
+    ref = simulate(Scenario.paper(duration=2.0, seed=1), controller=cls())
     assert table.loc[table["seed"] == 1, "iae.er"].item() == pytest.approx(
         ref.metrics()["iae"]["er"], rel=1e-12)
     default = ts.run_study(study, engine="serial", progress=False)
