@@ -10,6 +10,7 @@ Ctrl-C is one line and exit status 130 (see docs/robustness.md).
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -21,6 +22,22 @@ from trailersim.cli_types import INTERRUPTED, OneLineGroup, SafePath, Seconds, f
 from trailersim.errors import SettingsError, TrailersimError
 
 __all__ = ["main"]
+
+@contextlib.contextmanager
+def _nothing_written_unless_done(out: Path):
+    """Around the work of a command whose output folder is prepared but not yet written: a
+    refusal or Ctrl-C leaves the folder as it was (one line; exit 2 or 130)."""
+    from trailersim.report import release_out_dir
+
+    try:
+        yield
+    except TrailersimError as exc:
+        release_out_dir(out)
+        fail(str(exc))
+    except KeyboardInterrupt:
+        release_out_dir(out)
+        _interrupted(f"nothing was written to {out}/ (files there are untouched)")
+
 
 def _interrupted(message: str) -> None:
     """The Ctrl-C convention of every command: one line, exit status 130."""
@@ -63,7 +80,7 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
           force: bool) -> None:
     """Run the paper's experiment (Section 6) for both vehicles and print Tables 4 and 5."""
     from trailersim.paper import format_tables, run_paper
-    from trailersim.report import check_out_dir, release_out_dir, run_record, write_run
+    from trailersim.report import check_out_dir, run_record, write_run
 
     run_id = run_record("paper", seed=seed, known_disturbance=known_disturbance,
                         duration=duration)
@@ -73,14 +90,8 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
         fail(str(exc))
-    try:
+    with _nothing_written_unless_done(out):
         run = run_paper(seed=seed, known_disturbance=known_disturbance, duration=duration)
-    except TrailersimError as exc:
-        release_out_dir(out)
-        fail(str(exc))
-    except KeyboardInterrupt:
-        release_out_dir(out)
-        _interrupted(f"nothing was written to {out}/ (files there are untouched)")
     compute = time.perf_counter() - t0
     metrics = dict(run.metrics)
     metrics["run"] = run_id
@@ -140,30 +151,24 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
         fail(str(exc))
-    try:
-        with click.progressbar(length=len(cases), label="cases", file=sys.stderr) as bar:
-            done = [0]
+    with _nothing_written_unless_done(out), click.progressbar(
+            length=len(cases), label="cases", file=sys.stderr) as bar:
+        done = [0]
 
-            def progress(i, n):
-                bar.update(i - done[0])
-                done[0] = i
+        def progress(i, n):
+            bar.update(i - done[0])
+            done[0] = i
 
-            from trailersim.cli_study import Terminated, interruptible_and_quiet
+        from trailersim.cli_study import Terminated, interruptible_and_quiet
 
-            try:
-                with interruptible_and_quiet():
-                    rows = run_robustness(cases, workers=workers, progress=progress)
-            except Terminated:
-                release_out_dir(out)
-                click.echo(f"\ntrailersim: terminated; nothing was written to {out}/ (files there "
-                           "are untouched)", err=True)
-                sys.exit(143)
-    except TrailersimError as exc:
-        release_out_dir(out)
-        fail(str(exc))
-    except KeyboardInterrupt:
-        release_out_dir(out)
-        _interrupted(f"nothing was written to {out}/ (files there are untouched)")
+        try:
+            with interruptible_and_quiet():
+                rows = run_robustness(cases, workers=workers, progress=progress)
+        except Terminated:
+            release_out_dir(out)
+            click.echo(f"\ntrailersim: terminated; nothing was written to {out}/ (files there "
+                       "are untouched)", err=True)
+            sys.exit(143)
     click.echo(format_table(rows))
 
     def write() -> list[Path]:

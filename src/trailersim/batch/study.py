@@ -1,21 +1,7 @@
 """Studies: many runs of one scenario with some fields swept — a grid, a random sample, seeds.
 
-A study is a base scenario and a sweep (format: ``docs/scenarios.md``)::
-
-    base = "paper.toml"            # or a [base] table (with an optional file = "...")
-
-    [sweep]
-    mode = "grid"                  # or "random" (with samples = N, seed = S)
-
-    [[sweep.axis]]
-    field = "mpc.Q"                # any scenario key, dotted
-    values = [10, 100, 1000]
-
-    [[sweep.axis]]
-    field = "params.d"
-    low = 0.3
-    high = 0.6
-    num = 4                        # grid: linspace (geomspace with log = true)
+A study is a base scenario and a sweep over some of its fields (the file format is in
+:mod:`trailersim.batch.study_file` and ``docs/scenarios.md``).
 
 :func:`expand` turns it into one :class:`RunSpec` per run, in a fixed order, each with a stable
 ``run_id`` (a hash of the canonical JSON of its scenario and metric settings). Study files are read

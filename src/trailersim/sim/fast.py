@@ -52,13 +52,8 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
     ubar = np.zeros(m)  # ū(−1) = 0
     tau_prev = np.zeros(m)
     integ = np.zeros(m)
-    Q = np.empty((N, nq))
-    U = np.empty((N, m))
-    UC = np.empty((N, m))
-    UB = np.empty((N, m))
-    TAU = np.empty((N, m))
-    SURF = np.empty((N, m))
-    QE = np.empty((N, nq))
+    Q, U, QE, TAU = rs.records()
+    UC, UB, SURF = (np.empty((N, m)) for _ in range(3))  # the cascade's records
     dub = np.full((n_mpc, m), np.nan)
     qp_ok = np.zeros(n_mpc, dtype=bool)
     qp_status = np.zeros(n_mpc, dtype=np.int64)
@@ -133,18 +128,12 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
                 fl.torque_rate_limit is not None, rate_lim3, fl.limits_known, delay, NQ, NU,
                 q_ref, cs_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
                 sc.divergence_bound)
-            if code == _kernels.NAN:
-                status = Status.NAN
-                message = Status.explain(status, t[last + 1])
+            if code != _kernels.OK:
+                status, message = {_kernels.NAN: Status.NAN,
+                                   _kernels.DIVERGED: Status.DIVERGED}[code], None
                 break
-            if code == _kernels.DIVERGED:
-                status = Status.DIVERGED
-                message = Status.explain(status, t[last + 1], sc.divergence_bound)
-                break
-    except KeyboardInterrupt:
-        status = Status.INTERRUPTED
-        # ``last`` is the end of the last completed segment: everything up to it is recorded
-        message = Status.explain(status, t[max(last, 0)])
+    except KeyboardInterrupt:  # ``last`` ends the last completed segment: all of it is recorded
+        status, message = Status.INTERRUPTED, None
     compute_time = time.perf_counter() - start
     if progress is not None:
         progress(t[max(last, 0)], final=True)
@@ -157,9 +146,5 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
         "qp_iterations": qp_it[:kk], "qp_solve_time": qp_time[:kk], "qp_slack": qp_slack[:kk],
         "qp_fallback": qp_fb[:kk],
     }
-    return SimulationResult(
-        scenario=sc, status=status, message=message, t=t[:n], q=Q[:n], u=U[:n],
-        q_ref=q_ref[:n], u_ref=u_ref[:n], trailer=plant.trailer_point(Q[:n]),
-        trailer_ref=rs.trailer_ref[:n], qe=QE[:n], tau=TAU[:n], tau_d=tau_d_all[:n], info=info,
-        engine="fast", controller="Cascade(MPCPosture, SlidingModeTorque)",
-        compute_time=compute_time)
+    return rs.result(sc, status, message, n, (Q, U, QE, TAU), info, "fast",
+                     "Cascade(MPCPosture, SlidingModeTorque)", compute_time)

@@ -45,7 +45,7 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
     """Run ``sc`` with ``controller`` (torque output; see :func:`trailersim.simulate`)."""
     rs = prepare(sc)
     plant, model = rs.plant, rs.model
-    nq, m, ntau = plant.n_q, plant.n_u, plant.n_tau
+    nq, ntau = plant.n_q, plant.n_tau
     h, N, t = rs.h, rs.N, rs.t
     q_ref, u_ref, udot_ref, trailer_ref = rs.q_ref, rs.u_ref, rs.udot_ref, rs.trailer_ref
     ur_model = plant.reference_inputs(u_ref)
@@ -60,10 +60,7 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
     x = rs.x0.copy()
     tau = np.zeros(ntau)
     tau_prev = np.zeros(ntau)
-    Q = np.empty((N, nq))
-    U = np.empty((N, m))
-    TAU = np.empty((N, ntau))
-    QE = np.empty((N, nq))
+    Q, U, QE, TAU = rs.records()
 
     def measured(j: int) -> tuple[np.ndarray, np.ndarray]:
         """What the controller sees at sample j: the state ``delay`` steps ago, plus noise."""
@@ -118,21 +115,17 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
                 with np.errstate(all="ignore"):
                     qn, un = rk4_step(plant, x[:nq], x[nq:], tau, tau_d, h)
             except (ValueError, OverflowError):  # math.cos(inf) and the like: a NaN state
-                status = Status.NAN
-                message = Status.explain(status, t[j + 1])
+                status, message = Status.NAN, None
                 break
             x = np.concatenate([qn, un])
             if not np.all(np.isfinite(x)):
-                status = Status.NAN
-                message = Status.explain(status, t[j + 1])
+                status, message = Status.NAN, None
                 break
             if math.hypot(x[0] - q_ref[j + 1, 0], x[1] - q_ref[j + 1, 1]) > sc.divergence_bound:
-                status = Status.DIVERGED
-                message = Status.explain(status, t[j + 1], sc.divergence_bound)
+                status, message = Status.DIVERGED, None
                 break
     except KeyboardInterrupt:
-        status = Status.INTERRUPTED
-        message = Status.explain(status, t[max(last, 0)])
+        status, message = Status.INTERRUPTED, None
     compute_time = time.perf_counter() - start
     if progress is not None:
         progress(t[max(last, 0)], final=True)
@@ -144,11 +137,8 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
             info = {k: _trim(v, n) for k, v in dict(controller.info()).items()}
         except Exception as exc:  # records are a courtesy: never lose the run for them
             info = {"info_error": np.array([f"{type(exc).__name__}: {exc}"])}
-    return SimulationResult(
-        scenario=sc, status=status, message=message, t=t[:n], q=Q[:n], u=U[:n],
-        q_ref=q_ref[:n], u_ref=u_ref[:n], trailer=plant.trailer_point(Q[:n]),
-        trailer_ref=trailer_ref[:n], qe=QE[:n], tau=TAU[:n], tau_d=rs.tau_d_all[:n], info=info,
-        engine="reference", controller=_name(controller), compute_time=compute_time)
+    return rs.result(sc, status, message, n, (Q, U, QE, TAU), info, "reference",
+                     _name(controller), compute_time)
 
 
 def _trim(a, n: int):

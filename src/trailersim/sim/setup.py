@@ -70,6 +70,31 @@ class RunSetup:
     tau_lim: np.ndarray
     rate_lim: np.ndarray
 
+    def records(self) -> tuple[np.ndarray, ...]:
+        """Empty records of every sample, ``(Q, U, QE, TAU)``: configuration, velocities, posture
+        error, applied torque."""
+        p, N = self.plant, self.N
+        return (np.empty((N, p.n_q)), np.empty((N, p.n_u)), np.empty((N, p.n_q)),
+                np.empty((N, p.n_tau)))
+
+    def result(self, sc, status: str, message: str | None, n: int, records, info: dict,
+               engine: str, controller: str, compute_time: float):
+        """The :class:`~trailersim.sim.result.SimulationResult` of the first ``n`` samples;
+        ``records`` is ``(Q, U, QE, TAU)``; ``message`` None: the status's own explanation at
+        the end of the record (the first sample not recorded, for a numerical failure)."""
+        from trailersim.sim.result import SimulationResult, Status
+
+        if message is None:
+            at = self.t[min(n, self.N - 1)] if status in (Status.NAN, Status.DIVERGED) else (
+                self.t[max(n - 1, 0)])
+            message = Status.explain(status, at, sc.divergence_bound)
+        Q, U, QE, TAU = records
+        return SimulationResult(
+            scenario=sc, status=status, message=message, t=self.t[:n], q=Q[:n], u=U[:n],
+            q_ref=self.q_ref[:n], u_ref=self.u_ref[:n], trailer=self.plant.trailer_point(Q[:n]),
+            trailer_ref=self.trailer_ref[:n], qe=QE[:n], tau=TAU[:n], tau_d=self.tau_d_all[:n],
+            info=info, engine=engine, controller=controller, compute_time=compute_time)
+
 
 def prepare(sc) -> RunSetup:
     """Prepare ``sc`` (a validated Scenario) for either engine."""
