@@ -40,6 +40,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import trailersim
+from _helpers import leaf_paths
 from trailersim import disturbance as dist
 from trailersim import paths
 from trailersim.cli import main
@@ -999,25 +1000,13 @@ TOML_VALUE = st.recursive(
 )
 
 
-def _leaf_paths(obj, prefix=()):
-    """Every key path of a nested dict/list (the places a file's author can write a value)."""
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield prefix + (k,)
-            yield from _leaf_paths(v, prefix + (k,))
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            yield prefix + (i,)
-            yield from _leaf_paths(v, prefix + (i,))
-
-
 def _paper_file_dict() -> dict:
     from trailersim.files import scenario_to_dict
 
     return scenario_to_dict(trailersim.Scenario.paper())
 
 
-FILE_KEYS = sorted(_leaf_paths(_paper_file_dict()), key=repr)
+FILE_KEYS = sorted(leaf_paths(_paper_file_dict()), key=repr)
 
 
 def _at(data, key):

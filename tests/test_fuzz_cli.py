@@ -30,6 +30,7 @@ import trailersim.bench.suite as bench_suite
 import trailersim.paper as paper_mod
 import trailersim.robustness as robustness_mod
 import trailersim.sim as simulation_mod
+from _helpers import leaf_paths
 from trailersim.cli import main
 from trailersim.files import scenario_to_dict
 
@@ -99,17 +100,6 @@ def _count(name: str) -> None:
 PAPER = scenario_to_dict(trailersim.Scenario.paper())
 
 
-def _leaf_paths(obj, prefix=()):
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield prefix + (k,)
-            yield from _leaf_paths(v, prefix + (k,))
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            yield prefix + (i,)
-            yield from _leaf_paths(v, prefix + (i,))
-
-
 def _get(data, key):
     for k in key:
         data = data[k]
@@ -165,7 +155,7 @@ SYNTAX_ERRORS = st.sampled_from([
 
 def mutated(valid: dict) -> st.SearchStrategy:
     """TOML text of ``valid`` with exactly one thing wrong."""
-    leaves = sorted(_leaf_paths(valid), key=repr)
+    leaves = sorted(leaf_paths(valid), key=repr)
     tables = sorted(_tables(valid), key=repr)
     changed = st.sampled_from(leaves).flatmap(
         lambda key: bad_for(_get(valid, key)).map(lambda v: tomli_w.dumps(_set(valid, key, v))))
@@ -205,7 +195,7 @@ def _not_yet_checked(key: tuple) -> bool:
 def _study_leaves() -> list[tuple]:
     """Keys of the study's own tables (the base is a scenario: fuzzed above), but its free-text
     name."""
-    return sorted((k for k in _leaf_paths(STUDY) if (k[0] != "base" or len(k) == 1)
+    return sorted((k for k in leaf_paths(STUDY) if (k[0] != "base" or len(k) == 1)
                    and k != ("name",) and not _not_yet_checked(k)), key=repr)
 
 
@@ -219,7 +209,7 @@ def _bad_study_value(key: tuple) -> st.SearchStrategy:
 def mutated_study() -> st.SearchStrategy:
     changed = st.sampled_from(_study_leaves()).flatmap(
         lambda key: _bad_study_value(key).map(lambda v: tomli_w.dumps(_set(STUDY, key, v))))
-    base = st.sampled_from([k for k in _leaf_paths(STUDY) if k[0] == "base" and len(k) > 1
+    base = st.sampled_from([k for k in leaf_paths(STUDY) if k[0] == "base" and len(k) > 1
                             and not isinstance(_get(STUDY, k), (dict, list))]).flatmap(
         lambda key: bad_for(_get(STUDY, key)).map(lambda v: tomli_w.dumps(_set(STUDY, key, v))))
     unknown = st.tuples(st.sampled_from([(), ("sweep",), ("report",), ("sweep", "axis", 0)]),

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
-import math
+import importlib.util
+import sys
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -12,37 +14,42 @@ import pytest
 import trailersim as ts
 from trailersim.control.base import ControllerFailure
 from trailersim.errors import SettingsError
-from trailersim.model import VEHICLES, ActiveVehicle, PassiveVehicle, register_vehicle, wrap_angle
+from trailersim.model import VEHICLES, ActiveVehicle, PassiveVehicle, register_vehicle
 from trailersim.sim import Scenario, simulate
 
 SHORT = dict(duration=6.0)
 
 
-class Kinematic:
-    """Kanayama's kinematic law for the tractor (ICRA 1990), a P law for the trailer heading."""
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
-    output = "velocity"
 
-    def __init__(self, rate=0.01, kx=1.0, ky=25.0, kphi=10.0, ktheta=2.0):
-        self.rate, self.kx, self.ky, self.kphi, self.ktheta = rate, kx, ky, kphi, ktheta
+def _example(name: str):
+    """Import an example script as a module (registered, so its classes pickle by reference)."""
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+#: Kanayama's kinematic law, as examples/custom_controller.py writes it
+Kanayama = _example("custom_controller").Kanayama
+
+
+class Kinematic(Kanayama):
+    """The example's law, counting its calls and keeping its commands."""
+
+    def __init__(self, rate=0.01, **gains):
+        super().__init__(rate=rate, **gains)
         self.calls = 0
 
     def reset(self, scenario):
-        self.n_u = scenario.model.n_u
+        super().reset(scenario)
         self.calls = 0
         self.commands = []
 
     def command(self, obs):
-        q, qr, ur = obs.q, obs.ref.q, obs.ref.u
-        c, s = math.cos(q[2]), math.sin(q[2])
-        dx, dy = qr[0] - q[0], qr[1] - q[1]
-        xe, ye = c * dx + s * dy, -s * dx + c * dy
-        ephi = wrap_angle(float(qr[2] - q[2]))
-        cmd = [ur[0] * math.cos(ephi) + self.kx * xe,
-               ur[1] + ur[0] * (self.ky * ye + self.kphi * math.sin(ephi))]
-        if self.n_u == 3:
-            cmd.append(ur[2] + self.ktheta * wrap_angle(float(qr[3] - q[3])))
-        return np.array(cmd)
+        return Kanayama.step(self, obs)
 
     def step(self, obs):
         self.calls += 1

@@ -14,6 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 import trailersim.batch.engines as engines
+from _helpers import study_dict
 from trailersim.batch import (
     TIMING_COLUMNS,
     Axis,
@@ -41,8 +42,7 @@ SHORT = {"duration": 1.0}
 
 
 def _study(axes: list[dict], mode: str = "grid", base: dict | None = None, **sweep) -> dict:
-    return {"name": "t", "base": {**SHORT, **(base or {})},
-            "sweep": {"mode": mode, "axis": axes, **sweep}}
+    return study_dict(axes, {**SHORT, **(base or {})}, mode, **sweep)
 
 
 def _comparable(df: pd.DataFrame) -> pd.DataFrame:

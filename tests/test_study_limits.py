@@ -21,6 +21,7 @@ from click.testing import CliRunner
 
 import trailersim.batch.engines as engines
 import trailersim.batch.runner as runner
+from _helpers import study_dict
 from trailersim.batch import (
     MAX_RUNS,
     METRIC_NAMES,
@@ -46,10 +47,7 @@ SHORT = {"duration": 0.3}
 
 
 def _study(axes: list[dict], mode: str = "grid", report: dict | None = None, **sweep) -> dict:
-    data = {"name": "t", "base": dict(SHORT), "sweep": {"mode": mode, "axis": axes, **sweep}}
-    if report is not None:
-        data["report"] = report
-    return data
+    return study_dict(axes, SHORT, mode, report, **sweep)
 
 
 def _cli(args: list[str]):
