@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 
 from trailersim._validate import finite_real
 from trailersim.errors import ParameterError, PathError, SettingsError
+from trailersim.model.base import wrap_angle
 from trailersim.paths import Path
 from trailersim.reference.planners import (
     _MAX_GRID_POINTS,
@@ -105,11 +106,6 @@ class ReferenceState(NamedTuple):
 def _nearest_branch(wrapped: np.ndarray, guess: np.ndarray) -> np.ndarray:
     """``wrapped + 2 pi k`` with the integer k that brings it nearest to ``guess``."""
     return wrapped + _TWO_PI * np.round((guess - wrapped) / _TWO_PI)
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, _TWO_PI)
 
 
 # --------------------------------------------------------------------------------------------
@@ -305,7 +301,7 @@ class ReferenceTrajectory:
         self._w1_ends = (float(tr.w1[0]), float(tr.w1[-1]))
         if self._planner == "exact":
             # theta_r's branch at t = 0: the hitch angle phi_r - theta_r in (-pi, pi]
-            hitch0 = float(_wrap(np.array(phi0 - ex.theta_wrapped[0])))
+            hitch0 = float(wrap_angle(float(phi0 - ex.theta_wrapped[0])))
             theta_w = ex.theta_wrapped.copy()
             theta_w[0] = phi0 - hitch0
             self._theta = np.unwrap(theta_w)

@@ -166,6 +166,11 @@ class Scenario:
         )
         e0 = self.initial_error
         nq = self.model.n_q
+        if len(self.faults.q_noise_std) != nq:
+            raise SettingsError(
+                f"Scenario.faults.q_noise_std = {self.faults.q_noise_std} is invalid for the "
+                f"vehicle {self.vehicle_name!r}: give {nq} numbers, one per entry of "
+                f"{list(self.model.q_names)}")
         try:
             bad = isinstance(e0, (str, bytes)) or np.ndim(e0) != 1 or len(e0) != nq
         except (TypeError, ValueError):  # no length, or a ragged nesting
