@@ -218,6 +218,7 @@ def test_interrupted_run_simulation_exits_130_keeping_the_completed_part(tmp_pat
     result = invoke(args)
     assert result.exit_code == 130, result.output
     assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
+    assert "trailersim: interrupted; the completed part of the run is kept" in result.output
     monkeypatch.setattr(MPCController, "step_prepared", real)
     assert invoke(args).exit_code == 0
 

@@ -145,8 +145,8 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
     metrics = result.metrics()
     metrics["run"] = run_id
     metrics["compute_time_s"] = {"simulation": result.compute_time, "total": compute}
-    name = scenario.vehicle
-    click.echo(f"{scenario_path}: {scenario.vehicle} vehicle, planner {scenario.planner!r}, "
+    name = scenario.vehicle_name
+    click.echo(f"{scenario_path}: {name} vehicle, planner {scenario.planner!r}, "
                f"{scenario.duration:g} s; path: {scenario.path.describe()}")
     for key, label in _RUN_METRICS:
         value = _get(metrics, key)
@@ -156,10 +156,14 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
     paths = write_run(out, {name: result}, metrics, figures=None if no_figures else "generic")
     click.echo(f"\nsimulated {scenario.duration:g} s in {compute:.1f} s; wrote {len(paths) + 1} "
                f"files to {out}/")
+    if result.status == "interrupted":  # the Ctrl-C convention: one line, exit 130
+        click.echo(f"trailersim: interrupted; the completed part of the run is kept in {out}/",
+                   err=True)
+        sys.exit(130)
     if not result.ok:
-        click.echo(f"warning: the run ended early: {result.status}: {result.message} (partial "
-                   "results kept)", err=True)
-        sys.exit(130 if result.status == "interrupted" else 1)
+        click.echo(f"trailersim: warning: the run ended early: {result.status}: "
+                   f"{result.message} (partial results kept)", err=True)
+        sys.exit(1)
 
 
 @click.command()
