@@ -1,8 +1,9 @@
 """Vehicle models: the protocol, the built-in vehicles, the registry of names, the integrator.
 
-``Scenario(vehicle=...)`` takes a registered name (``"active"``, ``"passive"``) or any
-:class:`VehicleModel` instance, like ``scipy.integrate.solve_ivp(method=...)`` takes a name or a
-solver class. :func:`register_vehicle` adds a name (so that scenario files can use it).
+``Scenario(vehicle=...)`` takes a registered name (``"active"``, ``"passive"``, ``"train"``,
+``"passive_train"``) or any :class:`VehicleModel` instance, like
+``scipy.integrate.solve_ivp(method=...)`` takes a name or a solver class. :func:`register_vehicle`
+adds a name (so that scenario files can use it).
 
 >>> from trailersim.model import vehicle_model
 >>> vehicle_model("passive").n_u
@@ -21,6 +22,7 @@ from trailersim.model.base import (
     wrap_angle,
 )
 from trailersim.model.passive import PassiveVehicle
+from trailersim.model.train import MAX_TRAILERS, PassiveTrainVehicle, TrailerParams, TrainVehicle
 from trailersim.params import VehicleParams
 
 __all__ = [
@@ -29,6 +31,10 @@ __all__ = [
     "TractorTrailer",
     "ActiveVehicle",
     "PassiveVehicle",
+    "TrainVehicle",
+    "PassiveTrainVehicle",
+    "TrailerParams",
+    "MAX_TRAILERS",
     "VEHICLES",
     "register_vehicle",
     "vehicle_model",
@@ -41,6 +47,8 @@ __all__ = [
 VEHICLES: dict[str, type[VehicleModel]] = {
     ActiveVehicle.name: ActiveVehicle,
     PassiveVehicle.name: PassiveVehicle,
+    TrainVehicle.name: TrainVehicle,  # one trailer unless built with trailers=N (docs/model.md §13)
+    PassiveTrainVehicle.name: PassiveTrainVehicle,
 }
 
 
