@@ -426,3 +426,39 @@ def test_wrong_shapes_name_the_argument(kind):
         veh.project_disturbance(np.zeros(5), np.zeros(4))
     with pytest.raises(ValueError, match=r"^q must have shape \(\.\.\., 5\)"):
         veh.trailer_points(np.zeros((2, 4)))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_active_mbar_closed_form_of_the_docs(n):
+    # docs/model.md §13: M̄ = [[m0, 0, −A_i sin(φ − θ_i)], [0, Iφ, 0], [·, 0, Iθ_i δ_ij +
+    # d_i A_j cos(θ_i − θ_j) (i < j)]], A_i and Iθ_i of cart i with everything behind it.
+    veh = train("active", n)
+    p, carts = GENERIC, CARTS[:n]
+    behind = [sum(c.m2 + 2 * c.m4 for c in carts[i + 1:]) for i in range(n)]
+    A = [c.m2 * (c.d - c.a) + 2 * c.m4 * c.d + c.d * mb for c, mb in zip(carts, behind)]
+    I_theta = [c.m2 * (c.d - c.a) ** 2 + c.J2 + 2 * c.m4 * (c.d**2 + p.b**2) + 2 * c.Itw
+               + c.d**2 * mb for c, mb in zip(carts, behind)]
+    m0 = p.m1 + 2 * p.m3 + sum(c.m2 + 2 * c.m4 for c in carts)
+    for q, u, _, _ in random_states(8, veh.n_q, veh.n_u, n=10):
+        phi, th = q[2], q[3:]
+        expected = np.zeros((n + 2, n + 2))
+        expected[0, 0], expected[1, 1] = m0, p.I_phi
+        for i in range(n):
+            expected[0, 2 + i] = expected[2 + i, 0] = -A[i] * math.sin(phi - th[i])
+            expected[2 + i, 2 + i] = I_theta[i]
+            for j in range(i + 1, n):
+                expected[2 + i, 2 + j] = expected[2 + j, 2 + i] = (
+                    carts[i].d * A[j] * math.cos(th[i] - th[j]))
+        close(veh.reduced_matrices(q, u)[0], expected)
+        # and the velocity terms C̄ u: the centripetal forces of every body
+        v, w1, rates = u[0], u[1], u[2:]
+        cu = np.zeros(n + 2)
+        cu[0] = -p.m1 * p.l * w1**2 + sum(A[j] * rates[j] ** 2 * math.cos(phi - th[j])
+                                          for j in range(n))
+        cu[1] = p.m1 * p.l * v * w1
+        for i in range(n):
+            cu[2 + i] = -A[i] * math.cos(phi - th[i]) * v * w1 - sum(
+                carts[min(i, j)].d * A[max(i, j)] * rates[j] ** 2 * math.sin(th[j] - th[i])
+                for j in range(n) if j != i)
+        _, Cbar, _ = veh.reduced_matrices(q, u)
+        close(Cbar @ u, cu)
