@@ -166,6 +166,7 @@ class _Train(VehicleModel):
     _cy: _Vec = dataclasses.field(init=False, repr=False, compare=False)
     _I: _Vec = dataclasses.field(init=False, repr=False, compare=False)
     _d: _Vec = dataclasses.field(init=False, repr=False, compare=False)
+    _m2: _Vec = dataclasses.field(init=False, repr=False, compare=False)  # (2B, 1): m per row of J
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -193,7 +194,8 @@ class _Train(VehicleModel):
             for j, (along, across) in offsets.items():
                 cx[k, j], cy[k, j] = along, across
         for name, value in (("_m", m), ("_cx", cx), ("_cy", cy), ("_I", inertia),
-                            ("_d", np.array([c.d for c in carts]))):
+                            ("_d", np.array([c.d for c in carts])),
+                            ("_m2", np.repeat(m, 2)[:, None])):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
 
@@ -238,7 +240,7 @@ class _Train(VehicleModel):
         J, Jd = self._jacobians(q, q_dot)
         n_q = self.n_q
         J = J.reshape(-1, n_q)  # the bodies' Jacobians stacked, (2B, n_q)
-        mJ = J * np.repeat(self._m, 2)[:, None]
+        mJ = J * self._m2
         M = mJ.T @ J  # Σ m JᵀJ
         M[2:, 2:] += np.diag(self._I)  # Σ I e eᵀ
         C = None if Jd is None else mJ.T @ Jd.reshape(-1, n_q)  # Σ m Jᵀ J̇
