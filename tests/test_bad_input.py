@@ -395,6 +395,16 @@ PATHS = {
             ),
         },
     ),
+    paths.Route: (
+        # no stop (the planners of today refuse v = 0), corners at radius >= 0.5 m > d/2
+        {"points": [[0.0, 0.0], [2.0, 0.0], [3.0, 1.0]], "speed": 0.2, "min_radius": 0.5,
+         "stop_at_ends": False},
+        {
+            "speed": (BAD_POSITIVE, POSITIVE),
+            "accel_limit": (BAD_POSITIVE, POSITIVE),
+            "transition_length": (BAD_NONNEG, st.one_of(st.just(0.0), st.floats(1e-6, 0.5))),
+        },
+    ),
 }
 PATH_CASES = st.sampled_from([(cls, f) for cls, (_, table) in PATHS.items() for f in sorted(table)])
 

@@ -142,7 +142,7 @@ def test_waypoints_round_trip_gives_the_same_path(tmp_path):
 
 def test_kinds_are_derived_from_the_modules():
     assert set(PATH_KINDS) == {"lotus", "circle", "line", "figure_eight", "lane_change",
-                               "waypoints"}
+                               "waypoints", "route"}
     assert {"paper", "none", "constant", "step", "ramp", "sinusoid",
             "uniform_noise"} <= set(DISTURBANCE_KINDS)
 

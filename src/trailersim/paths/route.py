@@ -203,16 +203,28 @@ class Route(Path):
     _run_sign: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
 
     MAX_POINTS = 10_000
+    #: [m/s], [m/s^2]: bounds of speed and accel_limit (far beyond any vehicle's).
+    MAX_SPEED = 1e3
     MAX_COORDINATE = 1e9  # [m]
     #: A cusp's legs must be opposite to within this angle [rad].
     CUSP_TOLERANCE = 1e-9
 
     def __post_init__(self) -> None:
-        for name, unit in (("speed", "m/s"), ("min_radius", "m"), ("accel_limit", "m/s^2")):
-            _set(self, name, _positive("Route", name, getattr(self, name), unit))
+        for name, unit, top in (("speed", "m/s", self.MAX_SPEED), ("min_radius", "m", 1e9),
+                                ("accel_limit", "m/s^2", self.MAX_SPEED)):
+            value = _positive("Route", name, getattr(self, name), unit)
+            if value > top:
+                raise PathError(f"Route.{name} = {value!r} {unit} is out of range: at most {top:g}")
+            _set(self, name, value)
+        if self.min_radius < 1e-6:
+            raise PathError(f"Route.min_radius = {self.min_radius!r} m is below a micron (1e-6 m)")
         if self.transition_length is not None:
-            _set(self, "transition_length",
-                 _nonnegative("Route", "transition_length", self.transition_length, "m"))
+            lt = _nonnegative("Route", "transition_length", self.transition_length, "m")
+            if lt != 0.0 and not 1e-6 * self.min_radius <= lt <= 1e9:
+                raise PathError(
+                    f"Route.transition_length = {lt!r} m is out of range: 0 (pure arcs) or "
+                    f"between 1e-6 min_radius ({1e-6 * self.min_radius:.3g} m) and 1e9 m")
+            _set(self, "transition_length", lt)
         if not isinstance(self.stop_at_ends, (bool, np.bool_)):
             raise PathError(f"Route.stop_at_ends must be true or false, got {self.stop_at_ends!r}")
         _set(self, "stop_at_ends", bool(self.stop_at_ends))
@@ -341,6 +353,10 @@ class Route(Path):
         _set(self, "_leg_S", leg_S)
         _set(self, "_profile", SpeedProfile(S, cusps, self.speed, self.accel_limit,
                                             self.stop_at_ends))
+        if not math.isfinite(self.duration):
+            raise PathError(
+                f"Route.speed = {self.speed!r} m/s (accel_limit {self.accel_limit!r} m/s^2) is too "
+                f"small for a route of {S:.4g} m: its duration overflows")
 
     # -- attributes ---------------------------------------------------------------------------
 
