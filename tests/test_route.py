@@ -213,7 +213,7 @@ def test_example_route_file_loads():
     ({"transition_length": 1e-9}, "Route.transition_length = 1e-09 m is out of range"),
     ({"speed": 1e308}, "Route.speed = 1e+308 m/s is out of range"),
     ({"min_radius": 1e-300}, "below a micron"),
-    ({"speed": 5e-324, "stop_at_ends": False}, "its duration overflows"),
+    ({"speed": 5e-324, "directions": DOCK_DIRS, "stop_at_ends": False}, "duration overflows"),
     ({"points": [[0, 0]]}, "1 points, expected 2"),
     ({"points": [[0, 0], [math.inf, 0]]}, "points[1]"),
     ({"points": [[0, 0, 0], [1, 1, 1]]}, "shape (N, 2)"),

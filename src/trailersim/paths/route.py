@@ -351,12 +351,12 @@ class Route(Path):
         _set(self, "_run_sign", sign[first_leg_of_run])
         _set(self, "_setbacks", setback)
         _set(self, "_leg_S", leg_S)
-        _set(self, "_profile", SpeedProfile(S, cusps, self.speed, self.accel_limit,
-                                            self.stop_at_ends))
-        if not math.isfinite(self.duration):
+        if not math.isfinite(float(S) / self.speed + self.speed / self.accel_limit):
             raise PathError(
                 f"Route.speed = {self.speed!r} m/s (accel_limit {self.accel_limit!r} m/s^2) is too "
                 f"small for a route of {S:.4g} m: its duration overflows")
+        _set(self, "_profile", SpeedProfile(S, cusps, self.speed, self.accel_limit,
+                                            self.stop_at_ends))
 
     # -- attributes ---------------------------------------------------------------------------
 
