@@ -18,6 +18,7 @@ from trailersim.paths import (
     LaneChange,
     Lotus,
     Path,
+    Route,
     StraightLine,
     Waypoints,
 )
@@ -119,6 +120,8 @@ ALL_PATHS = [
     FigureEight(size=1.0, period=30.0),
     LaneChange(speed=0.5, offset=1.0, length=4.0),
     Waypoints([[0, 0], [1, 0.5], [2, 0.0], [3, 1.0]], speed=0.5),
+    Route([[0, 0], [3, 0], [1, 0], [1, 2]], speed=0.5, min_radius=0.4,
+          directions=["forward", "reverse", "reverse"]),
 ]
 
 
