@@ -249,3 +249,46 @@ def test_a_forward_route_without_stops_is_followed_by_the_planners_of_today():
     assert result.status == "ok", result.message
     err = np.hypot(*(result.q[:, :2] - result.q_ref[:, :2]).T)
     assert err.max() < 0.01
+
+
+def test_random_routes_stay_in_their_corridor_at_their_radius():
+    """Fifty random polylines (turns up to 160 deg, long enough legs): every point of each
+    route lies on a leg or in the triangle of a corner, and no radius is below the minimum."""
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        n = int(rng.integers(3, 7))
+        heading = np.cumsum(np.concatenate([[rng.uniform(-np.pi, np.pi)],
+                                            rng.uniform(-2.8, 2.8, n - 2)]))
+        legs = rng.uniform(4.0, 8.0, n - 1)[:, None] * np.c_[np.cos(heading), np.sin(heading)]
+        pts = np.vstack([[0.0, 0.0], np.cumsum(legs, axis=0)])
+        radius = float(rng.uniform(0.2, 0.6))
+        route = Route(pts, speed=0.5, min_radius=radius,
+                      transition_length=float(rng.uniform(0.0, radius)))
+        t = np.linspace(0.0, route.duration, 4001)
+        p = route.position(t)
+        inside = np.zeros(p.shape[0], dtype=bool)
+        for i in range(1, n - 1):
+            inside |= _in_triangle(p, pts[i - 1], pts[i], pts[i + 1], tol=1e-9)
+        inside |= _on_segment(p, pts[0], pts[1], 1e-9) | _on_segment(p, pts[-2], pts[-1], 1e-9)
+        assert inside.all(), (pts.tolist(), radius, p[~inside][:3])
+        assert np.abs(route.curvature(t)).max() <= 1.0 / radius * (1 + 1e-12)
+
+
+def test_pure_arcs_have_the_textbook_setback_and_join_the_legs():
+    """transition_length = 0: a 90 deg corner is a quarter circle of radius R with setback
+    R tan(45 deg) = R; with blends the corner leaves and rejoins the legs exactly there."""
+    arcs = Route([[0, 0], [3, 0], [3, 3]], speed=0.2, min_radius=1.0, transition_length=0.0)
+    assert arcs.corner_setbacks[1] == pytest.approx(1.0, rel=1e-13)
+    t = np.linspace(0.0, arcs.duration, 5001)
+    p = arcs.position(t)
+    on_arc = (p[:, 0] > 2.0 + 1e-9) & (p[:, 1] < 1.0 - 1e-9)
+    np.testing.assert_allclose(np.hypot(p[on_arc, 0] - 2.0, p[on_arc, 1] - 1.0), 1.0,
+                               atol=1e-13)
+    blended = Route([[0, 0], [3, 0], [3, 3]], speed=0.2, min_radius=1.0)
+    e = blended.corner_setbacks[1]
+    assert e > 1.0  # the blends need room beyond the arc's tangent points
+    p = blended.position(np.linspace(0.0, blended.duration, 20001))
+    before = p[:, 0] <= 3.0 - e
+    after = p[:, 1] >= e
+    assert np.abs(p[before, 1]).max() == 0.0 and np.abs(p[after, 0] - 3.0).max() < 1e-14
+    assert np.all(before | after | ((p[:, 0] > 3.0 - e) & (p[:, 1] < e)))
