@@ -1,0 +1,370 @@
+"""Animations of runs: the bodies and wheels moving, their trails and swept envelope building up.
+
+One panel per vehicle (the paper's experiment: passive and active side by side), each with the
+reference path of P, the envelope swept so far by the tractor and the trailer bodies, the trails
+of P and K, the bodies and wheels (:func:`trailersim.geometry.vehicle_outlines`), the time and
+the hitch angle φ − θ, and below it the hitch angle against time with a cursor.
+
+Written as an MP4 (H.264 through the ffmpeg that the ``imageio-ffmpeg`` package ships) and a GIF
+made from it by the same ffmpeg. Speed: one figure, the static parts drawn once; every frame
+restores that background, adds the bodies' footprints to it (so the envelope accumulates at
+constant cost), draws the moving artists and hands the raw pixels straight to ffmpeg
+(docs/report.md gives the measured time). matplotlib is imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Track", "tracks_from_results", "tracks_from_folder", "animate", "render",
+           "render_frame", "ANIMATION_FILES"]
+
+#: File names written into a run folder.
+ANIMATION_FILES = ("animation.mp4", "animation.gif")
+
+_DPI = 80
+_PANEL_PX = (448, 496)  # width, height of one panel [px]: multiples of 16 (H.264 macroblocks)
+_GIF_FPS = 5
+#: Colours of the envelope swept by each body.
+_ENVELOPE = {"tractor": "#f7c9c4", "trailer": "#c9d6ea"}
+_GIF_PANEL_WIDTH = 280
+
+
+@dataclasses.dataclass(frozen=True)
+class Track:
+    """What one panel shows: a vehicle's motion sampled in time.
+
+    Attributes
+    ----------
+    name : str
+        The panel's title (the vehicle, e.g. "active").
+    t : ndarray, shape (N,)
+        Time [s].
+    q : ndarray, shape (N, 4)
+        ``[x1, y1, φ, θ]`` [m, m, rad, rad], headings continuous.
+    ref : ndarray, shape (N, 2)
+        The reference point of P ``[xr, yr]`` [m].
+    d : float
+        Hitch length P → K [m].
+    geometry : VehicleGeometry
+    """
+
+    name: str
+    t: np.ndarray
+    q: np.ndarray
+    ref: np.ndarray
+    d: float
+    geometry: object
+
+
+def _geometry(scenario):
+    from trailersim.geometry import VehicleGeometry
+
+    return VehicleGeometry.for_params(scenario.params)
+
+
+def tracks_from_results(results, every: int = 10) -> list[Track]:
+    """Tracks of :class:`~trailersim.SimulationResult` s: one result, or ``{name: result}``
+    (every ``every``-th plant step, as the CSV files hold)."""
+    if not isinstance(results, dict):
+        results = {results.vehicle: results}
+    return [Track(name, r.t[::every], r.q[::every, :4], r.q_ref[::every, :2],
+                  float(r.scenario.params.d), _geometry(r.scenario))
+            for name, r in results.items()]
+
+
+def tracks_from_folder(folder) -> list[Track]:
+    """Tracks of an output folder (:func:`trailersim.run_folder.read_folder`); the paper's
+    passive vehicle on the left of the active one."""
+    from trailersim.run_folder import FolderError, read_folder
+
+    f = folder if hasattr(folder, "series") else read_folder(folder)
+    if f.kind == "study":
+        raise FolderError(f"{str(f.path)!r}: is a study folder; animate one run of it "
+                          "('trailersim run') or the paper's experiment")
+    names = sorted(f.series, key=lambda n: (n != "passive", n))
+    tracks = []
+    for name in names:
+        s, sc = f.series[name], f.scenarios[name]
+        tracks.append(Track(name, s["t"], np.column_stack([s["x1"], s["y1"], s["phi"],
+                                                           s["theta"]]),
+                            np.column_stack([s["xr"], s["yr"]]), float(sc.params.d),
+                            _geometry(sc)))
+    return tracks
+
+
+def _frame_times(tracks, fps: float) -> np.ndarray:
+    end = max(float(tr.t[-1]) for tr in tracks)
+    return np.arange(int(np.floor(end * fps + 1e-9)) + 1) / fps
+
+
+def _limits(tracks):
+    from trailersim.geometry import vehicle_outlines
+
+    pts = []
+    for tr in tracks:
+        k = max(1, tr.t.size // 400)
+        for corners in vehicle_outlines(tr.q[::k], tr.d, tr.geometry).values():
+            pts.append(corners.reshape(-1, 2))
+        pts.append(tr.ref)
+    pts = np.concatenate(pts)
+    lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
+    pad = 0.06 * max(hi - lo) + 0.05
+    return lo - pad, hi + pad
+
+
+class _Scene:
+    """The figure and its artists; :meth:`frame` draws one time and returns the RGBA pixels."""
+
+    def __init__(self, tracks: list[Track]) -> None:
+        import matplotlib
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.collections import PolyCollection
+        from matplotlib.colors import to_rgba
+        from matplotlib.figure import Figure
+
+        self.tracks = tracks
+        n = len(tracks)
+        w, h = _PANEL_PX[0] * n, _PANEL_PX[1]
+        self.size = (w, h)
+        fig = Figure(figsize=(w / _DPI, h / _DPI), dpi=_DPI)
+        self.canvas = FigureCanvasAgg(fig)
+        grid = fig.add_gridspec(2, n, height_ratios=(4.2, 1.0), left=0.09 / n * 1.3,
+                                right=1 - 0.02, bottom=0.09, top=0.94, wspace=0.25, hspace=0.25)
+        lo, hi = _limits(tracks)
+        self.panels = []
+        with matplotlib.rc_context({"font.size": 8}):
+            for i, tr in enumerate(tracks):
+                ax = fig.add_subplot(grid[0, i])
+                ax.set_xlim(lo[0], hi[0])
+                ax.set_ylim(lo[1], hi[1])
+                ax.set_aspect("equal", adjustable="box")
+                ax.grid(True, alpha=0.25)
+                ax.set_xlabel("x [m]", labelpad=1)
+                if i == 0:
+                    ax.set_ylabel("y [m]", labelpad=1)
+                hx = fig.add_subplot(grid[1, i])
+                hitch = np.degrees(tr.q[:, 2] - tr.q[:, 3])
+                hx.plot(tr.t, hitch, color="0.55", lw=0.8)
+                hx.set_xlim(0, max(float(tr.t[-1]), 1e-3))
+                span = np.nanmax(np.abs(hitch)) if hitch.size else 1.0
+                hx.set_ylim(-1.15 * span - 1, 1.15 * span + 1)
+                hx.set_xlabel("t [s]", labelpad=1)
+                hx.set_ylabel("φ − θ [°]", labelpad=1)
+                hx.grid(True, alpha=0.25)
+                env = PolyCollection([], animated=True, lw=0, zorder=1)
+                ax.add_collection(env)
+                ref, = ax.plot([], [], color="tab:blue", ls="-.", lw=0.9, animated=True,
+                               label="reference path of P")
+                trail_p, = ax.plot([], [], color="tab:red", lw=0.9, animated=True,
+                                   label="tractor P")
+                trail_k, = ax.plot([], [], color="k", lw=0.9, animated=True, label="trailer K")
+                link, = ax.plot([], [], color="0.3", lw=1.2, animated=True)
+                names = list(tr.geometry.local_outlines())
+                colors = [to_rgba("0.15") if "wheel" in n else
+                          to_rgba("tab:red" if n == "tractor" else "tab:blue", 0.75)
+                          for n in names]
+                bodies = PolyCollection([np.zeros((4, 2))] * len(names), animated=True,
+                                        facecolors=colors, edgecolors="k", lw=0.5, zorder=4)
+                ax.add_collection(bodies)
+                # above the axes (never under the envelope): static labels, animated numbers
+                ax.text(0.0, 1.015, f"{tr.name} articulation" if tr.name in (
+                    "active", "passive") else tr.name, transform=ax.transAxes, ha="left",
+                    va="bottom", fontsize=9, fontweight="bold")
+                for x, label in ((0.56, "t ="), (0.86, "φ − θ =")):
+                    ax.text(x, 1.015, label, transform=ax.transAxes, ha="right", va="bottom")
+                stamp = [ax.text(x, 1.015, "", transform=ax.transAxes, ha="left",
+                                 va="bottom", animated=True) for x in (0.575, 0.875)]
+                cursor, = hx.plot([], [], "o", color="tab:red", ms=4, animated=True)
+                ax.legend(handles=[ref, trail_p, trail_k], loc="lower right", fontsize=7,
+                          framealpha=0.85)
+                self.panels.append({"ax": ax, "hx": hx, "env": env, "ref": ref,
+                                    "trail_p": trail_p, "trail_k": trail_k, "link": link,
+                                    "bodies": bodies, "names": names, "stamp": stamp,
+                                    "cursor": cursor, "hitch": hitch})
+        self.fig = fig
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(fig.bbox)
+        self.last_t = None
+
+    def _state(self, tr: Track, t: float):
+        q = np.array([np.interp(t, tr.t, tr.q[:, j]) for j in range(4)])
+        return q, t <= tr.t[-1] + 1e-9
+
+    def frame(self, t: float) -> memoryview:
+        """Draw time ``t`` [s] (times must not decrease between calls); the RGBA pixels."""
+        from trailersim.geometry import vehicle_outlines
+
+        canvas = self.canvas
+        canvas.restore_region(self.background)
+        # the footprints of the bodies since the last frame, added to the background
+        prev = self.last_t if self.last_t is not None else t
+        for tr, pan in zip(self.tracks, self.panels):
+            sel = (tr.t > prev) & (tr.t <= t) if self.last_t is not None else tr.t <= t
+            times = np.concatenate([tr.t[sel][::2], [min(t, tr.t[-1])]])
+            qs = np.column_stack([np.interp(times, tr.t, tr.q[:, j]) for j in range(4)])
+            outl = vehicle_outlines(qs, tr.d, tr.geometry)
+            env = pan["env"]
+            env.set_verts(list(outl["tractor"]) + list(outl["trailer"]))
+            env.set_facecolor([_ENVELOPE["tractor"]] * len(times)
+                              + [_ENVELOPE["trailer"]] * len(times))
+            pan["ax"].draw_artist(env)
+        self.background = canvas.copy_from_bbox(self.fig.bbox)
+        self.last_t = t
+        for tr, pan in zip(self.tracks, self.panels):
+            ax = pan["ax"]
+            q, running = self._state(tr, t)
+            upto = int(np.searchsorted(tr.t, t, side="right"))
+            pan["ref"].set_data(tr.ref[::4, 0], tr.ref[::4, 1])
+            past = tr.q[:upto:2]
+            pan["trail_p"].set_data(np.append(past[:, 0], q[0]), np.append(past[:, 1], q[1]))
+            kx = past[:, 0] - tr.d * np.cos(past[:, 3])
+            ky = past[:, 1] - tr.d * np.sin(past[:, 3])
+            k_now = (q[0] - tr.d * np.cos(q[3]), q[1] - tr.d * np.sin(q[3]))
+            pan["trail_k"].set_data(np.append(kx, k_now[0]), np.append(ky, k_now[1]))
+            pan["link"].set_data([q[0], k_now[0]], [q[1], k_now[1]])
+            for artist in (pan["ref"], pan["trail_p"], pan["trail_k"], pan["link"]):
+                ax.draw_artist(artist)
+            outl = vehicle_outlines(q, tr.d, tr.geometry)
+            pan["bodies"].set_verts([outl[n] for n in pan["names"]])
+            ax.draw_artist(pan["bodies"])
+            hitch = np.degrees(q[2] - q[3])
+            pan["stamp"][0].set_text(f"{t:.1f} s" + ("" if running else " (ended)"))
+            pan["stamp"][1].set_text(f"{hitch:+.1f}°")
+            for text in pan["stamp"]:
+                ax.draw_artist(text)
+            pan["cursor"].set_data([min(t, tr.t[-1])], [hitch])
+            pan["hx"].draw_artist(pan["cursor"])
+        return canvas.buffer_rgba()
+
+
+def render_frame(tracks, t: float, path=None) -> bytes:
+    """One frame at time ``t`` [s] as PNG bytes (written atomically to ``path`` if given); the
+    envelope is the one swept up to ``t``."""
+    import io
+
+    from matplotlib.image import imsave
+
+    scene = _Scene(list(tracks))
+    rgba = np.asarray(scene.frame(float(t)))
+    buf = io.BytesIO()
+    imsave(buf, rgba, format="png")
+    if path is not None:
+        from trailersim.io import atomic_write_bytes
+
+        atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def _temp(path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes 0600; give the usual permissions
+    return Path(tmp)
+
+
+def render(tracks, mp4, gif=None, fps: float = 10.0) -> list[Path]:
+    """Render ``tracks`` to the MP4 file ``mp4`` (and the GIF ``gif``), atomically.
+
+    Parameters
+    ----------
+    tracks : list of Track
+    mp4, gif : path
+        Output files; each is written to a temporary file in its folder and renamed.
+    fps : float
+        Frames per second of animation = of simulated time (real-time playback).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import imageio_ffmpeg
+
+    tracks = list(tracks)
+    mp4 = Path(mp4)
+    scene = _Scene(tracks)
+    tmp = _temp(mp4)
+    written = []
+    try:
+        writer = imageio_ffmpeg.write_frames(
+            str(tmp), scene.size, pix_fmt_in="rgba", fps=fps, codec="libx264", quality=6,
+            macro_block_size=16, ffmpeg_log_level="error",
+            output_params=["-preset", "veryfast", "-movflags", "+faststart"])
+        writer.send(None)
+        try:
+            for t in _frame_times(tracks, fps):
+                writer.send(scene.frame(float(t)))
+        finally:
+            writer.close()
+        os.replace(tmp, mp4)
+        written.append(mp4)
+        if gif is not None:
+            gif = Path(gif)
+            gtmp = _temp(gif)
+            try:
+                width = _GIF_PANEL_WIDTH * len(tracks)
+                subprocess.run(
+                    [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(mp4),
+                     "-vf", f"fps={min(fps, _GIF_FPS):g},scale={width}:-1:flags=lanczos,"
+                            "split[a][b];[a]palettegen=max_colors=64[p];[b][p]paletteuse",
+                     "-f", "gif", str(gtmp)], check=True, capture_output=True)
+                os.replace(gtmp, gif)
+            finally:
+                with contextlib.suppress(FileNotFoundError):
+                    gtmp.unlink()
+            written.append(gif)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+    return written
+
+
+def animate(source, out=None, fps: float = 10.0, gif: bool = True) -> list[Path]:
+    """Animate a run: an output folder of ``trailersim run`` / ``paper``, a
+    :class:`~trailersim.SimulationResult`, or ``{name: result}`` (side by side).
+
+    Parameters
+    ----------
+    source : path, SimulationResult or dict of str to SimulationResult
+    out : path, optional
+        The MP4 file (the GIF is written beside it, ``.gif``). Default: ``animation.mp4`` in the
+        folder ``source``; required for results.
+    fps : float
+        Frames per second (each frame advances 1/fps s of simulated time).
+    gif : bool
+        Also write the GIF.
+
+    Returns
+    -------
+    list of Path
+        The MP4 (and GIF) written.
+
+    Examples
+    --------
+    >>> import trailersim as ts                      # doctest: +SKIP
+    >>> res = ts.simulate(ts.Scenario.paper(duration=10))
+    >>> animate(res, "run.mp4")
+    [PosixPath('run.mp4'), PosixPath('run.gif')]
+    """
+    if isinstance(source, (str, os.PathLike)):
+        tracks = tracks_from_folder(source)
+        out = Path(out) if out is not None else Path(source) / ANIMATION_FILES[0]
+    else:
+        if out is None:
+            raise ValueError("out is required when animating results: give the MP4 file name")
+        tracks = tracks_from_results(source)
+        out = Path(out)
+    if not (fps > 0 and np.isfinite(fps)):
+        raise ValueError(f"fps = {fps!r} is invalid: give a finite number > 0, e.g. 10")
+    mp4 = out.with_suffix(".mp4")
+    return render(tracks, mp4, mp4.with_suffix(".gif") if gif else None, fps=fps)

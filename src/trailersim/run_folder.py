@@ -1,0 +1,164 @@
+"""Reading an output folder back: what the animation and the HTML report are made from.
+
+Three kinds of folder are recognised, by their files:
+
+- a **run** (``trailersim run``): ``metrics.json``, ``scenario.toml``, a
+  ``timeseries_<name>.csv``;
+- the **paper** experiment (``trailersim paper``): ``metrics.json`` whose ``"run"`` record names
+  the ``paper`` command, ``timeseries_active.csv`` and ``timeseries_passive.csv``;
+- a **study** (``trailersim sweep``): ``results.csv`` or ``runs.jsonl``, ``summary.csv``.
+
+The time series are the CSV files the commands write (every 10th plant step, header
+``name [unit]``, :meth:`trailersim.SimulationResult.to_csv`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from trailersim.errors import TrailersimError
+
+__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "flatten"]
+
+
+class FolderError(TrailersimError, ValueError):
+    """The folder is not one trailersim wrote (or its files are damaged)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunFolder:
+    """The content of an output folder.
+
+    Attributes
+    ----------
+    path : Path
+    kind : {"run", "paper", "study"}
+    metrics : dict
+        ``metrics.json`` (run, paper); empty for a study.
+    series : dict of str to dict of ndarray
+        ``{name: {column: values}}`` from ``timeseries_<name>.csv`` (columns without their unit).
+    units : dict of str to str
+        The unit of every column.
+    scenario_toml : str or None
+        The scenario as run (``scenario.toml``; a study's ``study.toml``).
+    scenarios : dict of str to Scenario
+        The scenario of every series (run: from ``scenario.toml``; paper: the paper's, with the
+        recorded seed); the vehicle's sizes (hitch length, outlines) are read from it.
+    """
+
+    path: Path
+    kind: str
+    metrics: dict
+    series: dict
+    units: dict
+    scenario_toml: str | None
+    scenarios: dict
+
+
+def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """A ``timeseries_<name>.csv`` as ``({column: values}, {column: unit})``.
+
+    Raises
+    ------
+    FolderError
+        When the file cannot be read or has no ``t``, ``x1``, ``y1``, ``phi``, ``theta`` columns.
+    """
+    path = Path(path)
+    try:
+        with path.open(encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise FolderError(f"{path}: cannot be read as a trailersim time series ({exc}); "
+                          "rerun the command that wrote it") from None
+    names, units = [], {}
+    for h in header:
+        name, _, unit = h.partition(" [")
+        names.append(name)
+        units[name] = unit.rstrip("]")
+    missing = [c for c in ("t", "x1", "y1", "phi", "theta", "xr", "yr") if c not in names]
+    if missing or data.shape[1] != len(names) or data.shape[0] < 1:
+        raise FolderError(f"{path}: not a trailersim time series (columns {missing} missing or "
+                          f"{data.shape[0]} rows); rerun the command that wrote it")
+    return {n: data[:, i] for i, n in enumerate(names)}, units
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise FolderError(f"{path}: cannot be read ({exc}); rerun the command that wrote "
+                          "it") from None
+    if not isinstance(data, dict):
+        raise FolderError(f"{path}: not a trailersim metrics file (no JSON object)")
+    return data
+
+
+def read_folder(path) -> RunFolder:
+    """Read an output folder of ``trailersim run``, ``paper`` or ``sweep``.
+
+    Raises
+    ------
+    FolderError
+        Naming the folder and what is missing, when it is none of these.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise FolderError(f"{str(path)!r}: is not a folder; give the output folder of "
+                          "'trailersim run', 'paper' or 'sweep'")
+    if (path / "summary.csv").is_file() and ((path / "results.csv").is_file()
+                                             or (path / "runs.jsonl").is_file()):
+        study = path / "study.toml"
+        return RunFolder(path, "study", {}, {}, {},
+                         study.read_text(encoding="utf-8") if study.is_file() else None, {})
+    if not (path / "metrics.json").is_file():
+        raise FolderError(f"{str(path)!r}: holds no metrics.json (nor a study's summary.csv); "
+                          "give the output folder of 'trailersim run', 'paper' or 'sweep'")
+    metrics = _read_json(path / "metrics.json")
+    series, units = {}, {}
+    for csv in sorted(path.glob("timeseries_*.csv")):
+        name = csv.stem.removeprefix("timeseries_")
+        series[name], u = read_timeseries(csv)
+        units.update(u)
+    if not series:
+        raise FolderError(f"{str(path)!r}: holds no timeseries_<name>.csv; rerun the command "
+                          "that wrote it")
+    record = metrics.get("run") if isinstance(metrics.get("run"), dict) else {}
+    scenario_file = path / "scenario.toml"
+    if record.get("command") == "paper" or (not scenario_file.is_file()
+                                            and {"active", "passive"} <= set(series)):
+        from trailersim.sim import Scenario
+
+        seed = record.get("seed", 0)
+        scenarios = {name: Scenario.paper(vehicle=name, seed=seed) for name in series
+                     if name in ("active", "passive")}
+        kind, toml = "paper", None
+        if set(scenarios) != set(series):
+            raise FolderError(f"{str(path)!r}: a paper folder holds timeseries_active.csv and "
+                              f"timeseries_passive.csv, not {sorted(series)}")
+    elif scenario_file.is_file():
+        from trailersim.files import load_scenario
+
+        scenario = load_scenario(scenario_file)
+        kind, toml = "run", scenario_file.read_text(encoding="utf-8")
+        scenarios = dict.fromkeys(series, scenario)
+    else:
+        raise FolderError(f"{str(path)!r}: holds no scenario.toml; rerun 'trailersim run' "
+                          "into it")
+    return RunFolder(path, kind, metrics, series, units, toml, scenarios)
+
+
+def flatten(tree: dict, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` → ``{"a.b": 1}`` (lists kept as values)."""
+    out = {}
+    for k, v in tree.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
