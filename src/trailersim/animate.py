@@ -77,7 +77,12 @@ def tracks_from_results(results, every: int = 10) -> list[Track]:
         results = {results.vehicle: results}
     return [Track(name, r.t[::every], r.q[::every, :4], r.q_ref[::every, :2],
                   float(r.scenario.params.d), _geometry(r.scenario))
-            for name, r in results.items()]
+            for name, r in sorted(results.items(), key=lambda kv: _order(kv[0]))]
+
+
+def _order(name: str):
+    """Panels from left to right: the passive vehicle before the others (the comparison)."""
+    return (name != "passive", name)
 
 
 def tracks_from_folder(folder) -> list[Track]:
@@ -89,7 +94,7 @@ def tracks_from_folder(folder) -> list[Track]:
     if f.kind == "study":
         raise FolderError(f"{str(f.path)!r}: is a study folder; animate one run of it "
                           "('trailersim run') or the paper's experiment")
-    names = sorted(f.series, key=lambda n: (n != "passive", n))
+    names = sorted(f.series, key=_order)
     tracks = []
     for name in names:
         s, sc = f.series[name], f.scenarios[name]

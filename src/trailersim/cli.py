@@ -75,9 +75,11 @@ def main() -> None:
 @click.option("--duration", type=Seconds(), default=80.0,
               show_default=True, help="Simulated time [s] (the paper: 80).")
 @click.option("--no-figures", is_flag=True, help="Skip Figs. 5–12.")
+@click.option("--animate", "animation", is_flag=True,
+              help="Also write animation.mp4 and animation.gif (passive and active side by side).")
 @click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
 def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_figures: bool,
-          force: bool) -> None:
+          animation: bool, force: bool) -> None:
     """Run the paper's experiment (Section 6) for both vehicles and print Tables 4 and 5."""
     from trailersim.paper import format_tables, run_paper
     from trailersim.report import check_out_dir, run_record, write_run
@@ -100,7 +102,7 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
     click.echo(format_tables(metrics))
     try:
         paths = write_run(out, {"active": run.active, "passive": run.passive}, metrics,
-                          figures=None if no_figures else "paper")
+                          figures=None if no_figures else "paper", animation=animation)
     except TrailersimError as exc:
         fail(str(exc))
     except OSError as exc:  # the disk filled, the folder was removed meanwhile ...
@@ -234,9 +236,12 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> 
 
 def _register_study_commands() -> None:
     from trailersim.cli_study import run, sweep
+    from trailersim.cli_view import animate, report
 
     main.add_command(run)
     main.add_command(sweep)
+    main.add_command(animate)
+    main.add_command(report)
 
 
 _register_study_commands()

@@ -115,9 +115,11 @@ def _get(metrics: dict, dotted: str):
 @click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Simulated time [s], overriding the file's.")
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
+@click.option("--animate", "animation", is_flag=True,
+              help="Also write animation.mp4 and animation.gif.")
 @click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
 def run(scenario_path: Path, out: Path | None, duration: float | None, no_figures: bool,
-        force: bool) -> None:
+        animation: bool, force: bool) -> None:
     """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
     from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.report import check_out_dir, run_record, write_run
@@ -153,7 +155,8 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
         if value is not None:
             click.echo(f"  {label:<66} {value:10.4g}")
     dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks completion)
-    paths = write_run(out, {name: result}, metrics, figures=None if no_figures else "generic")
+    paths = write_run(out, {name: result}, metrics, figures=None if no_figures else "generic",
+                      animation=animation)
     click.echo(f"\nsimulated {scenario.duration:g} s in {compute:.1f} s; wrote {len(paths) + 1} "
                f"files to {out}/")
     if not result.ok:

@@ -29,7 +29,7 @@ from trailersim.errors import TrailersimError
 
 __all__ = ["OutputExistsError", "MANIFEST", "check_out_dir", "prepare_out_dir",
            "prepare_out_file", "finish_out_dir", "release_out_dir", "writing", "write_run",
-           "run_record"]
+           "run_record", "record_files"]
 
 #: The manifest of an output folder (hidden: not counted as the folder's content).
 MANIFEST = ".trailersim-files.json"
@@ -283,7 +283,22 @@ def writing(out, write: Callable[[], list[Path]]) -> list[Path]:
     return paths
 
 
-def write_run(out, results: dict, metrics: dict, figures: str | None = "generic") -> list[Path]:
+def record_files(out, paths) -> None:
+    """Add files written into a claimed folder after its run (an animation, a report) to its
+    manifest, so that a forced different run removes them with the rest (no manifest: nothing
+    to do)."""
+    out = Path(out)
+    data = _raw_manifest(out)
+    if data is None or "run" not in data:
+        return
+    names = {Path(p).name for p in paths if Path(p).parent.resolve() == out.resolve()}
+    files = data.get("files") if isinstance(data.get("files"), list) else []
+    data["files"] = sorted(set(files) | {n for n in names if _plain_name(n)})
+    _write_manifest(out, data)
+
+
+def write_run(out, results: dict, metrics: dict, figures: str | None = "generic",
+              animation: bool = False) -> list[Path]:
     """Write the outputs of one or more simulations into ``out`` (claimed by
     :func:`check_out_dir`).
 
@@ -324,6 +339,10 @@ def write_run(out, results: dict, metrics: dict, figures: str | None = "generic"
 
             for name, res in results.items():
                 paths += run_figures(res, out, prefix=name)
+        if animation:
+            from trailersim.animate import ANIMATION_FILES, animate
+
+            paths += animate(results, out / ANIMATION_FILES[0])
         paths.append(atomic_write_json(out / "metrics.json", metrics))
         return paths
 
