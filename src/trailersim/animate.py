@@ -125,6 +125,18 @@ def _limits(tracks):
     return lo - pad, hi + pad
 
 
+def _fill(lo, hi, box, width: float, height: float):
+    """Limits around ``lo``–``hi`` with the aspect of the axes ``box`` (figure fraction) of a
+    ``width`` × ``height`` px figure, so that equal scales fill the axes."""
+    ratio = (box.width * width) / (box.height * height)
+    (cx, cy), (dx, dy) = (lo + hi) / 2, hi - lo
+    if dx < dy * ratio:
+        dx = dy * ratio
+    else:
+        dy = dx / ratio
+    return cx - dx / 2, cx + dx / 2, cy - dy / 2, cy + dy / 2
+
+
 class _Scene:
     """The figure and its artists; :meth:`frame` draws one time and returns the RGBA pixels."""
 
@@ -142,14 +154,15 @@ class _Scene:
         fig = Figure(figsize=(w / _DPI, h / _DPI), dpi=_DPI)
         self.canvas = FigureCanvasAgg(fig)
         grid = fig.add_gridspec(2, n, height_ratios=(4.2, 1.0), left=0.09 / n * 1.3,
-                                right=1 - 0.02, bottom=0.09, top=0.94, wspace=0.25, hspace=0.25)
+                                right=1 - 0.02, bottom=0.08, top=0.91, wspace=0.25, hspace=0.25)
         lo, hi = _limits(tracks)
         self.panels = []
         with matplotlib.rc_context({"font.size": 8}):
             for i, tr in enumerate(tracks):
                 ax = fig.add_subplot(grid[0, i])
-                ax.set_xlim(lo[0], hi[0])
-                ax.set_ylim(lo[1], hi[1])
+                x0, x1, y0, y1 = _fill(lo, hi, ax.get_position(), w, h)
+                ax.set_xlim(x0, x1)
+                ax.set_ylim(y0, y1)
                 ax.set_aspect("equal", adjustable="box")
                 ax.grid(True, alpha=0.25)
                 ax.set_xlabel("x [m]", labelpad=1)
@@ -180,13 +193,13 @@ class _Scene:
                                         facecolors=colors, edgecolors="k", lw=0.5, zorder=4)
                 ax.add_collection(bodies)
                 # above the axes (never under the envelope): static labels, animated numbers
-                ax.text(0.0, 1.015, f"{tr.name} articulation" if tr.name in (
+                ax.text(0.0, 1.075, f"{tr.name} articulation" if tr.name in (
                     "active", "passive") else tr.name, transform=ax.transAxes, ha="left",
                     va="bottom", fontsize=9, fontweight="bold")
-                for x, label in ((0.56, "t ="), (0.86, "φ − θ =")):
+                for x, label in ((0.07, "t ="), (0.50, "φ − θ =")):
                     ax.text(x, 1.015, label, transform=ax.transAxes, ha="right", va="bottom")
                 stamp = [ax.text(x, 1.015, "", transform=ax.transAxes, ha="left",
-                                 va="bottom", animated=True) for x in (0.575, 0.875)]
+                                 va="bottom", animated=True) for x in (0.085, 0.515)]
                 cursor, = hx.plot([], [], "o", color="tab:red", ms=4, animated=True)
                 ax.legend(handles=[ref, trail_p, trail_k], loc="lower right", fontsize=7,
                           framealpha=0.85)
@@ -213,7 +226,7 @@ class _Scene:
         prev = self.last_t if self.last_t is not None else t
         for tr, pan in zip(self.tracks, self.panels):
             sel = (tr.t > prev) & (tr.t <= t) if self.last_t is not None else tr.t <= t
-            times = np.concatenate([tr.t[sel][::2], [min(t, tr.t[-1])]])
+            times = np.concatenate([tr.t[sel], [min(t, tr.t[-1])]])
             qs = np.column_stack([np.interp(times, tr.t, tr.q[:, j]) for j in range(4)])
             outl = vehicle_outlines(qs, tr.d, tr.geometry)
             env = pan["env"]

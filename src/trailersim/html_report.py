@@ -405,8 +405,11 @@ def _study_page(f: RunFolder) -> str:
             else:
                 cells.append(_cell(key, _number(r[c])))
         rows.append((r["metric"] in metrics, cells))
-    rows = [c for _, c in sorted(rows, key=lambda x: not x[0])]  # the study's metrics first
-    summary_html = _table(["metric"] + stats, rows)
+    main = [c for first, c in rows if first]  # the study's metrics; the others folded
+    rest = [c for first, c in rows if not first]
+    summary_html = _table(["metric"] + stats, main) + (
+        f"<details><summary>every other measure ({len(rest)})</summary>"
+        + _table(["metric"] + stats, rest) + "</details>" if rest else "")
 
     dist = ""
     if metrics and not ok.empty:
