@@ -317,7 +317,7 @@ def _page(title: str, subtitle: str, nav: list[tuple[str, str]], sections: list[
             '<link rel="icon" href="data:,">'
             f"<title>{_esc(title)}</title><style>{_CSS}</style></head><body>"
             f"<h1>{_esc(title)}</h1><p class=\"meta\">{subtitle}</p><nav>{links}</nav>"
-            + "".join(sections) + "</body></html>\n")
+            + "".join(f"<section>{s}</section>" for s in sections if s) + "</body></html>\n")
 
 
 def _run_page(f: RunFolder) -> str:
