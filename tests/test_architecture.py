@@ -82,3 +82,20 @@ def test_no_module_outside_the_models_branches_on_a_vehicle_name():
 def test_the_code_cites_no_document_outside_the_repository():
     bad = [f"{p.relative_to(SRC)}" for p, _ in _modules() if re.search(r"\bSPEC\b", p.read_text())]
     assert not bad, bad
+
+
+def test_matplotlib_is_imported_by_the_drawing_modules_only_and_inside_functions():
+    """Importing trailersim never pulls in matplotlib; plotting and animate import it lazily."""
+    bad = []
+    for path, parts in _modules():
+        tree = ast.parse(path.read_text())
+        top = {id(n) for n in tree.body}
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if not any(n.split(".")[0] == "matplotlib" for n in names):
+                continue
+            where = "/".join(parts)
+            if where not in ("plotting", "animate") or id(node) in top:
+                bad.append(f"{where}.py:{node.lineno}")
+    assert not bad, bad

@@ -160,3 +160,11 @@ def test_a_forced_different_run_removes_the_old_animation_and_report(view_folder
     assert forced.exit_code == 0, forced.output
     names = {p.name for p in out.iterdir()}
     assert not {"animation.mp4", "animation.gif", "report.html", "scenario.toml"} & names
+
+
+def test_the_paper_panels_read_passive_then_active(view_folders):
+    from trailersim.animate import tracks_from_folder
+
+    tracks = tracks_from_folder(view_folders["paper"])
+    assert [(t.name, t.steered_trailer) for t in tracks] == [("passive", False), ("active", True)]
+    assert tracks[0].t[-1] == pytest.approx(3.0) and tracks[0].q.shape[1] == 4

@@ -54,6 +54,9 @@ class Track:
     d : float
         Hitch length P → K [m].
     geometry : VehicleGeometry
+    steered_trailer : bool
+        The vehicle's hitch is driven (``model.steered_trailer``); unsteered ones are drawn
+        first (on the left: the comparison reads passive → active).
     """
 
     name: str
@@ -62,6 +65,7 @@ class Track:
     ref: np.ndarray
     d: float
     geometry: object
+    steered_trailer: bool = True
 
 
 def _geometry(scenario):
@@ -75,14 +79,10 @@ def tracks_from_results(results, every: int = 10) -> list[Track]:
     (every ``every``-th plant step, as the CSV files hold)."""
     if not isinstance(results, dict):
         results = {results.vehicle: results}
-    return [Track(name, r.t[::every], r.q[::every, :4], r.q_ref[::every, :2],
-                  float(r.scenario.params.d), _geometry(r.scenario))
-            for name, r in sorted(results.items(), key=lambda kv: _order(kv[0]))]
-
-
-def _order(name: str):
-    """Panels from left to right: the passive vehicle before the others (the comparison)."""
-    return (name != "passive", name)
+    tracks = [Track(name, r.t[::every], r.q[::every, :4], r.q_ref[::every, :2],
+                    float(r.scenario.params.d), _geometry(r.scenario),
+                    bool(r.model.steered_trailer)) for name, r in results.items()]
+    return sorted(tracks, key=lambda tr: tr.steered_trailer)  # stable: given order otherwise
 
 
 def tracks_from_folder(folder) -> list[Track]:
@@ -94,15 +94,14 @@ def tracks_from_folder(folder) -> list[Track]:
     if f.kind == "study":
         raise FolderError(f"{str(f.path)!r}: is a study folder; animate one run of it "
                           "('trailersim run') or the paper's experiment")
-    names = sorted(f.series, key=_order)
     tracks = []
-    for name in names:
-        s, sc = f.series[name], f.scenarios[name]
+    for name, s in f.series.items():
+        sc = f.scenarios[name]
         tracks.append(Track(name, s["t"], np.column_stack([s["x1"], s["y1"], s["phi"],
                                                            s["theta"]]),
                             np.column_stack([s["xr"], s["yr"]]), float(sc.params.d),
-                            _geometry(sc)))
-    return tracks
+                            _geometry(sc), bool(sc.model.steered_trailer)))
+    return sorted(tracks, key=lambda tr: tr.steered_trailer)
 
 
 def _frame_times(tracks, fps: float) -> np.ndarray:
@@ -369,10 +368,13 @@ def animate(source, out=None, fps: float = 10.0, gif: bool = True) -> list[Path]
 
     Examples
     --------
-    >>> import trailersim as ts                      # doctest: +SKIP
-    >>> res = ts.simulate(ts.Scenario.paper(duration=10))
-    >>> animate(res, "run.mp4")
-    [PosixPath('run.mp4'), PosixPath('run.gif')]
+    >>> import pathlib, shutil, tempfile
+    >>> import trailersim as ts
+    >>> res = ts.simulate(ts.Scenario.paper(duration=1.0))
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> [p.name for p in animate(res, folder / "run.mp4")]
+    ['run.mp4', 'run.gif']
+    >>> shutil.rmtree(folder)
     """
     if isinstance(source, (str, os.PathLike)):
         tracks = tracks_from_folder(source)

@@ -286,18 +286,23 @@ def _figures(f: RunFolder, names: dict) -> str:
 
 
 def _versions(record: dict, timings) -> str:
-    import matplotlib
-    import plotly
+    from importlib.metadata import PackageNotFoundError, version
 
     from trailersim import __version__
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "not installed"
 
     rows = [[_td(k, True), _td(_fmt(v), True)] for k, v in (record or {}).items()]
     rows += [[_td(f"compute time {k} [s]", True), _cell(f"compute_time_s.{k}", v)]
              for k, v in (timings or {}).items()] if isinstance(timings, dict) else []
     rows += [[_td(k, True), _td(v, True)] for k, v in (
         ("report written by trailersim", __version__), ("Python", platform.python_version()),
-        ("NumPy", np.__version__), ("matplotlib", matplotlib.__version__),
-        ("plotly", plotly.__version__), ("machine", f"{platform.system()} "
+        ("NumPy", np.__version__), ("matplotlib", installed("matplotlib")),
+        ("plotly", installed("plotly")), ("machine", f"{platform.system()} "
                                                     f"{platform.machine()}"))]
     return _table(["", ""], rows)
 
