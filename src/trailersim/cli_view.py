@@ -7,6 +7,7 @@ the work, every file is written atomically, bad input is one line (exit status 2
 
 from __future__ import annotations
 
+import subprocess
 import time
 from pathlib import Path
 
@@ -38,7 +39,14 @@ def _animate_folder(run_dir: Path, out: Path, fps: float) -> list[Path]:
     from trailersim.report import record_files
 
     t0 = time.perf_counter()
-    paths = make(run_dir, out, fps=fps)
+    try:
+        paths = make(run_dir, out, fps=fps)
+    except (OSError, subprocess.CalledProcessError) as exc:  # disk full, ffmpeg refused
+        detail = getattr(exc, "stderr", None) or exc
+        if isinstance(detail, bytes):
+            detail = detail.decode(errors="replace")
+        raise TrailersimError(f"--out {str(out)!r}: writing the animation failed ({detail}); "
+                              "nothing was left half-written") from None
     record_files(run_dir, paths)
     click.echo(f"wrote {', '.join(str(p) for p in paths)} in {time.perf_counter() - t0:.1f} s")
     return paths
