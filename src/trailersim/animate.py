@@ -32,6 +32,9 @@ ANIMATION_FILES = ("animation.mp4", "animation.gif")
 _DPI = 80
 _PANEL_PX = (448, 496)  # width, height of one panel [px]: multiples of 16 (H.264 macroblocks)
 _GIF_FPS = 5
+#: Around the footprints added at a frame, the lines are drawn again within this margin [m]
+#: (longer than a sample's step, so a segment crossing a footprint's edge is redrawn whole).
+_REDRAW_MARGIN = 0.02
 #: Colours of the envelope swept by each body.
 _ENVELOPE = {"tractor": "#f7c9c4", "trailer": "#c9d6ea"}
 _GIF_PANEL_WIDTH = 280
@@ -178,8 +181,8 @@ class _Scene:
                 hx.grid(True, alpha=0.25)
                 env = PolyCollection([], animated=True, lw=0, zorder=1)
                 ax.add_collection(env)
-                ref, = ax.plot([], [], color="tab:blue", ls="-.", lw=0.9, animated=True,
-                               label="reference path of P")
+                ref, = ax.plot(tr.ref[:, 0], tr.ref[:, 1], color="tab:blue", ls="-.",
+                               lw=0.9, label="reference path of P")  # in the background
                 trail_p, = ax.plot([], [], color="tab:red", lw=0.9, animated=True,
                                    label="tractor P")
                 trail_k, = ax.plot([], [], color="k", lw=0.9, animated=True, label="trailer K")
@@ -205,7 +208,9 @@ class _Scene:
                 self.panels.append({"ax": ax, "hx": hx, "env": env, "ref": ref,
                                     "trail_p": trail_p, "trail_k": trail_k, "link": link,
                                     "bodies": bodies, "names": names, "stamp": stamp,
-                                    "cursor": cursor, "hitch": hitch})
+                                    "cursor": cursor, "hitch": hitch,
+                                    "k": tr.q[:, :2] - tr.d * np.column_stack(
+                                        [np.cos(tr.q[:, 3]), np.sin(tr.q[:, 3])])})
         self.fig = fig
         self.canvas.draw()
         self.background = self.canvas.copy_from_bbox(fig.bbox)
@@ -216,14 +221,21 @@ class _Scene:
         return q, t <= tr.t[-1] + 1e-9
 
     def frame(self, t: float) -> memoryview:
-        """Draw time ``t`` [s] (times must not decrease between calls); the RGBA pixels."""
+        """Draw time ``t`` [s] (times must not decrease between calls); the RGBA pixels.
+
+        The background accumulates: the bodies' footprints since the previous frame, then —
+        within the box those footprints cover — the reference path and the trails again, so
+        that they stay on top of the envelope. Only the bodies, the link and the texts are
+        drawn afresh on every frame.
+        """
         from trailersim.geometry import vehicle_outlines
 
         canvas = self.canvas
         canvas.restore_region(self.background)
-        # the footprints of the bodies since the last frame, added to the background
         prev = self.last_t if self.last_t is not None else t
+        states = []
         for tr, pan in zip(self.tracks, self.panels):
+            ax = pan["ax"]
             sel = (tr.t > prev) & (tr.t <= t) if self.last_t is not None else tr.t <= t
             times = np.concatenate([tr.t[sel], [min(t, tr.t[-1])]])
             qs = np.column_stack([np.interp(times, tr.t, tr.q[:, j]) for j in range(4)])
@@ -232,23 +244,30 @@ class _Scene:
             env.set_verts(list(outl["tractor"]) + list(outl["trailer"]))
             env.set_facecolor([_ENVELOPE["tractor"]] * len(times)
                               + [_ENVELOPE["trailer"]] * len(times))
-            pan["ax"].draw_artist(env)
+            ax.draw_artist(env)
+            corners = np.concatenate([outl["tractor"].reshape(-1, 2),
+                                      outl["trailer"].reshape(-1, 2)])
+            lo, hi = corners.min(axis=0) - _REDRAW_MARGIN, corners.max(axis=0) + _REDRAW_MARGIN
+            q, running = self._state(tr, t)
+            k_now = q[:2] - tr.d * np.array([np.cos(q[3]), np.sin(q[3])])
+            upto = int(np.searchsorted(tr.t, t, side="right"))
+            for line, xy in ((pan["ref"], tr.ref),
+                             (pan["trail_p"], np.vstack([tr.q[:upto, :2], q[:2]])),
+                             (pan["trail_k"], np.vstack([pan["k"][:upto], k_now]))):
+                inside = np.all((xy >= lo) & (xy <= hi), axis=1)
+                idx = np.flatnonzero(inside)
+                if idx.size:
+                    part = np.where(inside[idx[0]: idx[-1] + 1, None],
+                                    xy[idx[0]: idx[-1] + 1], np.nan)
+                    line.set_data(part[:, 0], part[:, 1])
+                    ax.draw_artist(line)
+            states.append((q, running, k_now))
         self.background = canvas.copy_from_bbox(self.fig.bbox)
         self.last_t = t
-        for tr, pan in zip(self.tracks, self.panels):
+        for tr, pan, (q, running, k_now) in zip(self.tracks, self.panels, states):
             ax = pan["ax"]
-            q, running = self._state(tr, t)
-            upto = int(np.searchsorted(tr.t, t, side="right"))
-            pan["ref"].set_data(tr.ref[::4, 0], tr.ref[::4, 1])
-            past = tr.q[:upto:2]
-            pan["trail_p"].set_data(np.append(past[:, 0], q[0]), np.append(past[:, 1], q[1]))
-            kx = past[:, 0] - tr.d * np.cos(past[:, 3])
-            ky = past[:, 1] - tr.d * np.sin(past[:, 3])
-            k_now = (q[0] - tr.d * np.cos(q[3]), q[1] - tr.d * np.sin(q[3]))
-            pan["trail_k"].set_data(np.append(kx, k_now[0]), np.append(ky, k_now[1]))
             pan["link"].set_data([q[0], k_now[0]], [q[1], k_now[1]])
-            for artist in (pan["ref"], pan["trail_p"], pan["trail_k"], pan["link"]):
-                ax.draw_artist(artist)
+            ax.draw_artist(pan["link"])
             outl = vehicle_outlines(q, tr.d, tr.geometry)
             pan["bodies"].set_verts([outl[n] for n in pan["names"]])
             ax.draw_artist(pan["bodies"])
