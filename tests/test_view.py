@@ -168,3 +168,44 @@ def test_the_paper_panels_read_passive_then_active(view_folders):
     tracks = tracks_from_folder(view_folders["paper"])
     assert [(t.name, t.steered_trailer) for t in tracks] == [("passive", False), ("active", True)]
     assert tracks[0].t[-1] == pytest.approx(3.0) and tracks[0].q.shape[1] == 4
+
+
+def test_swept_path_and_site_results_get_their_section_when_present(view_folders, tmp_path):
+    """The swept-path analysis and the site check write ``swept.*`` / ``site.*`` keys into
+    metrics.json; the report shows every one of them, per vehicle for the paper."""
+    import shutil
+
+    from trailersim.html_report import build_report
+
+    for kind in ("run", "paper"):
+        out = tmp_path / kind
+        shutil.copytree(view_folders[kind], out)
+        assert 'id="spatial"' not in (out / "report.html").read_text()
+        m = json.loads((out / "metrics.json").read_text())
+        extra = {"swept": {"body_envelope_width_m": 0.25, "wheels": {"left_offtrack_m": 0.01}},
+                 "site": {"min_clearance_m": 0.05, "conflicts": 0}}
+        for scope in (("active", "passive") if kind == "paper" else (None,)):
+            (m[scope] if scope else m).update(extra)
+        (out / "metrics.json").write_text(json.dumps(m))
+        html = build_report(out)
+        assert 'id="spatial"' in html
+        numbers = _numbers(html)
+        prefix = "active." if kind == "paper" else ""
+        assert numbers[f"{prefix}swept.wheels.left_offtrack_m"] == 0.01
+        assert numbers[f"{prefix}site.min_clearance_m"] == 0.05
+        for key, value in numbers.items():
+            assert value == _get(m, key), key
+
+
+def test_a_folder_with_only_a_gif_shows_the_gif(view_folders, tmp_path):
+    import shutil
+
+    from trailersim.html_report import build_report
+
+    out = tmp_path / "run"
+    shutil.copytree(view_folders["run"], out)
+    (out / "animation.mp4").unlink()
+    html = build_report(out)
+    assert '<img id="animation"' in html and "data:image/gif;base64," in html
+    (out / "animation.gif").unlink()
+    assert "trailersim animate" in build_report(out) and 'id="animation"' not in build_report(out)
