@@ -90,8 +90,7 @@ def _id(key: str) -> str:
 
 def _cell(key: str, value, prefix: str = "m-") -> str:
     """A cell holding one number of the record, with its id, key and exact value."""
-    data = json.dumps(value) if isinstance(value, (int, float, bool)) or value is None else (
-        _esc(json.dumps(value)))
+    data = json.dumps(value)  # the exact value (floats round-trip), escaped once below
     ident = prefix + _id(key)[2:]
     return (f'<td id="{_esc(ident)}" data-key="{_esc(key)}" data-value="{_esc(data)}">'
             f"{_esc(_fmt(value))}</td>")
