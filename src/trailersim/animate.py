@@ -351,8 +351,11 @@ def render(tracks, mp4, gif=None, fps: float = 10.0) -> list[Path]:
                 width = _GIF_PANEL_WIDTH * len(tracks)
                 subprocess.run(
                     [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(mp4),
-                     "-vf", f"fps={min(fps, _GIF_FPS):g},scale={width}:-1:flags=lanczos,"
-                            "split[a][b];[a]palettegen=max_colors=64[p];[b][p]paletteuse",
+                     # flat colours: a 64-colour palette of the frames' differences, no
+                     # dithering (half the time of lanczos + dithering, a smaller file)
+                     "-vf", f"fps={min(fps, _GIF_FPS):g},scale={width}:-1:flags=bilinear,"
+                            "split[a][b];[a]palettegen=max_colors=64:stats_mode=diff[p];"
+                            "[b][p]paletteuse=dither=none",
                      "-f", "gif", str(gtmp)], check=True, capture_output=True)
                 os.replace(gtmp, gif)
             finally:
