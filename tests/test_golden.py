@@ -1,5 +1,6 @@
-"""The paper experiment's numbers are the floor: every index of ``metrics.json`` (seed 0) equals
-the stored golden file to 1e-9 relative (``tests/golden/make_paper_golden.py`` regenerates it)."""
+"""The paper experiment's numbers are the floor: every index of the stored golden file is in
+``metrics.json`` (seed 0) and equal to 1e-9 relative (``tests/golden/make_paper_golden.py``
+regenerates it). Keys added since (``swept.*``) are allowed: they add measures, they move none."""
 
 from __future__ import annotations
 
@@ -44,7 +45,8 @@ def test_paper_metrics_equal_the_golden_file(computed):
     golden = json.loads((HERE / "paper_metrics_seed0.json").read_text())
     want = dict(_leaves(golden))
     got = dict(_leaves(computed))
-    assert set(got) == set(want), set(got) ^ set(want)
+    missing = set(want) - set(got)
+    assert not missing, sorted(missing)
     assert len(want) > 150  # every index, both vehicles, both readings
     for key, w in want.items():
         g = got[key]
@@ -52,3 +54,10 @@ def test_paper_metrics_equal_the_golden_file(computed):
             assert math.isclose(g, w, rel_tol=1e-9, abs_tol=1e-12), (key, g, w)
         else:
             assert g == w, (key, g, w)
+
+
+def test_the_new_keys_are_only_added(computed):
+    """The keys beyond the golden file are the swept-path analysis's, nothing else."""
+    golden = json.loads((HERE / "paper_metrics_seed0.json").read_text())
+    extra = set(dict(_leaves(computed))) - set(dict(_leaves(golden)))
+    assert extra and all(k.split(".")[1] == "swept" for k in extra), sorted(extra)[:5]

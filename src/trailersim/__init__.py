@@ -27,10 +27,12 @@ from trailersim.errors import (
     TrailersimWarning,
 )
 from trailersim.faults import Faults
+from trailersim.geometry import VehicleGeometry, vehicle_outlines
 from trailersim.model import ActiveVehicle, PassiveVehicle, VehicleModel, register_vehicle, rk4_step
 from trailersim.params import VehicleParams
 from trailersim.reference import ReferenceState, ReferenceTrajectory
 from trailersim.sim import Scenario, SimulationResult, Status, simulate
+from trailersim.site import Obstacle, Site
 
 
 def __getattr__(name: str):
@@ -39,6 +41,10 @@ def __getattr__(name: str):
         from trailersim.files import load_scenario
 
         return load_scenario
+    if name == "swept_path":  # shapely loads on first use
+        from trailersim.swept import swept_path
+
+        return swept_path
     if name in ("load_study", "run_study"):
         from trailersim import batch
 
@@ -53,6 +59,11 @@ __all__ = [
     "run_study",
     "paths",
     "VehicleParams",
+    "VehicleGeometry",
+    "vehicle_outlines",
+    "Site",
+    "Obstacle",
+    "swept_path",
     "VehicleModel",
     "register_vehicle",
     "ActiveVehicle",

@@ -21,9 +21,9 @@ passive vehicle ``w2`` is the trailer's actual yaw rate ``θ̇ = v sin(φ − θ
 
 Beyond the paper: RMS, largest and final-window errors, the hitch-angle error, the trailer's
 largest distance from the reference path, the swept-path width, peak torques, the MPC's
-largest ``|ū|`` and ``|Δū|``, QP statistics, and — for the passive trailer — the errors against
+largest ``|ū|`` and ``|Δū|``, QP statistics, — for the passive trailer — the errors against
 its natural reference (the trailer a passive hitch drags behind a tractor that follows P_r
-exactly, docs/model.md §10.5).
+exactly, docs/model.md §10.5), and the swept-path and site results (docs/swept_path.md).
 """
 
 from __future__ import annotations
@@ -117,7 +117,8 @@ def path_offsets(path_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
 _OFFSET_STRIDE = 10
 
 
-def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0) -> dict:
+def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
+                    swept: bool = True) -> dict:
     """Metrics of one run.
 
     Parameters
@@ -131,6 +132,10 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
         result then has ``after_transient_from_s = 0`` and a ``notes`` entry saying so.
     final_window : float
         Length [s] of the final window over which ``final_window_rms`` is taken.
+    swept : bool
+        Add the swept-path analysis (``swept``, :func:`trailersim.swept.swept_path` from the
+        transient on, about 0.3 s for the paper's run) and, when the scenario has a site, its
+        clearance over the whole run (``site``, :mod:`trailersim.clearance`).
 
     Returns
     -------
@@ -141,8 +146,11 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
         ``max_trailer_offset_m``, ``max_tractor_offset_m``; ``max_abs_ubar``, ``max_abs_dubar``,
         ``peak_torque_Nm`` (one number per input); ``qp``: ``{solves, failures, fallbacks,
         median_solve_us, p99_solve_us, max_iterations, max_slack}``; for the passive vehicle
-        ``natural``: the trailer errors against its natural reference; and ``status``,
-        ``duration_s``, ``transient_s``.
+        ``natural``: the trailer errors against its natural reference; ``swept``: flat numbers
+        of :meth:`trailersim.swept.SweptPath.metrics` (docs/swept_path.md §4); with a site,
+        ``site``: flat numbers and the ``conflicts`` list of
+        :meth:`trailersim.clearance.Clearance.metrics`; and ``status``, ``duration_s``,
+        ``transient_s``.
     """
     t = result.t
     e = error_signals(result)
@@ -217,4 +225,21 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0)
             nat[name] = a
         nat["final_window_rms_theta"] = float(np.sqrt(np.mean(eth[fw] ** 2)))
         out["natural"] = nat
+    if swept:
+        _add_swept(out, result, 0.0 if short else float(transient))
     return out
+
+
+def _add_swept(out: dict, result, start: float) -> None:
+    """The ``swept`` and ``site`` entries (docs/swept_path.md §4); a note instead when the run's
+    configurations are not all finite (a run ended by NaN)."""
+    if not np.all(np.isfinite(result.q[:, :4])) or result.t.size < 2:
+        out.setdefault("notes", []).append(
+            "no swept-path analysis: the run's configurations are not all finite")
+        return
+    from trailersim.swept import swept_path
+
+    sp = swept_path(result, start=start)
+    out["swept"] = sp.metrics()
+    if sp.clearance is not None:
+        out["site"] = sp.clearance.metrics(result.scenario.site)

@@ -38,6 +38,8 @@ def _flatten(d: Mapping, prefix: str = "") -> Iterator[tuple[str, Any]]:
         if isinstance(v, Mapping):
             yield from _flatten(v, key + ".")
         elif isinstance(v, (list, tuple)):
+            if any(isinstance(x, Mapping) for x in v):
+                continue  # a list of records (site.conflicts): in metrics.json, not the table
             for i, x in enumerate(v):
                 yield f"{key}.{i}", x
         else:

@@ -66,7 +66,27 @@ def _metric_names() -> frozenset[str]:
     names |= {f"natural.{a}.{k}" for a in ("signed_area", "iae") for k in ("x2", "y2", "theta",
                                                                              "er")}
     names.add("natural.final_window_rms_theta")
+    names |= _swept_names()
     return frozenset(names)
+
+
+def _swept_names() -> set[str]:
+    """The ``swept.*`` and ``site.*`` columns (docs/swept_path.md §4), for both layouts of the
+    trailer's wheels (two pairs, or one pair on the axle)."""
+    from trailersim.geometry import OUTLINE_NAMES
+
+    outlines = (*OUTLINE_NAMES, "trailer_wheel_left", "trailer_wheel_right")
+    names = {f"swept.{k}" for k in (
+        "from_s", "samples", "sampling_step_m", "sampling_error_m", "sampling_error_outside_m",
+        "margin_m", "area_m2", "body_area_m2", "clearance_area_m2")}
+    names |= {f"swept.{o}_area_m2" for o in outlines}
+    names |= {f"swept.{p}max_width_{k}" for p in ("", "body_") for k in ("m", "t_s", "x_m", "y_m")}
+    names |= {f"swept.offtracking_{o}_m" for o in outlines if "wheel" in o}
+    names |= {f"site.{k}" for k in (
+        "obstacles", "margin_m", "min_clearance_m", "min_clearance_t_s", "min_clearance_x_m",
+        "min_clearance_y_m", "min_clearance_outline", "min_clearance_obstacle", "conflict_count",
+        "conflict_time_s")}
+    return names
 
 
 #: Names a study's ``[report] metrics`` may use: every metric column of the table.

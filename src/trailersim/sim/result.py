@@ -161,6 +161,12 @@ class SimulationResult:
 
         return compute_metrics(self, **kwargs)
 
+    def swept_path(self, **kwargs):
+        """The swept-path analysis of the run (:func:`trailersim.swept.swept_path`)."""
+        from trailersim.swept import swept_path
+
+        return swept_path(self, **kwargs)
+
     def columns(self) -> dict[str, tuple[np.ndarray, str]]:
         """Named columns with units, for export: ``{name: (array (N,), unit)}``."""
         model = self.model

@@ -13,10 +13,12 @@ from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import Disturbance, PaperDisturbance
 from trailersim.errors import SettingsError
 from trailersim.faults import Faults
+from trailersim.geometry import VehicleGeometry
 from trailersim.model import VEHICLES, VehicleModel, vehicle_model
 from trailersim.params import VehicleParams
 from trailersim.paths import Lotus, Path
 from trailersim.reference import ReferenceTrajectory
+from trailersim.site import Site
 
 __all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIAL_VELOCITIES"]
 
@@ -92,6 +94,15 @@ class Scenario:
     faults : Faults
         Faults to inject (sensor noise and delay, actuator limits, model scaling, QP failures);
         none by default.
+    geometry : VehicleGeometry or None
+        Body and wheel outlines of the plant (docs/swept_path.md); None (the default) takes
+        :meth:`VehicleGeometry.for_params` of ``params``, so it follows changed parameters.
+        Only the swept-path analysis, the site check and the drawings read it: the dynamics
+        use ``params`` alone. :attr:`vehicle_geometry` is the one in force.
+    site : Site or None
+        Walls, racks and keep-out zones around the run (:class:`~trailersim.site.Site`),
+        checked for clearance by the metrics and drawn in the trajectory figures; none by
+        default.
     """
 
     vehicle: str | VehicleModel = "active"
@@ -109,10 +120,20 @@ class Scenario:
     divergence_bound: float = 5.0
     model_params: VehicleParams | None = None
     faults: Faults = field(default_factory=Faults)
+    geometry: VehicleGeometry | None = None
+    site: Site | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.faults, Faults):
             raise SettingsError(f"Scenario.faults = {self.faults!r} is invalid: must be Faults")
+        if self.geometry is not None and not isinstance(self.geometry, VehicleGeometry):
+            raise SettingsError(
+                f"Scenario.geometry = {self.geometry!r} is invalid: must be None (the default "
+                "outlines of params) or a trailersim.geometry.VehicleGeometry")
+        if self.site is not None and not isinstance(self.site, Site):
+            raise SettingsError(
+                f"Scenario.site = {self.site!r} is invalid: must be None or a "
+                "trailersim.site.Site")
         self._resolve_vehicle()
         _choice("planner", self.planner, PLANNERS)
         _choice("initial_velocity", self.initial_velocity, INITIAL_VELOCITIES)
@@ -234,6 +255,13 @@ class Scenario:
     def model(self) -> VehicleModel:
         """The plant's model (``vehicle`` with ``params``)."""
         return vehicle_model(self.vehicle, self.params)
+
+    @property
+    def vehicle_geometry(self) -> VehicleGeometry:
+        """The outlines in force: ``geometry``, or the defaults of ``params``
+        (:meth:`VehicleGeometry.for_params`)."""
+        return self.geometry if self.geometry is not None else VehicleGeometry.for_params(
+            self.params)
 
     @property
     def past_path_end(self) -> float:

@@ -1,0 +1,247 @@
+"""Clearance of a run from its site: the smallest distance between the vehicle's outlines and the
+obstacles, and every conflict, with its time span and place (docs/swept_path.md §3).
+
+Two stages, exact to one recorded plant step. First the convex hulls of each outline between
+consecutive samples of the swept-path rule (:func:`trailersim.swept.sample_indices`) are
+measured against the site: a hull holds the outline at every step of its interval (to the
+rule's sub-millimetre error), so its distance bounds the interval's clearance from below. Then
+the outline is placed at every recorded step of the intervals that matter — those whose bound is
+below the smallest clearance found so far, and those within the margin of an obstacle — and
+measured exactly. A *conflict* is a run of consecutive steps at which an outline overlaps an
+obstacle (its interior: touching is not a conflict) or, with a margin, comes closer than it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from trailersim.geometry import vehicle_outlines
+
+__all__ = ["site_clearance", "Clearance", "Conflict"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Conflict:
+    """One conflict: an outline too close to (or inside) an obstacle over a time span.
+
+    Attributes
+    ----------
+    obstacle, kind : str
+        The obstacle's name and kind.
+    outline : str
+        The vehicle's outline (``"trailer"``, ``"tractor_wheel_left"``, ...).
+    t_start, t_end : float
+        First and last recorded step of the conflict [s].
+    t_worst : float
+        Step of the largest overlap area (of the smallest distance, for a margin conflict
+        without overlap) [s].
+    x, y : float
+        Where [m]: the centroid of the overlap at ``t_worst`` (the outline's point nearest the
+        obstacle, without overlap).
+    overlap_area : float
+        Largest overlap area over the span [m²] (0 for a margin conflict without overlap).
+    """
+
+    obstacle: str
+    kind: str
+    outline: str
+    t_start: float
+    t_end: float
+    t_worst: float
+    x: float
+    y: float
+    overlap_area: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready, with units in the keys."""
+        return {"obstacle": self.obstacle, "kind": self.kind, "outline": self.outline,
+                "t_start_s": self.t_start, "t_end_s": self.t_end, "t_worst_s": self.t_worst,
+                "x_m": self.x, "y_m": self.y, "overlap_area_m2": self.overlap_area}
+
+
+@dataclasses.dataclass(frozen=True)
+class Clearance:
+    """The clearance of a whole run from its site.
+
+    Attributes
+    ----------
+    min_clearance : float
+        Smallest distance between an outline and an obstacle over the run [m] (0 when they
+        overlap).
+    t : float
+        When [s].
+    outline, obstacle : str
+        Which outline and which obstacle.
+    vehicle_point, site_point : tuple of float
+        The nearest points of the two at that time [m].
+    margin : float
+        The margin a conflict is measured against [m].
+    conflicts : tuple of Conflict
+        Every conflict, by start time.
+    """
+
+    min_clearance: float
+    t: float
+    outline: str
+    obstacle: str
+    vehicle_point: tuple
+    site_point: tuple
+    margin: float
+    conflicts: tuple
+
+    @property
+    def conflict_time(self) -> float:
+        """Total time during which some outline is in conflict [s] (spans of different outlines
+        overlapping in time are counted once)."""
+        spans = sorted((c.t_start, c.t_end) for c in self.conflicts)
+        total, cur = 0.0, None
+        for a, b in spans:
+            if cur is None or a > cur[1]:
+                total += 0.0 if cur is None else cur[1] - cur[0]
+                cur = [a, b]
+            else:
+                cur[1] = max(cur[1], b)
+        return total + (cur[1] - cur[0] if cur is not None else 0.0)
+
+    def metrics(self, site) -> dict:
+        """The ``site.*`` keys of the run's metrics (docs/swept_path.md §4)."""
+        return {
+            "obstacles": len(site.obstacles),
+            "margin_m": float(self.margin),
+            "min_clearance_m": float(self.min_clearance),
+            "min_clearance_t_s": float(self.t),
+            "min_clearance_x_m": float(self.vehicle_point[0]),
+            "min_clearance_y_m": float(self.vehicle_point[1]),
+            "min_clearance_outline": self.outline,
+            "min_clearance_obstacle": self.obstacle,
+            "conflict_count": len(self.conflicts),
+            "conflict_time_s": float(self.conflict_time),
+            "conflicts": [c.to_dict() for c in self.conflicts],
+        }
+
+
+def _polygons(q, d, geometry, name):
+    """The outline ``name`` placed at configurations ``q`` (N, 4), as N shapely polygons."""
+    import shapely
+
+    body, local = geometry.local_outlines()[name]
+    if body == "tractor":
+        ox, oy, ang = q[:, 0], q[:, 1], q[:, 2]
+    else:
+        ox, oy, ang = q[:, 0] - d * np.cos(q[:, 3]), q[:, 1] - d * np.sin(q[:, 3]), q[:, 3]
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    xy = np.stack([ox[:, None] + c * local[:, 0] - s * local[:, 1],
+                   oy[:, None] + s * local[:, 0] + c * local[:, 1]], axis=-1)
+    return shapely.polygons(xy)
+
+
+def _in_conflict(polys, obstacle, margin: float) -> np.ndarray:
+    import shapely
+
+    if margin > 0:
+        return shapely.distance(polys, obstacle) < margin
+    return shapely.intersects(polys, obstacle) & ~shapely.touches(polys, obstacle)
+
+
+def site_clearance(result, site, *, margin: float | None = None, samples=None,
+                   corners=None) -> Clearance:
+    """The clearance of ``result``'s run from ``site`` (module docstring).
+
+    Parameters
+    ----------
+    result : SimulationResult
+    site : trailersim.site.Site
+        With at least one obstacle.
+    margin : float, optional
+        Conflict margin [m] (default ``site.margin``).
+    samples, corners : optional
+        The sample indices of :func:`trailersim.swept.sample_indices` and the outlines there
+        (:func:`~trailersim.geometry.vehicle_outlines`), when the caller has them.
+
+    Returns
+    -------
+    Clearance
+    """
+    import shapely
+
+    from trailersim.swept import interval_hulls, sample_indices
+
+    if not site.obstacles:
+        raise ValueError("site_clearance: the site has no obstacles (give at least one)")
+    margin = site.margin if margin is None else float(margin)
+    sc = result.scenario
+    t = np.asarray(result.t, dtype=float)
+    q = np.asarray(result.q, dtype=float)[:, :4]
+    d, geometry = float(sc.params.d), sc.vehicle_geometry
+    if samples is None:
+        samples = sample_indices(q, d, geometry)
+    if corners is None:
+        corners = vehicle_outlines(q[samples], d, geometry)
+    obstacles = site.geometries()
+    union = shapely.union_all(obstacles)
+    shapely.prepare(union)
+    if samples.size == 1:  # a run of one step: one interval of that step
+        samples = np.array([0, 0])
+        corners = {n: np.concatenate([c, c]) for n, c in corners.items()}
+    best = (np.inf, 0, "", None)  # distance, step, outline, polygon
+    found: dict[tuple[str, int], np.ndarray] = {}  # (outline, obstacle) -> conflicting steps
+    for name, c in corners.items():
+        hulls = interval_hulls(c)
+        bound = shapely.distance(hulls, union)
+        order = np.argsort(bound)
+        for j in order:  # exact clearance: intervals whose bound is below the best so far
+            if bound[j] >= best[0]:
+                break
+            rows = np.arange(samples[j], samples[j + 1] + 1)
+            polys = _polygons(q[rows], d, geometry, name)
+            dist = shapely.distance(polys, union)
+            k = int(np.argmin(dist))
+            if dist[k] < best[0]:
+                best = (float(dist[k]), int(rows[k]), name, polys[k])
+        near = np.flatnonzero(bound <= margin)
+        if near.size == 0:
+            continue
+        rows = np.unique(np.concatenate([np.arange(samples[j], samples[j + 1] + 1)
+                                         for j in near]))
+        polys = _polygons(q[rows], d, geometry, name)
+        for oi, obs in enumerate(obstacles):
+            hit = _in_conflict(polys, obs, margin)
+            if hit.any():
+                found[(name, oi)] = (rows[hit], polys[hit])
+    dist, step, name, poly = best
+    line = shapely.shortest_line(poly, union)
+    (vx, vy), (sx, sy) = shapely.get_coordinates(line)
+    near_obs = int(np.argmin(shapely.distance(poly, obstacles)))
+    conflicts = []
+    for (outline, oi), (rows, polys) in found.items():
+        breaks = np.flatnonzero(np.diff(rows) > 1) + 1
+        for part_rows, part_polys in zip(np.split(rows, breaks), np.split(polys, breaks)):
+            conflicts.append(_conflict(site.obstacles[oi], obstacles[oi], outline, t, part_rows,
+                                       part_polys))
+    conflicts.sort(key=lambda c: (c.t_start, c.outline, c.obstacle))
+    return Clearance(min_clearance=dist, t=float(t[step]), outline=name,
+                     obstacle=site.obstacles[near_obs].name, vehicle_point=(float(vx), float(vy)),
+                     site_point=(float(sx), float(sy)), margin=margin, conflicts=tuple(conflicts))
+
+
+def _conflict(obstacle, geom, outline: str, t, rows, polys) -> Conflict:
+    import shapely
+
+    # the largest overlap: every 10th step, then the steps around the best of those
+    coarse = np.arange(0, rows.size, 10)
+    areas = np.zeros(rows.size)
+    areas[coarse] = shapely.area(shapely.intersection(polys[coarse], geom))
+    k0 = int(coarse[np.argmax(areas[coarse])])
+    fine = np.arange(max(k0 - 10, 0), min(k0 + 11, rows.size))
+    areas[fine] = shapely.area(shapely.intersection(polys[fine], geom))
+    if areas.max() > 0:
+        k = int(np.argmax(areas))
+        x, y = shapely.get_coordinates(shapely.centroid(shapely.intersection(polys[k], geom)))[0]
+    else:
+        k = int(np.argmin(shapely.distance(polys, geom)))
+        x, y = shapely.get_coordinates(shapely.shortest_line(polys[k], geom))[0]
+    return Conflict(obstacle=obstacle.name, kind=obstacle.kind, outline=outline,
+                    t_start=float(t[rows[0]]), t_end=float(t[rows[-1]]), t_worst=float(t[rows[k]]),
+                    x=float(x), y=float(y), overlap_area=float(areas[k]))

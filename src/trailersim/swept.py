@@ -1,0 +1,433 @@
+"""Swept-path analysis of a run: the envelope each body and wheel sweeps, its width around the
+reference path, and the off-tracking of the wheels (docs/swept_path.md).
+
+The sampling rule (docs/swept_path.md §2). Of the recorded plant steps, samples are kept so that
+between two consecutive ones no body point moves more than ``step`` (plus one plant step's
+movement; a point at distance ≤ ρ from its body's origin moves at most ``|Δorigin| + ρ |Δψ|``
+per step, and these bounds are summed) and no body turns more than ``max_turn``. Then every
+interval in which a body leaves its chord by more than ``tolerance`` is split at its worst step,
+until none does. Each interval contributes the convex hull of each outline at its two ends
+(``shapely.convex_hull`` of its 8 corners); an outline's envelope is the union of its hulls
+(``shapely.union_all``). The error, for a rigid outline of diameter D:
+
+- *inside* (swept but not covered) ≤ ε, the measured chord deviation
+  (:attr:`SweptPath.sampling_error`): the largest distance, at a recorded step, of a body point
+  from the point ``(1 − λ) A + λ B`` of its chord between the positions A, B at the interval's
+  samples, λ chosen per step (least squares over the body's corners). That distance is a convex
+  function of the point, so its largest value over a body is at a corner of the body's bounding
+  rectangle, and the chord lies in the hull;
+- *outside* (covered but not swept) ≤ ε + Δ D / 4, with Δ the interval's turn: a point
+  ``(1 − μ) g_a p + μ g_b p'`` of the hull is within ``|(R_a − R_b) w| ≤ Δ |p − p'| / 4`` of the
+  point μ of the chord of ``y = (1 − μ) p + μ p'``, and that is within ε of where y passes.
+
+With the defaults (step 20 mm, max_turn 0.03 rad, tolerance 1 mm) and the paper's tractor
+(D = 0.23 m) the envelope is exact to 1 mm inside and 2.8 mm outside.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from trailersim.geometry import vehicle_outlines
+
+__all__ = ["swept_path", "SweptPath", "Width", "sample_indices", "DEFAULT_STEP",
+           "DEFAULT_MAX_TURN", "DEFAULT_TOLERANCE"]
+
+#: Default largest movement of a body point between two samples [m], and largest turn [rad].
+DEFAULT_STEP = 0.02
+DEFAULT_MAX_TURN = 0.03
+#: Default largest chord deviation of a body between two samples [m].
+DEFAULT_TOLERANCE = 0.001
+#: Spacing of the stations along the reference path at which the band width is taken [m], and
+#: the longest boundary segment kept when the envelope is measured [m].
+STATION = 0.05
+_SEGMENT = 0.005
+_BODIES = ("tractor", "trailer")
+
+
+@dataclasses.dataclass(frozen=True)
+class Width:
+    """The largest width of a band around the reference path, and where it occurs.
+
+    Attributes
+    ----------
+    value : float
+        Width across the reference path [m]: the largest left offset of the envelope's boundary
+        minus its largest right offset, among the boundary points whose foot on the path falls
+        at one station (stations every :data:`STATION` m of the reference path).
+    t : float
+        Time at which the reference passes that station [s].
+    x, y : float
+        The station on the reference path [m].
+    """
+
+    value: float
+    t: float
+    x: float
+    y: float
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SweptPath:
+    """Result of :func:`swept_path`. Polygons are ``shapely`` geometries (world frame, m).
+
+    Attributes
+    ----------
+    outlines : dict of str to shapely geometry
+        The envelope of each outline (``"tractor"``, ``"trailer"``, each wheel, names of
+        :func:`trailersim.geometry.vehicle_outlines`).
+    body : shapely geometry
+        The union of the tractor's and the trailer's body envelopes.
+    envelope : shapely geometry
+        The union of every outline's envelope (bodies and wheels).
+    clearance_envelope : shapely geometry
+        ``envelope`` grown by ``margin`` (AutoTURN's clearance envelope); ``envelope`` itself for
+        margin 0.
+    margin : float
+        The clearance margin [m].
+    start : float
+        The envelopes cover the run from this time [s] on.
+    sample_times : ndarray
+        Times of the samples kept by the rule [s].
+    step, max_turn, tolerance : float
+        The sampling rule's parameters [m], [rad], [m].
+    sampling_error : float
+        ε, the measured chord deviation [m]: the envelope misses no swept point by more than
+        this, and covers no point farther than ``ε + max_turn D / 4`` from the swept region
+        (module docstring).
+    width, body_width : Width
+        Largest band width of ``envelope`` and of ``body`` around the reference path.
+    offtracking : dict of str to float
+        For each wheel, its centre's lateral offset from the reference path of P with the
+        largest magnitude [m] (left of travel > 0).
+    clearance : trailersim.clearance.Clearance or None
+        The site check of the whole run (None without a site).
+    """
+
+    outlines: dict
+    body: object
+    envelope: object
+    clearance_envelope: object
+    margin: float
+    start: float
+    sample_times: np.ndarray
+    step: float
+    max_turn: float
+    tolerance: float
+    sampling_error: float
+    width: Width
+    body_width: Width
+    offtracking: dict
+    diameter: float = 0.0
+    clearance: object = None
+
+    @property
+    def outside_error(self) -> float:
+        """Bound of the envelope's outward error [m]: ``ε + max_turn D / 4``, D the largest
+        diameter of an outline."""
+        return float(self.sampling_error + self.max_turn * self.diameter / 4.0)
+
+    @property
+    def area(self) -> float:
+        """Area of ``envelope`` [m²]."""
+        return float(self.envelope.area)
+
+    def metrics(self) -> dict:
+        """Flat numbers, the ``swept.*`` keys of the run's metrics (docs/swept_path.md §4)."""
+        out = {
+            "from_s": float(self.start),
+            "samples": int(self.sample_times.size),
+            "sampling_step_m": float(self.step),
+            "sampling_error_m": float(self.sampling_error),
+            "sampling_error_outside_m": float(self.outside_error),
+            "margin_m": float(self.margin),
+            "area_m2": float(self.envelope.area),
+            "body_area_m2": float(self.body.area),
+            "clearance_area_m2": float(self.clearance_envelope.area),
+        }
+        for name, geom in self.outlines.items():
+            out[f"{name}_area_m2"] = float(geom.area)
+        for prefix, w in (("", self.width), ("body_", self.body_width)):
+            out[f"{prefix}max_width_m"] = w.value
+            out[f"{prefix}max_width_t_s"] = w.t
+            out[f"{prefix}max_width_x_m"] = w.x
+            out[f"{prefix}max_width_y_m"] = w.y
+        for name, off in self.offtracking.items():
+            out[f"offtracking_{name}_m"] = float(off)
+        return out
+
+
+def _radii(local: dict) -> dict[str, float]:
+    """Largest distance of an outline corner from its body's origin, per body [m]."""
+    r = dict.fromkeys(_BODIES, 0.0)
+    for body, corners in local.values():
+        r[body] = max(r[body], float(np.max(np.hypot(corners[:, 0], corners[:, 1]))))
+    return r
+
+
+def _origins(q: np.ndarray, d: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Origin [m] and heading [rad] of each body: P and φ, K = P − d [cos θ, sin θ] and θ."""
+    p = q[:, :2]
+    k = p - d * np.column_stack([np.cos(q[:, 3]), np.sin(q[:, 3])])
+    return {"tractor": (p, q[:, 2]), "trailer": (k, q[:, 3])}
+
+
+def _initial_samples(q, d, geometry, step, max_turn) -> np.ndarray:
+    n = q.shape[0]
+    if n <= 2:
+        return np.arange(n)
+    rho = _radii(geometry.local_outlines())
+    inc = np.zeros(n - 1)
+    for body, (o, ang) in _origins(q, d).items():
+        dpos = np.hypot(*np.diff(o, axis=0).T)
+        dang = np.abs(np.diff(ang))
+        inc = np.maximum(inc, (dpos + rho[body] * dang) / step)
+        inc = np.maximum(inc, dang / max_turn)
+    level = np.floor(np.concatenate([[0.0], np.cumsum(inc)]))
+    sel = np.flatnonzero(np.diff(level) > 0) + 1
+    return np.unique(np.concatenate([[0], sel, [n - 1]]))
+
+
+def _bounding_corners(geometry) -> dict[str, np.ndarray]:
+    """Corners of the bounding rectangle of each body's outlines, in its frame, (4, 2)."""
+    out = {}
+    for body in _BODIES:
+        pts = np.concatenate([c for b, c in geometry.local_outlines().values() if b == body])
+        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+        out[body] = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    return out
+
+
+def _deviation(q, d, corners, rows, i0, i1) -> np.ndarray:
+    """Chord deviation (module docstring) at ``rows`` of intervals ``[i0, i1]`` [m]."""
+    def world(r, body, loc):
+        o, ang = _origins(q[r], d)[body]
+        c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+        return np.stack([o[:, :1] + c * loc[:, 0] - s * loc[:, 1],
+                         o[:, 1:] + s * loc[:, 0] + c * loc[:, 1]], axis=-1)
+
+    dev = np.zeros(rows.size)
+    for body, loc in corners.items():
+        x, a, b = world(rows, body, loc), world(i0, body, loc), world(i1, body, loc)
+        ab = b - a
+        lam = np.sum((x - a) * ab, axis=(1, 2)) / np.maximum(np.sum(ab * ab, axis=(1, 2)),
+                                                             1e-300)
+        lam = np.clip(lam, 0.0, 1.0)[:, None, None]
+        err = x - (a + lam * ab)
+        dev = np.maximum(dev, np.max(np.hypot(err[..., 0], err[..., 1]), axis=1))
+    return dev
+
+
+def sample_indices(q, d: float, geometry, step: float = DEFAULT_STEP,
+                   max_turn: float = DEFAULT_MAX_TURN, tolerance: float = DEFAULT_TOLERANCE,
+                   *, with_error: bool = False):
+    """Indices of the configurations the envelope is built from (the rule of the module
+    docstring).
+
+    Parameters
+    ----------
+    q : ndarray, shape (N, >=4)
+        Configurations ``[x1, y1, φ, θ, ...]`` at the recorded steps.
+    d : float
+        Hitch length [m].
+    geometry : VehicleGeometry
+    step, max_turn, tolerance : float
+        Largest movement [m] and turn [rad] between samples, largest chord deviation [m].
+    with_error : bool
+        Also return the measured chord deviation ε [m].
+
+    Returns
+    -------
+    ndarray of int (and float)
+        Sorted indices, the first and the last included.
+    """
+    q = np.asarray(q, dtype=float)
+    sel = _initial_samples(q, d, geometry, step, max_turn)
+    if q.shape[0] <= 2:
+        return (sel, 0.0) if with_error else sel
+    corners = _bounding_corners(geometry)
+    rows = np.arange(q.shape[0])
+    dev_all = np.zeros(q.shape[0])
+    for _ in range(64):  # every pass splits each interval still above the tolerance
+        j = np.clip(np.searchsorted(sel, rows, side="right") - 1, 0, sel.size - 2)
+        dev = _deviation(q, d, corners, rows, sel[j], sel[j + 1])
+        dev_all[rows] = dev
+        bad = dev > tolerance
+        if not bad.any():
+            break
+        jb, rb, db = j[bad], rows[bad], dev[bad]
+        order = np.lexsort((-db, jb))  # by interval, the worst step first
+        first = np.concatenate([[True], np.diff(jb[order]) > 0])
+        split = np.unique(jb)
+        rows = np.concatenate([np.arange(sel[k], sel[k + 1] + 1) for k in split])
+        sel = np.unique(np.concatenate([sel, rb[order][first]]))
+    else:  # pragma: no cover - a split always reduces an interval to fewer steps
+        raise ValueError("swept_path: the sampling did not reach the tolerance in 64 passes")
+    return (sel, float(dev_all.max())) if with_error else sel
+
+
+def interval_hulls(corners: np.ndarray):
+    """Convex hulls of the outline at consecutive samples: ``corners`` (S, 4, 2) → S − 1
+    polygons (one polygon for S = 1)."""
+    import shapely
+
+    if corners.shape[0] == 1:
+        return shapely.polygons(corners)
+    pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)
+    return shapely.convex_hull(shapely.linestrings(pairs))
+
+
+def _project(path_xy: np.ndarray, points: np.ndarray):
+    """Signed offset (left > 0), station (arc length of the foot) and whether the foot falls
+    inside a segment, for each point against the polyline ``path_xy``."""
+    from scipy.spatial import cKDTree
+
+    seg = np.diff(path_xy, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+    _, idx = cKDTree(path_xy).query(points)
+    best = np.full(points.shape[0], np.inf)
+    off = np.zeros(points.shape[0])
+    sta = np.zeros(points.shape[0])
+    inside = np.zeros(points.shape[0], dtype=bool)
+    for shift in (-1, 0):
+        i0 = np.clip(idx + shift, 0, path_xy.shape[0] - 2)
+        a, ab = path_xy[i0], seg[i0]
+        l2 = np.maximum(seg_len[i0] ** 2, 1e-300)
+        s_raw = np.einsum("ij,ij->i", points - a, ab) / l2
+        s = np.clip(s_raw, 0.0, 1.0)
+        rel = points - (a + s[:, None] * ab)
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        side = np.where(ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0] >= 0, 1.0, -1.0)
+        better = dist < best
+        best[better] = dist[better]
+        off[better] = (side * dist)[better]
+        sta[better] = (cum[i0] + s * seg_len[i0])[better]
+        ends = ((i0 == 0) & (s_raw < 0)) | ((i0 == path_xy.shape[0] - 2) & (s_raw > 1))
+        inside[better] = ~ends[better]
+    return off, sta, inside, cum
+
+
+def _band_width(geom, path_xy: np.ndarray, path_t: np.ndarray) -> Width:
+    """Largest width of ``geom`` across the polyline ``path_xy`` (at times ``path_t``)."""
+    import shapely
+
+    pts = shapely.get_coordinates(shapely.segmentize(shapely.boundary(geom), _SEGMENT))
+    if pts.shape[0] == 0 or path_xy.shape[0] < 2:
+        return Width(0.0, float(path_t[0]), float(path_xy[0, 0]), float(path_xy[0, 1]))
+    off, sta, inside, cum = _project(path_xy, pts)
+    off, sta = off[inside], sta[inside]
+    nbin = max(int(cum[-1] / STATION) + 1, 1)
+    b = np.clip((sta / STATION).astype(int), 0, nbin - 1)
+    hi = np.zeros(nbin)
+    lo = np.zeros(nbin)
+    np.maximum.at(hi, b, off)
+    np.minimum.at(lo, b, off)
+    k = int(np.argmax(hi - lo))
+    s_mid = min((k + 0.5) * STATION, cum[-1])
+    x = float(np.interp(s_mid, cum, path_xy[:, 0]))
+    y = float(np.interp(s_mid, cum, path_xy[:, 1]))
+    return Width(float(hi[k] - lo[k]), float(np.interp(s_mid, cum, path_t)), x, y)
+
+
+def _reference_polyline(result, late: np.ndarray, stride: int = 10):
+    """The reference path of P at the rows ``late``, every ``stride``-th sample and the last,
+    without repeated points (a reference at rest)."""
+    xy = np.concatenate([result.q_ref[late, :2][::stride], result.q_ref[late, :2][-1:]])
+    tt = np.concatenate([result.t[late][::stride], result.t[late][-1:]])
+    keep = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-9])
+    return xy[keep], tt[keep]
+
+
+def swept_path(result, *, start: float = 0.0, margin: float | None = None,
+               step: float = DEFAULT_STEP, max_turn: float = DEFAULT_MAX_TURN,
+               tolerance: float = DEFAULT_TOLERANCE) -> SweptPath:
+    """The swept-path analysis of a run (docs/swept_path.md).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run; its scenario gives the hitch length ``params.d``, the outlines
+        (``scenario.vehicle_geometry``) and the site.
+    start : float
+        Time from which the envelopes, widths and off-tracking are taken [s] (the metrics pass
+        their ``transient``); the site is checked over the whole run regardless.
+    margin : float, optional
+        Clearance margin [m] (default: the site's ``margin``, 0 without a site).
+    step, max_turn, tolerance : float
+        The sampling rule [m], [rad], [m] (module docstring); the defaults keep the envelope
+        exact to 1 mm inside and 2.8 mm outside for the paper's vehicle.
+
+    Returns
+    -------
+    SweptPath
+
+    Raises
+    ------
+    ValueError
+        For a step or turn that is not a positive number, a negative margin, or a start at or
+        after the run's end.
+    """
+    import shapely
+
+    sc = result.scenario
+    for name, value in (("step", step), ("max_turn", max_turn), ("tolerance", tolerance)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"swept_path: {name} = {value!r} is invalid: give a positive "
+                             "number")
+    if margin is None:
+        margin = sc.site.margin if sc.site is not None else 0.0
+    if not (isinstance(margin, (int, float)) and math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"swept_path: margin = {margin!r} is invalid: give a clearance >= 0 m")
+    t = np.asarray(result.t, dtype=float)
+    if not (isinstance(start, (int, float)) and math.isfinite(start) and start < t[-1]
+            or t.size == 1):
+        raise ValueError(f"swept_path: start = {start!r} is invalid: give a time before the "
+                         f"run's end ({t[-1]:g} s)")
+    q = np.asarray(result.q, dtype=float)[:, :4]
+    d, geometry = float(sc.params.d), sc.vehicle_geometry
+    sel, error = sample_indices(q, d, geometry, step, max_turn, tolerance, with_error=True)
+    first = int(np.searchsorted(t, start))
+    sel = np.unique(np.concatenate([sel, [first]]))
+    corners = vehicle_outlines(q[sel], d, geometry)
+    late = sel >= first
+    outlines = {}
+    for name, c in corners.items():
+        hulls = interval_hulls(c[late])
+        outlines[name] = shapely.union_all(hulls)
+    body = shapely.union_all([outlines[b] for b in _BODIES])
+    envelope = shapely.union_all(list(outlines.values()))
+    clearance_env = envelope.buffer(margin) if margin > 0 else envelope
+    late_rows = t >= t[first]
+    # the whole reference path: the trailer at ``start`` is beside where P was before it
+    path_xy, path_t = _reference_polyline(result, np.ones(t.size, dtype=bool))
+    wheels = {n: c for n, c in vehicle_outlines(q[late_rows][::10], d, geometry).items()
+              if n not in _BODIES}
+    if wheels:
+        from trailersim.metrics import path_offsets
+
+        offs = {n: path_offsets(path_xy, c.mean(axis=1)) if path_xy.shape[0] > 1
+                else np.zeros(1) for n, c in wheels.items()}
+        offtracking = {n: float(o[np.argmax(np.abs(o))]) for n, o in offs.items()}
+    else:
+        offtracking = {}
+    clearance = None
+    if sc.site is not None:
+        from trailersim.clearance import site_clearance
+
+        clearance = site_clearance(result, sc.site, margin=margin, samples=sel,
+                                   corners=corners)
+    return SweptPath(
+        outlines=outlines, body=body, envelope=envelope, clearance_envelope=clearance_env,
+        margin=float(margin), start=float(t[first]), sample_times=t[sel[late]],
+        step=float(step), max_turn=float(max_turn),
+        sampling_error=error, tolerance=float(tolerance),
+        width=_band_width(envelope, path_xy, path_t),
+        body_width=_band_width(body, path_xy, path_t),
+        offtracking=offtracking, clearance=clearance,
+        diameter=max(float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1)))
+                     for _, c in geometry.local_outlines().values()),
+    )
