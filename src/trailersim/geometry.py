@@ -71,9 +71,13 @@ class VehicleGeometry:
                     f"VehicleGeometry.{f.name} = {getattr(self, f.name)!r} is invalid: must be a "
                     f"finite length {cond} and at most 100 m")
             object.__setattr__(self, f.name, v)
-        if self.tractor_front + self.tractor_rear <= 0 or (
-                self.trailer_front + self.trailer_rear <= 0):
-            raise ParameterError("VehicleGeometry: a body must have a length (front + rear > 0)")
+        for body in ("tractor", "trailer"):
+            front, rear = getattr(self, f"{body}_front"), getattr(self, f"{body}_rear")
+            if front + rear <= 0:
+                raise ParameterError(
+                    f"VehicleGeometry.{body}_front + {body}_rear = {front + rear:g} m is "
+                    f"invalid: the {body} body needs a length; give {body}_front or "
+                    f"{body}_rear > 0")
 
     @classmethod
     def for_params(cls, params) -> VehicleGeometry:

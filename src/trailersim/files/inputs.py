@@ -1,4 +1,5 @@
-"""Reading input files from disk: TOML documents and waypoint CSVs, as bytes checked and parsed.
+"""Reading input files from disk: TOML documents, waypoint CSVs and site layouts (CSV, GeoJSON),
+as bytes checked and parsed.
 
 The only module of :mod:`trailersim.files` that opens files. Values are parsed as data (TOML,
 numbers), never evaluated. Problems are :class:`~trailersim.errors.ScenarioFileError` lines naming
@@ -10,6 +11,7 @@ at most :data:`MAX_INPUT_BYTES` are read from a file, and a TOML document nests 
 from __future__ import annotations
 
 import csv
+import json
 import re
 import tomllib
 from pathlib import Path as FsPath
@@ -18,7 +20,8 @@ import numpy as np
 
 from trailersim.errors import ScenarioFileError
 
-__all__ = ["read_toml", "read_waypoints_csv", "MAX_INPUT_BYTES", "MAX_NESTING"]
+__all__ = ["read_toml", "read_waypoints_csv", "read_site_file", "MAX_INPUT_BYTES",
+           "MAX_NESTING"]
 
 #: Largest input file read [bytes] (64 MiB): scenario, study and waypoint files are far smaller.
 MAX_INPUT_BYTES = 64 * 1024 * 1024
@@ -154,3 +157,146 @@ def _parses(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
+    """Read a site layout: obstacles ``{name, kind, polygon[, holes]}`` from a CSV or a GeoJSON
+    file (by its suffix: ``.csv``; ``.geojson`` or ``.json``). Parsed as data, never evaluated;
+    the sizes are bounded (:data:`MAX_INPUT_BYTES`, and :class:`~trailersim.site.Site`'s limits
+    on obstacles and vertices).
+
+    CSV: a header naming the columns ``name``, ``kind``, ``x``, ``y`` (any order and case,
+    others ignored), then one line per corner; the consecutive lines of a name are one polygon.
+    GeoJSON (RFC 7946, with x, y in metres of the scenario's frame instead of longitude and
+    latitude): a FeatureCollection, a Feature or a bare geometry; Polygon and MultiPolygon
+    geometries (the parts of a MultiPolygon become obstacles ``name.0``, ``name.1``, ...);
+    properties ``name`` (default ``feature N``) and ``kind`` (default ``"keep_out"``).
+
+    Raises
+    ------
+    ScenarioFileError
+        Naming the scenario file, the key, the site file and the line or feature.
+    """
+    from trailersim.site import MAX_OBSTACLES
+
+    where = f"{source}: {key}" if source else key
+    path = FsPath(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".geojson", ".json"):
+        raise ScenarioFileError(f"{where}: {path}: unknown site file type (got {suffix!r}; "
+                                "expected .csv or .geojson)")
+    what = "a site CSV (name, kind, x, y)" if suffix == ".csv" else "a GeoJSON file"
+    try:
+        text = _read_text(path, f"{where}: {path}", what, encoding="utf-8-sig")
+    except OSError as exc:
+        raise ScenarioFileError(f"{where}: cannot read the site file (got {str(path)!r}; "
+                                f"expected {what}: {exc.strerror or exc})") from None
+    obstacles = (_site_csv if suffix == ".csv" else _site_geojson)(text, f"{where}: {path}")
+    if len(obstacles) > MAX_OBSTACLES:
+        raise ScenarioFileError(f"{where}: {path}: {len(obstacles)} obstacles (expected at most "
+                                f"{MAX_OBSTACLES})")
+    return obstacles
+
+
+def _site_csv(text: str, where: str) -> list[dict]:
+    try:
+        rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))
+                if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    except csv.Error as exc:
+        raise ScenarioFileError(f"{where}: not a CSV file ({exc}; expected lines "
+                                "'name, kind, x, y')") from None
+    if not rows:
+        raise ScenarioFileError(f"{where}: no obstacles (expected a header name, kind, x, y "
+                                "and one line per corner)")
+    header = [c.strip().lower() for c in rows[0][1]]
+    if not {"name", "kind", "x", "y"} <= set(header):
+        raise ScenarioFileError(f"{where}: line {rows[0][0]}: header {rows[0][1]} lacks a "
+                                "column of name, kind, x, y (expected a header naming all four)")
+    col = {c: header.index(c) for c in ("name", "kind", "x", "y")}
+    out: list[dict] = []
+    for lineno, r in rows[1:]:
+        try:
+            name, kind = r[col["name"]].strip(), r[col["kind"]].strip()
+            x, y = float(r[col["x"]]), float(r[col["y"]])
+        except (ValueError, IndexError):
+            raise ScenarioFileError(
+                f"{where}: line {lineno}: not a corner (got {','.join(r)!r}; expected name, "
+                "kind and two numbers x, y [m])") from None
+        if out and out[-1]["name"] == name:
+            if out[-1]["kind"] != kind:
+                raise ScenarioFileError(
+                    f"{where}: line {lineno}: kind {kind!r} differs from {out[-1]['kind']!r} "
+                    f"given before for {name!r} (expected one kind per obstacle)")
+            out[-1]["polygon"].append([x, y])
+        else:
+            if any(o["name"] == name for o in out):
+                raise ScenarioFileError(
+                    f"{where}: line {lineno}: the corners of {name!r} are not consecutive "
+                    "(expected all lines of an obstacle together)")
+            out.append({"name": name, "kind": kind, "polygon": [[x, y]]})
+    return out
+
+
+def _site_geojson(text: str, where: str) -> list[dict]:
+    try:
+        doc = json.loads(text)
+    except RecursionError:
+        raise ScenarioFileError(f"{where}: nested too deeply (expected a GeoJSON file)") from None
+    except ValueError as exc:
+        raise ScenarioFileError(f"{where}: not JSON ({exc}; expected a GeoJSON file)") from None
+    if not isinstance(doc, dict):
+        raise ScenarioFileError(f"{where}: not a GeoJSON object (expected a FeatureCollection, "
+                                "a Feature or a geometry)")
+    kind = doc.get("type")
+    if kind == "FeatureCollection":
+        features = doc.get("features")
+        if not isinstance(features, list):
+            raise ScenarioFileError(f"{where}: features is not a list (expected a list of "
+                                    "Features)")
+    elif kind == "Feature":
+        features = [doc]
+    elif kind in ("Polygon", "MultiPolygon"):
+        features = [{"type": "Feature", "geometry": doc, "properties": {}}]
+    else:
+        raise ScenarioFileError(f"{where}: type {kind!r} (expected FeatureCollection, Feature, "
+                                "Polygon or MultiPolygon)")
+    out = []
+    for i, f in enumerate(features):
+        fw = f"{where}: feature {i}"
+        if not isinstance(f, dict) or f.get("type") != "Feature":
+            raise ScenarioFileError(f"{fw}: not a Feature (expected {{\"type\": \"Feature\", "
+                                    "...}})")
+        props = f.get("properties") or {}
+        geom = f.get("geometry")
+        if not isinstance(props, dict) or not isinstance(geom, dict):
+            raise ScenarioFileError(f"{fw}: geometry or properties is not an object (expected "
+                                    "a Polygon or MultiPolygon geometry)")
+        name = props.get("name", f"feature {i}")
+        kind = props.get("kind", "keep_out")
+        if not isinstance(name, str) or not isinstance(kind, str):
+            raise ScenarioFileError(f"{fw}: properties name and kind must be strings (got "
+                                    f"{name!r}, {kind!r})")
+        coords = geom.get("coordinates")
+        if geom.get("type") == "Polygon":
+            polys = [coords]
+        elif geom.get("type") == "MultiPolygon" and isinstance(coords, list):
+            polys = coords
+        else:
+            raise ScenarioFileError(f"{fw}: geometry type {geom.get('type')!r} (expected "
+                                    "Polygon or MultiPolygon)")
+        for j, rings in enumerate(polys):
+            if not isinstance(rings, list) or not rings:
+                raise ScenarioFileError(f"{fw}: a polygon has no rings (expected "
+                                        "[[[x, y], ...], ...])")
+            part = name if len(polys) == 1 else f"{name}.{j}"
+            rings = [_xy(r, f"{fw}: polygon {j}") for r in rings]
+            out.append({"name": part, "kind": kind, "polygon": rings[0], "holes": rings[1:]})
+    return out
+
+
+def _xy(ring, where: str) -> list:
+    """A GeoJSON ring's positions as [x, y] (an altitude, the third number, is dropped)."""
+    if not isinstance(ring, list) or not all(isinstance(p, list) and len(p) >= 2 for p in ring):
+        raise ScenarioFileError(f"{where}: a ring is not a list of positions (expected "
+                                "[[x, y], ...])")
+    return [p[:2] for p in ring]

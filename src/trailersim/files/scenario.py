@@ -52,7 +52,7 @@ from pydantic import ValidationError
 from trailersim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.errors import ParameterError, PathError, ScenarioFileError, SettingsError
-from trailersim.files.inputs import read_toml, read_waypoints_csv
+from trailersim.files.inputs import read_site_file, read_toml, read_waypoints_csv
 from trailersim.files.schema import (
     _KIND_OF_CLASS,
     DISTURBANCE_KINDS,
@@ -67,8 +67,10 @@ from trailersim.files.schema import (
     _show,
     _strip_optional,
 )
+from trailersim.geometry import VehicleGeometry
 from trailersim.params import VehicleParams
 from trailersim.sim import Scenario
+from trailersim.site import Site
 
 __all__ = [
     "load_scenario",
@@ -87,10 +89,28 @@ __all__ = [
 
 
 def _resolve_files(data: dict, base_dir, source: str, prefix: str = "") -> dict:
-    """Replace ``path.csv`` by the points it holds (so the dict is self-contained), and a single
-    ``[disturbance]`` table by a list of one term."""
+    """Replace ``path.csv`` by the points it holds and ``site.csv`` / ``site.geojson`` by the
+    obstacles they hold (so the dict is self-contained), and a single ``[disturbance]`` table by
+    a list of one term."""
     if isinstance(data.get("disturbance"), Mapping):
         data = {**data, "disturbance": [data["disturbance"]]}
+    site = data.get("site")
+    if isinstance(site, Mapping) and ("csv" in site or "geojson" in site):
+        site = dict(site)
+        read = []
+        for key in ("csv", "geojson"):
+            name = site.pop(key, None)
+            if isinstance(name, str):
+                full = FsPath(name)
+                if not full.is_absolute() and base_dir is not None:
+                    full = FsPath(base_dir) / full
+                read += read_site_file(full, source, f"{prefix}site.{key}")
+            elif name is not None:
+                site[key] = name  # not a string: the schema says so
+        inline = site.get("obstacles", [])
+        if isinstance(inline, list):  # else the schema reports it
+            site["obstacles"] = read + inline
+        data = {**data, "site": site}
     path = data.get("path")
     if isinstance(path, Mapping) and path.get("kind") == "waypoints" and "csv" in path:
         csv_path = path["csv"]
@@ -189,6 +209,14 @@ def _build(cls, values: dict, source: str, key: str):
             problems.append(_object_error(exc, source, sub, section_keys))
     if problems:
         raise ScenarioFileError(problems)
+    if cls is Scenario and isinstance(kwargs.get("geometry"), _GeometryOverrides):
+        try:
+            base = VehicleGeometry.for_params(kwargs.get("params") or VehicleParams.paper())
+            kwargs["geometry"] = base.replace(**kwargs["geometry"])
+        except (SettingsError, ParameterError) as exc:
+            raise ScenarioFileError(_object_error(
+                exc, source, f"{key}geometry", {f.name for f in dataclasses.fields(
+                    VehicleGeometry)})) from None
     if cls is Scenario and kwargs.get("duration") == "path":
         path = kwargs.get("path", Scenario().path)
         if path.duration is None:
@@ -200,6 +228,10 @@ def _build(cls, values: dict, source: str, key: str):
         return cls(**kwargs)
     except (SettingsError, ParameterError, PathError) as exc:
         raise ScenarioFileError(_object_error(exc, source, key.rstrip("."), names)) from None
+
+
+class _GeometryOverrides(dict):
+    """The fields of a ``[geometry]`` table, before the parameters that complete them are built."""
 
 
 def _field_names_of(tp) -> set[str]:
@@ -216,6 +248,10 @@ def _build_value(tp, value, source: str, key: str):
     if role == "params":
         overrides = {k: v for k, v in value.items() if k != "preset"}
         return VehicleParams.paper().replace(**overrides)
+    if role == "geometry":  # completed from the parameters in _build
+        return _GeometryOverrides(value)
+    if role == "site":
+        return Site(obstacles=value.get("obstacles") or (), margin=value.get("margin", 0.0))
     if role == "path":
         return _build_path(value, source, key)
     if role == "disturbance":
@@ -327,6 +363,12 @@ def _to_plain(tp, value, key: str):
         paper = VehicleParams.paper().to_dict()
         return {"preset": "paper",
                 **{k: v for k, v in value.to_dict().items() if v != paper[k]}}
+    if role == "geometry":  # every field: the file does not depend on the defaults
+        return {f.name: float(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if role == "site":
+        return {"margin": float(value.margin), "obstacles": [
+            {"name": o.name, "kind": o.kind, "polygon": _plain(o.polygon),
+             **({"holes": _plain(o.holes)} if o.holes else {})} for o in value.obstacles]}
     if role == "path":
         return _path_to_dict(value, key)
     if role == "disturbance":

@@ -40,8 +40,10 @@ from trailersim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.control.mpc import MPCSettings
 from trailersim.errors import ScenarioFileError
+from trailersim.geometry import VehicleGeometry
 from trailersim.params import VehicleParams
 from trailersim.sim import Scenario
+from trailersim.site import OBSTACLE_KINDS, Site
 
 __all__ = ["PATH_KINDS", "DISTURBANCE_KINDS"]
 
@@ -252,10 +254,15 @@ def _is_dist_type(tp) -> bool:
 
 
 def _role(tp) -> str:
-    """What a field of type ``tp`` is in the file: params, path, disturbance, section or value."""
+    """What a field of type ``tp`` is in the file: params, geometry, site, path, disturbance,
+    section or value."""
     tp, _ = _strip_optional(tp)
     if tp is VehicleParams:
         return "params"
+    if tp is VehicleGeometry:
+        return "geometry"
+    if tp is Site:
+        return "site"
     if _is_path_type(tp):
         return "path"
     if _is_dist_type(tp):
@@ -305,6 +312,10 @@ def _field_annotation(cls, f: dataclasses.Field):
     role = _role(tp)
     if role == "params":
         ann = _params_model()
+    elif role == "geometry":
+        ann = _geometry_model()
+    elif role == "site":
+        ann = _site_model()
     elif role == "path":
         ann = _path_union()
     elif role == "disturbance":
@@ -332,6 +343,35 @@ def _params_model() -> type[BaseModel]:
     for f in dataclasses.fields(VehicleParams):
         spec[f.name] = (_annotated(_SIMPLE[float]), None)
     return create_model("VehicleParamsSection", __config__=_CONFIG, **spec)
+
+
+@functools.cache
+def _geometry_model() -> type[BaseModel]:
+    """``[geometry]``: any field of VehicleGeometry, the others from ``for_params(params)``."""
+    spec = {f.name: (_annotated(_SIMPLE[float]), None) for f in dataclasses.fields(VehicleGeometry)}
+    return create_model("VehicleGeometrySection", __config__=_CONFIG, **spec)
+
+
+_POINTS = _list_of(_list_of(_SIMPLE[float], 2), None)
+
+
+@functools.cache
+def _site_model() -> type[BaseModel]:
+    """``[site]``: a margin, obstacles inline and/or one CSV or GeoJSON file (docs/scenarios.md)."""
+    obstacle = create_model(
+        "ObstacleSection", __config__=_CONFIG,
+        name=(_annotated(_SIMPLE[str]), ...),
+        kind=(_annotated(_choice(OBSTACLE_KINDS)), ...),
+        polygon=(_annotated(_POINTS), ...),
+        holes=(_annotated(_list_of(_POINTS, None)), None),
+    )
+    return create_model(
+        "SiteSection", __config__=_CONFIG,
+        margin=(_annotated(_SIMPLE[float]), None),
+        obstacles=(list[obstacle], None),
+        csv=(_annotated(_SIMPLE[str]), None),
+        geojson=(_annotated(_SIMPLE[str]), None),
+    )
 
 
 def _kind_models(kinds: dict[str, type], extra: dict, name: str) -> list[type[BaseModel]]:
