@@ -133,9 +133,10 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
     final_window : float
         Length [s] of the final window over which ``final_window_rms`` is taken.
     swept : bool
-        Add the swept-path analysis (``swept``, :func:`trailersim.swept.swept_path` from the
-        transient on, about 0.3 s for the paper's run) and, when the scenario has a site, its
-        clearance over the whole run (``site``, :mod:`trailersim.clearance`).
+        Add the swept-path analysis of the whole run (``swept``,
+        :func:`trailersim.swept.swept_path`, with the band widths after the transient too;
+        about 0.3 s for the paper's run) and, when the scenario has a site, its clearance
+        (``site``, :mod:`trailersim.clearance`).
 
     Returns
     -------
@@ -239,7 +240,12 @@ def _add_swept(out: dict, result, start: float) -> None:
         return
     from trailersim.swept import swept_path
 
-    sp = swept_path(result, start=start)
-    out["swept"] = sp.metrics()
+    sp = swept_path(result)
+    out["swept"] = m = sp.metrics()
+    for prefix, body in (("", False), ("body_", True)):
+        w = sp.width_from(start, body=body) if start > 0 else (sp.body_width if body
+                                                                else sp.width)
+        m[f"{prefix}max_width_after_transient_m"] = w.value
+        m[f"{prefix}max_width_after_transient_t_s"] = w.t
     if sp.clearance is not None:
         out["site"] = sp.clearance.metrics(result.scenario.site)

@@ -21,6 +21,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "plot_trajectory",
+    "plot_site",
+    "plot_swept",
     "plot_errors",
     "plot_velocity_errors",
     "plot_hitch_angle",
@@ -92,10 +94,71 @@ def _mark_disturbance(ax, result) -> None:
         ax.axvspan(start, end, color="0.9", zorder=0, lw=0, label="disturbance window")
 
 
-def plot_trajectory(result, ax=None, title: str | None = None):
-    """Paths of P and K against the reference path (Figs. 5, 6)."""
+#: Face colour, edge colour and hatch of each kind of site obstacle.
+_SITE_STYLE = {"wall": ("0.35", "0.15", None), "rack": ("#d9b38c", "#8c5a2b", None),
+               "keep_out": ("#f4c7c3", "#c0392b", "//")}
+
+
+def plot_site(ax, site) -> None:
+    """Draw the obstacles of ``site`` (:class:`~trailersim.site.Site`) on ``ax``, under
+    everything else, one legend entry per kind."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+
+    seen = set()
+    for o in site.obstacles:
+        face, edge, hatch = _SITE_STYLE.get(o.kind, ("0.8", "0.4", None))
+        rings = [np.asarray(o.polygon + o.polygon[:1])] + [np.asarray(h + h[:1])
+                                                            for h in o.holes]
+        codes = np.concatenate([[MplPath.MOVETO] + [MplPath.LINETO] * (len(r) - 2)
+                                + [MplPath.CLOSEPOLY] for r in rings])
+        patch = PathPatch(MplPath(np.concatenate(rings), codes), facecolor=face, edgecolor=edge,
+                          hatch=hatch, lw=0.8, zorder=0, alpha=0.9,
+                          label=None if o.kind in seen else o.kind.replace("_", "-"))
+        seen.add(o.kind)
+        ax.add_patch(patch)
+    bounds = site.bounds()
+    if bounds is not None:
+        ax.update_datalim([bounds[:2], bounds[2:]])
+
+
+def plot_swept(ax, swept) -> None:
+    """Draw a swept-path analysis (:class:`~trailersim.swept.SweptPath`) on ``ax``: the body
+    envelope, the clearance envelope's outline, and a cross at every site conflict."""
+
+    def rings(geom):
+        for poly in getattr(geom, "geoms", [geom]):
+            if poly.is_empty or poly.geom_type != "Polygon":
+                continue
+            yield np.asarray(poly.exterior.coords)
+            for hole in poly.interiors:
+                yield np.asarray(hole.coords)
+
+    label = "swept envelope"
+    for r in rings(swept.envelope):
+        ax.fill(r[:, 0], r[:, 1], color="tab:orange", alpha=0.25, lw=0, zorder=1, label=label)
+        label = None
+    if swept.margin > 0:
+        label = f"clearance envelope (+{swept.margin * 1000:.0f} mm)"
+        for r in rings(swept.clearance_envelope):
+            ax.plot(r[:, 0], r[:, 1], color="tab:orange", lw=0.6, ls="--", zorder=1, label=label)
+            label = None
+    if swept.clearance is not None and swept.clearance.conflicts:
+        xy = np.array([(c.x, c.y) for c in swept.clearance.conflicts])
+        ax.plot(xy[:, 0], xy[:, 1], "x", color="crimson", ms=8, mew=2, zorder=5,
+                label=f"conflicts ({len(xy)})")
+
+
+def plot_trajectory(result, ax=None, title: str | None = None, swept=None):
+    """Paths of P and K against the reference path (Figs. 5, 6), over the scenario's site
+    (:func:`plot_site`) and, when given, a swept-path analysis (:func:`plot_swept`)."""
+    site = result.scenario.site
     result = _thin(result)
     fig, (ax,) = _new(ax, 1, figsize=(6.2, 6.2))
+    if site is not None:
+        plot_site(ax, site)
+    if swept is not None:
+        plot_swept(ax, swept)
     ax.plot(result.q_ref[:, 0], result.q_ref[:, 1], color="tab:blue", ls="-.", lw=1.2,
             label="reference path of P")
     ax.plot(result.q[:, 0], result.q[:, 1], color="tab:red", lw=1.2, label="tractor P")

@@ -59,7 +59,8 @@ class Width:
         minus its largest right offset, among the boundary points whose foot on the path falls
         at one station (stations every :data:`STATION` m of the reference path).
     t : float
-        Time at which the reference passes that station [s].
+        When the wider side of the band there was swept [s] (the middle of the sampling
+        interval whose hull is nearest its extreme point).
     x, y : float
         The station on the reference path [m].
     """
@@ -105,6 +106,11 @@ class SweptPath:
         largest magnitude [m] (left of travel > 0).
     clearance : trailersim.clearance.Clearance or None
         The site check of the whole run (None without a site).
+    hulls : dict of str to ndarray of shapely polygons
+        Per outline, the hull of each interval of the sampling rule (their union is the
+        outline's envelope); ``hull_times`` (M, 2) holds each interval's start and end [s].
+    reference : tuple of ndarray
+        The reference path of P the widths are measured against: points (K, 2) [m], times [s].
     """
 
     outlines: dict
@@ -121,8 +127,31 @@ class SweptPath:
     width: Width
     body_width: Width
     offtracking: dict
+    hulls: dict = dataclasses.field(repr=False, default_factory=dict)
+    hull_times: np.ndarray = dataclasses.field(repr=False, default=None)
+    reference: tuple = dataclasses.field(repr=False, default=None)
     diameter: float = 0.0
     clearance: object = None
+
+    def envelope_between(self, t0: float = -math.inf, t1: float = math.inf,
+                         outlines=None):
+        """The envelope swept from ``t0`` to ``t1`` [s] (the intervals of the sampling rule that
+        lie within them) by ``outlines`` (names; default all), e.g. to draw it building up."""
+        import shapely
+
+        names = tuple(self.hulls) if outlines is None else tuple(outlines)
+        keep = (self.hull_times[:, 0] >= t0) & (self.hull_times[:, 1] <= t1)
+        parts = [self.hulls[n][keep] for n in names]
+        return shapely.union_all(np.concatenate(parts)) if parts else shapely.Polygon()
+
+    def width_from(self, t0: float, body: bool = False) -> Width:
+        """Largest band width around the reference path of the envelope swept from ``t0`` on
+        (of the bodies only with ``body``): the width after a transient."""
+        names = _BODIES if body else tuple(self.hulls)
+        keep = self.hull_times[:, 0] >= t0
+        hulls = {n: h[keep] for n, h in self.hulls.items()}
+        return _band_width(self.envelope_between(t0, outlines=names), *self.reference,
+                           *_flat(hulls, self.hull_times[keep], names))
 
     @property
     def outside_error(self) -> float:
@@ -311,15 +340,20 @@ def _project(path_xy: np.ndarray, points: np.ndarray):
     return off, sta, inside, cum
 
 
-def _band_width(geom, path_xy: np.ndarray, path_t: np.ndarray) -> Width:
-    """Largest width of ``geom`` across the polyline ``path_xy`` (at times ``path_t``)."""
+def _band_width(geom, path_xy: np.ndarray, path_t: np.ndarray, hulls=None,
+                hull_times=None) -> Width:
+    """Largest width of ``geom`` across the polyline ``path_xy`` (at times ``path_t``); its time
+    is when the hull nearest the farther of the two extreme points was swept (``hulls``, their
+    ``hull_times``), else when the reference passes the station."""
     import shapely
 
     pts = shapely.get_coordinates(shapely.segmentize(shapely.boundary(geom), _SEGMENT))
     if pts.shape[0] == 0 or path_xy.shape[0] < 2:
         return Width(0.0, float(path_t[0]), float(path_xy[0, 0]), float(path_xy[0, 1]))
     off, sta, inside, cum = _project(path_xy, pts)
-    off, sta = off[inside], sta[inside]
+    pts, off, sta = pts[inside], off[inside], sta[inside]
+    if off.size == 0:
+        return Width(0.0, float(path_t[0]), float(path_xy[0, 0]), float(path_xy[0, 1]))
     nbin = max(int(cum[-1] / STATION) + 1, 1)
     b = np.clip((sta / STATION).astype(int), 0, nbin - 1)
     hi = np.zeros(nbin)
@@ -330,7 +364,21 @@ def _band_width(geom, path_xy: np.ndarray, path_t: np.ndarray) -> Width:
     s_mid = min((k + 0.5) * STATION, cum[-1])
     x = float(np.interp(s_mid, cum, path_xy[:, 0]))
     y = float(np.interp(s_mid, cum, path_xy[:, 1]))
-    return Width(float(hi[k] - lo[k]), float(np.interp(s_mid, cum, path_t)), x, y)
+    t = float(np.interp(s_mid, cum, path_t))
+    if hulls is not None:
+        in_bin = np.flatnonzero(b == k)
+        far = in_bin[np.argmax(np.abs(off[in_bin]))]
+        tree = shapely.STRtree(hulls)
+        j = int(tree.nearest(shapely.Point(pts[far])))
+        t = float(hull_times[j].mean())
+    return Width(float(hi[k] - lo[k]), t, x, y)
+
+
+def _flat(hulls: dict, hull_times: np.ndarray, names=None):
+    """The hulls of ``names`` (default all) as one array, and the times of each."""
+    names = tuple(hulls) if names is None else names
+    return (np.concatenate([hulls[n] for n in names]),
+            np.concatenate([hull_times] * len(names)))
 
 
 def _reference_polyline(result, late: np.ndarray, stride: int = 10):
@@ -394,10 +442,11 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
     sel = np.unique(np.concatenate([sel, [first]]))
     corners = vehicle_outlines(q[sel], d, geometry)
     late = sel >= first
-    outlines = {}
-    for name, c in corners.items():
-        hulls = interval_hulls(c[late])
-        outlines[name] = shapely.union_all(hulls)
+    hulls = {name: interval_hulls(c[late]) for name, c in corners.items()}
+    ts_ = t[sel[late]]
+    hull_t = (np.column_stack([ts_[:-1], ts_[1:]]) if ts_.size > 1
+              else np.array([[ts_[0], ts_[0]]]))
+    outlines = {name: shapely.union_all(h) for name, h in hulls.items()}
     body = shapely.union_all([outlines[b] for b in _BODIES])
     envelope = shapely.union_all(list(outlines.values()))
     clearance_env = envelope.buffer(margin) if margin > 0 else envelope
@@ -421,12 +470,13 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
         clearance = site_clearance(result, sc.site, margin=margin, samples=sel,
                                    corners=corners)
     return SweptPath(
+        hulls=hulls, hull_times=hull_t, reference=(path_xy, path_t),
         outlines=outlines, body=body, envelope=envelope, clearance_envelope=clearance_env,
         margin=float(margin), start=float(t[first]), sample_times=t[sel[late]],
         step=float(step), max_turn=float(max_turn),
         sampling_error=error, tolerance=float(tolerance),
-        width=_band_width(envelope, path_xy, path_t),
-        body_width=_band_width(body, path_xy, path_t),
+        width=_band_width(envelope, path_xy, path_t, *_flat(hulls, hull_t)),
+        body_width=_band_width(body, path_xy, path_t, *_flat(hulls, hull_t, _BODIES)),
         offtracking=offtracking, clearance=clearance,
         diameter=max(float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1)))
                      for _, c in geometry.local_outlines().values()),

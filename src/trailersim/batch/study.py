@@ -80,7 +80,8 @@ def _swept_names() -> set[str]:
         "from_s", "samples", "sampling_step_m", "sampling_error_m", "sampling_error_outside_m",
         "margin_m", "area_m2", "body_area_m2", "clearance_area_m2")}
     names |= {f"swept.{o}_area_m2" for o in outlines}
-    names |= {f"swept.{p}max_width_{k}" for p in ("", "body_") for k in ("m", "t_s", "x_m", "y_m")}
+    names |= {f"swept.{p}max_width_{k}" for p in ("", "body_") for k in (
+        "m", "t_s", "x_m", "y_m", "after_transient_m", "after_transient_t_s")}
     names |= {f"swept.offtracking_{o}_m" for o in outlines if "wheel" in o}
     names |= {f"site.{k}" for k in (
         "obstacles", "margin_m", "min_clearance_m", "min_clearance_t_s", "min_clearance_x_m",
