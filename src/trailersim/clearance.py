@@ -185,20 +185,20 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     if samples.size == 1:  # a run of one step: one interval of that step
         samples = np.array([0, 0])
         corners = {n: np.concatenate([c, c]) for n, c in corners.items()}
-    best = (np.inf, 0, "", None)  # distance, step, outline, polygon
+    best = (np.inf, 0, "", None)  # distance, step, outline, polygon: the earliest of the least
     found: dict[tuple[str, int], np.ndarray] = {}  # (outline, obstacle) -> conflicting steps
     for name, c in corners.items():
         hulls = interval_hulls(c)
         bound = shapely.distance(hulls, union)
-        order = np.argsort(bound)
+        order = np.argsort(bound, kind="stable")
         for j in order:  # exact clearance: intervals whose bound is below the best so far
-            if bound[j] >= best[0]:
+            if bound[j] > best[0] or (bound[j] == best[0] and samples[j] >= best[1]):
                 break
             rows = np.arange(samples[j], samples[j + 1] + 1)
             polys = _polygons(q[rows], d, geometry, name)
             dist = shapely.distance(polys, union)
             k = int(np.argmin(dist))
-            if dist[k] < best[0]:
+            if (dist[k], rows[k]) < best[:2]:
                 best = (float(dist[k]), int(rows[k]), name, polys[k])
         near = np.flatnonzero(bound <= margin)
         if near.size == 0:

@@ -94,6 +94,9 @@ _RUN_METRICS = (
     ("max_trailer_offset_m", "largest trailer offset from the path after the transient [m]"),
     ("swept_path_width_m", "swept-path width after the transient [m]"),
     ("qp.failures", "QP failures"),
+    ("swept.body_max_width_m", "largest width of the bodies' swept envelope [m]"),
+    ("site.min_clearance_m", "smallest clearance from the site [m]"),
+    ("site.conflict_count", "site conflicts (closer than the margin, docs/swept_path.md)"),
 )
 
 

@@ -149,10 +149,14 @@ def plot_swept(ax, swept) -> None:
                 label=f"conflicts ({len(xy)})")
 
 
-def plot_trajectory(result, ax=None, title: str | None = None, swept=None):
+def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
     """Paths of P and K against the reference path (Figs. 5, 6), over the scenario's site
-    (:func:`plot_site`) and, when given, a swept-path analysis (:func:`plot_swept`)."""
+    (:func:`plot_site`) and a swept-path analysis (:func:`plot_swept`): ``swept`` a
+    :class:`~trailersim.swept.SweptPath`, None for none, or ``"auto"``: the run's own when the
+    scenario has a site (its envelope and conflicts), none otherwise."""
     site = result.scenario.site
+    if isinstance(swept, str) and swept == "auto":
+        swept = result.swept_path() if site is not None and result.t.size > 1 else None
     result = _thin(result)
     fig, (ax,) = _new(ax, 1, figsize=(6.2, 6.2))
     if site is not None:
@@ -170,7 +174,7 @@ def plot_trajectory(result, ax=None, title: str | None = None, swept=None):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="best" if site is not None else "upper right", fontsize=8)
     ax.set_title(title or f"Trajectory tracking, {result.vehicle} articulation")
     return fig
 

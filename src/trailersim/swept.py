@@ -103,7 +103,8 @@ class SweptPath:
         Largest band width of ``envelope`` and of ``body`` around the reference path.
     offtracking : dict of str to float
         For each wheel, its centre's lateral offset from the reference path of P with the
-        largest magnitude [m] (left of travel > 0).
+        largest magnitude [m] (left of travel > 0), among the positions beside the path (a
+        wheel behind the path's start or past its end is not off-tracking).
     clearance : trailersim.clearance.Clearance or None
         The site check of the whole run (None without a site).
     hulls : dict of str to ndarray of shapely polygons
@@ -455,14 +456,14 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
     path_xy, path_t = _reference_polyline(result, np.ones(t.size, dtype=bool))
     wheels = {n: c for n, c in vehicle_outlines(q[late_rows][::10], d, geometry).items()
               if n not in _BODIES}
-    if wheels:
-        from trailersim.metrics import path_offsets
-
-        offs = {n: path_offsets(path_xy, c.mean(axis=1)) if path_xy.shape[0] > 1
-                else np.zeros(1) for n, c in wheels.items()}
-        offtracking = {n: float(o[np.argmax(np.abs(o))]) for n, o in offs.items()}
-    else:
-        offtracking = {}
+    offtracking = {}
+    for n, c in wheels.items():  # beside the path only: not behind its start, past its end
+        if path_xy.shape[0] < 2:
+            offtracking[n] = 0.0
+            continue
+        off, _, inside, _ = _project(path_xy, c.mean(axis=1))
+        off = off[inside] if inside.any() else np.zeros(1)
+        offtracking[n] = float(off[np.argmax(np.abs(off))])
     clearance = None
     if sc.site is not None:
         from trailersim.clearance import site_clearance
