@@ -231,17 +231,22 @@ def _bounding_corners(geometry) -> dict[str, np.ndarray]:
     return out
 
 
-def _deviation(q, d, corners, rows, i0, i1) -> np.ndarray:
-    """Chord deviation (module docstring) at ``rows`` of intervals ``[i0, i1]`` [m]."""
-    def world(r, body, loc):
-        o, ang = _origins(q[r], d)[body]
+def _corner_paths(q, d, corners) -> dict[str, np.ndarray]:
+    """World positions of each body's bounding corners at every row, (N, 4, 2) [m]."""
+    out = {}
+    for body, (o, ang) in _origins(q, d).items():
+        loc = corners[body]
         c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
-        return np.stack([o[:, :1] + c * loc[:, 0] - s * loc[:, 1],
-                         o[:, 1:] + s * loc[:, 0] + c * loc[:, 1]], axis=-1)
+        out[body] = np.stack([o[:, :1] + c * loc[:, 0] - s * loc[:, 1],
+                              o[:, 1:] + s * loc[:, 0] + c * loc[:, 1]], axis=-1)
+    return out
 
+
+def _deviation(paths: dict, rows, i0, i1) -> np.ndarray:
+    """Chord deviation (module docstring) at ``rows`` of intervals ``[i0, i1]`` [m]."""
     dev = np.zeros(rows.size)
-    for body, loc in corners.items():
-        x, a, b = world(rows, body, loc), world(i0, body, loc), world(i1, body, loc)
+    for w in paths.values():
+        x, a, b = w[rows], w[i0], w[i1]
         ab = b - a
         lam = np.sum((x - a) * ab, axis=(1, 2)) / np.maximum(np.sum(ab * ab, axis=(1, 2)),
                                                              1e-300)
@@ -278,12 +283,12 @@ def sample_indices(q, d: float, geometry, step: float = DEFAULT_STEP,
     sel = _initial_samples(q, d, geometry, step, max_turn)
     if q.shape[0] <= 2:
         return (sel, 0.0) if with_error else sel
-    corners = _bounding_corners(geometry)
+    paths = _corner_paths(q, d, _bounding_corners(geometry))
     rows = np.arange(q.shape[0])
     dev_all = np.zeros(q.shape[0])
     for _ in range(64):  # every pass splits each interval still above the tolerance
         j = np.clip(np.searchsorted(sel, rows, side="right") - 1, 0, sel.size - 2)
-        dev = _deviation(q, d, corners, rows, sel[j], sel[j + 1])
+        dev = _deviation(paths, rows, sel[j], sel[j + 1])
         dev_all[rows] = dev
         bad = dev > tolerance
         if not bad.any():
@@ -449,21 +454,20 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
               else np.array([[ts_[0], ts_[0]]]))
     outlines = {name: shapely.union_all(h) for name, h in hulls.items()}
     body = shapely.union_all([outlines[b] for b in _BODIES])
-    envelope = shapely.union_all(list(outlines.values()))
+    envelope = shapely.union_all([body] + [g for n, g in outlines.items() if n not in _BODIES])
     clearance_env = envelope.buffer(margin) if margin > 0 else envelope
     late_rows = t >= t[first]
     # the whole reference path: the trailer at ``start`` is beside where P was before it
     path_xy, path_t = _reference_polyline(result, np.ones(t.size, dtype=bool))
     wheels = {n: c for n, c in vehicle_outlines(q[late_rows][::10], d, geometry).items()
               if n not in _BODIES}
-    offtracking = {}
-    for n, c in wheels.items():  # beside the path only: not behind its start, past its end
-        if path_xy.shape[0] < 2:
-            offtracking[n] = 0.0
-            continue
-        off, _, inside, _ = _project(path_xy, c.mean(axis=1))
-        off = off[inside] if inside.any() else np.zeros(1)
-        offtracking[n] = float(off[np.argmax(np.abs(off))])
+    offtracking = dict.fromkeys(wheels, 0.0)
+    if wheels and path_xy.shape[0] > 1:  # beside the path only: not behind its start or past
+        centres = np.stack([c.mean(axis=1) for c in wheels.values()])  # its end
+        off, _, inside, _ = _project(path_xy, centres.reshape(-1, 2))
+        off = np.where(inside, off, 0.0).reshape(len(wheels), -1)
+        for n, o in zip(wheels, off):
+            offtracking[n] = float(o[np.argmax(np.abs(o))])
     clearance = None
     if sc.site is not None:
         from trailersim.clearance import site_clearance
