@@ -359,11 +359,17 @@ def test_a_grid_of_repeated_integers_is_warned():
 def test_every_metric_of_a_run_is_a_known_name():
     from trailersim.batch.engines import _flatten
     from trailersim.sim import Scenario, simulate
+    from trailersim.site import Site
 
     names = set()
+    # with a site (the site.* keys) and one trailer wheel pair (its wheels' swept.* keys)
+    site = Site([{"name": "a", "kind": "rack", "polygon": [[0, 0], [1, 0], [1, 1], [0, 1]]}])
     for vehicle in ("active", "passive"):
-        metrics = simulate(Scenario.paper(vehicle=vehicle, duration=0.5)).metrics()
-        names |= {k for k, _ in _flatten(metrics) if k != "status"}
+        sc = Scenario.paper(vehicle=vehicle, duration=0.5)
+        one_pair = sc.replace(site=site, geometry=sc.vehicle_geometry.replace(
+            trailer_wheelbase=0.0))
+        for s in (sc, one_pair):
+            names |= {k for k, _ in _flatten(simulate(s).metrics()) if k != "status"}
     assert names | {"compute_time_s"} == set(METRIC_NAMES)
 
 
