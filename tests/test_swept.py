@@ -223,3 +223,26 @@ def test_trajectory_figure_draws_the_site_and_the_conflicts(bay_runs):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_studies_compute_the_swept_analysis_when_they_report_it_or_have_a_site():
+    import hashlib
+
+    from trailersim.batch import study_from_dict
+    from trailersim.batch.study import expand
+    from trailersim.files.scenario import canonical_json
+
+    axis = [{"field": "seed", "values": [0]}]
+    plain = expand(study_from_dict({"name": "p", "base": {}, "sweep": {"axis": axis}}))[0]
+    assert plain.metric_options["swept"] is False
+    # a study that asks for no swept key keeps the run id it had before swept keys existed
+    opts = {k: v for k, v in plain.metric_options.items() if k != "swept"}
+    want = hashlib.sha256(canonical_json({"scenario": plain.scenario, "metrics": opts})
+                          .encode()).hexdigest()[:16]
+    assert plain.run_id == want
+    named = expand(study_from_dict({"name": "n", "base": {}, "sweep": {"axis": axis},
+                                    "report": {"metrics": ["swept.body_max_width_m"]}}))[0]
+    assert named.metric_options["swept"] is True and named.run_id != plain.run_id
+    bay = expand(study_from_dict({"name": "b", "base": str(EXAMPLES / "site_bay.toml"),
+                                  "sweep": {"axis": axis}}))[0]
+    assert bay.metric_options["swept"] is True

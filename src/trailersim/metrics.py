@@ -242,9 +242,8 @@ def _add_swept(out: dict, result, start: float) -> None:
 
     sp = swept_path(result)
     out["swept"] = m = sp.metrics()
-    for prefix, body in (("", False), ("body_", True)):
-        w = sp.width_from(start, body=body) if start > 0 else (sp.body_width if body
-                                                                else sp.width)
+    late = sp.widths_from(start) if start > 0 else (sp.width, sp.body_width)
+    for prefix, w in zip(("", "body_"), late):
         m[f"{prefix}max_width_after_transient_m"] = w.value
         m[f"{prefix}max_width_after_transient_t_s"] = w.t
     if sp.clearance is not None:

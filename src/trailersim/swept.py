@@ -142,17 +142,22 @@ class SweptPath:
 
         names = tuple(self.hulls) if outlines is None else tuple(outlines)
         keep = (self.hull_times[:, 0] >= t0) & (self.hull_times[:, 1] <= t1)
-        parts = [self.hulls[n][keep] for n in names]
-        return shapely.union_all(np.concatenate(parts)) if parts else shapely.Polygon()
+        # outline by outline, then together: faster than one union of every hull
+        return shapely.union_all([shapely.union_all(self.hulls[n][keep]) for n in names])
 
-    def width_from(self, t0: float, body: bool = False) -> Width:
-        """Largest band width around the reference path of the envelope swept from ``t0`` on
-        (of the bodies only with ``body``): the width after a transient."""
-        names = _BODIES if body else tuple(self.hulls)
+    def widths_from(self, t0: float) -> tuple[Width, Width]:
+        """Largest band widths around the reference path of the envelope swept from ``t0`` on,
+        of everything and of the bodies: the widths after a transient."""
+        import shapely
+
         keep = self.hull_times[:, 0] >= t0
+        per = {n: shapely.union_all(h[keep]) for n, h in self.hulls.items()}
+        body = shapely.union_all([per[b] for b in _BODIES])
+        everything = shapely.union_all([body] + [g for n, g in per.items() if n not in _BODIES])
         hulls = {n: h[keep] for n, h in self.hulls.items()}
-        return _band_width(self.envelope_between(t0, outlines=names), *self.reference,
-                           *_flat(hulls, self.hull_times[keep], names))
+        times = self.hull_times[keep]
+        return (_band_width(everything, *self.reference, *_flat(hulls, times)),
+                _band_width(body, *self.reference, *_flat(hulls, times, _BODIES)))
 
     @property
     def outside_error(self) -> float:

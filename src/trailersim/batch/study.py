@@ -391,6 +391,9 @@ def expand(study: Study) -> list[RunSpec]:
                             f"than the limit of {MAX_RUNS:,} (MAX_RUNS): split it into studies")
 
     options = {"transient": float(study.transient), "final_window": float(study.final_window)}
+    # the swept-path analysis (~0.3 s a run, docs/swept_path.md) for the studies that report a
+    # swept.* or site.* metric or whose runs have a site; the others keep their run ids
+    wants_swept = any(str(m).split(".")[0] in ("swept", "site") for m in study.metrics)
     specs = []
     for index, items in enumerate(_assignments(study)):
         data = copy.deepcopy(study.base)
@@ -401,10 +404,12 @@ def expand(study: Study) -> list[RunSpec]:
             canonical = scenario_to_dict(scenario_from_dict(data, source=f"run {index}"))
         except TrailersimError:
             canonical = _jsonable(data)
+        swept = wants_swept or (isinstance(canonical, dict) and "site" in canonical)
+        hashed = {**options, "swept": True} if swept else options
         run_id = hashlib.sha256(
-            canonical_json({"scenario": canonical, "metrics": options}).encode()
+            canonical_json({"scenario": canonical, "metrics": hashed}).encode()
         ).hexdigest()[:16]
         inputs = {name: cell for name, cell, _ in items}
-        specs.append(RunSpec(index, run_id, canonical, inputs, dict(options)))
+        specs.append(RunSpec(index, run_id, canonical, inputs, {**options, "swept": swept}))
     return specs
 
