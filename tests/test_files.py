@@ -41,7 +41,7 @@ from trailersim.paths import Circle, FigureEight, LaneChange, StraightLine, Wayp
 from trailersim.sim import Scenario, simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-SCENARIO_EXAMPLES = ["paper", "warehouse_route", "s_bend_limit", "big_vehicle"]
+SCENARIO_EXAMPLES = ["paper", "warehouse_route", "s_bend_limit", "big_vehicle", "site_bay"]
 
 
 def _write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:

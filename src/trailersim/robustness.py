@@ -122,7 +122,8 @@ def run_case(case: Case) -> dict:
     lim = sc.faults.torque_limit
     sat = float(np.mean(np.any(np.abs(res.tau) >= np.asarray(lim[:m]) - 1e-12, axis=1))) \
         if lim else 0.0
-    metrics = res.metrics(transient=TRANSIENT_S) if t.size > 1 else None
+    # the grid reads the indices and offsets only: no swept-path analysis (0.3 s a case)
+    metrics = res.metrics(transient=TRANSIENT_S, swept=False) if t.size > 1 else None
     row.update(
         status=res.status,
         message=res.message,
