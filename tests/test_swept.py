@@ -149,6 +149,10 @@ def test_swept_metrics_are_flat_numbers_and_study_columns(paper_runs):
     assert sw["area_m2"] >= sw["body_area_m2"] > 0
     assert sw["body_area_m2"] >= max(sw["tractor_area_m2"], sw["trailer_area_m2"])
     assert "swept" not in paper_runs["passive"].metrics(swept=False)
+    empty = paper_runs["passive"]
+    empty = ts.SimulationResult(**{**empty.__dict__,
+                                   "scenario": empty.scenario.replace(site=Site())})
+    assert "site" not in empty.metrics()  # an empty site: nothing to check
 
 
 def test_envelope_between_builds_up(paper_runs):

@@ -106,7 +106,7 @@ class SweptPath:
         largest magnitude [m] (left of travel > 0), among the positions beside the path (a
         wheel behind the path's start or past its end is not off-tracking).
     clearance : trailersim.clearance.Clearance or None
-        The site check of the whole run (None without a site).
+        The site check of the whole run (None without a site or with an empty one).
     hulls : dict of str to ndarray of shapely polygons
         Per outline, the hull of each interval of the sampling rule (their union is the
         outline's envelope); ``hull_times`` (M, 2) holds each interval's start and end [s].
@@ -412,8 +412,9 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
         The run; its scenario gives the hitch length ``params.d``, the outlines
         (``scenario.vehicle_geometry``) and the site.
     start : float
-        Time from which the envelopes, widths and off-tracking are taken [s] (the metrics pass
-        their ``transient``); the site is checked over the whole run regardless.
+        Time from which the envelopes, widths and off-tracking are taken [s] (default: the
+        whole run, as the metrics take it; :meth:`SweptPath.widths_from` gives the widths
+        after a later time); the site is checked over the whole run regardless.
     margin : float, optional
         Clearance margin [m] (default: the site's ``margin``, 0 without a site).
     step, max_turn, tolerance : float
@@ -474,7 +475,7 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
         for n, o in zip(wheels, off):
             offtracking[n] = float(o[np.argmax(np.abs(o))])
     clearance = None
-    if sc.site is not None:
+    if sc.site is not None and sc.site.obstacles:
         from trailersim.clearance import site_clearance
 
         clearance = site_clearance(result, sc.site, margin=margin, samples=sel,
