@@ -250,3 +250,8 @@ def test_studies_compute_the_swept_analysis_when_they_report_it_or_have_a_site()
     bay = expand(study_from_dict({"name": "b", "base": str(EXAMPLES / "site_bay.toml"),
                                   "sweep": {"axis": axis}}))[0]
     assert bay.metric_options["swept"] is True
+    from trailersim.batch import load_study
+
+    example = expand(load_study(EXAMPLES / "study_site_bay.toml"))
+    assert [s.scenario["vehicle"] for s in example] == ["passive", "active"]
+    assert all(s.metric_options["swept"] and s.scenario["site"]["obstacles"] for s in example)
