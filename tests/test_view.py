@@ -180,8 +180,10 @@ def test_swept_path_and_site_results_get_their_section_when_present(view_folders
     for kind in ("run", "paper"):
         out = tmp_path / kind
         shutil.copytree(view_folders[kind], out)
-        assert 'id="spatial"' not in (out / "report.html").read_text()
         m = json.loads((out / "metrics.json").read_text())
+        # every single run now has its swept-path analysis: the section is there already
+        assert ("swept" in (m["active"] if kind == "paper" else m)) == (
+            'id="spatial"' in (out / "report.html").read_text())
         extra = {"swept": {"body_envelope_width_m": 0.25, "wheels": {"left_offtrack_m": 0.01}},
                  "site": {"min_clearance_m": 0.05, "conflicts": 0}}
         for scope in (("active", "passive") if kind == "paper" else (None,)):

@@ -66,7 +66,28 @@ def _metric_names() -> frozenset[str]:
     names |= {f"natural.{a}.{k}" for a in ("signed_area", "iae") for k in ("x2", "y2", "theta",
                                                                              "er")}
     names.add("natural.final_window_rms_theta")
+    names |= _swept_names()
     return frozenset(names)
+
+
+def _swept_names() -> set[str]:
+    """The ``swept.*`` and ``site.*`` columns (docs/swept_path.md §4), for both layouts of the
+    trailer's wheels (two pairs, or one pair on the axle)."""
+    from trailersim.geometry import OUTLINE_NAMES
+
+    outlines = (*OUTLINE_NAMES, "trailer_wheel_left", "trailer_wheel_right")
+    names = {f"swept.{k}" for k in (
+        "from_s", "samples", "sampling_step_m", "sampling_error_m", "sampling_error_outside_m",
+        "margin_m", "area_m2", "body_area_m2", "clearance_area_m2")}
+    names |= {f"swept.{o}_area_m2" for o in outlines}
+    names |= {f"swept.{p}max_width_{k}" for p in ("", "body_") for k in (
+        "m", "t_s", "x_m", "y_m", "after_transient_m", "after_transient_t_s")}
+    names |= {f"swept.offtracking_{o}_m" for o in outlines if "wheel" in o}
+    names |= {f"site.{k}" for k in (
+        "obstacles", "margin_m", "min_clearance_m", "min_clearance_t_s", "min_clearance_x_m",
+        "min_clearance_y_m", "min_clearance_outline", "min_clearance_obstacle", "conflict_count",
+        "conflict_time_s")}
+    return names
 
 
 #: Names a study's ``[report] metrics`` may use: every metric column of the table.
@@ -370,6 +391,9 @@ def expand(study: Study) -> list[RunSpec]:
                             f"than the limit of {MAX_RUNS:,} (MAX_RUNS): split it into studies")
 
     options = {"transient": float(study.transient), "final_window": float(study.final_window)}
+    # the swept-path analysis (~0.3 s a run, docs/swept_path.md) for the studies that report a
+    # swept.* or site.* metric or whose runs have a site; the others keep their run ids
+    wants_swept = any(str(m).split(".")[0] in ("swept", "site") for m in study.metrics)
     specs = []
     for index, items in enumerate(_assignments(study)):
         data = copy.deepcopy(study.base)
@@ -380,10 +404,12 @@ def expand(study: Study) -> list[RunSpec]:
             canonical = scenario_to_dict(scenario_from_dict(data, source=f"run {index}"))
         except TrailersimError:
             canonical = _jsonable(data)
+        swept = wants_swept or (isinstance(canonical, dict) and "site" in canonical)
+        hashed = {**options, "swept": True} if swept else options
         run_id = hashlib.sha256(
-            canonical_json({"scenario": canonical, "metrics": options}).encode()
+            canonical_json({"scenario": canonical, "metrics": hashed}).encode()
         ).hexdigest()[:16]
         inputs = {name: cell for name, cell, _ in items}
-        specs.append(RunSpec(index, run_id, canonical, inputs, dict(options)))
+        specs.append(RunSpec(index, run_id, canonical, inputs, {**options, "swept": swept}))
     return specs
 
