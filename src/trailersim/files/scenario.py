@@ -234,6 +234,11 @@ def _cached_waypoints(points: tuple, speed: float, degree) -> _paths.Waypoints:
 def _build_path(value: dict, source: str, key: str):
     kind = value["kind"]
     cls = PATH_KINDS[kind]
+    if "direction" in value and "direction" not in {f.name for f in dataclasses.fields(cls)}:
+        # `direction = "reverse"`: the whole path driven in reverse gear (path.backwards())
+        args = {k: v for k, v in value.items() if k != "direction"}
+        path = _build_path(args, source, key)
+        return path.backwards() if value["direction"] == "reverse" else path
     args = {k: v for k, v in value.items() if k != "kind"}
     if cls is _paths.Waypoints:
         if "csv" in args:  # only when not resolved (scenario_from_dict resolves it)
@@ -353,6 +358,8 @@ def _plain(value):
 
 
 def _path_to_dict(path, key: str) -> dict:
+    if isinstance(path, _paths.Reversed):
+        return {**_path_to_dict(path.path, key), "direction": "reverse"}
     kind = _KIND_OF_CLASS.get(type(path))
     if kind is None:
         raise ScenarioFileError(

@@ -43,7 +43,7 @@ from trailersim.errors import ScenarioFileError
 from trailersim.params import VehicleParams
 from trailersim.sim import Scenario
 
-__all__ = ["PATH_KINDS", "DISTURBANCE_KINDS"]
+__all__ = ["PATH_KINDS", "PATH_DIRECTIONS", "DISTURBANCE_KINDS"]
 
 
 _CONFIG = ConfigDict(extra="forbid", frozen=True)
@@ -73,10 +73,15 @@ def _public_dataclasses(module, base, skip=()) -> dict[str, type]:
     return out
 
 
-#: ``kind`` of a ``[path]`` table -> path class (every dataclass of :mod:`trailersim.paths`).
+#: ``kind`` of a ``[path]`` table -> path class (every dataclass of :mod:`trailersim.paths`;
+#: a path driven in reverse, :class:`~trailersim.paths.Reversed`, is written as its own kind with
+#: ``direction = "reverse"``).
 PATH_KINDS: dict[str, type] = {
-    _PATH_TAGS.get(n, _snake(n)): c for n, c in _public_dataclasses(_paths, _paths.Path).items()
+    _PATH_TAGS.get(n, _snake(n)): c
+    for n, c in _public_dataclasses(_paths, _paths.Path, ("Reversed",)).items()
 }
+#: Values of the ``direction`` key of a ``[path]`` table.
+PATH_DIRECTIONS = ("forward", "reverse")
 #: ``kind`` of a ``[[disturbance]]`` term -> disturbance class.
 DISTURBANCE_KINDS: dict[str, type] = {
     _DIST_TAGS.get(n, _snake(n)): c
@@ -348,6 +353,8 @@ def _kind_models(kinds: dict[str, type], extra: dict, name: str) -> list[type[Ba
         else:
             for f in _init_fields(cls):
                 spec[f.name] = (_field_annotation(cls, f), None if _has_default(f) else ...)
+        if kinds is PATH_KINDS and "direction" not in spec:  # the whole path driven in reverse
+            spec["direction"] = (_annotated(_choice(PATH_DIRECTIONS)), None)
         spec.update(extra)
         models.append(create_model(f"{cls.__name__}{name}", __config__=_CONFIG, **spec))
     return models

@@ -25,6 +25,9 @@ Concrete paths (frozen dataclasses, validated at construction; bad values raise
   :class:`LaneChange` (C4 polynomial transition) -- analytic.
 - :class:`Waypoints` -- a quintic interpolating spline through user points, parametrised by arc
   length so that the speed along it is exactly the requested one.
+- :class:`Reversed` -- any path driven in reverse gear (``path.backwards()``): the same points
+  at the same times, ``direction(t) = -1`` (the optional member of the contract, see
+  :class:`Path`).
 
 The harmonic paths (Lotus, Circle, StraightLine, FigureEight) share one evaluator: each
 coordinate is written as ``c0 + c1 t + sum_i A_i cos(w_i t + psi_i)``, whose k-th derivative is
@@ -33,7 +36,8 @@ derivative formulas, exact to rounding.
 
 Modules: :mod:`~trailersim.paths.base` (the :class:`Path` protocol and the validation helpers),
 :mod:`~trailersim.paths.analytic` (the analytic paths) and :mod:`~trailersim.paths.waypoints`
-(:class:`Waypoints`). Every public name is importable from ``trailersim.paths``.
+(:class:`Waypoints`), :mod:`~trailersim.paths.reversed` (:class:`Reversed`). Every public name
+is importable from ``trailersim.paths``.
 
 References
 ----------
@@ -45,6 +49,8 @@ References
 from trailersim.paths.analytic import Circle, FigureEight, LaneChange, Lotus, StraightLine
 from trailersim.paths.base import N_DERIVATIVES as N_DERIVATIVES  # not in __all__, as before
 from trailersim.paths.base import Path
+from trailersim.paths.reversed import Reversed
 from trailersim.paths.waypoints import Waypoints
 
-__all__ = ["Circle", "FigureEight", "LaneChange", "Lotus", "Path", "StraightLine", "Waypoints"]
+__all__ = ["Circle", "FigureEight", "LaneChange", "Lotus", "Path", "Reversed", "StraightLine",
+           "Waypoints"]

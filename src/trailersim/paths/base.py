@@ -30,7 +30,13 @@ class Path(Protocol):
 
     Any object with ``evaluate`` and ``duration`` qualifies for the reference planner (duck
     typing); the concrete paths of :mod:`trailersim.paths` also subclass it to inherit
-    :meth:`position` and :meth:`describe`. (``isinstance(obj, Path)`` checks all four members.)
+    :meth:`position`, :meth:`describe` and :meth:`backwards`. (``isinstance(obj, Path)`` checks
+    all five members.)
+
+    A path may also define ``direction(t) -> ndarray of ±1.0`` (same shape as ``t``): +1 where
+    the vehicle drives forwards along the path, −1 where it reverses (its heading pointing
+    against the motion of P). A path without it is driven forwards everywhere. At a cusp P stops
+    (``|dP/dt| -> 0`` smoothly) and the direction flips (docs/reversing.md).
 
     Attributes
     ----------
@@ -66,6 +72,14 @@ class Path(Protocol):
     def describe(self) -> str:
         """One line describing the path, for logs."""
         return repr(self)
+
+    def backwards(self) -> Path:
+        """The same path driven in reverse gear: P moves along the same points in the same order
+        and at the same times, the vehicle's heading pointing against the motion
+        (``direction(t) = -1``; :class:`~trailersim.paths.Reversed`)."""
+        from trailersim.paths.reversed import Reversed
+
+        return Reversed(self)
 
 
 # --------------------------------------------------------------------------------------------
