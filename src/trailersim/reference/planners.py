@@ -83,12 +83,20 @@ class _Tractor(NamedTuple):
     w1_ddot: np.ndarray
 
 
-def _tractor(D: np.ndarray) -> _Tractor:
-    """Eqs. 10, 11, 15 and the second derivatives of v_r and w1_r, from ``D = path.evaluate``."""
+def _tractor(D: np.ndarray, sign: float | None = None) -> _Tractor:
+    """Eqs. 10, 11, 15 and the second derivatives of v_r and w1_r, from ``D = path.evaluate``.
+
+    ``sign = -1.0`` drives the path in reverse gear: ``v_r = -|P'|`` (with its derivatives) and
+    ``phi_r = atan2(P') + pi``; ``w1_r`` and its derivatives, the rates of the tangent angle, are
+    the same either way. ``None`` (forwards) leaves the forward formulas untouched.
+    """
     P1, P2, P3, P4 = D[..., 1, :], D[..., 2, :], D[..., 3, :], D[..., 4, :]
     n = _dot(P1, P1)  # v^2
     v = np.sqrt(n)  # eq. 10
     phi = np.arctan2(P1[..., 1], P1[..., 0])  # eq. 10
+    if sign is not None and sign < 0:  # reverse gear: the heading against the motion
+        v = -v
+        phi = np.where(phi > 0.0, phi - math.pi, phi + math.pi)
     p12 = _dot(P1, P2)  # n'/2
     m2 = _dot(P2, P2) + _dot(P1, P3)  # n''/2
     c0 = _cross(P1, P2)  # x'y'' - y'x''
@@ -173,7 +181,7 @@ def _check_radius(t: np.ndarray, D: np.ndarray, tr: _Tractor, d: float) -> None:
     bad = np.flatnonzero(~(np.abs(z) < 1.0))
     if bad.size:
         i = int(bad[0])
-        radius = float(tr.v[i] / abs(tr.w1[i]))
+        radius = float(abs(tr.v[i]) / abs(tr.w1[i]))
         half = d / 2.0
         raise PathError(
             f"the path's turning radius {radius:.4g} m at {_fmt_where(t[i], D[i, 0])} is not "
@@ -205,8 +213,8 @@ def _solve_grid(
     # Extend the grid before t = 0 until it covers `lookback` of arc length.
     back_t: list[np.ndarray] = []
     back_D: list[np.ndarray] = []
-    covered, t_end = 0.0, 0.0
-    v_min = float(np.min(tr.v))
+    covered, t_end = 0.0, float(t[0])
+    v_min = float(np.min(np.abs(tr.v)))
     n_back = 0
     for _ in range(64):
         step = v_min * dt  # [m] arc length per node, at the slowest
@@ -291,6 +299,43 @@ def _solve_grid(
     return s, Ds
 
 
+class _TimeMirror:
+    """The path run backwards in time, ``P~(t) = P(-t)`` (k-th derivative times ``(-1)^k``): the
+    exact planner's look-back search on it is the look-ahead search on ``P`` (reverse gear)."""
+
+    _SIGNS = np.array([1.0, -1.0, 1.0, -1.0, 1.0])[:, None]
+
+    def __init__(self, path: object) -> None:
+        self.path = path
+
+    def evaluate(self, t):
+        return np.asarray(self.path.evaluate(-np.asarray(t, dtype=float)), dtype=float) * \
+            self._SIGNS
+
+
+def _solve_grid_ahead(
+    path: object,
+    evaluate_checked: Callable[[np.ndarray, str], np.ndarray],
+    d: float,
+    t: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """s* on the grid in reverse gear: the earliest *later* time with ``|P(t) - P(s*)| = d``
+    (the trailer leads along the motion), by the look-back search of :func:`_solve_grid` on the
+    time-mirrored path. Returns ``(s, path.evaluate(s))`` in the order of ``t``."""
+    mirror = _TimeMirror(path)
+    tm = -t[::-1]
+
+    def checked(tt: np.ndarray, where: str) -> np.ndarray:
+        where = where.replace("before t=0", "after the end").replace("looks back", "looks ahead")
+        return evaluate_checked(-tt, where) * _TimeMirror._SIGNS
+
+    Dm = checked(tm, "on [0, duration]")
+    sm, _ = _solve_grid(mirror, checked, d, tm, Dm, _tractor(Dm), dt)
+    s = -sm[::-1]
+    return s, np.asarray(path.evaluate(s), dtype=float)
+
+
 def _raise_no_s(
     t: np.ndarray,
     D: np.ndarray,
@@ -316,16 +361,19 @@ def _raise_no_s(
 
 
 def _check_exact(
-    t: np.ndarray, D: np.ndarray, s: np.ndarray, ex: _Exact, dt: float, d: float
+    t: np.ndarray, D: np.ndarray, s: np.ndarray, ex: _Exact, dt: float, d: float,
+    sign: float = 1.0,
 ) -> None:
-    """PathError where the exact planner's K_r is not transversal or jumps along the path."""
-    bad = np.flatnonzero(~(ex.transversality >= _MIN_TRANSVERSALITY))
+    """PathError where the exact planner's K_r is not transversal or jumps along the path
+    (``sign = -1``: reverse gear, K_r ahead of P along the motion, ``Delta . P'(s*) < 0``)."""
+    bad = np.flatnonzero(~(sign * ex.transversality >= _MIN_TRANSVERSALITY))
     if bad.size:
         i = int(bad[0])
         raise PathError(
             f"exact planner: at {_fmt_where(t[i], D[i, 0])} the chord from K_r = "
             f"({ex.x2[i]:.6g}, {ex.y2[i]:.6g}) m to P_r is (nearly) perpendicular to the "
-            f"path at K_r (cos = {ex.transversality[i]:.3g}): the trailer point would jump; "
+            f"path at K_r (cos = {sign * ex.transversality[i]:.3g}): the trailer point would "
+            "jump; "
             "use planner='paper', a smaller d or a path that does not come back within d "
             "of itself"
         )

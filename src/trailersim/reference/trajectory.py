@@ -45,6 +45,7 @@ from trailersim.reference.planners import (
     _paper_trailer,
     _solve_at,
     _solve_grid,
+    _solve_grid_ahead,
     _Tractor,
     _tractor,
 )
@@ -205,6 +206,7 @@ class ReferenceTrajectory:
         self._d = float(d)
         self._planner = planner
         self._duration = float(duration)
+        self._sign: float | None = None  # -1.0: driven in reverse gear (path.direction = -1)
         # Overflow in the path's formulas (huge speeds or rates) is not a warning here: the
         # output is checked to be finite, and the check names where it is not.
         with np.errstate(all="ignore"):
@@ -252,12 +254,13 @@ class ReferenceTrajectory:
             t = np.linspace(0.0, T, n + 1)
             dt = T / n
             D = self._evaluate_checked(t, "on [0, duration]")
+            self._sign = self._direction_sign(t, D)
             self._check_speed(t, D)
             with np.errstate(all="ignore"):
-                tr = _tractor(D)
+                tr = _tractor(D, self._sign)
             need = float(np.max(np.abs(tr.w1))) * dt / _MAX_TURN_PER_NODE
             if self._planner == "exact":
-                need = max(need, float(np.max(tr.v)) * dt / (0.1 * d))
+                need = max(need, float(np.max(np.abs(tr.v))) * dt / (0.1 * d))
             if not math.isfinite(need):  # v_r or w1_r not finite: |P'|**2 over- or underflows
                 self._check_finite(t, D, tr)
             if need <= 1.0:
@@ -269,10 +272,15 @@ class ReferenceTrajectory:
                     s_grid = None
                     ex = None
                 else:
-                    s_grid, Ds = _solve_grid(self._path, self._evaluate_checked, d, t, D, tr, dt)
+                    if self._sign is None:
+                        s_grid, Ds = _solve_grid(self._path, self._evaluate_checked, d, t, D, tr,
+                                                 dt)
+                    else:  # reverse gear: K_r ahead of P along the motion
+                        s_grid, Ds = _solve_grid_ahead(self._path, self._evaluate_checked, d, t,
+                                                       dt)
                     with np.errstate(all="ignore"):
                         ex = _exact_trailer(D, Ds)
-                    _check_exact(t, D, s_grid, ex, dt, d)
+                    _check_exact(t, D, s_grid, ex, dt, d, 1.0 if self._sign is None else -1.0)
                     w2 = ex.w2
                 self._check_finite(t, D, tr, w2)
                 need = float(np.max(np.abs(w2))) * dt / _MAX_TURN_PER_NODE
@@ -284,7 +292,7 @@ class ReferenceTrajectory:
                 raise PathError(
                     f"the reference turns too fast to be resolved: yaw rate up to "
                     f"{np.max(np.abs(tr.w1)):.3g} rad/s near {_fmt_where(t[i], D[i, 0])} (speed "
-                    f"up to {np.max(tr.v):.3g} m/s) would need a grid of more than "
+                    f"up to {np.max(np.abs(tr.v)):.3g} m/s) would need a grid of more than "
                     f"{_MAX_GRID_POINTS} points over {T:g} s; a cusp or a speed that nearly "
                     "vanishes? Smooth the path"
                 )
@@ -333,6 +341,26 @@ class ReferenceTrajectory:
             )
         return D
 
+    def _direction_sign(self, t: np.ndarray, D: np.ndarray) -> float | None:
+        """None (forwards) or -1.0 (reverse gear) from the path's optional ``direction(t)``;
+        PathError where it is not +-1 or changes sign on ``[0, duration]`` (a cusp)."""
+        direction = getattr(self._path, "direction", None)
+        if not callable(direction):
+            return None
+        s = np.asarray(direction(t), dtype=float)
+        if s.shape != t.shape or not np.all((s == 1.0) | (s == -1.0)):
+            raise PathError(
+                f"path.direction(t) must return +1.0 or -1.0 for each time (shape "
+                f"{t.shape}), got {np.unique(s)[:4].tolist()} of shape {s.shape}")
+        flip = np.flatnonzero(s[1:] != s[:-1])
+        if flip.size:
+            i = int(flip[0]) + 1
+            raise PathError(
+                f"the path changes direction (a cusp) at {_fmt_where(t[i], D[i, 0])}: the "
+                "reference planners do not plan through cusps (v_r = 0, eq. 14 is 0/0 there); "
+                "simulate each part between cusps as its own run")
+        return -1.0 if s[0] < 0 else None
+
     def _check_speed(self, t: np.ndarray, D: np.ndarray) -> None:
         P1 = D[:, 1]
         v = np.hypot(P1[:, 0], P1[:, 1])
@@ -361,7 +389,8 @@ class ReferenceTrajectory:
                 f"the path's speed v_r = {v_min:.3g} m/s vanishes at {_fmt_where(t_min, xy)}: "
                 "the reference (eqs. 10-16: phi_r = atan2(y', x'), w1_r = (x'y'' - y'x'')/v_r^2) "
                 f"needs v_r > 0 on the whole [0, {self._duration:g}] s (here below 1e-6 x the "
-                f"maximum {v_max:.3g} m/s); make the path keep moving, without stops or reversals"
+                f"maximum {v_max:.3g} m/s); make the path keep moving, without stops (a path driven "
+                "in reverse is path.backwards(); cusps are not planned through)"
             )
 
     def _check_finite(
@@ -415,7 +444,7 @@ class ReferenceTrajectory:
         tt = tt.reshape(-1)
         D = np.asarray(self._path.evaluate(tt), dtype=float)
         with np.errstate(all="ignore"):
-            tr = _tractor(D)
+            tr = _tractor(D, self._sign)
             phi = _nearest_branch(tr.phi_wrapped, self._extrapolate(tt, self._phi, self._w1_ends))
             if self._planner == "paper":
                 trailer = _paper_trailer(tr, self._d)
