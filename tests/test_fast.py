@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import PaperDisturbance, Sinusoid
 from trailersim.faults import Faults
-from trailersim.paths import Circle
+from trailersim.paths import Circle, StraightLine
 from trailersim.sim import Scenario, simulate
 
 FIELDS = ("q", "u", "uc", "ubar", "tau", "qe", "surface", "dubar", "natural_theta")
@@ -23,9 +25,13 @@ VARIANTS = {
     "at-rest-exact-planner": dict(initial_velocity="rest", planner="exact"),
     "noise-delay": dict(faults=Faults(q_noise_std=(0.002, 0.002, 0.01, 0.01),
                                       u_noise_std=0.01, measurement_delay=0.02)),
+    # the weak hitch motor lets the trailer swing to 92° under the push: the jackknife check is
+    # off here (π) to compare the whole run; test_jackknife_cuts_both_engines_alike keeps it on
     "limits-told": dict(faults=Faults(torque_limit=(0.3, 0.3, 0.05), torque_rate_limit=20.0,
-                                      limits_known=True)),
-    "limits-untold-passive": dict(vehicle="passive", faults=Faults(torque_limit=0.2)),
+                                      limits_known=True), jackknife_angle=math.pi),
+    # (the tractor spins round under the push, folding the hitch: the jackknife check is off)
+    "limits-untold-passive": dict(vehicle="passive", faults=Faults(torque_limit=0.2),
+                                  jackknife_angle=math.pi),
     "mismatch": dict(faults=Faults(model_mass_scale=1.2),
                      disturbance=Sinusoid((0.1, 0.02, 0.02), omega=2.0)),
     "hitch-angle-limit": dict(mpc=MPCSettings(hitch_angle_limit=0.3)),
@@ -46,6 +52,31 @@ def test_fast_engine_matches_reference_engine(name):
     for f in FIELDS:
         a, b = getattr(fast, f), getattr(ref, f)
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=f"{name}: {f}")
+    np.testing.assert_array_equal(fast.qp_ok, ref.qp_ok)
+
+
+@pytest.mark.parametrize("vehicle, variant", [("active", "limits-told"),
+                                              ("passive", "reversing")])
+def test_jackknife_cuts_both_engines_alike(vehicle, variant):
+    """A hitch angle beyond Scenario.jackknife_angle (90°) ends the run as "jackknifed" at the
+    same sample in both engines: forwards under a push with a weak hitch motor, and the passive
+    trailer reversing under the paper's controller (which ignores the hitch angle)."""
+    sc = Scenario.paper(vehicle=vehicle, duration=3.0,
+                        disturbance=PaperDisturbance(start=0.5, end=2.0))
+    if variant == "reversing":
+        sc = sc.replace(path=StraightLine(speed=0.12).backwards(), duration=12.0)
+    else:
+        sc = sc.replace(faults=VARIANTS[variant]["faults"])
+    fast = simulate(sc, engine="fast")
+    ref = simulate(sc, engine="reference")
+    assert fast.status == ref.status == "jackknifed", (fast.message, ref.message)
+    assert fast.message == ref.message and "jackknife_angle" in fast.message
+    assert fast.t.shape == ref.t.shape and fast.t[-1] < sc.duration
+    hitch = np.abs(fast.model.hitch_angle(fast.q))
+    assert hitch[-1] > sc.jackknife_angle >= hitch[:-1].max()  # cut at the first sample past
+    for f in FIELDS:
+        np.testing.assert_allclose(getattr(fast, f), getattr(ref, f), rtol=0, atol=1e-9,
+                                   err_msg=f"{variant}: {f}")
     np.testing.assert_array_equal(fast.qp_ok, ref.qp_ok)
 
 

@@ -5,6 +5,11 @@ MPC sample (``_kernels.run_segment``); for the paper's QP formulation the measur
 the QP build are one compiled call per MPC step (``_kernels.mpc_prepare``) and DAQP is called
 directly. It computes what the generic loop (:mod:`trailersim.sim.loop`) computes with
 ``Cascade(MPCPosture, SlidingModeTorque)`` — tested to 1e-9 in tests/test_fast.py.
+
+The jackknife limit (``Scenario.jackknife_angle``) is checked here in Python, not in the kernels:
+on the last sample of every segment, and once over the whole record at the end (for an excursion
+beyond the limit that came back within a segment); the record is cut at the first sample beyond
+it, as the generic loop cuts it.
 """
 
 from __future__ import annotations
@@ -132,6 +137,8 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
                 status, message = {_kernels.NAN: Status.NAN,
                                    _kernels.DIVERGED: Status.DIVERGED}[code], None
                 break
+            if rs.jackknife_index(sc, Q, last, last + 1) == last:
+                break  # cut at the first sample beyond the limit below
     except KeyboardInterrupt:  # ``last`` ends the last completed segment: all of it is recorded
         status, message = Status.INTERRUPTED, None
     compute_time = time.perf_counter() - start
@@ -139,7 +146,10 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
         progress(t[max(last, 0)], final=True)
 
     n = last + 1
-    kk = k_done
+    jk = rs.jackknife_index(sc, Q, 0, n)
+    if jk >= 0:
+        status, message, n = Status.JACKKNIFED, None, jk + 1
+    kk = min(k_done, (n - 1) // K + 1)  # the MPC steps taken up to the last sample kept
     info = {
         "uc": UC[:n], "ubar": UB[:n], "surface": SURF[:n], "t_mpc": np.arange(kk) * T,
         "dubar": dub[:kk], "qp_ok": qp_ok[:kk], "qp_status": qp_status[:kk],

@@ -7,7 +7,9 @@ Every plant step ``h`` (1 ms by default):
    and, every ``controller.rate``, returns its command (held in between);
 2. the actuator applies the torque within the scenario's limits (rate, then magnitude);
 3. the disturbance is sampled and projected onto the model's coordinates;
-4. the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step
+4. the sample is recorded; a hitch angle |φ − θ| beyond ``scenario.jackknife_angle`` ends the
+   run (status ``"jackknifed"``, the sample kept);
+5. the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step
    (:func:`~trailersim.model.rk4_step`), torque and disturbance held over the step.
 
 A velocity-output controller is composed with the scenario's torque layer
@@ -109,6 +111,9 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
             QE[j] = plant.posture_error(x[:nq], q_ref[j])
             Q[j], U[j], TAU[j] = x[:nq], x[nq:], tau
             last = j
+            if rs.jackknife_index(sc, Q, j, j + 1) == j:
+                status, message = Status.JACKKNIFED, None
+                break
             if j == N - 1:
                 break
             try:

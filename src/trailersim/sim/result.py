@@ -19,7 +19,8 @@ class Status:
     SOLVER_FAILED = "solver_failed"  # the QP failed longer than the fallback bridges
     CONTROLLER_FAILED = "controller_failed"  # the controller raised or returned a bad command
     INTERRUPTED = "interrupted"  # Ctrl-C
-    ALL = (OK, DIVERGED, NAN, SOLVER_FAILED, CONTROLLER_FAILED, INTERRUPTED)
+    JACKKNIFED = "jackknifed"  # the hitch angle |φ − θ| passed Scenario.jackknife_angle
+    ALL = (OK, DIVERGED, NAN, SOLVER_FAILED, CONTROLLER_FAILED, INTERRUPTED, JACKKNIFED)
 
     @staticmethod
     def explain(status: str, t: float, divergence_bound: float = 0.0) -> str:
@@ -31,6 +32,8 @@ class Status:
                     f"at t = {t:.3f} s")
         if status == Status.INTERRUPTED:
             return f"interrupted by the user; the result holds the run up to t = {t:.3f} s"
+        if status == Status.JACKKNIFED:
+            return f"jackknifed: the hitch angle |φ − θ| passed jackknife_angle at t = {t:.3f} s"
         return "completed"
 
 
@@ -51,7 +54,8 @@ class SimulationResult:
     scenario : Scenario
     status : str
         ``"ok"``, or why the run ended early (:class:`Status`): ``"diverged"``, ``"nan"``,
-        ``"solver_failed"``, ``"controller_failed"``, ``"interrupted"``.
+        ``"solver_failed"``, ``"controller_failed"``, ``"interrupted"``, ``"jackknifed"`` (the
+        hitch angle passed ``scenario.jackknife_angle``; the last sample is the first beyond it).
     message : str
         Human-readable explanation of the status.
     t : ndarray, shape (N,)

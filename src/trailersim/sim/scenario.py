@@ -18,7 +18,8 @@ from trailersim.params import VehicleParams
 from trailersim.paths import Lotus, Path
 from trailersim.reference import ReferenceTrajectory
 
-__all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIAL_VELOCITIES"]
+__all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIAL_VELOCITIES",
+           "JACKKNIFE_ANGLE"]
 
 #: qe(0) of Section 6, in the reference frame (docs/model.md §9): [ex, ey, ephi, etheta]
 #: [m, m, rad, rad].
@@ -28,6 +29,10 @@ PAPER_INITIAL_ERROR = (-0.4, -0.2, math.pi / 5, math.pi / 20)
 #: noise draws and the records of the paper's controller, about 50 floats (400 bytes) a step for
 #: the active vehicle, so the limit is about 8 GB.
 MAX_SAMPLES = 2e7
+
+#: Default jackknife limit on the hitch angle |φ − θ| [rad]: 90°, the upper end of the 30°–90°
+#: that the reversing literature counts (Evestedt, Ljungqvist, Axehill 2016; docs/reversing.md).
+JACKKNIFE_ANGLE = math.pi / 2
 
 PLANNERS = ("paper", "exact")
 INITIAL_VELOCITIES = ("reference", "rest")
@@ -87,6 +92,10 @@ class Scenario:
         integer multiple of it.
     divergence_bound : float
         The run stops as diverged when the distance of P from its reference exceeds this [m].
+    jackknife_angle : float
+        The run stops as ``"jackknifed"`` when the hitch angle |φ − θ| (wrapped to (−π, π])
+        exceeds this [rad], in (0, π]; default π/2 (90°, :data:`JACKKNIFE_ANGLE`). π disables
+        it. Checked on the recorded samples, independently of the controller.
     model_params : VehicleParams or None
         The controller's model of the vehicle, if different from the plant (model mismatch).
     faults : Faults
@@ -107,6 +116,7 @@ class Scenario:
     seed: int = 0
     plant_step: float = 1e-3
     divergence_bound: float = 5.0
+    jackknife_angle: float = JACKKNIFE_ANGLE
     model_params: VehicleParams | None = None
     faults: Faults = field(default_factory=Faults)
 
@@ -164,6 +174,12 @@ class Scenario:
             self, "divergence_bound", _number("divergence_bound", self.divergence_bound,
                                               positive=True)
         )
+        jk = _number("jackknife_angle", self.jackknife_angle, positive=True)
+        if not jk <= math.pi:
+            raise SettingsError(
+                f"Scenario.jackknife_angle = {self.jackknife_angle!r} is invalid: must be an "
+                "angle in (0, π] rad (π disables the check)")
+        object.__setattr__(self, "jackknife_angle", jk)
         e0 = self.initial_error
         nq = self.model.n_q
         if len(self.faults.q_noise_std) != nq:

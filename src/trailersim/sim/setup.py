@@ -70,6 +70,17 @@ class RunSetup:
     tau_lim: np.ndarray
     rate_lim: np.ndarray
 
+    def jackknife_index(self, sc, Q: np.ndarray, lo: int, hi: int) -> int:
+        """The first sample j in ``[lo, hi)`` whose hitch angle |φ − θ| (wrapped to (−π, π])
+        exceeds ``sc.jackknife_angle``, or −1 (always −1 when the limit is π: disabled)."""
+        if not sc.jackknife_angle < math.pi or hi <= lo:
+            return -1
+        from trailersim.model import wrap_angle
+
+        over = np.abs(wrap_angle(self.plant.hitch_angle(Q[lo:hi]))) > sc.jackknife_angle
+        k = int(np.argmax(over))
+        return lo + k if over[k] else -1
+
     def records(self) -> tuple[np.ndarray, ...]:
         """Empty records of every sample, ``(Q, U, QE, TAU)``: configuration, velocities, posture
         error, applied torque."""
@@ -84,11 +95,16 @@ class RunSetup:
         the end of the record (the first sample not recorded, for a numerical failure)."""
         from trailersim.sim.result import SimulationResult, Status
 
+        Q, U, QE, TAU = records
+        if message is None and status == Status.JACKKNIFED:
+            hitch = float(self.plant.hitch_angle(Q[n - 1]))
+            message = (f"jackknifed: the hitch angle φ − θ = {math.degrees(hitch):.1f}° passed "
+                       f"jackknife_angle = {math.degrees(sc.jackknife_angle):.1f}° at "
+                       f"t = {self.t[n - 1]:.3f} s")
         if message is None:
             at = self.t[min(n, self.N - 1)] if status in (Status.NAN, Status.DIVERGED) else (
                 self.t[max(n - 1, 0)])
             message = Status.explain(status, at, sc.divergence_bound)
-        Q, U, QE, TAU = records
         return SimulationResult(
             scenario=sc, status=status, message=message, t=self.t[:n], q=Q[:n], u=U[:n],
             q_ref=self.q_ref[:n], u_ref=self.u_ref[:n], trailer=self.plant.trailer_point(Q[:n]),
