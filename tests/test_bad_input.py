@@ -1238,6 +1238,7 @@ def test_divergence_later_in_the_run_keeps_everything_before_it():
         initial_error=(0, 0, 0, 0),
         disturbance=dist.Step(50.0, time=1.0),
         divergence_bound=0.3,
+        jackknife_angle=math.pi,  # the push also folds the hitch: here the divergence is tested
     )
     res = trailersim.simulate(sc)
     _assert_partial(res, "diverged", 3.0)

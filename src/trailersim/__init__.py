@@ -18,6 +18,7 @@ from trailersim import paths
 from trailersim.control.base import Controller, ControllerFailure, Observation
 from trailersim.control.cascade import Cascade, MPCPosture, SlidingModeTorque
 from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.reversing import HitchCascade, HitchCascadeSettings
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import (
     ParameterError,
@@ -70,6 +71,8 @@ __all__ = [
     "Cascade",
     "MPCPosture",
     "SlidingModeTorque",
+    "HitchCascade",
+    "HitchCascadeSettings",
     "Status",
     "Scenario",
     "SimulationResult",

@@ -1,0 +1,198 @@
+"""A reversing controller for the passive trailer: hitch-angle stabilisation under path tracking.
+
+Reversing, a passive on-axle trailer obeys ``θ̇ = (v/d) sin β`` with the hitch angle
+``β = φ − θ`` and ``v < 0``, so ``β̇ = w1 − (v/d) sin β`` is unstable about any equilibrium
+(linearised, ``δβ̇ = −(v/d) cos β δβ`` with ``−v/d > 0``): a controller that steers the tractor
+only (the paper's MPC, docs/model.md §10.5) lets the trailer jackknife. :class:`HitchCascade`
+stabilises it with the cascade of Evestedt, Ljungqvist and Axehill (2016), adapted to the
+differential-drive tractor, whose yaw rate ``w1`` is an input:
+
+1. **Path tracking of the trailer** (outer loop, an LQ controller in the trailer's arc length).
+   The trailer axle K moves along θ at ``v2 = v cos β`` like a unicycle. With its lateral error
+   ``e_y`` and heading error ``e_θ = θ − θr`` in the frame of the reference trailer pose
+   ``(K_r, θr)`` (docs/model.md §4), per metre ``s`` travelled by K (``σ = sign v2``)::
+
+       de_y/ds = σ e_θ,   de_θ/ds = κ_u = (θ̇ − θ̇r) / |v2|
+
+   and the LQ gain ``K`` of ``(A = [[0, σ], [0, 0]], B = [0, 1]ᵀ, Q = diag(q_lateral,
+   q_heading), R = 1)`` gives the trailer yaw rate ``θ̇_des = θ̇r − |v2| K [e_y, e_θ]``, i.e. the
+   hitch angle ``β_des = arcsin(d θ̇_des / v)``, limited to ``|β_des| ≤ hitch_max``.
+2. **Hitch-angle stabilisation** (inner loop, the scalar LQ controller of the linearised hitch
+   dynamics ``δβ̇ = a δβ + δw1``, ``a = −(v/d) cos β_des``)::
+
+       w1 = (v/d) sin β_des − k_β (β − β_des),   k_β = a + √(a² + q_hitch)
+
+   (the Riccati solution with unit input weight), which is stable for either sign of v.
+3. **Speed**: the trailer's longitudinal error ``e_x`` along θr is removed by
+   ``v2_des = vr cos βr − k_speed e_x``, ``v = v2_des / cos β`` (``|cos β| ≥ 0.3``).
+
+The output is the desired velocities ``[v, w1]`` (``output = "velocity"``), tracked by the
+scenario's sliding-mode torque layer (eq. 33) as the paper's SMC tracks its MPC. It works forwards
+too (σ = +1), but is meant for reverse gear; the active vehicle needs none of it (its hitch motor
+makes θ an input, docs/reversing.md).
+
+References
+----------
+.. [1] O. Evestedt, O. Ljungqvist, D. Axehill, "Path tracking and stabilization for a reversing
+   general 2-trailer configuration using a cascaded control approach", IEEE Intelligent Vehicles
+   Symposium (IV), 2016, pp. 1156–1161, doi:10.1109/IVS.2016.7535535.
+.. [2] Liu, Yue, Guo, Zhang, European Journal of Control (2020), eqs. 12–16 (the reference
+   trailer pose), eq. 33 (the torque layer).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from trailersim._validate import checked_replace, finite_real
+from trailersim.control.base import Observation
+from trailersim.errors import SettingsError
+from trailersim.model import wrap_angle
+
+__all__ = ["HitchCascade", "HitchCascadeSettings"]
+
+_COS_BETA_MIN = 0.3  # the division v = v2 / cos β is kept finite
+
+
+@dataclass(frozen=True)
+class HitchCascadeSettings:
+    """Weights and limits of :class:`HitchCascade`.
+
+    Attributes
+    ----------
+    q_lateral : float
+        LQ weight on the trailer's lateral error e_y [1/m² per m travelled] (default 16: the
+        error decays over about half a metre of the trailer's travel).
+    q_heading : float
+        LQ weight on the trailer's heading error e_θ [1/rad² per m] (default 1).
+    q_hitch : float
+        LQ weight of the inner loop on the hitch-angle error [1/s²] (default 4: with unit input
+        weight, ``k_β ≈ 2 /s`` above the open-loop instability ``|v|/d``).
+    hitch_max : float
+        Limit on the commanded hitch angle |β_des| [rad], in (0, π/2) (default 0.8, 46°).
+    k_speed : float
+        Gain on the trailer's longitudinal error [1/s] (default 0.5).
+    rate : float
+        Call period [s] (default 0.01), a multiple of the plant step.
+    """
+
+    q_lateral: float = 16.0
+    q_heading: float = 1.0
+    q_hitch: float = 4.0
+    hitch_max: float = 0.8
+    k_speed: float = 0.5
+    rate: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("q_lateral", "q_heading", "q_hitch", "k_speed", "rate"):
+            value = getattr(self, name)
+            if not (finite_real(value) and value > 0):
+                raise SettingsError(
+                    f"HitchCascadeSettings.{name} = {value!r} is invalid: must be a finite "
+                    "number > 0")
+            object.__setattr__(self, name, float(value))
+        h = self.hitch_max
+        if not (finite_real(h) and 0 < h < math.pi / 2):
+            raise SettingsError(
+                f"HitchCascadeSettings.hitch_max = {h!r} is invalid: must be an angle in "
+                "(0, π/2) rad")
+        object.__setattr__(self, "hitch_max", float(h))
+
+    def replace(self, **changes) -> HitchCascadeSettings:
+        """A modified copy (validated); unknown fields are refused."""
+        return checked_replace(self, changes)
+
+
+def trailer_lq_gain(sigma: float, q_lateral: float, q_heading: float) -> np.ndarray:
+    """The LQ gain ``K`` (shape (2,)) of the trailer's error model in its arc length,
+    ``d[e_y, e_θ]/ds = [[0, σ], [0, 0]] [e_y, e_θ] + [0, 1]ᵀ κ_u``, ``κ_u = −K [e_y, e_θ]``."""
+    A = np.array([[0.0, sigma], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    P = scipy.linalg.solve_continuous_are(A, B, np.diag([q_lateral, q_heading]), np.eye(1))
+    return (B.T @ P)[0]
+
+
+class HitchCascade:
+    """The reversing cascade for the passive trailer (Evestedt, Ljungqvist, Axehill 2016).
+
+    Parameters
+    ----------
+    settings : HitchCascadeSettings, optional
+        Weights and limits (the defaults above).
+
+    Notes
+    -----
+    ``output = "velocity"`` (``[v, w1]``), ``rate = settings.rate``. :meth:`info` records, per
+    call, ``t_hitch``, ``hitch_desired`` (β_des [rad]) and ``trailer_error`` (``[e_x, e_y, e_θ]``
+    [m, m, rad]). For a vehicle whose trailer is steered (the active one) it refuses in
+    ``reset``: there θ is an input and the paper's MPC drives it (docs/reversing.md).
+
+    References
+    ----------
+    .. [1] Evestedt, Ljungqvist, Axehill, IEEE IV 2016, doi:10.1109/IVS.2016.7535535.
+
+    Examples
+    --------
+    >>> import trailersim as ts
+    >>> line = ts.paths.StraightLine(speed=0.12).backwards()
+    >>> sc = ts.Scenario.paper(vehicle="passive", path=line, duration=12.0)
+    >>> ts.simulate(sc).status, ts.simulate(sc, controller=HitchCascade()).status
+    ('jackknifed', 'ok')
+    """
+
+    output = "velocity"
+
+    def __init__(self, settings: HitchCascadeSettings | None = None) -> None:
+        self.settings = settings if settings is not None else HitchCascadeSettings()
+        if not isinstance(self.settings, HitchCascadeSettings):
+            raise SettingsError(
+                f"HitchCascade settings = {settings!r} is invalid: give HitchCascadeSettings")
+        self.rate = self.settings.rate
+
+    def reset(self, scenario) -> None:
+        model = scenario.make_vehicle(scenario.controller_params())
+        if model.steered_trailer or model.n_u != 2:
+            raise SettingsError(
+                f"HitchCascade is for a passive trailer (inputs [v, w1]); the vehicle "
+                f"{scenario.vehicle_name!r} steers its trailer: use the paper's controller")
+        self.d = float(scenario.params.d)
+        s = self.settings
+        self._gains = {sg: trailer_lq_gain(sg, s.q_lateral, s.q_heading) for sg in (-1.0, 1.0)}
+        self._rec: list[tuple[float, float, float, float, float]] = []
+
+    def step(self, obs: Observation) -> np.ndarray:
+        s, d = self.settings, self.d
+        r = obs.reference.at(obs.t)  # θr, its rate w2r and K_r (eqs. 12-16)
+        x, y, phi, theta = (float(v) for v in obs.q[:4])
+        x2, y2 = x - d * math.cos(theta), y - d * math.sin(theta)
+        ct, st = math.cos(r.theta), math.sin(r.theta)
+        dx, dy = x2 - r.x2, y2 - r.y2
+        ex, ey = ct * dx + st * dy, -st * dx + ct * dy
+        eth = wrap_angle(theta - r.theta)
+        beta = wrap_angle(phi - theta)
+        beta_r = wrap_angle(r.phi - r.theta)
+        v2r = r.v * math.cos(beta_r)  # the reference trailer's speed along θr
+        sigma = 1.0 if v2r >= 0 else -1.0
+        # 3. speed: the trailer's longitudinal error, then v from v2 = v cos β
+        v2 = v2r - s.k_speed * ex
+        v = v2 / max(math.cos(beta), _COS_BETA_MIN)
+        # 1. the trailer's path tracking (LQ in its arc length): θ̇_des, then β_des
+        k = self._gains[sigma]
+        theta_dot = r.w2 - abs(v2) * (k[0] * ey + k[1] * eth)
+        lim = math.sin(s.hitch_max)
+        z = d * theta_dot / v if abs(v) > 1e-9 else math.copysign(lim, theta_dot * sigma)
+        beta_des = math.asin(min(max(z, -lim), lim))
+        # 2. the hitch angle (scalar LQ of δβ̇ = a δβ + δw1)
+        a = -(v / d) * math.cos(beta_des)
+        k_beta = a + math.sqrt(a * a + s.q_hitch)
+        w1 = (v / d) * math.sin(beta_des) - k_beta * wrap_angle(beta - beta_des)
+        self._rec.append((obs.t, beta_des, ex, ey, eth))
+        return np.array([v, w1])
+
+    def info(self) -> dict:
+        rec = np.array(self._rec) if self._rec else np.empty((0, 5))
+        return {"t_hitch": rec[:, 0], "hitch_desired": rec[:, 1], "trailer_error": rec[:, 2:]}
