@@ -8,23 +8,27 @@ stabilises it with the cascade of Evestedt, Ljungqvist and Axehill (2016), adapt
 differential-drive tractor, whose yaw rate ``w1`` is an input:
 
 1. **Path tracking of the trailer** (outer loop, an LQ controller in the trailer's arc length).
-   The trailer axle K moves along θ at ``v2 = v cos β`` like a unicycle. With its lateral error
-   ``e_y`` and heading error ``e_θ = θ − θr`` in the frame of the reference trailer pose
-   ``(K_r, θr)`` (docs/model.md §4), per metre ``s`` travelled by K (``σ = sign v2``)::
+   The trailer axle K moves along θ at ``v2 = v cos β`` like a unicycle; a passive trailer on
+   the path has the path's heading at K (not the chord angle θr of the same-path reference,
+   which a passive hitch cannot hold, docs/model.md §11.5). So K is projected on the path of P,
+   ``P(s_K)`` with ``(K − P(s_K)) · P'(s_K) = 0``, whose heading ``θp`` (the tangent, + π in
+   reverse gear) and signed curvature κ give the lateral error ``e_y`` and the heading error
+   ``e_θ = θ − θp``. Per metre ``ℓ`` travelled by K (``σ = sign v2``)::
 
-       de_y/ds = σ e_θ,   de_θ/ds = κ_u = (θ̇ − θ̇r) / |v2|
+       de_y/dℓ = σ e_θ,   de_θ/dℓ = κ_u = (θ̇ − κ |v2|) / |v2|
 
    and the LQ gain ``K`` of ``(A = [[0, σ], [0, 0]], B = [0, 1]ᵀ, Q = diag(q_lateral,
-   q_heading), R = 1)`` gives the trailer yaw rate ``θ̇_des = θ̇r − |v2| K [e_y, e_θ]``, i.e. the
-   hitch angle ``β_des = arcsin(d θ̇_des / v)``, limited to ``|β_des| ≤ hitch_max``.
+   q_heading), R = 1)`` gives the trailer yaw rate ``θ̇_des = κ |v2| − |v2| K [e_y, e_θ]``, i.e.
+   the hitch angle ``β_des = arcsin(d θ̇_des / v)``, limited to ``|β_des| ≤ hitch_max``.
 2. **Hitch-angle stabilisation** (inner loop, the scalar LQ controller of the linearised hitch
    dynamics ``δβ̇ = a δβ + δw1``, ``a = −(v/d) cos β_des``)::
 
        w1 = (v/d) sin β_des − k_β (β − β_des),   k_β = a + √(a² + q_hitch)
 
    (the Riccati solution with unit input weight), which is stable for either sign of v.
-3. **Speed**: the trailer's longitudinal error ``e_x`` along θr is removed by
-   ``v2_des = vr cos βr − k_speed e_x``, ``v = v2_des / cos β`` (``|cos β| ≥ 0.3``).
+3. **Speed**: the trailer's longitudinal error ``e_x`` from its time reference ``K_r`` (along
+   θr) is removed by ``v2_des = vr cos βr − k_speed e_x``, ``v = v2_des / cos β``
+   (``|cos β| ≥ 0.3``).
 
 The output is the desired velocities ``[v, w1]`` (``output = "velocity"``), tracked by the
 scenario's sliding-mode torque layer (eq. 33) as the paper's SMC tracks its MPC. It works forwards
@@ -60,15 +64,15 @@ _COS_BETA_MIN = 0.3  # the division v = v2 / cos β is kept finite
 
 @dataclass(frozen=True)
 class HitchCascadeSettings:
-    """Weights and limits of :class:`HitchCascade`.
+    """Weights and limits of :class:`HitchCascade` (``ℓ``: the trailer's arc length).
 
     Attributes
     ----------
     q_lateral : float
-        LQ weight on the trailer's lateral error e_y [1/m² per m travelled] (default 16: the
-        error decays over about half a metre of the trailer's travel).
+        LQ weight on the trailer's lateral error e_y [1/m⁴] (default 16: the error decays
+        over about half a metre of the trailer's travel).
     q_heading : float
-        LQ weight on the trailer's heading error e_θ [1/rad² per m] (default 1).
+        LQ weight on the trailer's heading error e_θ [1/(rad² m²)] (default 1).
     q_hitch : float
         LQ weight of the inner loop on the hitch-angle error [1/s²] (default 4: with unit input
         weight, ``k_β ≈ 2 /s`` above the open-loop instability ``|v|/d``).
@@ -163,6 +167,26 @@ class HitchCascade:
         s = self.settings
         self._gains = {sg: trailer_lq_gain(sg, s.q_lateral, s.q_heading) for sg in (-1.0, 1.0)}
         self._rec: list[tuple[float, float, float, float, float]] = []
+        self._s_K: float | None = None  # the path time of K's projection, followed step by step
+
+    def _project(self, path, K: np.ndarray, t: float, v: float) -> np.ndarray:
+        """``path.evaluate(s_K)`` at the projection of K on the path (Newton from the previous
+        one; the first time, the nearest of a coarse sampling within 3 d of arc length)."""
+        if self._s_K is None:
+            span = 3.0 * self.d / max(abs(v), 1e-6)
+            grid = t + np.linspace(-span, span, 121)
+            P = np.asarray(path.evaluate(grid), dtype=float)[:, 0]
+            self._s_K = float(grid[int(np.argmin(np.sum((P - K) ** 2, axis=1)))])
+        s_K = self._s_K
+        for _ in range(3):
+            D = np.asarray(path.evaluate(s_K), dtype=float)
+            r = K - D[0]
+            g = r @ D[1]
+            gp = r @ D[2] - D[1] @ D[1]
+            if gp < 0:  # a minimum of the distance: Newton's step
+                s_K -= g / gp
+        self._s_K = s_K
+        return np.asarray(path.evaluate(s_K), dtype=float)
 
     def step(self, obs: Observation) -> np.ndarray:
         s, d = self.settings, self.d
@@ -170,9 +194,16 @@ class HitchCascade:
         x, y, phi, theta = (float(v) for v in obs.q[:4])
         x2, y2 = x - d * math.cos(theta), y - d * math.sin(theta)
         ct, st = math.cos(r.theta), math.sin(r.theta)
-        dx, dy = x2 - r.x2, y2 - r.y2
-        ex, ey = ct * dx + st * dy, -st * dx + ct * dy
-        eth = wrap_angle(theta - r.theta)
+        ex = ct * (x2 - r.x2) + st * (y2 - r.y2)  # along θr, from the time reference K_r
+        # K projected on the path of P: the path's heading θp and curvature κ there
+        D = self._project(obs.reference.path, np.array([x2, y2]), obs.t, float(r.v))
+        (px, py), (p1x, p1y), (p2x, p2y) = D[0], D[1], D[2]
+        speed2 = p1x * p1x + p1y * p1y
+        kappa = (p1x * p2y - p1y * p2x) / speed2**1.5
+        theta_p = math.atan2(p1y, p1x) + (math.pi if r.v < 0 else 0.0)
+        cp, sp = math.cos(theta_p), math.sin(theta_p)
+        ey = -sp * (x2 - px) + cp * (y2 - py)
+        eth = wrap_angle(theta - theta_p)
         beta = wrap_angle(phi - theta)
         beta_r = wrap_angle(r.phi - r.theta)
         v2r = r.v * math.cos(beta_r)  # the reference trailer's speed along θr
@@ -182,7 +213,7 @@ class HitchCascade:
         v = v2 / max(math.cos(beta), _COS_BETA_MIN)
         # 1. the trailer's path tracking (LQ in its arc length): θ̇_des, then β_des
         k = self._gains[sigma]
-        theta_dot = r.w2 - abs(v2) * (k[0] * ey + k[1] * eth)
+        theta_dot = abs(v2) * (kappa - k[0] * ey - k[1] * eth)
         lim = math.sin(s.hitch_max)
         z = d * theta_dot / v if abs(v) > 1e-9 else math.copysign(lim, theta_dot * sigma)
         beta_des = math.asin(min(max(z, -lim), lim))
