@@ -28,8 +28,9 @@ from trailersim.paths import (
 from trailersim.reference import ReferenceTrajectory
 
 D = types.SimpleNamespace(d=0.4)
-PATHS = [Lotus(), Circle(radius=1.0, speed=0.1), StraightLine(speed=0.1), FigureEight(size=1.0, period=60.0),
-         LaneChange(speed=0.1, offset=0.5, length=2.0), Waypoints([[0, 0], [2, 0], [3, 1], [3, 3]], speed=0.2)]
+PATHS = [Lotus(), Circle(radius=1.0, speed=0.1), StraightLine(speed=0.1),
+         FigureEight(size=1.0, period=60.0), LaneChange(speed=0.1, offset=0.5, length=2.0),
+         Waypoints([[0, 0], [2, 0], [3, 1], [3, 3]], speed=0.2)]
 
 
 # -- paths -----------------------------------------------------------------------------------

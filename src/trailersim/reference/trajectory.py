@@ -388,9 +388,9 @@ class ReferenceTrajectory:
             raise PathError(
                 f"the path's speed v_r = {v_min:.3g} m/s vanishes at {_fmt_where(t_min, xy)}: "
                 "the reference (eqs. 10-16: phi_r = atan2(y', x'), w1_r = (x'y'' - y'x'')/v_r^2) "
-                f"needs v_r > 0 on the whole [0, {self._duration:g}] s (here below 1e-6 x the "
-                f"maximum {v_max:.3g} m/s); make the path keep moving, without stops (a path driven "
-                "in reverse is path.backwards(); cusps are not planned through)"
+                f"needs |v_r| > 0 on the whole [0, {self._duration:g}] s (here below 1e-6 x the "
+                f"maximum {v_max:.3g} m/s); make the path keep moving, without stops (a path "
+                "driven in reverse is path.backwards(); cusps are not planned through)"
             )
 
     def _check_finite(
