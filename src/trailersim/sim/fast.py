@@ -14,6 +14,7 @@ it, as the generic loop cuts it.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -25,6 +26,8 @@ from trailersim.sim.result import SimulationResult, Status
 from trailersim.sim.setup import prepare
 
 __all__ = ["eligible", "run_fast"]
+
+TWO_PI = 2.0 * math.pi
 
 _UCDOT_MODES = {"exact": 0, "reference": 1, "none": 2}
 
@@ -84,6 +87,7 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
             base_q = Q[max(jd, 0)]
         return np.array(plant.posture_error(base_q + NQ[j], q_ref[j]))[: m + 1]
 
+    jk_lim = sc.jackknife_angle if sc.jackknife_angle < math.pi else None
     fused = mpc._compiled and sc.mpc.solver == "daqp"
     ws = mpc.workspace() if fused else None
     status, message = Status.OK, "completed"
@@ -137,8 +141,8 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
                 status, message = {_kernels.NAN: Status.NAN,
                                    _kernels.DIVERGED: Status.DIVERGED}[code], None
                 break
-            if rs.jackknife_index(sc, Q, last, last + 1) == last:
-                break  # cut at the first sample beyond the limit below
+            if jk_lim is not None and abs(math.remainder(Q[last, 2] - Q[last, 3], TWO_PI)) > jk_lim:
+                break  # jackknifed: the record is cut at the first sample beyond it below
     except KeyboardInterrupt:  # ``last`` ends the last completed segment: all of it is recorded
         status, message = Status.INTERRUPTED, None
     compute_time = time.perf_counter() - start
@@ -146,7 +150,9 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
         progress(t[max(last, 0)], final=True)
 
     n = last + 1
-    jk = rs.jackknife_index(sc, Q, 0, n)
+    # (|wrap(a)| <= |a|: the wrapped check only when the raw hitch angle comes near the limit)
+    jk = -1 if jk_lim is None or not np.max(np.abs(Q[:n, 2] - Q[:n, 3])) > jk_lim else (
+        rs.jackknife_index(sc, Q, 0, n))
     if jk >= 0:
         status, message, n = Status.JACKKNIFED, None, jk + 1
     kk = min(k_done, (n - 1) // K + 1)  # the MPC steps taken up to the last sample kept
