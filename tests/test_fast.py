@@ -11,7 +11,7 @@ from trailersim.control.mpc import MPCController, MPCSettings
 from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import PaperDisturbance, Sinusoid
 from trailersim.faults import Faults
-from trailersim.paths import Circle, StraightLine
+from trailersim.paths import Circle, Lotus, StraightLine
 from trailersim.sim import Scenario, simulate
 
 FIELDS = ("q", "u", "uc", "ubar", "tau", "qe", "surface", "dubar", "natural_theta")
@@ -36,6 +36,9 @@ VARIANTS = {
                      disturbance=Sinusoid((0.1, 0.02, 0.02), omega=2.0)),
     "hitch-angle-limit": dict(mpc=MPCSettings(hitch_angle_limit=0.3)),
     "known-disturbance-passive": dict(vehicle="passive", smc=SMCSettings(known_disturbance=True)),
+    "reverse-gear": dict(path=Lotus().backwards()),
+    "reverse-gear-exact-passive": dict(vehicle="passive", path=Lotus().backwards(),
+                                       planner="exact"),
     "circle-soft-bounds": dict(path=Circle(radius=1.0, speed=0.15),
                                mpc=MPCSettings(soft_ubar_bounds=True, ubar_max=(0.2, 1.2, 1.2))),
 }
