@@ -4,6 +4,7 @@ controller (docs/reversing.md)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import types
 
@@ -126,14 +127,101 @@ def test_reverse_reference_derivatives_match_finite_differences(planner, path):
         assert np.abs(path_offsets(dense, K)).max() < 1e-6
 
 
-def test_a_cusp_is_refused_in_one_line():
-    class Cusp(Lotus):
+@dataclasses.dataclass(frozen=True)
+class ArcShuttle(ts.paths.Path):
+    """P on a circle of radius R at angle alpha0 + beta sin(omega t): forwards (counter-clockwise)
+    to a cusp at t = pi / (2 omega), where P stops, then in reverse gear back along the same arc.
+    Derivatives of R exp(i alpha(t)) by z^(k+1) = (g_k' + i alpha' g_k) z, Leibniz's rule."""
+
+    radius: float = 1.0
+    beta: float = 1.0
+    omega: float = 0.12
+
+    @property
+    def duration(self) -> float:
+        return math.pi / self.omega
+
+    @property
+    def cusp(self) -> float:
+        return math.pi / (2 * self.omega)
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        a = [self.beta * self.omega**j * np.sin(self.omega * t + j * math.pi / 2) for j in range(6)]
+        g = [np.ones(t.shape, dtype=complex)] + [np.zeros(t.shape, dtype=complex)] * 4
+        out = np.empty(t.shape + (5, 2))
+        base = self.radius * np.exp(1j * a[0])
+        for k in range(5):
+            zk = base * g[0]
+            out[..., k, 0], out[..., k, 1] = zk.real, zk.imag
+            g = [g[m + 1] + 1j * sum(math.comb(m, j) * a[j + 1] * g[m - j] for j in range(m + 1))
+                 for m in range(4 - k)] + [np.zeros(t.shape, dtype=complex)] * (k + 1)
+        return out
+
+    def direction(self, t):
+        return np.where(np.cos(self.omega * np.asarray(t, dtype=float)) >= 0, 1.0, -1.0)
+
+
+def test_arc_shuttle_derivatives_are_exact():
+    p = ArcShuttle()
+    t = np.linspace(0.5, 25.0, 200)
+    h = 1e-5
+    D, Dp, Dm = p.evaluate(t), p.evaluate(t + h), p.evaluate(t - h)
+    for k in range(4):
+        np.testing.assert_allclose((Dp[:, k] - Dm[:, k]) / (2 * h), D[:, k + 1], atol=1e-9)
+    assert np.hypot(*p.evaluate(p.cusp)[1]) < 1e-15
+
+
+def test_the_paper_planner_plans_through_a_cusp_on_the_paths_geometry():
+    """Through v_r = 0 (eq. 14 is 0/0 there) the reference is continuous and consistent: the
+    heading, the same-path hitch angle arcsin(d / 2R) on both sides, K_r on the arc."""
+    p = ArcShuttle()
+    ref = ReferenceTrajectory(p, ts.VehicleParams.paper())
+    t = np.concatenate([np.linspace(0.0, p.duration, 1001), p.cusp + np.linspace(-0.3, 0.3, 601)])
+    r = ref.at(t)
+    assert np.all(np.isfinite(np.array(r)))
+    np.testing.assert_allclose(r.phi - r.theta, math.asin(0.4 / 2.0), atol=1e-9)
+    np.testing.assert_allclose(np.hypot(r.x2, r.y2), 1.0, atol=1e-9)
+    away = np.abs(t - p.cusp) > 1e-9
+    np.testing.assert_array_equal(np.sign(r.v[away]), np.where(t[away] < p.cusp, 1.0, -1.0))
+    h = 1e-5
+    rp, rm = ref.at(t + h), ref.at(t - h)
+    for angle, rate, tol in (("phi", "w1", 1e-7), ("theta", "w2", 1e-7), ("v", "v_dot", 1e-9),
+                             ("w1", "w1_dot", 1e-9), ("w2", "w2_dot", 1e-5)):
+        fd = (getattr(rp, angle) - getattr(rm, angle)) / (2 * h)
+        np.testing.assert_allclose(fd, getattr(r, rate), atol=tol, err_msg=angle)
+    np.testing.assert_allclose(ref.at(p.cusp).v, 0.0, atol=1e-12)
+
+
+def test_cusps_the_planners_cannot_take_are_refused_in_one_line():
+    class Flip(Lotus):  # the direction flips while P moves: no cusp
         def direction(self, t):
             return np.where(np.asarray(t) < 40.0, 1.0, -1.0)
 
-    with pytest.raises(PathError, match=r"changes direction \(a cusp\) at t=40") as err:
-        ReferenceTrajectory(Cusp(), D)
+    with pytest.raises(PathError, match=r"direction flips at t=40 .* while P moves") as err:
+        ReferenceTrajectory(Flip(), D)
     assert "\n" not in str(err.value)
+    with pytest.raises(PathError, match=r"exact planner does not plan through cusps"):
+        ReferenceTrajectory(ArcShuttle(), D, planner="exact")
+
+    class Zero(Circle):  # not a direction
+        def direction(self, t):
+            return np.zeros(np.shape(t))
+
+    with pytest.raises(PathError, match=r"direction\(t\) must return \+1.0 or -1.0"):
+        ReferenceTrajectory(Zero(radius=1.0, speed=0.1), D)
+
+
+def test_active_vehicle_drives_through_a_cusp_in_both_engines_alike():
+    p = ArcShuttle()
+    sc = ts.Scenario.paper(path=p, duration=p.duration, initial_error=(-0.05, -0.02, 0.1, 0.05))
+    fast, ref = ts.simulate(sc), ts.simulate(sc, engine="reference")
+    assert fast.status == ref.status == "ok" and fast.engine == "fast"
+    np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-9)
+    k_err = np.hypot(*(fast.trailer - fast.trailer_ref).T)
+    cusp = int(round(p.cusp / sc.plant_step))
+    assert k_err[cusp] < 0.015 and k_err[-1] < 0.01  # measured 1.0 cm and 0.8 cm
+    assert np.all(np.diff(np.sign(fast.u[cusp - 500: cusp + 500, 0])) <= 0)  # v changes sign once
 
 
 def test_error_model_is_the_jacobian_of_the_exact_dynamics_in_reverse():

@@ -237,7 +237,10 @@ class Cascade:
         self.posture.reset(scenario)
         self.torque.reset(scenario)
         self._K = check_controller(self.posture, scenario.plant_step)
-        self._last = int(round(scenario.duration / scenario.plant_step))  # no plan at the end
+        # no plan at the final sample, the run's last: duration rounded down to whole MPC samples
+        T = scenario.mpc.T
+        self._last = int(math.floor(scenario.duration / T + 1e-9)) * int(
+            round(T / scenario.plant_step))
         self._j = 0
         self._held = None
         self._desired = getattr(self.posture, "desired", None)

@@ -83,18 +83,22 @@ class _Tractor(NamedTuple):
     w1_ddot: np.ndarray
 
 
-def _tractor(D: np.ndarray, sign: float | None = None) -> _Tractor:
+def _tractor(D: np.ndarray, sign: float | np.ndarray | None = None) -> _Tractor:
     """Eqs. 10, 11, 15 and the second derivatives of v_r and w1_r, from ``D = path.evaluate``.
 
     ``sign = -1.0`` drives the path in reverse gear: ``v_r = -|P'|`` (with its derivatives) and
     ``phi_r = atan2(P') + pi``; ``w1_r`` and its derivatives, the rates of the tangent angle, are
-    the same either way. ``None`` (forwards) leaves the forward formulas untouched.
+    the same either way. An array of +-1.0 (the shape of ``D[..., 0, 0]``) gives the gear per
+    time (a path with cusps). ``None`` (forwards) leaves the forward formulas untouched.
     """
     P1, P2, P3, P4 = D[..., 1, :], D[..., 2, :], D[..., 3, :], D[..., 4, :]
     n = _dot(P1, P1)  # v^2
     v = np.sqrt(n)  # eq. 10
     phi = np.arctan2(P1[..., 1], P1[..., 0])  # eq. 10
-    if sign is not None and sign < 0:  # reverse gear: the heading against the motion
+    if sign is not None and np.ndim(sign) > 0:  # the gear per time
+        v = v * sign
+        phi = np.where(sign < 0, np.where(phi > 0.0, phi - math.pi, phi + math.pi), phi)
+    elif sign is not None and sign < 0:  # reverse gear: the heading against the motion
         v = -v
         phi = np.where(phi > 0.0, phi - math.pi, phi + math.pi)
     p12 = _dot(P1, P2)  # n'/2
@@ -175,9 +179,11 @@ def _fmt_where(t: float, xy: np.ndarray) -> str:
 # paper planner (eq. 14): where it exists
 
 
-def _check_radius(t: np.ndarray, D: np.ndarray, tr: _Tractor, d: float) -> None:
-    """PathError at the first grid node where eq. 14 does not exist (turning radius <= d/2)."""
-    z = _paper_z(tr, d)
+def _check_radius(t: np.ndarray, D: np.ndarray, tr: _Tractor, d: float,
+                  z: np.ndarray | None = None) -> None:
+    """PathError at the first grid node where eq. 14 does not exist (turning radius <= d/2);
+    ``z`` as planned (at cusps, docs/reversing.md), or computed from ``tr``."""
+    z = _paper_z(tr, d) if z is None else z
     bad = np.flatnonzero(~(np.abs(z) < 1.0))
     if bad.size:
         i = int(bad[0])

@@ -35,6 +35,7 @@ from trailersim._validate import finite_real
 from trailersim.errors import ParameterError, PathError, SettingsError
 from trailersim.model.base import wrap_angle
 from trailersim.paths import Path
+from trailersim.reference import cusps as _cusps
 from trailersim.reference.planners import (
     _MAX_GRID_POINTS,
     _check_exact,
@@ -43,6 +44,7 @@ from trailersim.reference.planners import (
     _exact_trailer,
     _fmt_where,
     _paper_trailer,
+    _paper_z,
     _solve_at,
     _solve_grid,
     _solve_grid_ahead,
@@ -207,6 +209,8 @@ class ReferenceTrajectory:
         self._planner = planner
         self._duration = float(duration)
         self._sign: float | None = None  # -1.0: driven in reverse gear (path.direction = -1)
+        self._cusps = np.empty(0)  # times where the direction flips (docs/reversing.md)
+        self._delta = 0.0  # half width of the window planned by interpolation at a cusp [s]
         # Overflow in the path's formulas (huge speeds or rates) is not a warning here: the
         # output is checked to be finite, and the check names where it is not.
         with np.errstate(all="ignore"):
@@ -254,10 +258,10 @@ class ReferenceTrajectory:
             t = np.linspace(0.0, T, n + 1)
             dt = T / n
             D = self._evaluate_checked(t, "on [0, duration]")
-            self._sign = self._direction_sign(t, D)
+            self._directions(t, D)
             self._check_speed(t, D)
             with np.errstate(all="ignore"):
-                tr = _tractor(D, self._sign)
+                tr, z, trailer = self._formulas(t, D)
             need = float(np.max(np.abs(tr.w1))) * dt / _MAX_TURN_PER_NODE
             if self._planner == "exact":
                 need = max(need, float(np.max(np.abs(tr.v))) * dt / (0.1 * d))
@@ -265,9 +269,7 @@ class ReferenceTrajectory:
                 self._check_finite(t, D, tr)
             if need <= 1.0:
                 if self._planner == "paper":
-                    _check_radius(t, D, tr, d)
-                    with np.errstate(all="ignore"):
-                        trailer = _paper_trailer(tr, d)
+                    _check_radius(t, D, tr, d, z)
                     w2 = trailer.w2
                     s_grid = None
                     ex = None
@@ -341,31 +343,53 @@ class ReferenceTrajectory:
             )
         return D
 
-    def _direction_sign(self, t: np.ndarray, D: np.ndarray) -> float | None:
-        """None (forwards) or -1.0 (reverse gear) from the path's optional ``direction(t)``;
-        PathError where it is not +-1 or changes sign on ``[0, duration]`` (a cusp)."""
-        direction = getattr(self._path, "direction", None)
-        if not callable(direction):
-            return None
-        s = np.asarray(direction(t), dtype=float)
-        if s.shape != t.shape or not np.all((s == 1.0) | (s == -1.0)):
-            raise PathError(
-                f"path.direction(t) must return +1.0 or -1.0 for each time (shape "
-                f"{t.shape}), got {np.unique(s)[:4].tolist()} of shape {s.shape}")
-        flip = np.flatnonzero(s[1:] != s[:-1])
-        if flip.size:
-            i = int(flip[0]) + 1
+    def _directions(self, t: np.ndarray, D: np.ndarray) -> None:
+        """The gear from the path's optional ``direction(t)``: ``_sign`` None (forwards) or -1.0
+        (reverse gear throughout), or the cusps where it flips (``_cusps``, ``_delta``)."""
+        signs = _cusps.directions(self._path, t)
+        self._sign, self._cusps, self._delta = None, np.empty(0), 0.0
+        if signs is None:
+            return
+        v_max = float(np.max(np.hypot(D[:, 1, 0], D[:, 1, 1])))
+        self._cusps, self._delta = _cusps.find_cusps(self._path, t, D, signs, v_max)
+        if not self._cusps.size:
+            self._sign = -1.0 if signs[0] < 0 else None
+            return
+        if self._planner == "exact":
+            i = int(np.searchsorted(t, self._cusps[0]))
             raise PathError(
                 f"the path changes direction (a cusp) at {_fmt_where(t[i], D[i, 0])}: the "
-                "reference planners do not plan through cusps (v_r = 0, eq. 14 is 0/0 there); "
-                "simulate each part between cusps as its own run")
-        return -1.0 if s[0] < 0 else None
+                "exact planner does not plan through cusps (its K_r would jump from behind P to "
+                "ahead of it); use planner='paper', or simulate each part as its own run")
+        _cusps.check_continuity(self._path, self._d, self._cusps, self._delta)
+
+    def _near_cusp(self, tt: np.ndarray) -> np.ndarray:
+        """True within the window of a cusp, ``|t - t_c| < delta``."""
+        return np.min(np.abs(tt[:, None] - self._cusps[None, :]), axis=1) < self._delta
+
+    def _formulas(self, tt: np.ndarray, D: np.ndarray):
+        """The tractor part, and for the paper planner z and eq. 14's trailer, at ``tt``
+        (interpolated through the cusps' windows, docs/reversing.md)."""
+        if self._cusps.size:
+            sign = _cusps.directions(self._path, tt)
+        else:
+            sign = self._sign
+        tr = _tractor(D, sign)
+        if self._planner != "paper":
+            return tr, None, None
+        z, trailer = _paper_z(tr, self._d), _paper_trailer(tr, self._d)
+        if self._cusps.size:
+            tr, z, trailer = _cusps.patch(self._path, self._d, tt, tr, z, trailer, self._cusps,
+                                          self._delta)
+        return tr, z, trailer
 
     def _check_speed(self, t: np.ndarray, D: np.ndarray) -> None:
         P1 = D[:, 1]
         v = np.hypot(P1[:, 0], P1[:, 1])
         v_max = float(v.max())
         tol = 1e-6 * v_max
+        if self._cusps.size:  # P stops at a cusp by design: its window is planned apart
+            v = np.where(self._near_cusp(t), np.inf, v)
         t_min, v_min = t[int(np.argmin(v))], float(v.min())
         # Refine the local minima of v between grid nodes (Newton on d(v^2)/dt = 2 P'.P'' = 0).
         i = np.flatnonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:]) & (v[1:-1] < 0.1 * v_max)) + 1
@@ -380,6 +404,8 @@ class ReferenceTrajectory:
                 s = np.clip(s - np.nan_to_num(step), lo, hi)
             Ds = np.asarray(self._path.evaluate(s), dtype=float)
             vs = np.hypot(Ds[:, 1, 0], Ds[:, 1, 1])
+            if self._cusps.size:
+                vs = np.where(self._near_cusp(s), np.inf, vs)
             k = int(np.argmin(vs))
             if vs[k] < v_min:
                 t_min, v_min = float(s[k]), float(vs[k])
@@ -390,7 +416,7 @@ class ReferenceTrajectory:
                 "the reference (eqs. 10-16: phi_r = atan2(y', x'), w1_r = (x'y'' - y'x'')/v_r^2) "
                 f"needs |v_r| > 0 on the whole [0, {self._duration:g}] s (here below 1e-6 x the "
                 f"maximum {v_max:.3g} m/s); make the path keep moving, without stops (a path "
-                "driven in reverse is path.backwards(); cusps are not planned through)"
+                "driven in reverse is path.backwards(); at a cusp path.direction(t) flips)"
             )
 
     def _check_finite(
@@ -444,10 +470,9 @@ class ReferenceTrajectory:
         tt = tt.reshape(-1)
         D = np.asarray(self._path.evaluate(tt), dtype=float)
         with np.errstate(all="ignore"):
-            tr = _tractor(D, self._sign)
+            tr, _, trailer = self._formulas(tt, D)
             phi = _nearest_branch(tr.phi_wrapped, self._extrapolate(tt, self._phi, self._w1_ends))
             if self._planner == "paper":
-                trailer = _paper_trailer(tr, self._d)
                 theta = phi - trailer.hitch_or_theta  # eq. 14
                 w2, w2_dot = trailer.w2, trailer.w2_dot
                 x2 = D[:, 0, 0] - self._d * np.cos(theta)  # eq. 12

@@ -1,0 +1,159 @@
+"""Cusps of the reference: where a path's direction flips and P stops (docs/reversing.md).
+
+At a cusp ``t_c`` the vehicle stops and changes gear: ``v_r = sigma |P'|`` passes through zero
+(smoothly: sigma flips where ``|P'|`` vanishes), ``phi_r = atan2(P') (+ pi in reverse)`` is
+continuous (the tangent turns by pi as the gear does), and ``w1_r = kappa |P'|`` tends to zero. In
+time derivatives eq. 14's ``z = d w1_r / (2 v_r)`` is 0/0 there, but in the path's geometry it is
+``z = d c / 2`` with ``c = w1_r / v_r`` the curvature as the vehicle sees it (yaw per metre driven,
+signed by the gear), finite on both sides.
+
+The planner therefore evaluates the formulas of :mod:`~trailersim.reference.planners` at two
+anchors ``t_c -+ delta``, where ``|P'|`` is 1e-2 of the path's largest speed (closer, the
+cancellation in the time derivative of eq. 16, which divides by ``v_r^3``, grows as ``1/v_r^4``),
+and interpolates every derived quantity (v_r, phi_r, w1_r and their rates, z, eq. 14's hitch
+angle, w2_r and its rate) between them inside ``(t_c - delta, t_c + delta)``: by cubic Hermite
+where the derivative is planned too (``phi_r`` with ``w1_r``, the hitch angle with
+``w1_r - w2_r``, ...), linearly otherwise; positions are the path's own. It requires ``c``
+continuous through the cusp (eq. 14's hitch angle would jump otherwise): a route that reverses
+back along the curve it came on has that by construction.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from trailersim.errors import PathError
+from trailersim.reference.planners import (
+    _fmt_where,
+    _paper_trailer,
+    _paper_z,
+    _Tractor,
+    _tractor,
+    _Trailer,
+)
+
+_BISECTIONS = 60
+_ANCHOR_SPEED = 1e-2  # |P'| at the anchors t_c -+ delta, relative to the largest speed
+_MAX_HITCH_JUMP = 1e-3  # [rad] eq. 14's hitch angle must be continuous through a cusp
+
+
+def directions(path: object, t: np.ndarray) -> np.ndarray | None:
+    """``path.direction(t)`` checked (+-1.0, the shape of t), or None without one."""
+    direction = getattr(path, "direction", None)
+    if not callable(direction):
+        return None
+    s = np.asarray(direction(t), dtype=float)
+    if s.shape != t.shape or not np.all((s == 1.0) | (s == -1.0)):
+        raise PathError(
+            f"path.direction(t) must return +1.0 or -1.0 for each time (shape {t.shape}), got "
+            f"{np.unique(s)[:4].tolist()} of shape {s.shape}")
+    return s
+
+
+def find_cusps(path: object, t: np.ndarray, D: np.ndarray, signs: np.ndarray,
+               v_max: float) -> tuple[np.ndarray, float]:
+    """The cusp times (where the direction flips, by bisection on ``direction``) and the half
+    width ``delta`` [s] of the window planned by interpolation; PathError where P does not stop
+    at a flip."""
+    flips = np.flatnonzero(signs[1:] != signs[:-1])
+    cusps, widths = [], []
+    for i in flips:
+        lo, hi = float(t[i]), float(t[i + 1])
+        s_lo = signs[i]
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if float(np.asarray(path.direction(np.array([mid])))[0]) == s_lo:
+                lo = mid
+            else:
+                hi = mid
+        tc = 0.5 * (lo + hi)
+        Dc = np.asarray(path.evaluate(np.array([tc])), dtype=float)[0]
+        speed = float(np.hypot(*Dc[1]))
+        if not speed <= 1e-6 * v_max:
+            raise PathError(
+                f"the path's direction flips at {_fmt_where(tc, Dc[0])} while P moves at "
+                f"{speed:.3g} m/s: at a cusp P must stop (|dP/dt| -> 0); slow the path to a "
+                "stop where it changes direction")
+        accel = float(np.hypot(*Dc[2]))
+        widths.append(min(max(_ANCHOR_SPEED * v_max / accel, 1e-6), 0.5) if accel > 0 else 0.01)
+        cusps.append(tc)
+    return np.array(cusps), (min(widths) if widths else 0.0)
+
+
+def _anchors(path: object, d: float, tc: float, delta: float):
+    ta = np.array([tc - delta, tc + delta])
+    Da = np.asarray(path.evaluate(ta), dtype=float)
+    with np.errstate(all="ignore"):
+        tra = _tractor(Da, np.asarray(path.direction(ta), dtype=float))
+        return Da, tra, _paper_z(tra, d), _paper_trailer(tra, d)
+
+
+def check_continuity(path: object, d: float, cusps: np.ndarray, delta: float) -> None:
+    """PathError where eq. 14's hitch angle (``arcsin z``, ``z = d c / 2``) jumps at a cusp."""
+    for tc in cusps:
+        Da, _, za, _ = _anchors(path, d, float(tc), delta)
+        hitch = np.arcsin(np.clip(za, -1.0, 1.0))
+        jump = float(abs(hitch[1] - hitch[0]))
+        if not jump <= _MAX_HITCH_JUMP:
+            raise PathError(
+                f"at the cusp at {_fmt_where(float(tc), Da[0, 0])} eq. 14's hitch angle jumps "
+                f"by {jump:.3g} rad: the curvature the vehicle sees (w1_r / v_r = 1/turning "
+                "radius, signed by the gear) must be continuous through a cusp, e.g. reverse "
+                "back along the curve driven in on")
+
+
+#: Pairs (quantity, its time derivative) interpolated by cubic Hermite through a cusp's window;
+#: the rest (v_ddot, w1_ddot, w2_dot, z) linearly.
+_HERMITE = (("phi_wrapped", "w1"), ("v", "v_dot"), ("v_dot", "v_ddot"), ("w1", "w1_dot"),
+            ("w1_dot", "w1_ddot"))
+
+
+def _hermite(x: np.ndarray, h: float, f0, m0, f1, m1) -> np.ndarray:
+    x2, x3 = x * x, x * x * x
+    return ((2 * x3 - 3 * x2 + 1) * f0 + (x3 - 2 * x2 + x) * h * m0
+            + (-2 * x3 + 3 * x2) * f1 + (x3 - x2) * h * m1)
+
+
+def patch(path: object, d: float, tt: np.ndarray, tr: _Tractor, z: np.ndarray,
+          trailer: _Trailer, cusps: np.ndarray, delta: float):
+    """``(tr, z, trailer)`` with their values inside ``(t_c - delta, t_c + delta)`` of every cusp
+    interpolated between the anchors (see the module docstring): cubic Hermite for the
+    quantities whose derivative is planned too (so that, e.g., d phi_r / dt = w1_r holds there to
+    the interpolation's order), linear for the rest."""
+    near = [(float(tc), np.flatnonzero(np.abs(tt - tc) < delta)) for tc in cusps]
+    near = [(tc, idx) for tc, idx in near if idx.size]
+    if not near:
+        return tr, z, trailer
+    trf = {k: np.array(v, dtype=float) for k, v in tr._asdict().items()}
+    tlf = {k: np.array(v, dtype=float) for k, v in trailer._asdict().items() if v is not None}
+    z = np.array(z, dtype=float)
+    h = 2.0 * delta
+    for tc, idx in near:
+        _, tra, za, tla = _anchors(path, d, tc, delta)
+        x = (tt[idx] - (tc - delta)) / h
+        done = set()
+        for name, rate in _HERMITE:
+            f0, f1 = getattr(tra, name)
+            if name == "phi_wrapped":  # continuous: the short way round, then wrapped
+                f1 = f0 + (f1 - f0 + math.pi) % (2.0 * math.pi) - math.pi
+            m0, m1 = getattr(tra, rate)
+            val = _hermite(x, h, f0, m0, f1, m1)
+            if name == "phi_wrapped":
+                val = np.arctan2(np.sin(val), np.cos(val))
+            trf[name][idx] = val
+            done.add(name)
+        for name in set(trf) - done:
+            a0, a1 = getattr(tra, name)
+            trf[name][idx] = a0 + x * (a1 - a0)
+        # eq. 14's hitch arcsin z, whose rate is w1_r - w2_r, and w2_r with its rate
+        g0, g1 = tla.hitch_or_theta
+        q0, q1 = tra.w1 - tla.w2
+        tlf["hitch_or_theta"][idx] = _hermite(x, h, g0, q0, g1, q1)
+        w0, w1_ = tla.w2
+        r0, r1 = tla.w2_dot
+        tlf["w2"][idx] = _hermite(x, h, w0, r0, w1_, r1)
+        tlf["w2_dot"][idx] = r0 + x * (r1 - r0)
+        z[idx] = za[0] + x * (za[1] - za[0])
+    return _Tractor(**trf), z, _Trailer(**{**trailer._asdict(), **tlf})
