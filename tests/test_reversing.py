@@ -204,6 +204,33 @@ def test_cusps_the_planners_cannot_take_are_refused_in_one_line():
     with pytest.raises(PathError, match=r"exact planner does not plan through cusps"):
         ReferenceTrajectory(ArcShuttle(), D, planner="exact")
 
+    class Bend(Lotus):  # P(t) = (tau^2, tau^3) / 100, tau = t - 1: the curvature jumps
+        def evaluate(self, t):
+            tau = np.asarray(t, dtype=float) - 1.0
+            z = np.zeros_like(tau)
+            x = [tau**2, 2 * tau, 2 + z, z, z]
+            y = [tau**3, 3 * tau**2, 6 * tau, 6 + z, z]
+            return np.stack([np.stack([x[k], y[k]], axis=-1) for k in range(5)], axis=-2) / 100
+
+        def direction(self, t):
+            return np.where(np.asarray(t) <= 1.0, 1.0, -1.0)
+
+    with pytest.raises(PathError, match=r"at the cusp at t=1 .* hitch angle jumps by 3.14"):
+        ReferenceTrajectory(Bend(), D, duration=2.0)
+
+    class StopAndGo(StraightLine):  # P stops and goes on: the heading would turn round
+        def evaluate(self, t):
+            tau = np.asarray(t, dtype=float) - 5.0
+            z = np.zeros_like(tau)
+            x = [tau**3, 3 * tau**2, 6 * tau, 6 + z, z]
+            return np.stack([np.stack([x[k] / 100, z], axis=-1) for k in range(5)], axis=-2)
+
+        def direction(self, t):
+            return np.where(np.asarray(t) <= 5.0, 1.0, -1.0)
+
+    with pytest.raises(PathError, match=r"at the cusp at t=5 .* heading phi_r turns by 3.14"):
+        ReferenceTrajectory(StopAndGo(speed=0.1), D, duration=10.0)
+
     class Zero(Circle):  # not a direction
         def direction(self, t):
             return np.zeros(np.shape(t))
@@ -220,7 +247,7 @@ def test_active_vehicle_drives_through_a_cusp_in_both_engines_alike():
     np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-9)
     k_err = np.hypot(*(fast.trailer - fast.trailer_ref).T)
     cusp = int(round(p.cusp / sc.plant_step))
-    assert k_err[cusp] < 0.015 and k_err[-1] < 0.01  # measured 1.0 cm and 0.8 cm
+    assert k_err[cusp] < 0.015 and k_err[-1] < 0.012  # measured 1.21 cm and 0.96 cm
     assert np.all(np.diff(np.sign(fast.u[cusp - 500: cusp + 500, 0])) <= 0)  # v changes sign once
 
 

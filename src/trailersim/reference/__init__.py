@@ -7,9 +7,10 @@ with the paper's planner (eq. 14, ``planner="paper"``) or the exact same-path pl
 :mod:`~trailersim.reference.planners` and docs/model.md §4.
 
 Modules: :mod:`~trailersim.reference.trajectory` (:class:`ReferenceTrajectory`, its grid, the
-validation and the angle branches) and :mod:`~trailersim.reference.planners` (the formulas of
-both planners and the exact planner's solver). Every public name is importable from
-``trailersim.reference``.
+validation and the angle branches), :mod:`~trailersim.reference.planners` (the formulas of
+both planners and the exact planner's solver) and :mod:`~trailersim.reference.cusps` (the paper
+planner through a cusp, where the gear flips and P stops; docs/reversing.md). Every public name
+is importable from ``trailersim.reference``.
 
 References
 ----------

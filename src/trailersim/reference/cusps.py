@@ -37,6 +37,7 @@ from trailersim.reference.planners import (
 _BISECTIONS = 60
 _ANCHOR_SPEED = 1e-2  # |P'| at the anchors t_c -+ delta, relative to the largest speed
 _MAX_HITCH_JUMP = 1e-3  # [rad] eq. 14's hitch angle must be continuous through a cusp
+_MAX_HEADING_JUMP = 0.1  # [rad] across the window: phi_r is continuous through a true cusp
 
 
 def directions(path: object, t: np.ndarray) -> np.ndarray | None:
@@ -91,9 +92,17 @@ def _anchors(path: object, d: float, tc: float, delta: float):
 
 
 def check_continuity(path: object, d: float, cusps: np.ndarray, delta: float) -> None:
-    """PathError where eq. 14's hitch angle (``arcsin z``, ``z = d c / 2``) jumps at a cusp."""
+    """PathError where the heading or eq. 14's hitch angle (``arcsin z``, ``z = d c / 2``) jumps
+    at a cusp."""
     for tc in cusps:
-        Da, _, za, _ = _anchors(path, d, float(tc), delta)
+        Da, tra, za, _ = _anchors(path, d, float(tc), delta)
+        turn = float(abs((tra.phi_wrapped[1] - tra.phi_wrapped[0] + math.pi) % (2 * math.pi)
+                         - math.pi))
+        if not turn <= _MAX_HEADING_JUMP:
+            raise PathError(
+                f"at the cusp at {_fmt_where(float(tc), Da[0, 0])} the heading phi_r turns by "
+                f"{turn:.3g} rad: P must come back along its tangent where the direction flips "
+                "(a cusp), not go on or turn away")
         hitch = np.arcsin(np.clip(za, -1.0, 1.0))
         jump = float(abs(hitch[1] - hitch[0]))
         if not jump <= _MAX_HITCH_JUMP:

@@ -37,6 +37,11 @@ must cross the path transversally at K_r (``Delta . P'(s*) > 0``). On a circle t
 coincide (``phi_r - theta_r = arcsin(d / 2R)``). For ``t`` near 0, ``s* < 0``: the path is
 evaluated before its start (see :mod:`trailersim.paths`).
 
+Reverse gear (a path's ``direction(t) = -1``, docs/model.md §4): ``v_r = -|P'|``,
+``phi_r = atan2(P') + pi`` (:func:`_tractor` with ``sign``); eq. 14 with the signed v_r puts K_r
+on the chord ahead of P along the motion; the exact planner takes the earliest later s* > t (the
+look-back search on the time-mirrored path, :func:`_solve_grid_ahead`).
+
 References
 ----------
 .. [1] Liu, Yue, Guo, Zhang, "Trajectory planning and robust tracking control for a class of active

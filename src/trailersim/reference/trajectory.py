@@ -121,7 +121,9 @@ class ReferenceTrajectory:
     ----------
     path : Path
         Path of the tractor point P: any object with ``evaluate(t)`` returning shape
-        ``np.shape(t) + (5, 2)`` (derivatives 0..4 of (x, y)) and, optionally, ``duration``.
+        ``np.shape(t) + (5, 2)`` (derivatives 0..4 of (x, y)) and, optionally, ``duration`` and
+        ``direction(t)`` (+1 forwards, -1 in reverse gear: ``v_r < 0``, the heading against the
+        motion; docs/reversing.md).
     params : object with float attribute ``d``
         Vehicle parameters; only ``d``, the distance from the hitch P to the trailer axle
         midpoint K [m], is used (e.g. :class:`trailersim.params.VehicleParams`).
@@ -137,9 +139,11 @@ class ReferenceTrajectory:
     ------
     trailersim.errors.PathError
         If the path cannot be followed on ``[0, duration]``: output not finite or of the wrong
-        shape, speed v_r vanishing, turning radius not above d/2 (paper planner), no s* or a
-        non-transversal / jumping s* (exact planner), no duration known. The message says what,
-        where (t, x, y) and how to fix it.
+        shape, speed v_r vanishing (other than at a cusp), turning radius not above d/2 (paper
+        planner), no s* or a non-transversal / jumping s* (exact planner), no duration known, a
+        direction that is not +-1, flips while P moves, or flips under the exact planner or
+        with a jump of eq. 14's hitch angle. The message says what, where (t, x, y) and how to
+        fix it.
     trailersim.errors.ParameterError
         If ``params.d`` is missing or not a finite number > 0.
     trailersim.errors.SettingsError
