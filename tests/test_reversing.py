@@ -320,8 +320,21 @@ def test_hitch_cascade_reverses_the_passive_trailer_without_jackknifing():
     assert hitch.max() < math.radians(35)
     late = res.t >= 20.0
     offset = np.hypot(*(res.trailer[late] - res.trailer_ref[late]).T)
-    assert offset.max() < 0.01  # measured 4.6 mm
+    assert offset.max() < 0.01  # measured 5.0 mm
     assert res.info["hitch_desired"].size == 3000  # every 10 ms but at the final sample
+
+
+def test_hitch_cascade_takes_the_passive_trailer_through_a_cusp():
+    """Forwards along an arc of 2 m, stop, back along it: the cascade projects K on the leg whose
+    gear matches (the path comes back along itself) and keeps the trailer on the arc."""
+    p = ArcShuttle(radius=2.0)
+    sc = ts.Scenario.paper(vehicle="passive", path=p, duration=p.duration,
+                           initial_error=(-0.05, -0.02, 0.1, 0.05))
+    res = ts.simulate(sc, controller=ts.HitchCascade())
+    assert res.status == "ok"
+    k_err = np.hypot(*(res.trailer - res.trailer_ref).T)
+    assert k_err[-1] < 0.005  # measured 2.2 mm (the paper's controller: 20 cm)
+    assert np.abs(res.model.hitch_angle(res.q)).max() < math.radians(15)  # measured 11.7°
 
 
 def test_hitch_cascade_refuses_the_active_vehicle_and_bad_settings():

@@ -11,14 +11,15 @@ differential-drive tractor, whose yaw rate ``w1`` is an input:
    The trailer axle K moves along θ at ``v2 = v cos β`` like a unicycle; a passive trailer on
    the path has the path's heading at K (not the chord angle θr of the same-path reference,
    which a passive hitch cannot hold, docs/model.md §11.5). So K is projected on the path of P,
-   ``P(s_K)`` with ``(K − P(s_K)) · P'(s_K) = 0``, whose heading ``θp`` (the tangent, + π in
-   reverse gear) and signed curvature κ give the lateral error ``e_y`` and the heading error
+   ``P(s_K)`` with ``(K − P(s_K)) · P'(s_K) = 0``, whose heading ``θp`` (the tangent, + π where
+   the path is in reverse gear) and curvature as the vehicle sees it, ``c = w1/v`` (the signed
+   curvature times the gear at s_K), give the lateral error ``e_y`` and the heading error
    ``e_θ = θ − θp``. Per metre ``ℓ`` travelled by K (``σ = sign v2``)::
 
-       de_y/dℓ = σ e_θ,   de_θ/dℓ = κ_u = (θ̇ − κ |v2|) / |v2|
+       de_y/dℓ = σ e_θ,   de_θ/dℓ = κ_u = (θ̇ − c v2) / |v2|
 
    and the LQ gain ``K`` of ``(A = [[0, σ], [0, 0]], B = [0, 1]ᵀ, Q = diag(q_lateral,
-   q_heading), R = 1)`` gives the trailer yaw rate ``θ̇_des = κ |v2| − |v2| K [e_y, e_θ]``, i.e.
+   q_heading), R = 1)`` gives the trailer yaw rate ``θ̇_des = c v2 − |v2| K [e_y, e_θ]``, i.e.
    the hitch angle ``β_des = arcsin(d θ̇_des / v)``, limited to ``|β_des| ≤ hitch_max``.
 2. **Hitch-angle stabilisation** (inner loop, the scalar LQ controller of the linearised hitch
    dynamics ``δβ̇ = a δβ + δw1``, ``a = −(v/d) cos β_des``)::
@@ -199,8 +200,13 @@ class HitchCascade:
         D = self._project(obs.reference.path, np.array([x2, y2]), obs.t, float(r.v))
         (px, py), (p1x, p1y), (p2x, p2y) = D[0], D[1], D[2]
         speed2 = p1x * p1x + p1y * p1y
-        kappa = (p1x * p2y - p1y * p2x) / speed2**1.5
-        theta_p = math.atan2(p1y, p1x) + (math.pi if r.v < 0 else 0.0)
+        # the gear at K's projection (not the vehicle's: on a route that comes back along itself
+        # through a cusp, the nearest point may be on the other leg): heading and curvature as
+        # the vehicle sees them there, c = w1 / v, the same on either leg
+        direction = getattr(obs.reference.path, "direction", None)
+        gear = 1.0 if direction is None else float(np.asarray(direction(self._s_K)))
+        c = gear * (p1x * p2y - p1y * p2x) / speed2**1.5
+        theta_p = math.atan2(p1y, p1x) + (math.pi if gear < 0 else 0.0)
         cp, sp = math.cos(theta_p), math.sin(theta_p)
         ey = -sp * (x2 - px) + cp * (y2 - py)
         eth = wrap_angle(theta - theta_p)
@@ -213,7 +219,7 @@ class HitchCascade:
         v = v2 / max(math.cos(beta), _COS_BETA_MIN)
         # 1. the trailer's path tracking (LQ in its arc length): θ̇_des, then β_des
         k = self._gains[sigma]
-        theta_dot = abs(v2) * (kappa - k[0] * ey - k[1] * eth)
+        theta_dot = c * v2 - abs(v2) * (k[0] * ey + k[1] * eth)
         lim = math.sin(s.hitch_max)
         z = d * theta_dot / v if abs(v) > 1e-9 else math.copysign(lim, theta_dot * sigma)
         beta_des = math.asin(min(max(z, -lim), lim))
