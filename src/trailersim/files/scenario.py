@@ -270,6 +270,11 @@ def _cached_waypoints(points: tuple, speed: float, degree) -> _paths.Waypoints:
 def _build_path(value: dict, source: str, key: str):
     kind = value["kind"]
     cls = PATH_KINDS[kind]
+    if "direction" in value and "direction" not in {f.name for f in dataclasses.fields(cls)}:
+        # `direction = "reverse"`: the whole path driven in reverse gear (path.backwards())
+        args = {k: v for k, v in value.items() if k != "direction"}
+        path = _build_path(args, source, key)
+        return path.backwards() if value["direction"] == "reverse" else path
     args = {k: v for k, v in value.items() if k != "kind"}
     if cls is _paths.Waypoints:
         if "csv" in args:  # only when not resolved (scenario_from_dict resolves it)
@@ -395,6 +400,8 @@ def _plain(value):
 
 
 def _path_to_dict(path, key: str) -> dict:
+    if isinstance(path, _paths.Reversed):
+        return {**_path_to_dict(path.path, key), "direction": "reverse"}
     kind = _KIND_OF_CLASS.get(type(path))
     if kind is None:
         raise ScenarioFileError(
@@ -441,12 +448,25 @@ def canonical_json(obj) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
+#: Scenario fields added after trailersim 0.1, left out of :func:`scenario_id` while they hold
+#: their defaults, so that the ids of earlier scenarios (and the resume stores of studies keyed
+#: by them) stay valid.
+_ID_NEW_FIELDS = ("jackknife_angle",)
+
+
 def scenario_id(scenario: Scenario) -> str:
     """A stable id of a scenario: the first 16 hex digits of the SHA-256 of the canonical JSON
-    of :func:`scenario_to_dict` (equal scenarios, equal ids; any change of a field, a new id)."""
+    of :func:`scenario_to_dict` (equal scenarios, equal ids; any change of a field, a new id;
+    fields added after 0.1 count only when they differ from their defaults)."""
     import hashlib
 
-    return hashlib.sha256(canonical_json(scenario_to_dict(scenario)).encode()).hexdigest()[:16]
+    data = scenario_to_dict(scenario)
+    defaults = {f.name: _default_of(f) for f in dataclasses.fields(Scenario)
+                if f.name in _ID_NEW_FIELDS}
+    for name, default in defaults.items():
+        if data.get(name) == _plain(default):
+            data.pop(name, None)
+    return hashlib.sha256(canonical_json(data).encode()).hexdigest()[:16]
 
 
 def dumps_scenario(scenario: Scenario) -> str:

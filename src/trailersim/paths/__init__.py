@@ -29,6 +29,9 @@ Concrete paths (frozen dataclasses, validated at construction; bad values raise
   (smooth curvature blends), per-leg directions with cusps, a speed profile stopping at cusps and
   ends within an acceleration limit; it defines ``direction(t)`` (+1 forwards, -1 reversing).
   ``docs/routes.md``.
+- :class:`Reversed` -- any path driven in reverse gear (``path.backwards()``): the same points
+  at the same times, ``direction(t) = -1`` (the optional member of the contract, see
+  :class:`Path`).
 
 The harmonic paths (Lotus, Circle, StraightLine, FigureEight) share one evaluator: each
 coordinate is written as ``c0 + c1 t + sum_i A_i cos(w_i t + psi_i)``, whose k-th derivative is
@@ -38,7 +41,8 @@ derivative formulas, exact to rounding.
 Modules: :mod:`~trailersim.paths.base` (the :class:`Path` protocol and the validation helpers),
 :mod:`~trailersim.paths.analytic` (the analytic paths) and :mod:`~trailersim.paths.waypoints`
 (:class:`Waypoints`), :mod:`~trailersim.paths.route` (:class:`Route`, with its speed profile in
-``paths._speed``). Every public name is importable from ``trailersim.paths``.
+``paths._speed``), :mod:`~trailersim.paths.reversed` (:class:`Reversed`). Every public name is
+importable from ``trailersim.paths``.
 
 References
 ----------
@@ -50,8 +54,9 @@ References
 from trailersim.paths.analytic import Circle, FigureEight, LaneChange, Lotus, StraightLine
 from trailersim.paths.base import N_DERIVATIVES as N_DERIVATIVES  # not in __all__, as before
 from trailersim.paths.base import Path
+from trailersim.paths.reversed import Reversed
 from trailersim.paths.route import Route
 from trailersim.paths.waypoints import Waypoints
 
-__all__ = ["Circle", "FigureEight", "LaneChange", "Lotus", "Path", "Route", "StraightLine",
-           "Waypoints"]
+__all__ = ["Circle", "FigureEight", "LaneChange", "Lotus", "Path", "Reversed", "Route",
+           "StraightLine", "Waypoints"]

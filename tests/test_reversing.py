@@ -1,0 +1,368 @@
+"""Reversing (issue 12): paths driven in reverse gear, both planners backwards, the paper's cascade
+for the active vehicle driving backwards, the jackknife limit, and the passive trailer's reversing
+controller (docs/reversing.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+
+import numpy as np
+import pytest
+
+import trailersim as ts
+from trailersim.control.mpc import error_model
+from trailersim.control.reversing import trailer_lq_gain
+from trailersim.disturbance import NoDisturbance
+from trailersim.errors import PathError, SettingsError
+from trailersim.files.scenario import scenario_from_dict, scenario_to_dict
+from trailersim.paths import (
+    Circle,
+    FigureEight,
+    LaneChange,
+    Lotus,
+    Reversed,
+    StraightLine,
+    Waypoints,
+)
+from trailersim.reference import ReferenceTrajectory
+
+D = types.SimpleNamespace(d=0.4)
+PATHS = [Lotus(), Circle(radius=1.0, speed=0.1), StraightLine(speed=0.1),
+         FigureEight(size=1.0, period=60.0), LaneChange(speed=0.1, offset=0.5, length=2.0),
+         Waypoints([[0, 0], [2, 0], [3, 1], [3, 3]], speed=0.2)]
+
+
+# -- paths -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("path", PATHS, ids=lambda p: type(p).__name__)
+def test_backwards_keeps_the_points_and_times_and_reverses_the_direction(path):
+    back = path.backwards()
+    assert isinstance(back, Reversed) and isinstance(back, ts.paths.Path)
+    t = np.linspace(-1.0, 30.0, 57)
+    np.testing.assert_array_equal(back.evaluate(t), path.evaluate(t))
+    np.testing.assert_array_equal(back.direction(t), -np.ones_like(t))
+    assert back.direction(2.0).shape == ()
+    assert back.duration == path.duration
+    assert back.backwards() is path
+    assert "reverse" in back.describe()
+
+
+def test_a_path_with_its_own_direction_is_not_reversed_again():
+    class Routed(Circle):
+        def direction(self, t):
+            return np.ones(np.shape(t))
+
+    with pytest.raises(PathError, match="its own direction"):
+        Reversed(Routed(radius=1.0, speed=0.1))
+    with pytest.raises(PathError, match="Reversed.path"):
+        Reversed(42)
+
+
+def test_direction_reverse_in_a_scenario_file_round_trips():
+    sc = ts.Scenario.paper(path=Lotus().backwards())
+    data = scenario_to_dict(sc)
+    assert data["path"] == {**scenario_to_dict(ts.Scenario.paper())["path"],
+                            "direction": "reverse"}
+    assert scenario_from_dict(data, source="f.toml") == sc
+    data["path"]["direction"] = "forward"
+    assert scenario_from_dict(data, source="f.toml").path == Lotus()
+    data["path"] = {"kind": "waypoints", "points": [[0, 0], [1, 0], [2, 1]], "speed": 0.1,
+                    "direction": "reverse"}
+    assert isinstance(scenario_from_dict(data, source="f.toml").path, Reversed)
+    data["path"]["direction"] = "backwards"
+    with pytest.raises(ts.errors.ScenarioFileError, match=r"path.direction: .*\"reverse\""):
+        scenario_from_dict(data, source="f.toml")
+
+
+# -- reference planning in reverse ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("planner", ["paper", "exact"])
+def test_reversed_circle_reference_same_path_hitch_angle_and_trailer_ahead(planner):
+    R, speed = 1.0, 0.1
+    fwd = ReferenceTrajectory(Circle(radius=R, speed=speed), D, planner=planner)
+    back = ReferenceTrajectory(Circle(radius=R, speed=speed).backwards(), D, planner=planner)
+    t = np.linspace(0.0, 60.0, 31)
+    f, b = fwd.at(t), back.at(t)
+    alpha = math.asin(0.4 / (2 * R))
+    np.testing.assert_allclose(b.v, -speed, rtol=1e-12)
+    np.testing.assert_allclose(b.phi, f.phi + math.pi - 2 * math.pi * (f.phi[0] > 0), atol=1e-12)
+    np.testing.assert_allclose(b.w1, f.w1, atol=1e-12)
+    np.testing.assert_allclose(b.phi - b.theta, -alpha, atol=1e-12)  # the same-path value
+    np.testing.assert_allclose(b.w2, speed / R, atol=1e-9)
+    # K_r on the circle at the chord d AHEAD of P along the motion: P(t + 2 alpha R / speed)
+    ahead = Circle(radius=R, speed=speed).position(t + 2 * alpha * R / speed)
+    np.testing.assert_allclose(np.column_stack([b.x2, b.y2]), ahead, atol=1e-9)
+
+
+@pytest.mark.parametrize("planner", ["paper", "exact"])
+@pytest.mark.parametrize("path", [Lotus(), Waypoints([[0, 0], [2, 0], [3, 1], [3, 3]], speed=0.2)],
+                         ids=["lotus", "waypoints"])
+def test_reverse_reference_derivatives_match_finite_differences(planner, path):
+    ref = ReferenceTrajectory(path.backwards(), ts.VehicleParams.paper(), planner=planner)
+    t = np.linspace(0.5, path.duration - 0.5, 300)
+    h = 1e-4
+    r, rp, rm = ref.at(t), ref.at(t + h), ref.at(t - h)
+    assert np.all(r.v < 0)
+    for angle, rate in (("phi", "w1"), ("theta", "w2"), ("v", "v_dot"), ("w1", "w1_dot"),
+                        ("w2", "w2_dot")):
+        fd = (getattr(rp, angle) - getattr(rm, angle)) / (2 * h)
+        np.testing.assert_allclose(fd, getattr(r, rate), atol=1e-7, err_msg=angle)
+    assert np.max(np.abs(np.diff(r.theta))) < 0.1 and np.max(np.abs(np.diff(r.phi))) < 0.1
+    # the heading points against the motion of P: (cos phi, sin phi) . P' = v < 0
+    D1 = path.evaluate(t)[:, 1]
+    np.testing.assert_allclose(np.cos(r.phi) * D1[:, 0] + np.sin(r.phi) * D1[:, 1], r.v,
+                               atol=1e-12)
+    K = np.column_stack([r.x2, r.y2])
+    P = np.column_stack([r.x, r.y])
+    np.testing.assert_allclose(np.hypot(*(P - K).T), 0.4, atol=1e-12)
+    assert np.all(np.einsum("ij,ij->i", K - P, D1) > 0)  # the trailer leads along the motion
+    if planner == "exact":  # K_r on the path (its distance to the dense polyline of P)
+        from trailersim.metrics import path_offsets
+
+        dense = path.position(np.linspace(0.0, path.duration + 10.0, 100_001))
+        assert np.abs(path_offsets(dense, K)).max() < 1e-6
+
+
+@dataclasses.dataclass(frozen=True)
+class ArcShuttle(ts.paths.Path):
+    """P on a circle of radius R at angle alpha0 + beta sin(omega t): forwards (counter-clockwise)
+    to a cusp at t = pi / (2 omega), where P stops, then in reverse gear back along the same arc.
+    Derivatives of R exp(i alpha(t)) by z^(k+1) = (g_k' + i alpha' g_k) z, Leibniz's rule."""
+
+    radius: float = 1.0
+    beta: float = 1.0
+    omega: float = 0.12
+
+    @property
+    def duration(self) -> float:
+        return math.pi / self.omega
+
+    @property
+    def cusp(self) -> float:
+        return math.pi / (2 * self.omega)
+
+    def evaluate(self, t):
+        t = np.asarray(t, dtype=float)
+        a = [self.beta * self.omega**j * np.sin(self.omega * t + j * math.pi / 2) for j in range(6)]
+        g = [np.ones(t.shape, dtype=complex)] + [np.zeros(t.shape, dtype=complex)] * 4
+        out = np.empty(t.shape + (5, 2))
+        base = self.radius * np.exp(1j * a[0])
+        for k in range(5):
+            zk = base * g[0]
+            out[..., k, 0], out[..., k, 1] = zk.real, zk.imag
+            g = [g[m + 1] + 1j * sum(math.comb(m, j) * a[j + 1] * g[m - j] for j in range(m + 1))
+                 for m in range(4 - k)] + [np.zeros(t.shape, dtype=complex)] * (k + 1)
+        return out
+
+    def direction(self, t):
+        return np.where(np.cos(self.omega * np.asarray(t, dtype=float)) >= 0, 1.0, -1.0)
+
+
+def test_arc_shuttle_derivatives_are_exact():
+    p = ArcShuttle()
+    t = np.linspace(0.5, 25.0, 200)
+    h = 1e-5
+    D, Dp, Dm = p.evaluate(t), p.evaluate(t + h), p.evaluate(t - h)
+    for k in range(4):
+        np.testing.assert_allclose((Dp[:, k] - Dm[:, k]) / (2 * h), D[:, k + 1], atol=1e-9)
+    assert np.hypot(*p.evaluate(p.cusp)[1]) < 1e-15
+
+
+def test_the_paper_planner_plans_through_a_cusp_on_the_paths_geometry():
+    """Through v_r = 0 (eq. 14 is 0/0 there) the reference is continuous and consistent: the
+    heading, the same-path hitch angle arcsin(d / 2R) on both sides, K_r on the arc."""
+    p = ArcShuttle()
+    ref = ReferenceTrajectory(p, ts.VehicleParams.paper())
+    t = np.concatenate([np.linspace(0.0, p.duration, 1001), p.cusp + np.linspace(-0.3, 0.3, 601)])
+    r = ref.at(t)
+    assert np.all(np.isfinite(np.array(r)))
+    np.testing.assert_allclose(r.phi - r.theta, math.asin(0.4 / 2.0), atol=1e-9)
+    np.testing.assert_allclose(np.hypot(r.x2, r.y2), 1.0, atol=1e-9)
+    away = np.abs(t - p.cusp) > 1e-9
+    np.testing.assert_array_equal(np.sign(r.v[away]), np.where(t[away] < p.cusp, 1.0, -1.0))
+    h = 1e-5
+    rp, rm = ref.at(t + h), ref.at(t - h)
+    for angle, rate, tol in (("phi", "w1", 1e-7), ("theta", "w2", 1e-7), ("v", "v_dot", 1e-9),
+                             ("w1", "w1_dot", 1e-9), ("w2", "w2_dot", 1e-5)):
+        fd = (getattr(rp, angle) - getattr(rm, angle)) / (2 * h)
+        np.testing.assert_allclose(fd, getattr(r, rate), atol=tol, err_msg=angle)
+    np.testing.assert_allclose(ref.at(p.cusp).v, 0.0, atol=1e-12)
+
+
+def test_cusps_the_planners_cannot_take_are_refused_in_one_line():
+    class Flip(Lotus):  # the direction flips while P moves: no cusp
+        def direction(self, t):
+            return np.where(np.asarray(t) < 40.0, 1.0, -1.0)
+
+    with pytest.raises(PathError, match=r"direction flips at t=40 .* while P moves") as err:
+        ReferenceTrajectory(Flip(), D)
+    assert "\n" not in str(err.value)
+    with pytest.raises(PathError, match=r"exact planner does not plan through cusps"):
+        ReferenceTrajectory(ArcShuttle(), D, planner="exact")
+
+    class Bend(Lotus):  # P(t) = (tau^2, tau^3) / 100, tau = t - 1: the curvature jumps
+        def evaluate(self, t):
+            tau = np.asarray(t, dtype=float) - 1.0
+            z = np.zeros_like(tau)
+            x = [tau**2, 2 * tau, 2 + z, z, z]
+            y = [tau**3, 3 * tau**2, 6 * tau, 6 + z, z]
+            return np.stack([np.stack([x[k], y[k]], axis=-1) for k in range(5)], axis=-2) / 100
+
+        def direction(self, t):
+            return np.where(np.asarray(t) <= 1.0, 1.0, -1.0)
+
+    with pytest.raises(PathError, match=r"at the cusp at t=1 .* hitch angle jumps by 3.14"):
+        ReferenceTrajectory(Bend(), D, duration=2.0)
+
+    class StopAndGo(StraightLine):  # P stops and goes on: the heading would turn round
+        def evaluate(self, t):
+            tau = np.asarray(t, dtype=float) - 5.0
+            z = np.zeros_like(tau)
+            x = [tau**3, 3 * tau**2, 6 * tau, 6 + z, z]
+            return np.stack([np.stack([x[k] / 100, z], axis=-1) for k in range(5)], axis=-2)
+
+        def direction(self, t):
+            return np.where(np.asarray(t) <= 5.0, 1.0, -1.0)
+
+    with pytest.raises(PathError, match=r"at the cusp at t=5 .* heading phi_r turns by 3.14"):
+        ReferenceTrajectory(StopAndGo(speed=0.1), D, duration=10.0)
+
+    class Zero(Circle):  # not a direction
+        def direction(self, t):
+            return np.zeros(np.shape(t))
+
+    with pytest.raises(PathError, match=r"direction\(t\) must return \+1.0 or -1.0"):
+        ReferenceTrajectory(Zero(radius=1.0, speed=0.1), D)
+
+
+def test_active_vehicle_drives_through_a_cusp_in_both_engines_alike():
+    p = ArcShuttle()
+    sc = ts.Scenario.paper(path=p, duration=p.duration, initial_error=(-0.05, -0.02, 0.1, 0.05))
+    fast, ref = ts.simulate(sc), ts.simulate(sc, engine="reference")
+    assert fast.status == ref.status == "ok" and fast.engine == "fast"
+    np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-9)
+    k_err = np.hypot(*(fast.trailer - fast.trailer_ref).T)
+    cusp = int(round(p.cusp / sc.plant_step))
+    assert k_err[cusp] < 0.015 and k_err[-1] < 0.012  # measured 1.21 cm and 0.96 cm
+    assert np.all(np.diff(np.sign(fast.u[cusp - 500: cusp + 500, 0])) <= 0)  # v changes sign once
+
+
+def test_error_model_is_the_jacobian_of_the_exact_dynamics_in_reverse():
+    """eq. 19 linearised at v_r < 0: the same matrices, with v_r negative (docs/reversing.md)."""
+    vr, w1r = -0.12, 0.15
+
+    def f(qe, ub):
+        ex, ey, eph, _ = qe
+        v = (ub[0] + vr) / math.cos(eph)
+        return np.array([v * math.cos(eph) - vr + w1r * ey, v * math.sin(eph) - w1r * ex,
+                         ub[1], ub[2]])
+
+    A, B = error_model(vr, w1r, 4)
+    h = 1e-7
+    x0, u0 = np.zeros(4), np.zeros(3)
+    JA = np.column_stack([(f(x0 + h * e, u0) - f(x0 - h * e, u0)) / (2 * h) for e in np.eye(4)])
+    JB = np.column_stack([(f(x0, u0 + h * e) - f(x0, u0 - h * e)) / (2 * h) for e in np.eye(3)])
+    np.testing.assert_allclose(A, JA, atol=1e-8)
+    np.testing.assert_allclose(B, JB, atol=1e-8)
+    assert A[1, 2] == vr
+
+
+# -- closed loop ------------------------------------------------------------------------------
+
+
+def test_active_vehicle_reverses_the_lotus_as_well_as_it_drives_it_forwards():
+    """The paper's cascade, eq. 47 unknown to it, at the paper's speed: after the transient
+    (20 s) the trailer offset and the swept width backwards are within 1.5x of forwards."""
+    fwd = ts.simulate(ts.Scenario.paper()).metrics()
+    back_run = ts.simulate(ts.Scenario.paper(path=Lotus().backwards()))
+    assert back_run.status == "ok" and back_run.engine == "fast"
+    back = back_run.metrics()
+    for key in ("max_trailer_offset_m", "swept_path_width_m"):
+        assert back[key] <= 1.5 * fwd[key], (key, back[key], fwd[key])
+    assert back["swept_path_width_m"] < 0.08  # measured 7.06 cm (forwards 6.50 cm)
+
+
+def test_reversed_steady_circle_hitch_angle_tends_to_the_same_path_value():
+    R = 1.0
+    sc = ts.Scenario.paper(path=Circle(radius=R, speed=0.12).backwards(), duration=50.0,
+                           disturbance=NoDisturbance())
+    res = ts.simulate(sc)
+    assert res.status == "ok"
+    err = np.abs(np.abs(res.model.hitch_angle(res.q)) - math.asin(0.4 / (2 * R)))
+    at = err[[10_000, 20_000, 30_000, 40_000, 50_000]]
+    assert np.all(np.diff(at) < 0), at  # decays (with the slow lateral mode, model.md §11.6)
+    assert at[-1] < 2e-3  # measured 1.5e-3 rad at 50 s
+
+
+def test_passive_vehicle_with_the_papers_controller_jackknifes_reversing():
+    sc = ts.Scenario.paper(vehicle="passive", path=Lotus().backwards(), duration=30.0)
+    res = ts.simulate(sc)
+    assert res.status == ts.Status.JACKKNIFED == "jackknifed"
+    assert "jackknife_angle = 90.0°" in res.message and res.t[-1] < 15.0
+    hitch = np.abs(res.model.hitch_angle(res.q))
+    assert hitch[-1] > math.pi / 2 >= hitch[:-1].max()
+    assert res.metrics()["status"] == "jackknifed"  # the partial run is measured
+
+
+def test_hitch_cascade_reverses_the_passive_trailer_without_jackknifing():
+    """On a gentle path (a circle of 2 m reversed at the paper's speed, eq. 47 unknown) the paper's
+    controller jackknifes; the hitch-angle cascade keeps the trailer on the path."""
+    sc = ts.Scenario.paper(vehicle="passive", path=Circle(radius=2.0, speed=0.12).backwards(),
+                           duration=30.0)
+    assert ts.simulate(sc).status == "jackknifed"
+    res = ts.simulate(sc, controller=ts.HitchCascade())
+    assert res.status == "ok" and res.engine == "reference"
+    hitch = np.abs(res.model.hitch_angle(res.q))
+    assert hitch.max() < math.radians(35)
+    late = res.t >= 20.0
+    offset = np.hypot(*(res.trailer[late] - res.trailer_ref[late]).T)
+    assert offset.max() < 0.01  # measured 5.0 mm
+    assert res.info["hitch_desired"].size == 3000  # every 10 ms but at the final sample
+
+
+def test_hitch_cascade_takes_the_passive_trailer_through_a_cusp():
+    """Forwards along an arc of 2 m, stop, back along it: the cascade projects K on the leg whose
+    gear matches (the path comes back along itself) and keeps the trailer on the arc."""
+    p = ArcShuttle(radius=2.0)
+    sc = ts.Scenario.paper(vehicle="passive", path=p, duration=p.duration,
+                           initial_error=(-0.05, -0.02, 0.1, 0.05))
+    res = ts.simulate(sc, controller=ts.HitchCascade())
+    assert res.status == "ok"
+    k_err = np.hypot(*(res.trailer - res.trailer_ref).T)
+    assert k_err[-1] < 0.005  # measured 2.2 mm (the paper's controller: 20 cm)
+    assert np.abs(res.model.hitch_angle(res.q)).max() < math.radians(15)  # measured 11.7°
+
+
+def test_hitch_cascade_refuses_the_active_vehicle_and_bad_settings():
+    with pytest.raises(SettingsError, match="passive trailer"):
+        ts.simulate(ts.Scenario.paper(duration=1.0), controller=ts.HitchCascade())
+    with pytest.raises(SettingsError, match="hitch_max"):
+        ts.HitchCascadeSettings(hitch_max=2.0)
+    with pytest.raises(SettingsError, match="q_lateral"):
+        ts.HitchCascadeSettings(q_lateral=-1.0)
+    with pytest.raises(SettingsError, match="HitchCascadeSettings"):
+        ts.HitchCascade(settings={"q_hitch": 1.0})
+
+
+def test_trailer_lq_gain_stabilises_its_model_in_both_directions():
+    for sigma in (-1.0, 1.0):
+        K = trailer_lq_gain(sigma, 16.0, 1.0)
+        closed = np.array([[0.0, sigma], [0.0, 0.0]]) - np.array([[0.0], [1.0]]) @ K[None, :]
+        assert np.all(np.linalg.eigvals(closed).real < 0)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, 4.0, "90", float("nan")])
+def test_jackknife_angle_is_validated(bad):
+    with pytest.raises(SettingsError, match="jackknife_angle"):
+        ts.Scenario.paper(jackknife_angle=bad)
+
+
+def test_jackknife_angle_pi_switches_the_check_off():
+    sc = ts.Scenario.paper(vehicle="passive", path=StraightLine(speed=0.12).backwards(),
+                           duration=12.0, jackknife_angle=math.pi)
+    res = ts.simulate(sc)
+    assert res.status == "ok" and np.abs(res.model.hitch_angle(res.q)).max() > math.pi / 2
