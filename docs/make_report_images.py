@@ -38,7 +38,7 @@ def _browser():
 
 
 def main() -> None:
-    from trailersim.animate import render_frame, tracks_from_folder
+    from trailersim.plotting.animation import render_frame, tracks_from_folder
 
     IMAGES.mkdir(exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:

@@ -85,7 +85,8 @@ def test_the_code_cites_no_document_outside_the_repository():
 
 
 def test_matplotlib_is_imported_by_the_drawing_modules_only_and_inside_functions():
-    """Importing trailersim never pulls in matplotlib; plotting and animate import it lazily."""
+    """Importing trailersim never pulls in matplotlib; only the plotting package imports it, and
+    lazily."""
     bad = []
     for path, parts in _modules():
         tree = ast.parse(path.read_text())
@@ -96,6 +97,6 @@ def test_matplotlib_is_imported_by_the_drawing_modules_only_and_inside_functions
             if not any(n.split(".")[0] == "matplotlib" for n in names):
                 continue
             where = "/".join(parts)
-            if where not in ("plotting", "animate") or id(node) in top:
+            if parts[0] != "plotting" or id(node) in top:
                 bad.append(f"{where}.py:{node.lineno}")
     assert not bad, bad

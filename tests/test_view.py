@@ -42,7 +42,7 @@ def test_the_paper_animation_has_a_frame_every_tenth_of_a_second_and_moves(view_
 
 def test_animate_from_results_in_python(tmp_path):
     import trailersim as ts
-    from trailersim.animate import animate
+    from trailersim.plotting.animation import animate
 
     res = ts.simulate(ts.Scenario.paper(duration=1.0))
     paths = animate(res, tmp_path / "one.mp4", fps=5, gif=False)
@@ -56,7 +56,7 @@ def test_animate_from_results_in_python(tmp_path):
 def test_render_frame_draws_the_bodies_where_the_run_puts_them(tmp_path):
     """The red tractor body is drawn around P: the red pixels' centre moves with P."""
     import trailersim as ts
-    from trailersim.animate import render_frame, tracks_from_results
+    from trailersim.plotting.animation import render_frame, tracks_from_results
 
     res = ts.simulate(ts.Scenario.paper(duration=2.0))
     tracks = tracks_from_results(res)
@@ -163,7 +163,7 @@ def test_a_forced_different_run_removes_the_old_animation_and_report(view_folder
 
 
 def test_the_paper_panels_read_passive_then_active(view_folders):
-    from trailersim.animate import tracks_from_folder
+    from trailersim.plotting.animation import tracks_from_folder
 
     tracks = tracks_from_folder(view_folders["paper"])
     assert [(t.name, t.steered_trailer) for t in tracks] == [("passive", False), ("active", True)]
@@ -211,3 +211,23 @@ def test_a_folder_with_only_a_gif_shows_the_gif(view_folders, tmp_path):
     assert '<img id="animation"' in html and "data:image/gif;base64," in html
     (out / "animation.gif").unlink()
     assert "trailersim animate" in build_report(out) and 'id="animation"' not in build_report(out)
+
+
+def test_the_animation_draws_the_site():
+    """Issue 11 item 4: the site's walls and racks are in every frame, under the vehicle."""
+    import dataclasses
+
+    import imageio.v3 as iio
+
+    import trailersim as ts
+    from trailersim.plotting.animation import render_frame, tracks_from_results
+
+    site = ts.Site(obstacles=[{"name": "rack", "kind": "rack",
+                               "polygon": [[0.3, 0.6], [1.3, 0.6], [1.3, 1.0], [0.3, 1.0]]}])
+    sc = ts.Scenario.paper(duration=2.0, site=site)
+    (track,) = tracks_from_results(ts.simulate(sc))
+    assert track.site == site
+    with_site = iio.imread(render_frame([track], 1.0))
+    without = iio.imread(render_frame([dataclasses.replace(track, site=None)], 1.0))
+    assert with_site.shape == without.shape
+    assert (with_site != without).any(axis=-1).mean() > 0.01  # the rack covers part of the frame

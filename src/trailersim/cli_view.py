@@ -35,7 +35,7 @@ class _Fps(click.ParamType):
 
 
 def _animate_folder(run_dir: Path, out: Path, fps: float) -> list[Path]:
-    from trailersim.animate import animate as make
+    from trailersim.plotting.animation import animate as make
     from trailersim.report import record_files
 
     t0 = time.perf_counter()
@@ -61,8 +61,8 @@ def _animate_folder(run_dir: Path, out: Path, fps: float) -> list[Path]:
 def animate(run_dir: Path, fps: float, out: Path | None) -> None:
     """Animate a run folder of 'trailersim run' or 'paper' (the paper's vehicles side by side):
     an MP4 and a GIF of the bodies, wheels, trails and swept envelope."""
-    from trailersim.animate import ANIMATION_FILES
-    from trailersim.animate import tracks_from_folder as check
+    from trailersim.plotting.animation import ANIMATION_FILES
+    from trailersim.plotting.animation import tracks_from_folder as check
     from trailersim.report import prepare_out_file
 
     out = out if out is not None else run_dir / ANIMATION_FILES[0]
@@ -85,8 +85,8 @@ def animate(run_dir: Path, fps: float, out: Path | None) -> None:
 def report(folder: Path, no_animation: bool) -> None:
     """Write DIR/report.html: one self-contained page (figures, animation, interactive time
     series, indices, scenario, versions) of a run, paper or study folder; opens offline."""
-    from trailersim.animate import ANIMATION_FILES
     from trailersim.html_report import REPORT_FILE, write_report
+    from trailersim.plotting.animation import ANIMATION_FILES
     from trailersim.report import prepare_out_file, record_files
     from trailersim.run_folder import read_folder
 

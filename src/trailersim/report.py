@@ -340,7 +340,7 @@ def write_run(out, results: dict, metrics: dict, figures: str | None = "generic"
             for name, res in results.items():
                 paths += run_figures(res, out, prefix=name)
         if animation:
-            from trailersim.animate import ANIMATION_FILES, animate
+            from trailersim.plotting.animation import ANIMATION_FILES, animate
 
             paths += animate(results, out / ANIMATION_FILES[0])
         paths.append(atomic_write_json(out / "metrics.json", metrics))

@@ -60,6 +60,8 @@ class Track:
     steered_trailer : bool
         The vehicle's hitch is driven (``model.steered_trailer``); unsteered ones are drawn
         first (on the left: the comparison reads passive → active).
+    site : Site or None
+        The walls, racks and keep-out zones of the run, drawn under everything.
     """
 
     name: str
@@ -69,12 +71,12 @@ class Track:
     d: float
     geometry: object
     steered_trailer: bool = True
+    site: object = None
 
 
 def _geometry(scenario):
-    from trailersim.geometry import VehicleGeometry
-
-    return VehicleGeometry.for_params(scenario.params)
+    """The outlines in force: the scenario's ``geometry``, or the defaults of its parameters."""
+    return scenario.vehicle_geometry
 
 
 def tracks_from_results(results, every: int = 10) -> list[Track]:
@@ -84,7 +86,8 @@ def tracks_from_results(results, every: int = 10) -> list[Track]:
         results = {results.vehicle: results}
     tracks = [Track(name, r.t[::every], r.q[::every, :4], r.q_ref[::every, :2],
                     float(r.scenario.params.d), _geometry(r.scenario),
-                    bool(r.model.steered_trailer)) for name, r in results.items()]
+                    bool(r.model.steered_trailer), r.scenario.site)
+              for name, r in results.items()]
     return sorted(tracks, key=lambda tr: tr.steered_trailer)  # stable: given order otherwise
 
 
@@ -103,7 +106,7 @@ def tracks_from_folder(folder) -> list[Track]:
         tracks.append(Track(name, s["t"], np.column_stack([s["x1"], s["y1"], s["phi"],
                                                            s["theta"]]),
                             np.column_stack([s["xr"], s["yr"]]), float(sc.params.d),
-                            _geometry(sc), bool(sc.model.steered_trailer)))
+                            _geometry(sc), bool(sc.model.steered_trailer), sc.site))
     return sorted(tracks, key=lambda tr: tr.steered_trailer)
 
 
@@ -121,6 +124,9 @@ def _limits(tracks):
         for corners in vehicle_outlines(tr.q[::k], tr.d, tr.geometry).values():
             pts.append(corners.reshape(-1, 2))
         pts.append(tr.ref)
+        bounds = tr.site.bounds() if tr.site is not None else None
+        if bounds is not None:
+            pts.append(np.reshape(bounds, (2, 2)))
     pts = np.concatenate(pts)
     lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
     pad = 0.06 * max(hi - lo) + 0.05
@@ -179,6 +185,12 @@ class _Scene:
                 hx.set_xlabel("t [s]", labelpad=1)
                 hx.set_ylabel("φ − θ [°]", labelpad=1)
                 hx.grid(True, alpha=0.25)
+                if tr.site is not None:
+                    from trailersim.plotting.figures import plot_site
+
+                    plot_site(ax, tr.site)  # static, under everything
+                    ax.set_xlim(x0, x1)
+                    ax.set_ylim(y0, y1)
                 env = PolyCollection([], animated=True, lw=0, zorder=1)
                 ax.add_collection(env)
                 ref, = ax.plot(tr.ref[:, 0], tr.ref[:, 1], color="tab:blue", ls="-.",

@@ -1,7 +1,5 @@
 """Figures of a run, of the paper's experiment (Figs. 5–12), of a study and of the robustness grid.
 
-The only module importing matplotlib.
-
 Every function takes an optional ``ax`` (or creates its own figure), returns the figure, and never
 calls ``plt.show()``. matplotlib is imported inside the functions, so importing trailersim never
 pulls it in.
