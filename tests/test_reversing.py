@@ -33,6 +33,8 @@ PATHS = [Lotus(), Circle(radius=1.0, speed=0.1), StraightLine(speed=0.1),
          FigureEight(size=1.0, period=60.0), LaneChange(speed=0.1, offset=0.5, length=2.0),
          Waypoints([[0, 0], [2, 0], [3, 1], [3, 3]], speed=0.2)]
 
+EXAMPLES = __import__("pathlib").Path(__file__).resolve().parents[1] / "examples"
+
 
 # -- paths -----------------------------------------------------------------------------------
 
@@ -366,3 +368,23 @@ def test_jackknife_angle_pi_switches_the_check_off():
                            duration=12.0, jackknife_angle=math.pi)
     res = ts.simulate(sc)
     assert res.status == "ok" and np.abs(res.model.hitch_angle(res.q)).max() > math.pi / 2
+
+
+def test_docking_route_with_stops_at_both_ends_and_a_cusp():
+    """Issue 12: a route that starts at rest, stops and reverses (a cusp), and reverses into a
+    bay to rest is planned through its stops (the ends planned as cusps of the mirrored route);
+    the active vehicle docks with the trailer point within 2 cm and 1° of the goal, and the
+    passive vehicle under the paper's controller (blind to its hitch angle) jackknifes."""
+    from trailersim.files import load_scenario
+
+    sc = load_scenario(EXAMPLES / "route_docking.toml")
+    ref = sc.make_reference()
+    r = ref.at(np.array([0.0, sc.path.stop_times[0], sc.path.duration]))
+    assert np.allclose(r.v, 0.0, atol=1e-9) and np.all(np.isfinite(r.theta))
+    res = ts.simulate(sc)
+    assert res.status == "ok"
+    goal_K, goal_theta = res.trailer_ref[-1], res.q_ref[-1, 3]
+    assert np.hypot(*(res.trailer[-1] - goal_K)) <= 0.02
+    assert abs(np.degrees(res.q[-1, 3] - goal_theta)) <= 1.0
+    passive = ts.simulate(sc.replace(vehicle="passive"))
+    assert passive.status == "jackknifed" and "jackknife_angle" in passive.message

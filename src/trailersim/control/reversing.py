@@ -205,8 +205,15 @@ class HitchCascade:
         # the vehicle sees them there, c = w1 / v, the same on either leg
         direction = getattr(obs.reference.path, "direction", None)
         gear = 1.0 if direction is None else float(np.asarray(direction(self._s_K)))
-        c = gear * (p1x * p2y - p1y * p2x) / speed2**1.5
-        theta_p = math.atan2(p1y, p1x) + (math.pi if gear < 0 else 0.0)
+        heading = getattr(obs.reference.path, "heading", None)
+        curvature = getattr(obs.reference.path, "curvature", None)
+        if callable(heading) and callable(curvature):  # the path's geometry (a Route's): also
+            # where P stops, at a cusp or an end, and its time derivatives vanish
+            c = gear * float(np.asarray(curvature(self._s_K)))
+            theta_p = float(np.asarray(heading(self._s_K)))
+        else:
+            c = gear * (p1x * p2y - p1y * p2x) / speed2**1.5
+            theta_p = math.atan2(p1y, p1x) + (math.pi if gear < 0 else 0.0)
         cp, sp = math.cos(theta_p), math.sin(theta_p)
         ey = -sp * (x2 - px) + cp * (y2 - py)
         eth = wrap_angle(theta - theta_p)

@@ -38,6 +38,7 @@ _BISECTIONS = 60
 _ANCHOR_SPEED = 1e-2  # |P'| at the anchors t_c -+ delta, relative to the largest speed
 _MAX_HITCH_JUMP = 1e-3  # [rad] eq. 14's hitch angle must be continuous through a cusp
 _MAX_HEADING_JUMP = 0.1  # [rad] across the window: phi_r is continuous through a true cusp
+_MAX_WINDOW = 2.0  # [s] the widest window planned by interpolation at a cusp
 
 
 def directions(path: object, t: np.ndarray) -> np.ndarray | None:
@@ -77,10 +78,34 @@ def find_cusps(path: object, t: np.ndarray, D: np.ndarray, signs: np.ndarray,
                 f"the path's direction flips at {_fmt_where(tc, Dc[0])} while P moves at "
                 f"{speed:.3g} m/s: at a cusp P must stop (|dP/dt| -> 0); slow the path to a "
                 "stop where it changes direction")
-        accel = float(np.hypot(*Dc[2]))
-        widths.append(min(max(_ANCHOR_SPEED * v_max / accel, 1e-6), 0.5) if accel > 0 else 0.01)
+        widths.append(_window(path, tc, _ANCHOR_SPEED * v_max))
         cusps.append(tc)
     return np.array(cusps), (min(widths) if widths else 0.0)
+
+
+def _speed(path: object, t: float) -> float:
+    return float(np.hypot(*np.asarray(path.evaluate(np.array([t])), dtype=float)[0, 1]))
+
+
+def _window(path: object, tc: float, target: float) -> float:
+    """The half width ``delta`` [s] at which P's speed has come back to ``target`` on both sides
+    of the cusp at ``tc``: found by doubling and bisection, whatever the order at which the
+    speed vanishes (linearly when P brakes at a finite rate, as ``|t - t_c|^4`` for a profile
+    that also ends the braking smoothly, as a route's does); at most :data:`_MAX_WINDOW`."""
+
+    def reached(delta: float) -> bool:
+        return min(_speed(path, tc - delta), _speed(path, tc + delta)) >= target
+
+    hi = 1e-3
+    while not reached(hi) and hi < _MAX_WINDOW:
+        hi = min(2.0 * hi, _MAX_WINDOW)
+    if not reached(hi):
+        return _MAX_WINDOW
+    lo = 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if reached(mid) else (mid, hi)
+    return max(hi, 1e-6)
 
 
 def _anchors(path: object, d: float, tc: float, delta: float):
@@ -166,3 +191,66 @@ def patch(path: object, d: float, tt: np.ndarray, tr: _Tractor, z: np.ndarray,
         tlf["w2_dot"][idx] = r0 + x * (r1 - r0)
         z[idx] = za[0] + x * (za[1] - za[0])
     return _Tractor(**trf), z, _Trailer(**{**trailer._asdict(), **tlf})
+
+
+class EndStops:
+    """``path`` with the stops at its ends planned as cusps (docs/reversing.md).
+
+    A route that starts or ends at rest has ``|P'| = 0`` there, where the reference's formulas are
+    0/0 as at a cusp. Beyond such an end the path is mirrored — ``P(t_e - τ) = P(t_e + τ)``, the
+    odd time derivatives negated, the gear flipped — so that the end becomes a cusp of the
+    extended path: P comes in along the first (last) leg and leaves along it, and the cusp's
+    window plans the end from the path's geometry. Inside ``[0, duration]`` the path is the
+    given one. Other attributes are the wrapped path's.
+    """
+
+    def __init__(self, path: object, ends: tuple[float, ...]) -> None:
+        self._inner = path
+        self._ends = tuple(float(e) for e in ends)
+
+    def __getattr__(self, name: str):
+        return getattr(self._inner, name)
+
+    def __repr__(self) -> str:
+        return repr(self._inner)
+
+    def _map(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tm = np.array(t, dtype=float)
+        flip = np.zeros(tm.shape, dtype=bool)
+        for e in self._ends:
+            m = (tm < e) if e == 0.0 else (tm > e)
+            tm = np.where(m, 2.0 * e - tm, tm)
+            flip |= m
+        return tm, flip
+
+    def evaluate(self, t) -> np.ndarray:
+        tm, flip = self._map(np.asarray(t, dtype=float))
+        D = np.array(self._inner.evaluate(tm), dtype=float)
+        for order in (1, 3):  # odd time derivatives change sign in the mirror
+            D[..., order, :] = np.where(flip[..., None], -D[..., order, :], D[..., order, :])
+        return D
+
+    def direction(self, t) -> np.ndarray:
+        tm, flip = self._map(np.asarray(t, dtype=float))
+        s = np.asarray(self._inner.direction(tm), dtype=float)
+        return np.where(flip, -s, s)
+
+
+def stopped_ends(path: object, T: float, D: np.ndarray, v_max: float) -> tuple[float, ...]:
+    """The ends of ``path`` within the reference's span ``[0, T]`` where P is at rest (the
+    start, and the path's end when the reference reaches it); ``D`` is the path on the grid."""
+    tol = 1e-6 * v_max
+    ends = []
+    if float(np.hypot(*D[0, 1])) <= tol:
+        ends.append(0.0)
+    end = getattr(path, "duration", None)
+    if end is not None and float(end) <= T * (1 + 1e-12):
+        De = np.asarray(path.evaluate(np.array([float(end)])), dtype=float)[0]
+        if float(np.hypot(*De[1])) <= tol:
+            ends.append(float(end))
+    return tuple(ends)
+
+
+def window(path: object, tc: float, v_max: float) -> float:
+    """The half width of the window planned by interpolation at the cusp at ``tc``."""
+    return _window(path, tc, _ANCHOR_SPEED * v_max)

@@ -355,7 +355,14 @@ class ReferenceTrajectory:
         if signs is None:
             return
         v_max = float(np.max(np.hypot(D[:, 1, 0], D[:, 1, 1])))
+        ends = _cusps.stopped_ends(self._path, float(t[-1]), D, v_max)
+        if ends and not isinstance(self._path, _cusps.EndStops):  # stops at the ends: cusps
+            self._path = _cusps.EndStops(self._path, ends)
         self._cusps, self._delta = _cusps.find_cusps(self._path, t, D, signs, v_max)
+        if ends:
+            widths = [_cusps.window(self._path, e, v_max) for e in ends]
+            self._delta = min([*widths, self._delta] if self._cusps.size else widths)
+            self._cusps = np.sort(np.concatenate([self._cusps, ends]))
         if not self._cusps.size:
             self._sign = -1.0 if signs[0] < 0 else None
             return
