@@ -17,6 +17,7 @@ import click
 
 from trailersim.cli_types import SafePath
 from trailersim.errors import PathError, TrailersimError, TrailersimWarning
+from trailersim.run_folder import get_dotted
 
 __all__ = ["run", "sweep"]
 
@@ -100,15 +101,6 @@ _RUN_METRICS = (
 )
 
 
-def _get(metrics: dict, dotted: str):
-    cur = metrics
-    for part in dotted.split("."):
-        if not isinstance(cur, dict) or part not in cur:
-            return None
-        cur = cur[part]
-    return cur
-
-
 @click.command()
 @click.argument("scenario_path", metavar="SCENARIO.toml",
                 type=SafePath(path_type=Path, dir_okay=False))
@@ -154,7 +146,7 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
     click.echo(f"{scenario_path}: {name} vehicle, planner {scenario.planner!r}, "
                f"{scenario.duration:g} s; path: {scenario.path.describe()}")
     for key, label in _RUN_METRICS:
-        value = _get(metrics, key)
+        value = get_dotted(metrics, key)
         if value is not None:
             click.echo(f"  {label:<66} {value:10.4g}")
     dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks completion)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trailersim.run_folder import RunFolder, flatten, read_folder
+from trailersim.run_folder import RunFolder, flatten, get_dotted, read_folder
 
 __all__ = ["write_report", "build_report", "REPORT_FILE"]
 
@@ -96,15 +96,6 @@ def _cell(key: str, value, prefix: str = "m-") -> str:
             f"{_esc(_fmt(value))}</td>")
 
 
-def _get(tree: dict, dotted: str):
-    cur = tree
-    for part in dotted.split("."):
-        if not isinstance(cur, dict) or part not in cur:
-            return None
-        cur = cur[part]
-    return cur
-
-
 def _png(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
@@ -134,30 +125,30 @@ def _paper_indices(m: dict) -> str:
         for vehicle in ("active", "passive"):
             for k in keys:
                 rows.append([_td(vehicle, True), _td(k, True),
-                             _cell(f"paper.{vehicle}.{k}", _get(rep, f"{vehicle}.{k}")),
+                             _cell(f"paper.{vehicle}.{k}", get_dotted(rep, f"{vehicle}.{k}")),
                              _cell(f"{vehicle}.signed_area.{k}",
-                                   _get(m, f"{vehicle}.signed_area.{k}")),
-                             _cell(f"{vehicle}.iae.{k}", _get(m, f"{vehicle}.iae.{k}"))])
+                                   get_dotted(m, f"{vehicle}.signed_area.{k}")),
+                             _cell(f"{vehicle}.iae.{k}", get_dotted(m, f"{vehicle}.iae.{k}"))])
         parts.append(f"<h3>{_esc(title)}</h3>" + _table(
             ["vehicle", "index", "paper", "computed |∫e dt|", "computed ∫|e| dt"], rows, 2))
     imp = m.get("improvement_percent", {})
     rows = [[_td(k, True), _cell(f"paper.improvement_percent.{k}",
-                                 _get(rep, f"improvement_percent.{k}")),
-             _cell(f"improvement_percent.signed_area.{k}", _get(imp, f"signed_area.{k}")),
-             _cell(f"improvement_percent.iae.{k}", _get(imp, f"iae.{k}"))]
+                                 get_dotted(rep, f"improvement_percent.{k}")),
+             _cell(f"improvement_percent.signed_area.{k}", get_dotted(imp, f"signed_area.{k}")),
+             _cell(f"improvement_percent.iae.{k}", get_dotted(imp, f"iae.{k}"))]
             for k in ("ef", "er", "em")]
     parts.append("<h3>Improvement of active over passive [%]</h3>" + _table(
         ["index", "paper", "computed |∫e dt|", "computed ∫|e| dt"], rows))
-    rows = [[_td(label, True)] + [_cell(f"{v}.{key}", _get(m, f"{v}.{key}"))
+    rows = [[_td(label, True)] + [_cell(f"{v}.{key}", get_dotted(m, f"{v}.{key}"))
                                   for v in ("active", "passive")]
-            for key, label in RUN_MEASURES if _get(m, f"active.{key}") is not None]
+            for key, label in RUN_MEASURES if get_dotted(m, f"active.{key}") is not None]
     parts.append("<h3>Further measures</h3>" + _table(["measure", "active", "passive"], rows))
     return "".join(parts)
 
 
 def _run_indices(m: dict) -> str:
-    rows = [[_td(label, True), _cell(key, _get(m, key))]
-            for key, label in RUN_MEASURES if _get(m, key) is not None]
+    rows = [[_td(label, True), _cell(key, get_dotted(m, key))]
+            for key, label in RUN_MEASURES if get_dotted(m, key) is not None]
     return _table(["measure", "value"], rows)
 
 

@@ -152,6 +152,16 @@ def read_folder(path) -> RunFolder:
     return RunFolder(path, kind, metrics, series, units, toml, scenarios)
 
 
+def get_dotted(tree: dict, dotted: str):
+    """``tree["a"]["b"]`` for ``"a.b"``; None where a key is missing."""
+    cur = tree
+    for part in dotted.split("."):
+        if not isinstance(cur, dict) or part not in cur:
+            return None
+        cur = cur[part]
+    return cur
+
+
 def flatten(tree: dict, prefix: str = "") -> dict:
     """``{"a": {"b": 1}}`` → ``{"a.b": 1}`` (lists kept as values)."""
     out = {}

@@ -11,34 +11,13 @@ and never calls ``plt.show()``.
 
 from __future__ import annotations
 
-from trailersim.plotting.figures import (
-    PAPER_FIGURES,
-    paper_figures,
-    plot_errors,
-    plot_hitch_angle,
-    plot_result,
-    plot_site,
-    plot_study,
-    plot_summary,
-    plot_swept,
-    plot_torques,
-    plot_trajectory,
-    plot_velocity_errors,
-    run_figures,
-)
+from trailersim.plotting import figures as _figures
 
-__all__ = [
-    "plot_trajectory",
-    "plot_site",
-    "plot_swept",
-    "plot_errors",
-    "plot_velocity_errors",
-    "plot_hitch_angle",
-    "plot_torques",
-    "plot_result",
-    "paper_figures",
-    "run_figures",
-    "plot_study",
-    "plot_summary",
-    "PAPER_FIGURES",
-]
+__all__ = list(_figures.__all__)
+
+
+def __getattr__(name: str):
+    # the figure functions live in plotting.figures; plotting.plot_trajectory is the same object
+    if name in _figures.__all__:
+        return getattr(_figures, name)
+    raise AttributeError(f"module 'trailersim.plotting' has no attribute {name!r}")
