@@ -123,12 +123,7 @@ def read_waypoints_csv(path, source: str = "", key: str = "path.csv") -> np.ndar
         raise ScenarioFileError(
             f"{where}: cannot read the waypoints file (got {str(path)!r}; expected a CSV file "
             f"with columns x, y: {exc.strerror or exc})") from None
-    try:
-        rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))
-                if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
-    except csv.Error as exc:
-        raise ScenarioFileError(f"{where}: {path}: not a CSV file ({exc}; expected lines "
-                                "'x, y')") from None
+    rows = _csv_rows(text, f"{where}: {path}", "'x, y'")
     if not rows:
         raise ScenarioFileError(f"{where}: {path}: no waypoints (expected lines 'x, y')")
     cols = (0, 1)
@@ -198,13 +193,19 @@ def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
     return obstacles
 
 
-def _site_csv(text: str, where: str) -> list[dict]:
+def _csv_rows(text: str, where: str, expected: str) -> list[tuple[int, list[str]]]:
+    """The non-blank, non-comment rows of a CSV text with their line numbers; one-line
+    ScenarioFileError naming ``where`` for text that is not CSV."""
     try:
-        rows = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))
+        return [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines()))
                 if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
     except csv.Error as exc:
-        raise ScenarioFileError(f"{where}: not a CSV file ({exc}; expected lines "
-                                "'name, kind, x, y')") from None
+        raise ScenarioFileError(f"{where}: not a CSV file ({exc}; expected lines {expected})"
+                                ) from None
+
+
+def _site_csv(text: str, where: str) -> list[dict]:
+    rows = _csv_rows(text, where, "'name, kind, x, y'")
     if not rows:
         raise ScenarioFileError(f"{where}: no obstacles (expected a header name, kind, x, y "
                                 "and one line per corner)")
