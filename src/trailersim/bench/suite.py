@@ -4,6 +4,9 @@ Measured on the machine it runs on, in one run:
 
 - one MPC step (build + solve, the public ``MPCController.step`` of the product's fast path),
   replayed over the 800 steps of the paper's active run: median and p99;
+- one nonlinear MPC step (``NonlinearMPC``'s NLP at N = 15: packing, FATROP/IPOPT, reading the
+  solution) on the same 800 states, warm-started from its own previous step: median, p99 and the
+  ratio to the MPC step of the same run (``pip install '.[nmpc]'``);
 - the paper's experiment (active and passive, 80 s each, plant at 1 ms) as compute time —
   ``simulate`` twice, the reference cache emptied first so nothing is carried over — for the fast
   engine and, once, for the readable reference engine (the ratio);
@@ -38,6 +41,8 @@ __all__ = ["run_benchmarks", "format_table", "TARGETS"]
 TARGETS = {
     "mpc_step_us_median": 20.0,
     "mpc_step_us_p99": 80.0,
+    "nmpc_step_us_median": 1000.0,
+    "nmpc_step_us_p99": 2000.0,
     "paper_compute_ms": 120.0,
     "cli_warm_s": 5.0,
     "ratio_isolated_cvxpy": 100.0,
@@ -91,6 +96,49 @@ def _mpc_steps(inputs, repeats: int = 3) -> np.ndarray:
             mpc.step(qe, up, vr, w1r)
             per_step[r, i] = time.perf_counter() - t0
     return np.median(per_step, axis=0)
+
+
+def _nmpc_steps(result, repeats: int = 3) -> dict:
+    """Time the nonlinear MPC's NLP (:meth:`NMPCProblem.solve`, docs/nmpc.md) on the states of a
+    closed-loop run, one solve per MPC sample in order, each warm-started from the previous one
+    (the reference preview, evaluated before, is not timed). Per-step median over ``repeats``."""
+    from trailersim.control.nmpc import NMPCSettings, reference_preview
+    from trailersim.control.nmpc_ocp import NMPCProblem
+    from trailersim.errors import SettingsError
+
+    sc = result.scenario
+    s = NMPCSettings()
+    try:
+        problem = NMPCProblem(s, sc.make_vehicle(sc.controller_params()))
+    except SettingsError as exc:  # CasADi not installed
+        return {"available": False, "reason": str(exc)}
+    K = round(s.T / sc.plant_step)
+    ref = sc.make_reference()
+    n = int(s.N)
+    js = range(0, len(result.t) - 1, K)
+    previews = [(np.array(result.qe[j, :4]), reference_preview(ref, float(result.t[j]), s))
+                for j in js]
+    per_step = np.empty((repeats, len(previews)))
+    iters = np.empty((repeats, len(previews)), dtype=np.int64)
+    fails = 0
+    for r in range(repeats):
+        problem.reset()
+        ubar = np.zeros(problem.m)
+        for i, (e0, refs) in enumerate(previews):
+            t0 = time.perf_counter()
+            res = problem.solve(e0, ubar, refs)
+            per_step[r, i] = time.perf_counter() - t0
+            iters[r, i] = res.iterations
+            if res.ok:
+                ubar = res.ubar[0]
+            else:
+                fails += 1
+    steps = np.median(per_step, axis=0)
+    return {"available": True, "median": float(np.median(steps) * 1e6),
+            "p99": float(np.percentile(steps, 99) * 1e6), "max": float(steps.max() * 1e6),
+            "n_steps": len(previews), "solver": problem.solver_name, "N": n, "tol": s.tol,
+            "iterations_median": float(np.median(iters)), "iterations_max": int(iters.max()),
+            "failures": fails, "repeats": repeats}
 
 
 def _cli_time(out_dir: str, cache_dir: str) -> float:
@@ -156,6 +204,12 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
     out["mpc_step_us"] = {"median": float(np.median(steps) * 1e6),
                           "p99": float(np.percentile(steps, 99) * 1e6),
                           "n_steps": len(inputs)}
+
+    progress("NMPC step (N = 15): the same 800 states through the nonlinear MPC's NLP …")
+    nm = _nmpc_steps(result, repeats=2 if quick else 3)
+    if nm.get("available"):
+        nm["ratio_to_mpc"] = nm["median"] / out["mpc_step_us"]["median"]
+    out["nmpc_step_us"] = nm
 
     progress("paper experiment, compute time (fast engine, then reference engine) …")
     fast = _paper_compute("fast", repeats=3 if quick else 7)
@@ -230,6 +284,15 @@ def format_table(r: dict) -> str:
         TARGETS["mpc_step_us_median"])
     row("MPC step (build + solve), p99 [µs]", r["mpc_step_us"]["p99"], "",
         TARGETS["mpc_step_us_p99"])
+    nm = r.get("nmpc_step_us", {})
+    if nm.get("available"):
+        row(f"NMPC step N={nm['N']} ({nm['solver']}), median [µs]", nm["median"], "",
+            TARGETS["nmpc_step_us_median"])
+        row(f"NMPC step N={nm['N']} ({nm['solver']}), p99 [µs]", nm["p99"], "",
+            TARGETS["nmpc_step_us_p99"])
+        row("  NMPC ÷ MPC step, medians [×]", nm["ratio_to_mpc"], "")
+    elif nm:
+        lines.append(f"  {'NMPC step':44s} not measured: {nm.get('reason', '')}")
     row("paper experiment, both vehicles [ms]", r["paper_compute_ms"], "",
         TARGETS["paper_compute_ms"])
     row("  same, reference engine [ms]", r["paper_compute_reference_engine_ms"], "")
