@@ -207,3 +207,24 @@ def test_missing_casadi_is_a_one_line_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "casadi", None)
     with pytest.raises(SettingsError, match=r"pip install 'trailersim\[nmpc\]'"):
         casadi_module()
+
+
+def test_the_bench_times_the_nlp_on_a_runs_states():
+    from trailersim.bench.suite import _nmpc_steps
+
+    res = ts.simulate(ts.Scenario.paper(duration=2.0))
+    out = _nmpc_steps(res, repeats=1)
+    assert out["available"] and out["n_steps"] == 20 and out["failures"] == 0
+    assert out["solver"] == "fatrop" and out["N"] == 15
+    assert 0 < out["median_of_best"] <= out["p99"] and out["iterations_max"] >= 1
+
+
+def test_a_controller_with_a_built_solver_pickles_for_a_study():
+    import pickle
+
+    ctrl = NonlinearMPC(NMPCSettings(N=5))
+    ts.simulate(ts.Scenario.paper(duration=0.3),
+                controller=ts.Cascade(ctrl, ts.SlidingModeTorque()))
+    assert ctrl.problem is not None
+    copy = pickle.loads(pickle.dumps(ctrl))
+    assert copy.problem is None and copy.settings == ctrl.settings

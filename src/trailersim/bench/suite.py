@@ -63,6 +63,7 @@ def _machine() -> dict:
         import numpy
 
         info["numpy"] = numpy.__version__
+        info["load_average_1min"] = os.getloadavg()[0]
         info["numba"] = numba.__version__
     except ImportError:  # pragma: no cover
         pass
@@ -101,7 +102,10 @@ def _mpc_steps(inputs, repeats: int = 3) -> np.ndarray:
 def _nmpc_steps(result, repeats: int = 3) -> dict:
     """Time the nonlinear MPC's NLP (:meth:`NMPCProblem.solve`, docs/nmpc.md) on the states of a
     closed-loop run, one solve per MPC sample in order, each warm-started from the previous one
-    (the reference preview, evaluated before, is not timed). Per-step median over ``repeats``."""
+    (the reference preview, evaluated before, is not timed). ``median``, ``p99``: of the per-step
+    medians over ``repeats``, as for the MPC step; ``*_of_best``: of the per-step minima — at
+    ~1 ms a step, a loaded machine preempts a few percent of them for a scheduler slice (~4 ms),
+    which the p99 of the medians then measures instead of the solver."""
     from trailersim.control.nmpc import NMPCSettings, reference_preview
     from trailersim.control.nmpc_ocp import NMPCProblem
     from trailersim.errors import SettingsError
@@ -134,8 +138,11 @@ def _nmpc_steps(result, repeats: int = 3) -> dict:
             else:
                 fails += 1
     steps = np.median(per_step, axis=0)
+    best = per_step.min(axis=0)  # each step's own cost, without the scheduler's interruptions
     return {"available": True, "median": float(np.median(steps) * 1e6),
             "p99": float(np.percentile(steps, 99) * 1e6), "max": float(steps.max() * 1e6),
+            "median_of_best": float(np.median(best) * 1e6),
+            "p99_of_best": float(np.percentile(best, 99) * 1e6),
             "n_steps": len(previews), "solver": problem.solver_name, "N": n, "tol": s.tol,
             "iterations_median": float(np.median(iters)), "iterations_max": int(iters.max()),
             "failures": fails, "repeats": repeats}
@@ -266,8 +273,10 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
 
 def format_table(r: dict) -> str:
     """The benchmark as a table with the targets and a verdict."""
+    load = r["machine"].get("load_average_1min")
     lines = [f"trailersim bench — {r['machine']['processor']}, {r['machine']['cpus']} cores, "
-             f"Python {r['machine']['python']}", ""]
+             f"Python {r['machine']['python']}"
+             + (f", load average {load:.1f} at the start" if load is not None else ""), ""]
     lines.append(f"  {'measure':44s} {'value':>12s} {'target':>10s}  ok")
 
     def row(label, value, unit, target=None, smaller=True):
@@ -290,6 +299,7 @@ def format_table(r: dict) -> str:
             TARGETS["nmpc_step_us_median"])
         row(f"NMPC step N={nm['N']} ({nm['solver']}), p99 [µs]", nm["p99"], "",
             TARGETS["nmpc_step_us_p99"])
+        row("  same, p99 of each step's best of the repeats [µs]", nm.get("p99_of_best"), "")
         row("  NMPC ÷ MPC step, medians [×]", nm["ratio_to_mpc"], "")
     elif nm:
         lines.append(f"  {'NMPC step':44s} not measured: {nm.get('reason', '')}")

@@ -41,6 +41,10 @@ __all__ = ["NMPCProblem", "NLPResult", "casadi_module", "kinematics_function",
 #: The reference entries the problem takes at each half sample: speed, yaw rates, and the
 #: reference's trailer-minus-tractor heading β = θr − φr [m/s, rad/s, rad/s, rad].
 REF_FIELDS = ("v", "w1", "w2", "beta")
+#: How far the interior-point solvers push the initial guess inside its bounds. Their defaults
+#: (1e-2) move a warm start off the bounds it is active on; 1e-6 saves one iteration of five on
+#: the paper's run (measured, docs/nmpc.md §5).
+BOUND_PUSH = 1e-6
 _NR = len(REF_FIELDS)
 
 
@@ -281,17 +285,22 @@ class NMPCProblem:
 
     # ------------------------------------------------------------------ solver
     def _options(self) -> dict:
+        """nlpsol options: FATROP with its structure detected from the stage-wise ordering of
+        the variables and constraints (``equality`` tags the gap and x_0 rows), else IPOPT; both
+        with the tolerance ``tol``, the barrier ``mu_init`` and a bound push of
+        :data:`BOUND_PUSH` (the warm start is not pushed off its active bounds)."""
         s = self.settings
         common = {"print_time": False, "error_on_fail": False}
         if self.solver_name == "fatrop":
             return {**common, "structure_detection": "auto", "expand": True,
                     "equality": list(self._g_eq),
                     "fatrop": {"print_level": 0, "tol": s.tol, "mu_init": s.mu_init,
-                               "max_iter": s.max_iterations}}
+                               "max_iter": s.max_iterations, "bound_push": BOUND_PUSH}}
         return {**common, "expand": True,
                 "ipopt": {"print_level": 0, "sb": "yes", "tol": s.tol,
                           "mu_init": s.mu_init, "max_iter": s.max_iterations,
-                          "warm_start_init_point": "yes"}}
+                          "warm_start_init_point": "yes", "warm_start_bound_push": BOUND_PUSH,
+                          "warm_start_mult_bound_push": BOUND_PUSH}}
 
     def reset(self) -> None:
         """Forget the previous solution (the next solve starts cold)."""
