@@ -228,3 +228,39 @@ def test_a_controller_with_a_built_solver_pickles_for_a_study():
     assert ctrl.problem is not None
     copy = pickle.loads(pickle.dumps(ctrl))
     assert copy.problem is None and copy.settings == ctrl.settings
+
+
+@pytest.mark.parametrize("vehicle", ["active", "passive"])
+def test_the_nlps_model_is_the_vehicles_kinematics(vehicle):
+    """15 samples of the NLP's F (RK4 of the error kinematics, ū held on top of the moving
+    reference inputs) against a 1 ms RK4 of q̇ = S(q)(u_r(t) + ū) on the lotus, both read as the
+    posture error of eq. 17: they agree to 1e-8."""
+    sc = ts.Scenario.paper(vehicle=vehicle)
+    model, ref = sc.make_vehicle(), sc.make_reference()
+    s = NMPCSettings(hitch_angle_limit=None)
+    F = NMPCProblem(s, model).step_function
+    m, t0 = model.n_u, 3.0
+    from trailersim.control.nmpc import reference_preview
+
+    refs = reference_preview(ref, t0, s)
+    e0, ubar = np.array([0.05, -0.03, 0.1, -0.05]), np.array([0.05, -0.2, 0.3])[:m]
+    r0 = ref.at(t0)
+    q = model.from_posture_error([r0.x, r0.y, r0.phi, r0.theta], e0)
+
+    def qdot(qq, tt):
+        r = ref.at(tt)
+        return model.S(qq) @ (np.array([r.v, r.w1, r.w2])[:m] + ubar)
+
+    h, t = 1e-3, t0
+    for _ in range(round(s.N * s.T / h)):
+        k1 = qdot(q, t)
+        k2 = qdot(q + h / 2 * k1, t + h / 2)
+        k3 = qdot(q + h / 2 * k2, t + h / 2)
+        k4 = qdot(q + h * k3, t + h)
+        q, t = q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+    rT = ref.at(t)
+    plant = np.array(model.posture_error(q, [rT.x, rT.y, rT.phi, rT.theta]))
+    e = e0
+    for k in range(s.N):
+        e = np.array(F(e, ubar, refs[2 * k], refs[2 * k + 1], refs[2 * k + 2])).ravel()
+    assert np.max(np.abs(e - plant)) < 1e-8

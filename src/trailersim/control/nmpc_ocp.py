@@ -194,6 +194,8 @@ class NMPCProblem:
         else:  # euler: the paper's first-order discretisation (eq. 20), used by the QP check
             e_next = e + T * f(e, ub, r0)
         F = ca.Function("F", [e, ub, r0, rh, r1], [e_next])
+        #: One sample of the error kinematics, ``F(e, ū, r(t_k), r(t_k + T/2), r(t_k+1))``.
+        self.step_function = F
 
         # the cost of a state e at a knot with reference heading offset β
         Q = np.asarray(s.Q, dtype=float)
