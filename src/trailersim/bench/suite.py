@@ -213,7 +213,7 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
                           "n_steps": len(inputs)}
 
     progress("NMPC step (N = 15): the same 800 states through the nonlinear MPC's NLP …")
-    nm = _nmpc_steps(result, repeats=2 if quick else 3)
+    nm = _nmpc_steps(result, repeats=2 if quick else 5)
     if nm.get("available"):
         nm["ratio_to_mpc"] = nm["median"] / out["mpc_step_us"]["median"]
     out["nmpc_step_us"] = nm
@@ -299,7 +299,7 @@ def format_table(r: dict) -> str:
             TARGETS["nmpc_step_us_median"])
         row(f"NMPC step N={nm['N']} ({nm['solver']}), p99 [µs]", nm["p99"], "",
             TARGETS["nmpc_step_us_p99"])
-        row("  same, p99 of each step's best of the repeats [µs]", nm.get("p99_of_best"), "")
+        row("  p99 of each step's best pass [µs]", nm.get("p99_of_best"), "")
         row("  NMPC ÷ MPC step, medians [×]", nm["ratio_to_mpc"], "")
     elif nm:
         lines.append(f"  {'NMPC step':44s} not measured: {nm.get('reason', '')}")

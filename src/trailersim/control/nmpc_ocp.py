@@ -12,10 +12,11 @@ Variables, stage by stage (k = 0 … N−1, then the terminal state):
     w_k = [ū_k (; s_k)]    (ū = u − u_r, the input's deviation from the reference; s_k ≥ 0 the
                             slack of the hitch-angle limit, when it is set)
 
-Constraints of stage k, in this order (what FATROP's structure detection reads):
+Constraints of stage k, in this order (FATROP's structure detection reads a stage as its gap,
+then its path constraints):
 
-    x_0 = x̂_0 (k = 0),   Δū_min ≤ ū_k − ū_{k−1} ≤ Δū_max,
-    |h(x_{k+1})| ≤ L + s_k (hitch limit),   x_{k+1} − F(x_k, w_k) = 0,
+    x_{k+1} − [F(e_k, ū_k); ū_k] = 0,   x_0 = x̂_0 (k = 0 only),
+    Δū_min ≤ ū_k − ū_{k−1} ≤ Δū_max,   −L − s_k ≤ φ_{k+1} − θ_{k+1} ≤ L + s_k (hitch limit),
 
 the rate bound stage-local because ū_{k−1} is part of x_k (the augmentation of eqs. 21–22). F is
 one RK4 step (or one Euler step) of the exact error kinematics (eq. 18 generalised, docs/nmpc.md
