@@ -189,6 +189,10 @@ def test_bad_settings_are_refused_in_one_line(change, words):
     assert words in msg and "\n" not in msg
     with pytest.raises(SettingsError, match="no field 'Np'"):
         NMPCSettings().replace(Np=3)
+    with pytest.raises(SettingsError, match="NonlinearMPC fail_at = 'x' is invalid"):
+        NonlinearMPC(fail_at="x")
+    with pytest.raises(SettingsError, match="NonlinearMPC settings = 3 is invalid"):
+        NonlinearMPC(3)
 
 
 def test_a_vehicle_whose_kinematics_differ_is_refused():

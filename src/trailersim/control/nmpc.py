@@ -269,7 +269,11 @@ class NonlinearMPC:
             raise SettingsError(
                 f"NonlinearMPC settings = {settings!r} is invalid: give NMPCSettings")
         self.rate = self.settings.T
-        self._fail_at = {int(k) for k in (fail_at or ())}
+        try:
+            self._fail_at = {int(k) for k in (fail_at or ())}
+        except (TypeError, ValueError):
+            raise SettingsError(f"NonlinearMPC fail_at = {fail_at!r} is invalid: give sample "
+                                "indices (integers)") from None
         self._problems: dict = {}
         self.problem = None
 
@@ -280,6 +284,8 @@ class NonlinearMPC:
         s = self.settings
         model = scenario.make_vehicle(scenario.controller_params())
         if model not in self._problems:  # building the NLP takes ~0.1 s: once per model
+            if len(self._problems) >= 4:  # a study may vary the model: keep a few
+                self._problems.clear()
             self._problems[model] = NMPCProblem(s, model)
         self.problem = self._problems[model]
         self.problem.reset()
