@@ -43,6 +43,7 @@ import trailersim
 from _helpers import leaf_paths
 from trailersim import disturbance as dist
 from trailersim import paths
+from trailersim._validate import MAX_ENTRIES
 from trailersim.cli import main
 from trailersim.control.qp import solver_choices
 from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
@@ -109,9 +110,18 @@ BAD_BOOL = st.one_of(
 )
 
 
-def bad_vector(n: int) -> st.SearchStrategy:
-    """Not one-or-n finite real numbers."""
+def bad_vector(n: int, per_entry: bool = False) -> st.SearchStrategy:
+    """Not one-or-n finite real numbers. ``per_entry``: a per-coordinate setting, which also
+    takes n to MAX_ENTRIES numbers (one per coordinate of a train, docs/model.md §13.6)."""
     finite = st.floats(-10, 10)
+    if per_entry:
+        wrong = st.one_of(
+            st.lists(finite, min_size=2, max_size=n - 1) if n > 2 else st.nothing(),
+            st.lists(finite, min_size=MAX_ENTRIES + 1, max_size=MAX_ENTRIES + 3))
+        too_long = (MAX_ENTRIES + 1,)
+    else:
+        wrong = st.lists(finite, min_size=2, max_size=6).filter(lambda v: len(v) not in (1, n))
+        too_long = (n + 1,)
     return st.one_of(
         st.none(),
         st.text(max_size=4),
@@ -123,7 +133,7 @@ def bad_vector(n: int) -> st.SearchStrategy:
         st.builds(object),
         st.dictionaries(st.text(max_size=2), finite, min_size=1, max_size=3),
         # wrong length
-        st.lists(finite, min_size=2, max_size=6).filter(lambda v: len(v) not in (1, n)),
+        wrong,
         st.just([]),
         # a bad entry among good ones
         st.lists(finite, min_size=n, max_size=n).flatmap(
@@ -134,7 +144,7 @@ def bad_vector(n: int) -> st.SearchStrategy:
         ),
         # nested / 2-D
         st.lists(st.lists(finite, min_size=n, max_size=n), min_size=2, max_size=3),
-        hnp.arrays(np.float64, st.sampled_from([(n, 2), (2, n), (1, n, 1), (n + 1,)])),
+        hnp.arrays(np.float64, st.sampled_from([(n, 2), (2, n), (1, n, 1), too_long])),
         st.sampled_from([np.array(["a"] * n), np.ones(n, dtype=complex), np.ones(n, dtype=bool)]),
     )
 
@@ -670,22 +680,22 @@ MPC_FIELDS = {
     ),
     "T": (BAD_POSITIVE, POSITIVE),
     "rho": (BAD_POSITIVE, POSITIVE),
-    "Q": (st.one_of(bad_vector(4), st.floats(-1e3, -1e-3)), vector(4, NONNEG)),
-    "R": (st.one_of(bad_vector(3), st.floats(-1e3, 0.0)), vector(3, POSITIVE)),
+    "Q": (st.one_of(bad_vector(4, per_entry=True), st.floats(-1e3, -1e-3)), vector(4, NONNEG)),
+    "R": (st.one_of(bad_vector(3, per_entry=True), st.floats(-1e3, 0.0)), vector(3, POSITIVE)),
     "ubar_min": (
-        st.one_of(bad_vector(3), st.floats(1e-3, 0.99)),
+        st.one_of(bad_vector(3, per_entry=True), st.floats(1e-3, 0.99)),
         vector(3, st.floats(-10, 0)).map(lambda v: -np.abs(v) - 0.5),
     ),
     "ubar_max": (
-        st.one_of(bad_vector(3), st.floats(-10, -1e-3)),
+        st.one_of(bad_vector(3, per_entry=True), st.floats(-10, -1e-3)),
         vector(3, st.floats(0, 10)).map(lambda v: np.abs(v) + 0.5),
     ),
     "dubar_min": (
-        st.one_of(bad_vector(3), st.floats(1e-3, 0.49)),
+        st.one_of(bad_vector(3, per_entry=True), st.floats(1e-3, 0.49)),
         vector(3, st.floats(0.1, 10)).map(lambda v: -np.abs(v)),
     ),
     "dubar_max": (
-        st.one_of(bad_vector(3), st.floats(-10, -1e-3)),
+        st.one_of(bad_vector(3, per_entry=True), st.floats(-10, -1e-3)),
         vector(3, st.floats(0.1, 10)).map(np.abs),
     ),
     "soft_ubar_bounds": (BAD_BOOL, st.booleans()),
@@ -703,9 +713,15 @@ MPC_FIELDS = {
     ),
 }
 SMC_FIELDS = {
-    "surface_gain": (st.one_of(bad_vector(3), st.floats(-1e3, -1e-3)), vector(3, NONNEG)),
-    "switching_gain": (st.one_of(bad_vector(3), st.floats(-1e3, -1e-3)), vector(3, NONNEG)),
-    "reaching_gain": (st.one_of(bad_vector(3), st.floats(-1e3, -1e-3)), vector(3, NONNEG)),
+    "surface_gain": (
+        st.one_of(bad_vector(3, per_entry=True), st.floats(-1e3, -1e-3)), vector(3, NONNEG)
+    ),
+    "switching_gain": (
+        st.one_of(bad_vector(3, per_entry=True), st.floats(-1e3, -1e-3)), vector(3, NONNEG)
+    ),
+    "reaching_gain": (
+        st.one_of(bad_vector(3, per_entry=True), st.floats(-1e3, -1e-3)), vector(3, NONNEG)
+    ),
     "known_disturbance": (BAD_BOOL, st.booleans()),
     "ucdot": (
         st.one_of(
@@ -718,15 +734,19 @@ SMC_FIELDS = {
 }
 FAULT_FIELDS = {
     "model_mass_scale": (BAD_POSITIVE, POSITIVE),
-    "q_noise_std": (st.one_of(bad_vector(4), st.floats(-1e3, -1e-3)), vector(4, NONNEG)),
-    "u_noise_std": (st.one_of(bad_vector(3), st.floats(-1e3, -1e-3)), vector(3, NONNEG)),
+    "q_noise_std": (
+        st.one_of(bad_vector(4, per_entry=True), st.floats(-1e3, -1e-3)), vector(4, NONNEG)
+    ),
+    "u_noise_std": (
+        st.one_of(bad_vector(3, per_entry=True), st.floats(-1e3, -1e-3)), vector(3, NONNEG)
+    ),
     "measurement_delay": (st.one_of(BAD_NONNEG, st.floats(10.001, 1e308)), st.floats(0, 10)),
     "torque_limit": (
-        st.one_of(bad_vector(3).filter(lambda v: v is not None), st.floats(-1, 0)),
+        st.one_of(bad_vector(3, per_entry=True).filter(lambda v: v is not None), st.floats(-1, 0)),
         st.one_of(st.none(), vector(3, POSITIVE)),
     ),
     "torque_rate_limit": (
-        st.one_of(bad_vector(3).filter(lambda v: v is not None), st.floats(-1, 0)),
+        st.one_of(bad_vector(3, per_entry=True).filter(lambda v: v is not None), st.floats(-1, 0)),
         st.one_of(st.none(), vector(3, POSITIVE)),
     ),
     "limits_known": (BAD_BOOL, st.booleans()),

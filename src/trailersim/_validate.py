@@ -8,7 +8,12 @@ import numbers
 
 import numpy as np
 
-__all__ = ["as_real", "real_array", "finite_real", "checked_replace"]
+__all__ = ["as_real", "real_array", "finite_real", "checked_replace", "per_entry",
+           "MAX_ENTRIES"]
+
+#: Most entries a per-coordinate setting (a weight, a bound, a noise level per q, u or τ entry)
+#: may hold: room for the largest train (3 + 20 coordinates), far from a typo of 10**6 numbers.
+MAX_ENTRIES = 32
 
 
 def real_array(value) -> np.ndarray | None:
@@ -60,3 +65,18 @@ def checked_replace(obj, changes: dict):
             f"{type(obj).__name__} has no field {unknown[0]!r}; valid fields: {sorted(valid)}"
         )
     return dataclasses.replace(obj, **changes)
+
+
+def per_entry(values, n: int) -> np.ndarray:
+    """A per-coordinate setting sized to a vehicle with ``n`` such entries (docs/model.md §13.6):
+    its first ``n`` entries (the passive vehicle reads the first ones of the active vehicle's
+    settings), or, when it is shorter — given for one trailer, e.g. the paper's 4 weights for a
+    train of 3 carts — its last (trailer) entry repeated for every further trailer.
+
+    >>> per_entry((100.0, 100.0, 100.0, 50.0), 6).tolist()
+    [100.0, 100.0, 100.0, 50.0, 50.0, 50.0]
+    """
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size >= n:
+        return arr[:n].copy()
+    return np.concatenate([arr, np.full(n - arr.size, arr[-1])])

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trailersim._validate import as_real, checked_replace
+from trailersim._validate import MAX_ENTRIES, as_real, checked_replace, per_entry
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
@@ -61,9 +61,11 @@ def _vec(name: str, value, n: int, allow_none: bool = False):
     arr = _real_array(value)
     if arr is not None:
         arr = np.atleast_1d(arr)
-    if arr is None or arr.ndim != 1 or arr.size not in (1, n) or not np.all(np.isfinite(arr)):
+    if arr is None or arr.ndim != 1 or not (arr.size == 1 or n <= arr.size <= MAX_ENTRIES) or (
+            not np.all(np.isfinite(arr))):
         raise SettingsError(
-            f"Faults.{name} = {value!r} is invalid: give one or {n} finite numbers"
+            f"Faults.{name} = {value!r} is invalid: give one or {n} finite numbers (a train: "
+            f"one per entry, up to {MAX_ENTRIES}; docs/model.md §13.6)"
         )
     if np.any(arr < 0) or (allow_none and np.any(arr <= 0)):
         raise SettingsError(
@@ -85,6 +87,9 @@ class Faults:
         The controller's masses and inertias are the plant's times this (> 0; 1 = exact model).
     q_noise_std : tuple of 4 floats
         Standard deviation of the measurement noise on ``[x1, y1, phi, theta]`` [m, m, rad, rad].
+        A train reads one per coordinate; 4 numbers are sized to it by repeating the trailer's
+        (:func:`~trailersim._validate.per_entry`, docs/model.md §13.6), as every per-entry
+        setting below.
     u_noise_std : tuple of 3 floats
         Standard deviation of the noise on ``[v, w1, w2]`` [m/s, rad/s, rad/s] (passive: first 2).
     measurement_delay : float
@@ -166,6 +171,15 @@ class Faults:
     def replace(self, **changes) -> Faults:
         """A modified copy (validated); unknown fields are refused."""
         return checked_replace(self, changes)
+
+    def torque_limits(self, n_tau: int) -> tuple[np.ndarray, np.ndarray]:
+        """The actuators' magnitude and rate limits, one per torque (inf: none), sized to a
+        vehicle with ``n_tau`` torques (:func:`~trailersim._validate.per_entry`)."""
+        lim = (per_entry(self.torque_limit, n_tau) if self.torque_limit
+               else np.full(n_tau, np.inf))
+        rate = (per_entry(self.torque_rate_limit, n_tau) if self.torque_rate_limit
+                else np.full(n_tau, np.inf))
+        return lim, rate
 
     def model_params(self, params):
         """The controller's model parameters: masses and inertias scaled (a, b, d, l, r kept)."""

@@ -32,7 +32,7 @@ import numpy as np
 
 from trailersim.model import wrap_angle
 
-__all__ = ["compute_metrics", "path_offsets", "ERROR_KEYS", "index_weights"]
+__all__ = ["compute_metrics", "cart_metrics", "path_offsets", "ERROR_KEYS", "index_weights"]
 
 ERROR_KEYS = ("x1", "y1", "phi", "x2", "y2", "theta", "v", "w1", "w2")
 
@@ -56,22 +56,58 @@ def _indices(areas: dict[str, float]) -> dict[str, float]:
 
 
 def error_signals(result) -> dict[str, np.ndarray]:
-    """The world-frame error signals of a run, keyed by :data:`ERROR_KEYS` (plus hitch)."""
+    """The world-frame error signals of a run, keyed by :data:`ERROR_KEYS` (plus hitch).
+
+    A train's trailer entries (x2, y2, theta, w2, hitch) are its last cart's, K_N (as
+    ``result.trailer``); :func:`cart_metrics` measures every cart."""
     q, qr = result.q, result.q_ref
     u, ur = result.u, result.u_ref
-    w2 = result.model.trailer_yaw_rate(q, u)  # passive: θ̇ = v sin(φ − θ)/d (docs/model.md §2)
+    model = result.model
+    # passive: θ̇ = v sin(φ − θ)/d (docs/model.md §2)
+    w2 = model.trailer_yaw_rates(q, u)[:, -1] if model.n_trailers > 1 else (
+        model.trailer_yaw_rate(q, u))
     return {
         "x1": q[:, 0] - qr[:, 0],
         "y1": q[:, 1] - qr[:, 1],
         "phi": wrap_angle(q[:, 2] - qr[:, 2]),
         "x2": result.trailer[:, 0] - result.trailer_ref[:, 0],
         "y2": result.trailer[:, 1] - result.trailer_ref[:, 1],
-        "theta": wrap_angle(q[:, 3] - qr[:, 3]),
+        "theta": wrap_angle(q[:, -1] - qr[:, -1]),
         "v": ur[:, 0] - u[:, 0],
         "w1": ur[:, 1] - u[:, 1],
-        "w2": ur[:, 2] - w2,
-        "hitch": wrap_angle((q[:, 2] - q[:, 3]) - (qr[:, 2] - qr[:, 3])),
+        "w2": ur[:, -1] - w2,
+        "hitch": wrap_angle((q[:, -2] - q[:, -1]) - (qr[:, -2] - qr[:, -1])),
     }
+
+
+def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray) -> list[dict]:
+    """Every cart of a train, measured (docs/trains.md): for cart i, ``off_tracking_m`` (the
+    largest distance of K_i from the tractor's reference path after the transient, the
+    swept-path tools' off-tracking), ``offset_range_m`` (the band its signed offsets span),
+    ``er_iae`` (eq. 48 for K_i and θ_i against the cart's reference), ``hitch_max_rad`` and
+    ``hitch_error_max_rad`` (its hitch angle, and against the reference, after the transient).
+    """
+    t, q, qr = result.t, result.q, result.q_ref
+    K = result.trailer_points()
+    Kr = result.trailer_ref_points()
+    hitch = result.hitch_angles()
+    hitch_ref = qr[:, 2:-1] - qr[:, 3:]
+    gp, ga = index_weights["position"], index_weights["angle"]
+    out = []
+    for i in range(K.shape[1]):
+        off = path_offsets(ref_path, K[late, i][::_OFFSET_STRIDE])
+        ex, ey = K[:, i, 0] - Kr[:, i, 0], K[:, i, 1] - Kr[:, i, 1]
+        eth = wrap_angle(q[:, 3 + i] - qr[:, 3 + i])
+        eh = wrap_angle(hitch[:, i] - hitch_ref[:, i])
+        out.append({
+            "off_tracking_m": float(np.max(np.abs(off))) if off.size else 0.0,
+            "offset_range_m": float(off.max() - off.min()) if off.size else 0.0,
+            "er_iae": gp * _trapz(np.abs(ex), t) + gp * _trapz(np.abs(ey), t)
+            + ga * _trapz(np.abs(eth), t),
+            "hitch_max_rad": float(np.max(np.abs(wrap_angle(hitch[late, i])))),
+            "hitch_error_max_rad": float(np.max(np.abs(eh[late]))),
+        })
+    return out
 
 
 def path_offsets(path_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -170,6 +206,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
     ref_path = np.concatenate([result.q_ref[::k, :2], result.q_ref[-1:, :2]])
     off_p = path_offsets(ref_path, result.q[late, :2][::k])
     off_k = path_offsets(ref_path, result.trailer[late][::k])
+    carts = cart_metrics(result, late, ref_path) if result.model.n_trailers > 1 else None
     both = np.concatenate([off_p, off_k])
     out = {
         "status": result.status,
@@ -187,6 +224,17 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         "max_tractor_offset_m": float(np.max(np.abs(off_p))) if off_p.size else 0.0,
         "peak_torque_Nm": [float(x) for x in np.nanmax(np.abs(result.tau), axis=0)],
     }
+    if carts is not None:  # a train: every cart, and the train's band (P and every K_i)
+        out["carts"] = carts
+        bands = [path_offsets(ref_path, K[late][::k]) for K in
+                 np.moveaxis(result.trailer_points(), 1, 0)]
+        allo = np.concatenate([off_p, *bands])
+        out["train"] = {
+            "n_trailers": len(carts),
+            "max_off_tracking_m": max(c["off_tracking_m"] for c in carts),
+            "swept_path_width_m": float(allo.max() - allo.min()) if allo.size else 0.0,
+            "er_iae_sum": float(sum(c["er_iae"] for c in carts)),
+        }
     if "uc" in info and info["uc"].shape == result.u.shape:  # a velocity-level controller
         eps = info["uc"] - result.u
         out["em_smc"] = {
@@ -214,7 +262,9 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
             f"the run ({float(t[-1]):g} s) is not longer than the transient ({transient:g} s): "
             "hitch_error_*, swept_path_width_m and max_*_offset_m are taken over the whole run"
         ]
-    if not result.model.steered_trailer:  # a towed trailer: its natural reference
+    # a towed trailer: its natural reference (one trailer; a passive train's carts are measured
+    # against the same-path plan in ``carts``)
+    if not result.model.steered_trailer and result.model.n_trailers == 1:
         ex2 = result.trailer[:, 0] - result.natural_trailer[:, 0]
         ey2 = result.trailer[:, 1] - result.natural_trailer[:, 1]
         eth = wrap_angle(result.q[:, 3] - result.natural_theta)

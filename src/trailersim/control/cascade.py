@@ -93,7 +93,7 @@ class MPCPosture:
         if s.hitch_angle_limit is None:
             return None
         rf = obs.reference.at((self.k + np.arange(1, s.Np + 1)) * s.T)
-        return rf.phi - rf.theta
+        return rf.hitches  # (Np, n_trailers): every hitch of a train
 
     def step(self, obs: Observation) -> np.ndarray:
         """Solve the QP (eq. 27) for the measured error, hold ``ū`` (eq. 28), return ``uc``."""
@@ -167,9 +167,7 @@ class SlidingModeTorque:
         fl = scenario.faults
         self.h = scenario.plant_step
         self.limits_known = bool(fl.limits_known)
-        self.tau_lim = np.asarray(fl.torque_limit[:m] if fl.torque_limit else np.full(m, np.inf))
-        self.rate_lim = np.asarray(fl.torque_rate_limit[:m] if fl.torque_rate_limit
-                                   else np.full(m, np.inf))
+        self.tau_lim, self.rate_lim = fl.torque_limits(m)
         self.tau_prev = np.zeros(m)
         self._surface: list[np.ndarray] = []
         self.m = m

@@ -43,7 +43,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from trailersim._validate import checked_replace
+from trailersim._validate import MAX_ENTRIES, checked_replace, per_entry
 from trailersim._validate import finite_real as _finite_real
 from trailersim._validate import real_array as _real_array
 from trailersim.control.qp import DIRECT_SOLVERS, QPResult, check_solver, solve_qp
@@ -80,9 +80,10 @@ def _as_tuple(name: str, value, length: int) -> tuple[float, ...]:
             "numbers"
         )
     arr = np.atleast_1d(arr)
-    if arr.ndim != 1 or arr.size not in (1, length):
+    if arr.ndim != 1 or not (arr.size == 1 or length <= arr.size <= MAX_ENTRIES):
         raise SettingsError(
-            f"MPCSettings.{name} = {value!r} is invalid: give one number or {length} numbers"
+            f"MPCSettings.{name} = {value!r} is invalid: give one number or {length} numbers (a "
+            f"train: one per entry, up to {MAX_ENTRIES}; docs/model.md §13.6)"
         )
     if not np.all(np.isfinite(arr)):
         raise SettingsError(f"MPCSettings.{name} = {value!r} is invalid: values must be finite")
@@ -106,7 +107,8 @@ class MPCSettings:
         Sample time of the controller [s] (paper: 0.1).
     Q : float or tuple of 4 floats
         Weight on the predicted error ``[ex, ey, ephi, etheta]`` at every step (paper: 100 I).
-        The passive vehicle uses the first three entries.
+        The passive vehicle uses the first three entries; a train one per coordinate, 4 entries
+        sized to it by repeating the trailer's (docs/model.md §13.6), as R and the bounds.
     R : float or tuple of 3 floats
         Weight on the moves ``Δū = [Δv, Δw1, Δw2]`` (paper: I). Passive: first two entries.
     rho : float
@@ -365,14 +367,16 @@ class MPCController:
             )
         self.n, self.m = n, m
         Np, Nc = s.Np, s.Nc
-        self._Qdiag = np.tile(np.asarray(s.Q[:n]), Np)  # Q = blockdiag over the horizon
-        self._Rdiag = np.tile(np.asarray(s.R[:m]), Nc)
-        self._ubar_min = np.asarray(s.ubar_min[:m])
-        self._ubar_max = np.asarray(s.ubar_max[:m])
+        # every per-entry setting sized to the vehicle (a train: the trailer's repeated, §13.6)
+        Qd, Rd = per_entry(s.Q, n), per_entry(s.R, m)
+        self._Qdiag = np.tile(Qd, Np)  # Q = blockdiag over the horizon
+        self._Rdiag = np.tile(Rd, Nc)
+        self._ubar_min = per_entry(s.ubar_min, m)
+        self._ubar_max = per_entry(s.ubar_max, m)
         nz = Nc * m + 1  # z = [ΔU; ε]
         # simple bounds on z: the moves (eq. 26) and ε >= 0
-        self._lb = np.concatenate([np.tile(s.dubar_min[:m], Nc), [0.0]])
-        self._ub = np.concatenate([np.tile(s.dubar_max[:m], Nc), [_INF]])
+        self._lb = np.concatenate([np.tile(per_entry(s.dubar_min, m), Nc), [0.0]])
+        self._ub = np.concatenate([np.tile(per_entry(s.dubar_max, m), Nc), [_INF]])
         # cumulative-sum matrix 𝒜 = tril(ones(Nc)) ⊗ I_m (eq. 26)
         self._Acum = np.kron(np.tril(np.ones((Nc, Nc))), np.eye(m))
         self._nz = nz
@@ -386,8 +390,8 @@ class MPCController:
             self._A = np.ascontiguousarray(np.hstack([self._Acum, np.zeros((ncm, 1))]))
             self._bu_all = np.concatenate([self._ub, np.zeros(ncm)])
             self._bl_all = np.concatenate([self._lb, np.zeros(ncm)])
-            self._Qd = np.ascontiguousarray(s.Q[:n], dtype=float)
-            self._Rd = np.ascontiguousarray(s.R[:m], dtype=float)
+            self._Qd = np.ascontiguousarray(Qd)
+            self._Rd = np.ascontiguousarray(Rd)
             self._G = np.zeros((Np, n, m))
             self._E = np.zeros((Np, n))
             self._bl_ws = self._bl_all[nz:]  # views: the cumulative bounds that the build fills
@@ -483,17 +487,21 @@ class MPCController:
                     "hitch_angle_limit is set: pass hitch_ref, the reference hitch angle "
                     f"φr − θr at the {s.Np} predicted samples"
                 )
-            # predicted hitch angle φ − θ = (ephi − etheta) + (φr − θr) at t + i T
-            c = np.zeros(n)
-            c[2], c[3] = 1.0, -1.0
+            # predicted hitch angle j: (e_{2+j} − e_{3+j}) + its reference at t + i T, for every
+            # hitch of the error state (one for the paper's vehicle, N for a train)
+            nh = n - 3
+            c = np.zeros((nh, n))
+            for j in range(nh):
+                c[j, 2 + j], c[j, 3 + j] = 1.0, -1.0
             Crow = np.kron(np.eye(s.Np), c)
-            hfree = Crow @ e + np.asarray(hitch_ref, dtype=float)
+            href = np.asarray(hitch_ref, dtype=float).reshape(s.Np, -1)[:, :nh].reshape(-1)
+            hfree = Crow @ e + href
             HT = Crow @ Theta
-            col = np.ones((s.Np, 1))
+            col = np.ones((s.Np * nh, 1))
             lim = s.hitch_angle_limit
             rows += [np.hstack([HT, -col]), np.hstack([HT, col])]
-            bl += [np.full(s.Np, -_INF), -lim - hfree]
-            bu += [lim - hfree, np.full(s.Np, _INF)]
+            bl += [np.full(s.Np * nh, -_INF), -lim - hfree]
+            bu += [lim - hfree, np.full(s.Np * nh, _INF)]
         A = np.vstack(rows)
         return Hz, fz, self._lb, self._ub, A, np.concatenate(bl), np.concatenate(bu)
 
@@ -573,8 +581,9 @@ class MPCController:
             ``ū(t−1)``.
         vr, w1r : float
             Reference speed and yaw rate at time t (the model is frozen over the horizon, eq. 23).
-        hitch_ref : array_like, shape (Np,), optional
-            Reference hitch angle at the predicted samples (only with ``hitch_angle_limit``).
+        hitch_ref : array_like, shape (Np,) or (Np, n_trailers), optional
+            Reference hitch angle(s) at the predicted samples (only with ``hitch_angle_limit``;
+            a train: every hitch, each limited).
         force_failure : bool
             Treat the solver as failed (for testing the fallback).
 

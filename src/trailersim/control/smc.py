@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trailersim._validate import checked_replace
+from trailersim._validate import MAX_ENTRIES, checked_replace, per_entry
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
@@ -39,13 +39,14 @@ __all__ = ["SMCSettings", "SMCController", "UCDOT_MODES"]
 UCDOT_MODES = ("exact", "reference", "none")
 
 
-def _gains(name: str, value) -> tuple[float, float, float]:
+def _gains(name: str, value) -> tuple[float, ...]:
     arr = _real_array(value)
     arr = np.full(3, np.nan) if arr is None else np.atleast_1d(arr)
-    if arr.ndim != 1 or arr.size not in (1, 3) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+    if arr.ndim != 1 or not (arr.size == 1 or 3 <= arr.size <= MAX_ENTRIES) or not np.all(
+            np.isfinite(arr)) or np.any(arr < 0):
         raise SettingsError(
             f"SMCSettings.{name} = {value!r} is invalid: give one or three finite numbers >= 0 "
-            "(one per channel v, w1, w2)"
+            f"(one per channel v, w1, w2; a train: one per input, up to {MAX_ENTRIES})"
         )
     if arr.size == 1:
         arr = np.repeat(arr, 3)
@@ -124,9 +125,9 @@ class SMCController:
         m = int(model.n_u)
         self.m = m
         s = self.settings
-        self._phi = np.asarray(s.surface_gain[:m])
-        self._sigma = np.asarray(s.switching_gain[:m])
-        self._k = np.asarray(s.reaching_gain[:m])
+        self._phi = per_entry(s.surface_gain, m)  # a train: one per input (§13.6)
+        self._sigma = per_entry(s.switching_gain, m)
+        self._k = per_entry(s.reaching_gain, m)
         # N̄ is constant for both vehicles (eq. 8): invert it once
         q0 = np.zeros(model.n_q)
         _, _, Nbar = model.reduced_matrices(q0, np.zeros(m))

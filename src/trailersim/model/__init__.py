@@ -38,12 +38,18 @@ __all__ = [
     "VEHICLES",
     "register_vehicle",
     "vehicle_model",
+    "with_trailers",
     "rk4_step",
     "wrap_angle",
 ]
 
 #: Registered vehicle names → model classes (what ``Scenario(vehicle="name")`` and scenario files
 #: accept).
+for _cls in (ActiveVehicle, TrainVehicle):  # each kind of vehicle and its train (§13)
+    _cls.train_class = TrainVehicle
+for _cls in (PassiveVehicle, PassiveTrainVehicle):
+    _cls.train_class = PassiveTrainVehicle
+
 VEHICLES: dict[str, type[VehicleModel]] = {
     ActiveVehicle.name: ActiveVehicle,
     PassiveVehicle.name: PassiveVehicle,
@@ -86,3 +92,27 @@ def vehicle_model(vehicle: str | VehicleModel, params: VehicleParams | None = No
         f"vehicle = {vehicle!r} is invalid: choose one of {tuple(VEHICLES)} or give a "
         "trailersim.model.VehicleModel instance"
     )
+
+
+def with_trailers(vehicle: str | VehicleModel, trailers, params: VehicleParams | None = None
+                  ) -> VehicleModel:
+    """The same kind of vehicle towing ``trailers`` carts (docs/model.md §13): ``"active"`` →
+    :class:`TrainVehicle`, ``"passive"`` → :class:`PassiveTrainVehicle`.
+
+    ``trailers`` is a count (the trailer of ``params`` repeated) or a sequence of
+    :class:`TrailerParams`. A count of 1 returns the one-trailer model itself (the paper's
+    vehicle, with its compiled kernel).
+
+    >>> with_trailers("active", 3).n_q
+    6
+    """
+    model = vehicle_model(vehicle, params)
+    cls = type(model).train_class
+    if cls is None:
+        raise SettingsError(
+            f"trailers = {trailers!r} is invalid for the vehicle {model.name!r}: it has no train "
+            "(trailers apply to 'active' and 'passive')")
+    if isinstance(trailers, int) and not isinstance(trailers, bool) and trailers == 1 and (
+            not isinstance(model, cls)):
+        return model
+    return cls(params=model.params, trailers=trailers)

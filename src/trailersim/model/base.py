@@ -129,6 +129,8 @@ class VehicleModel:
     torque_names: ClassVar[tuple[str, ...]]
     steered_trailer: ClassVar[bool]
     kernel: ClassVar[int | None] = None
+    #: The train of this kind of vehicle (:func:`trailersim.model.with_trailers`), or None.
+    train_class: ClassVar[type | None] = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, VehicleParams):
@@ -165,6 +167,29 @@ class VehicleModel:
     def trailer_yaw_rate(self, q: ArrayLike, u: ArrayLike) -> _Vec:
         """The trailer's yaw rate θ̇ [rad/s], shape (...), for stacked (..., n_q) and (..., n_u)."""
         raise NotImplementedError
+
+    # ------------------------------------------------------------------ trains (§13)
+    @property
+    def n_trailers(self) -> int:
+        """N, the number of trailers (1 unless the model is a train)."""
+        return 1
+
+    @property
+    def hitch_lengths(self) -> tuple[float, ...]:
+        """d_1 … d_N [m], from each hitch to its cart's axle midpoint (what the planners read)."""
+        return (float(self.params.d),)
+
+    def trailer_points(self, q: ArrayLike) -> _Vec:
+        """Every trailer's axle midpoint K_1 … K_N, shape (..., N, 2) [m]."""
+        return np.asarray(self.trailer_point(q))[..., None, :]
+
+    def trailer_yaw_rates(self, q: ArrayLike, u: ArrayLike) -> _Vec:
+        """Every trailer's yaw rate θ̇_i [rad/s], shape (..., N)."""
+        return np.asarray(self.trailer_yaw_rate(q, u))[..., None]
+
+    def hitch_angles(self, q: ArrayLike) -> _Vec:
+        """Every hitch angle φ − θ1, θ1 − θ2, … [rad], shape (..., N)."""
+        return np.asarray(self.hitch_angle(q))[..., None]
 
     # ------------------------------------------------------------------ defaults
     def rhs(

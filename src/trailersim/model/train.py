@@ -206,6 +206,11 @@ class _Train(VehicleModel):
         return len(self.carts)
 
     @property
+    def hitch_lengths(self) -> tuple[float, ...]:
+        """d_1 … d_N [m]."""
+        return tuple(float(c.d) for c in self.carts)
+
+    @property
     def n_q(self) -> int:  # type: ignore[override]
         """N + 3 entries of q = [x1, y1, φ, θ1, …, θN]."""
         return len(self.carts) + 3

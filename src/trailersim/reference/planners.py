@@ -154,6 +154,7 @@ class _Exact(NamedTuple):
     transversality: np.ndarray
     x2: np.ndarray
     y2: np.ndarray
+    s_ddot: np.ndarray
 
 
 def _exact_trailer(D: np.ndarray, Ds: np.ndarray) -> _Exact:
@@ -173,7 +174,7 @@ def _exact_trailer(D: np.ndarray, Ds: np.ndarray) -> _Exact:
     w2_dot = _cross(delta, delta2) / dd - 2.0 * cr1 * _dot(delta, delta1) / dd**2
     theta = np.arctan2(delta[..., 1], delta[..., 0])
     trans = a / np.sqrt(dd * _dot(Q1, Q1))
-    return _Exact(theta, w2, w2_dot, s_dot, trans, Q0[..., 0], Q0[..., 1])
+    return _Exact(theta, w2, w2_dot, s_dot, trans, Q0[..., 0], Q0[..., 1], s_ddot)
 
 
 def _fmt_where(t: float, xy: np.ndarray) -> str:

@@ -101,6 +101,33 @@ class ReferenceState(NamedTuple):
     x2: float | np.ndarray
     y2: float | np.ndarray
 
+    # the same views as a train's (:class:`~trailersim.reference.train.TrainReferenceState`),
+    # stacked along a last axis, so that the loop and the controllers read either alike
+    @property
+    def q(self) -> np.ndarray:
+        """``[x, y, φ, θ]``, shape ``np.shape(t) + (4,)``."""
+        return np.stack(np.broadcast_arrays(self.x, self.y, self.phi, self.theta), axis=-1)
+
+    @property
+    def u(self) -> np.ndarray:
+        """``[v, w1, w2]``, shape ``np.shape(t) + (3,)``."""
+        return np.stack(np.broadcast_arrays(self.v, self.w1, self.w2), axis=-1)
+
+    @property
+    def u_dot(self) -> np.ndarray:
+        """``[v̇, ẇ1, ẇ2]``, shape ``np.shape(t) + (3,)``."""
+        return np.stack(np.broadcast_arrays(self.v_dot, self.w1_dot, self.w2_dot), axis=-1)
+
+    @property
+    def hitches(self) -> np.ndarray:
+        """The hitch angle ``φ − θ``, shape ``np.shape(t) + (1,)``."""
+        return np.asarray(self.phi - self.theta)[..., None]
+
+    @property
+    def points(self) -> np.ndarray:
+        """The trailer point K_r, shape ``np.shape(t) + (1, 2)``."""
+        return np.stack(np.broadcast_arrays(self.x2, self.y2), axis=-1)[..., None, :]
+
 
 # --------------------------------------------------------------------------------------------
 # angle branches
@@ -489,18 +516,7 @@ class ReferenceTrajectory:
                 x2 = D[:, 0, 0] - self._d * np.cos(theta)  # eq. 12
                 y2 = D[:, 0, 1] - self._d * np.sin(theta)
             else:
-                s = _solve_at(self._path, self._d, self._t, self._s, self._s_dot, tt, D[:, 0])
-                Ds = np.asarray(self._path.evaluate(s), dtype=float)
-                ex = _exact_trailer(D, Ds)
-                res = np.abs(np.sqrt(_dot(D[:, 0] - Ds[:, 0], D[:, 0] - Ds[:, 0])) - self._d)
-                bad = ~(res <= 1e-9 * self._d)
-                if np.any(bad):
-                    i = int(np.flatnonzero(bad)[0])
-                    raise PathError(
-                        f"exact planner: no trailer point s* found at "
-                        f"{_fmt_where(tt[i], D[i, 0])} (outside the validated [0, "
-                        f"{self._duration:g}] s?)"
-                    )
+                _, ex = self._exact_at(tt, D)
                 theta = _nearest_branch(
                     ex.theta_wrapped, self._extrapolate(tt, self._theta, self._w2_ends)
                 )
@@ -512,6 +528,42 @@ class ReferenceTrajectory:
         if scalar:
             return ReferenceState(*(float(f[0]) for f in fields))
         return ReferenceState(*(np.reshape(f, shape) for f in fields))
+
+
+    def _exact_at(self, tt: np.ndarray, D: np.ndarray):
+        """The exact planner's s* at the times ``tt`` (1-D, ``D = path.evaluate(tt)``) and its
+        formulas there (:func:`~trailersim.reference.planners._exact_trailer`)."""
+        s = _solve_at(self._path, self._d, self._t, self._s, self._s_dot, tt, D[:, 0])
+        Ds = np.asarray(self._path.evaluate(s), dtype=float)
+        ex = _exact_trailer(D, Ds)
+        res = np.abs(np.sqrt(_dot(D[:, 0] - Ds[:, 0], D[:, 0] - Ds[:, 0])) - self._d)
+        bad = ~(res <= 1e-9 * self._d)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise PathError(
+                f"exact planner: no trailer point s* found at "
+                f"{_fmt_where(tt[i], D[i, 0])} (outside the validated [0, "
+                f"{self._duration:g}] s?)"
+            )
+        return s, ex
+
+    def trailer_time(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact planner only: the time s*(t) at which P passed the trailer point
+        (K_r(t) = P(s*)), and its first two time derivatives — what a train chains from cart to
+        cart (:mod:`trailersim.reference.train`).
+
+        Returns
+        -------
+        s, s_dot, s_ddot : ndarray, shape ``np.shape(t)`` [s, 1, 1/s]
+        """
+        if self._planner != "exact":
+            raise SettingsError("trailer_time needs planner='exact' (eq. 14 has no s*)")
+        tt = np.asarray(t, dtype=float)
+        flat = tt.reshape(-1)
+        D = np.asarray(self._path.evaluate(flat), dtype=float)
+        with np.errstate(all="ignore"):
+            s, ex = self._exact_at(flat, D)
+        return tuple(np.reshape(a, tt.shape) for a in (s, ex.s_dot, ex.s_ddot))
 
 
 def _describe(path: object) -> str:

@@ -49,7 +49,8 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
     plant, model = rs.plant, rs.model
     nq, ntau = plant.n_q, plant.n_tau
     h, N, t = rs.h, rs.N, rs.t
-    q_ref, u_ref, udot_ref, trailer_ref = rs.q_ref, rs.u_ref, rs.udot_ref, rs.trailer_ref
+    q_ref, u_ref, udot_ref = rs.q_ref, rs.u_ref, rs.udot_ref
+    trailer_ref = rs.trailer_refs[:, -1]  # K_r of the last cart, as plant.trailer_point
     ur_model = plant.reference_inputs(u_ref)
     udr_model = plant.reference_inputs(udot_ref)
     controller.reset(sc)

@@ -61,15 +61,16 @@ class SimulationResult:
     t : ndarray, shape (N,)
         Time [s].
     q : ndarray, shape (N, n_q)
-        Configuration ``[x1, y1, phi, theta]`` [m, m, rad, rad] (angles continuous).
+        Configuration ``[x1, y1, phi, theta]`` [m, m, rad, rad] (angles continuous); a train's
+        ``[x1, y1, phi, theta1 … thetaN]`` (:meth:`trailer_points`, :meth:`hitch_angles`).
     u : ndarray, shape (N, n_u)
         Velocities ``[v, w1(, w2)]`` [m/s, rad/s(, rad/s)]; n_u = 3 active, 2 passive.
-    q_ref : ndarray, shape (N, 4)
-        Reference ``[xr, yr, phir, thetar]``.
-    u_ref : ndarray, shape (N, 3)
-        Reference velocities ``[vr, w1r, w2r]``.
+    q_ref : ndarray, shape (N, n_q)
+        Reference ``[xr, yr, phir, thetar]`` (a train: every cart's heading).
+    u_ref : ndarray, shape (N, n_trailers + 2)
+        Reference velocities ``[vr, w1r, w2r]`` (a train: every cart's rate).
     trailer : ndarray, shape (N, 2)
-        The trailer point K ``[x2, y2]`` [m].
+        The trailer point K ``[x2, y2]`` [m] (a train: the last cart's, K_N).
     trailer_ref : ndarray, shape (N, 2)
         The reference trailer point K_r ``[x2r, y2r]`` [m].
     qe : ndarray, shape (N, n_q)
@@ -171,24 +172,49 @@ class SimulationResult:
 
         return swept_path(self, **kwargs)
 
+    def trailer_points(self) -> np.ndarray:
+        """Every trailer's axle midpoint K_1 … K_N at every sample, shape (samples, N, 2) [m]
+        (for one trailer, ``trailer[:, None]``)."""
+        return self.model.trailer_points(self.q)
+
+    def trailer_ref_points(self) -> np.ndarray:
+        """Every cart's reference trailer point, shape (samples, N, 2) [m] (the planner's
+        K_r,i: :class:`~trailersim.reference.train.TrainReference`)."""
+        if self.model.n_trailers == 1:
+            return self.trailer_ref[:, None]
+        return self.scenario.make_reference().at(self.t).points
+
+    def hitch_angles(self) -> np.ndarray:
+        """Every hitch angle φ − θ1, θ1 − θ2, … at every sample, shape (samples, N) [rad]."""
+        return self.model.hitch_angles(self.q)
+
     def columns(self) -> dict[str, tuple[np.ndarray, str]]:
-        """Named columns with units, for export: ``{name: (array (N,), unit)}``."""
+        """Named columns with units, for export: ``{name: (array (N,), unit)}``. A train's
+        trailer columns ``x2, y2`` are its last cart's; every cart's K_i is ``xK{i}, yK{i}``."""
         model = self.model
         names_u = list(model.input_names)
         units_u = ["m/s"] + ["rad/s"] * (len(names_u) - 1)
         cols: dict[str, tuple[np.ndarray, str]] = {"t": (self.t, "s")}
-        q_units = ["m", "m"] + ["rad"] * (self.q.shape[1] - 2)
+        nq = self.q.shape[1]
+        q_units = ["m", "m"] + ["rad"] * (nq - 2)
         for i, (n, un) in enumerate(zip(model.q_names, q_units)):
             cols[n] = (self.q[:, i], un)
-        for i, (n, un) in enumerate(zip(["xr", "yr", "phir", "thetar"], q_units)):
+        heads = ["theta"] if nq == 4 else [f"theta{i}" for i in range(1, nq - 2)]
+        for i, (n, un) in enumerate(zip(["xr", "yr", "phir", *(h + "r" for h in heads)],
+                                        q_units)):
             cols[n] = (self.q_ref[:, i], un)
         cols["x2"], cols["y2"] = (self.trailer[:, 0], "m"), (self.trailer[:, 1], "m")
         cols["x2r"], cols["y2r"] = (self.trailer_ref[:, 0], "m"), (self.trailer_ref[:, 1], "m")
-        for i, n in enumerate(["ex", "ey", "ephi", "etheta"][: self.qe.shape[1]]):
+        if model.n_trailers > 1:
+            K = self.trailer_points()
+            for i in range(K.shape[1]):
+                cols[f"xK{i + 1}"], cols[f"yK{i + 1}"] = (K[:, i, 0], "m"), (K[:, i, 1], "m")
+        for i, n in enumerate(["ex", "ey", "ephi", *("e" + h for h in heads)][: self.qe.shape[1]]):
             cols[n] = (self.qe[:, i], "m" if i < 2 else "rad")
         for i, (n, un) in enumerate(zip(names_u, units_u)):
             cols[n] = (self.u[:, i], un)
-        for i, (n, un) in enumerate(zip(["vr", "w1r", "w2r"], ["m/s", "rad/s", "rad/s"])):
+        ref_u = ["vr", *(f"w{i}r" for i in range(1, self.u_ref.shape[1]))]
+        for i, (n, un) in enumerate(zip(ref_u, ["m/s"] + ["rad/s"] * (len(ref_u) - 1))):
             cols[n] = (self.u_ref[:, i], un)
         n_rows = self.t.size
         for key, fmt in (("uc", "{}c"), ("ubar", "ubar_{}")):
@@ -200,7 +226,7 @@ class SimulationResult:
             cols[n] = (self.tau[:, i], "N m")
         for i in range(self.tau_d.shape[1]):
             cols[f"tau_d{i + 1}"] = (self.tau_d[:, i], "N m")
-        if not model.steered_trailer:
+        if not model.steered_trailer and model.n_trailers == 1:
             cols["theta_natural"] = (self.natural_theta, "rad")
         return cols
 

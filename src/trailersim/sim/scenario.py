@@ -14,10 +14,11 @@ from trailersim.disturbance import Disturbance, PaperDisturbance
 from trailersim.errors import SettingsError
 from trailersim.faults import Faults
 from trailersim.geometry import VehicleGeometry
-from trailersim.model import VEHICLES, VehicleModel, vehicle_model
+from trailersim.model import VEHICLES, VehicleModel, vehicle_model, with_trailers
 from trailersim.params import VehicleParams
 from trailersim.paths import Lotus, Path
 from trailersim.reference import ReferenceTrajectory
+from trailersim.reference.train import TrainReference
 from trailersim.site import Site
 
 __all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIAL_VELOCITIES",
@@ -203,13 +204,15 @@ class Scenario:
         object.__setattr__(self, "jackknife_angle", jk)
         e0 = self.initial_error
         nq = self.model.n_q
-        if len(self.faults.q_noise_std) != nq:
+        # per-entry settings: one per coordinate, or the paper's 4 (the trailer's repeated for
+        # every further cart of a train, docs/model.md §13.6)
+        if len(self.faults.q_noise_std) != nq and len(self.faults.q_noise_std) != 4:
             raise SettingsError(
                 f"Scenario.faults.q_noise_std = {self.faults.q_noise_std} is invalid for the "
                 f"vehicle {self.vehicle_name!r}: give {nq} numbers, one per entry of "
                 f"{list(self.model.q_names)}")
         try:
-            bad = isinstance(e0, (str, bytes)) or np.ndim(e0) != 1 or len(e0) != nq
+            bad = isinstance(e0, (str, bytes)) or np.ndim(e0) != 1 or len(e0) not in (nq, 4)
         except (TypeError, ValueError):  # no length, or a ragged nesting
             bad = True
         if not bad:
@@ -224,7 +227,7 @@ class Scenario:
             raise SettingsError(
                 f"Scenario.initial_error = {self.initial_error!r} is invalid: give {nq} finite "
                 f"numbers {list(self.model.q_names)}, errors in the reference frame "
-                "(m, m, rad, rad)"
+                "(m, m, rad, rad)" + ("" if nq == 4 else " (or 4: the trailer's repeated)")
             )
         object.__setattr__(self, "initial_error", e0)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or (
@@ -235,10 +238,17 @@ class Scenario:
             )
 
     @classmethod
-    def paper(cls, vehicle: str | VehicleModel = "active", **changes) -> Scenario:
+    def paper(cls, vehicle: str | VehicleModel = "active", trailers=None, **changes
+              ) -> Scenario:
         """The experiment of Section 6: lotus path, qe(0) = [−0.4, −0.2, π/5, π/20], 80 s,
         eq. 47's disturbance, the paper's MPC and SMC settings (disturbance unknown to the SMC
-        unless ``smc=SMCSettings(known_disturbance=True)``)."""
+        unless ``smc=SMCSettings(known_disturbance=True)``).
+
+        ``trailers``: the same kind of vehicle towing that many carts (a count, or a sequence of
+        :class:`~trailersim.model.TrailerParams`; :func:`~trailersim.model.with_trailers`), with
+        the paper's per-entry settings sized to the train (docs/model.md §13.6)."""
+        if trailers is not None:
+            vehicle = with_trailers(vehicle, trailers, changes.pop("params", None))
         return cls(vehicle=vehicle).replace(**changes) if changes else cls(vehicle=vehicle)
 
     def _resolve_vehicle(self) -> None:
@@ -306,10 +316,14 @@ class Scenario:
         base = self.model_params if self.model_params is not None else self.params
         return self.faults.model_params(base)
 
-    def make_reference(self) -> ReferenceTrajectory:
+    def make_reference(self) -> ReferenceTrajectory | TrainReference:
         """The reference trajectory of this scenario (validated over the run, plus the MPC's
-        look-ahead when the hitch-angle limit needs future reference values)."""
+        look-ahead when the hitch-angle limit needs future reference values); a train's plans
+        every cart (:class:`~trailersim.reference.train.TrainReference`)."""
         horizon = self.duration
         if self.mpc.hitch_angle_limit is not None:
             horizon += self.mpc.Np * self.mpc.T
+        lengths = self.model.hitch_lengths
+        if len(lengths) > 1:
+            return TrainReference(self.path, lengths, planner=self.planner, duration=horizon)
         return ReferenceTrajectory(self.path, self.params, planner=self.planner, duration=horizon)

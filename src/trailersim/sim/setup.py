@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim._validate import per_entry
+
 __all__ = ["RunSetup", "prepare", "reference_grid"]
 
 _REF_CACHE: dict = {}
@@ -17,12 +19,13 @@ def reference_grid(sc, t: np.ndarray):
     """The reference at the plant's time grid; cached per (path, d, planner, horizon, grid), since
     the active and the passive run of an experiment share it.
 
-    Returns ``(reference, q_ref (N, 4), u_ref (N, 3), u_dot_ref (N, 3), trailer_ref (N, 2))``,
-    the arrays read-only.
+    Returns ``(reference, q_ref (N, n_q), u_ref (N, n_u'), u_dot_ref (N, n_u'),
+    trailer_refs (N, n_trailers, 2))``, the arrays read-only; n_u' = n_trailers + 2, the planned
+    velocities (a model's inputs are the first n_u of them).
     """
     try:
-        key = (sc.path, sc.params.d, sc.planner, sc.duration, sc.mpc.hitch_angle_limit is not None,
-               sc.mpc.Np * sc.mpc.T, t.size, sc.plant_step)
+        key = (sc.path, sc.model.hitch_lengths, sc.planner, sc.duration,
+               sc.mpc.hitch_angle_limit is not None, sc.mpc.Np * sc.mpc.T, t.size, sc.plant_step)
         hash(key)
     except TypeError:
         key = None
@@ -30,13 +33,7 @@ def reference_grid(sc, t: np.ndarray):
         return _REF_CACHE[key]
     ref = sc.make_reference()
     r = ref.at(t)
-    arrays = (
-        ref,
-        np.ascontiguousarray(np.column_stack([r.x, r.y, r.phi, r.theta])),
-        np.ascontiguousarray(np.column_stack([r.v, r.w1, r.w2])),
-        np.ascontiguousarray(np.column_stack([r.v_dot, r.w1_dot, r.w2_dot])),
-        np.ascontiguousarray(np.column_stack([r.x2, r.y2])),
-    )
+    arrays = (ref, *(np.ascontiguousarray(a) for a in (r.q, r.u, r.u_dot, r.points)))
     for a in arrays[1:]:
         a.setflags(write=False)
     if key is not None:
@@ -61,7 +58,7 @@ class RunSetup:
     q_ref: np.ndarray
     u_ref: np.ndarray
     udot_ref: np.ndarray
-    trailer_ref: np.ndarray
+    trailer_refs: np.ndarray  # (N, n_trailers, 2) every K_r
     tau_d_all: np.ndarray  # (N, 3) the specified disturbance
     NQ: np.ndarray  # (N, n_q) sensor noise on q
     NU: np.ndarray  # (N, n_u) sensor noise on u
@@ -77,7 +74,8 @@ class RunSetup:
             return -1
         from trailersim.model import wrap_angle
 
-        over = np.abs(wrap_angle(self.plant.hitch_angle(Q[lo:hi]))) > sc.jackknife_angle
+        hitch = np.abs(wrap_angle(self.plant.hitch_angles(Q[lo:hi])))  # a train: every hitch
+        over = np.max(hitch, axis=-1) > sc.jackknife_angle
         k = int(np.argmax(over))
         return lo + k if over[k] else -1
 
@@ -97,8 +95,13 @@ class RunSetup:
 
         Q, U, QE, TAU = records
         if message is None and status == Status.JACKKNIFED:
-            hitch = float(self.plant.hitch_angle(Q[n - 1]))
-            message = (f"jackknifed: the hitch angle φ − θ = {math.degrees(hitch):.1f}° passed "
+            from trailersim.model import wrap_angle
+
+            hitches = wrap_angle(np.asarray(self.plant.hitch_angles(Q[n - 1]), dtype=float))
+            i = int(np.argmax(np.abs(hitches)))
+            hitch = float(hitches[i])
+            which = "φ − θ" if i == 0 else f"θ{i} − θ{i + 1}"
+            message = (f"jackknifed: the hitch angle {which} = {math.degrees(hitch):.1f}° passed "
                        f"jackknife_angle = {math.degrees(sc.jackknife_angle):.1f}° at "
                        f"t = {self.t[n - 1]:.3f} s")
         if message is None:
@@ -108,7 +111,7 @@ class RunSetup:
         return SimulationResult(
             scenario=sc, status=status, message=message, t=self.t[:n], q=Q[:n], u=U[:n],
             q_ref=self.q_ref[:n], u_ref=self.u_ref[:n], trailer=self.plant.trailer_point(Q[:n]),
-            trailer_ref=self.trailer_ref[:n], qe=QE[:n], tau=TAU[:n], tau_d=self.tau_d_all[:n],
+            trailer_ref=self.trailer_refs[:n, -1], qe=QE[:n], tau=TAU[:n], tau_d=self.tau_d_all[:n],
             info=info, engine=engine, controller=controller, compute_time=compute_time)
 
 
@@ -123,21 +126,20 @@ def prepare(sc) -> RunSetup:
     n_mpc = int(math.floor(sc.duration / T + 1e-9))
     N = n_mpc * K + 1
     t = np.arange(N) * h
-    ref, q_ref, u_ref, udot_ref, trailer_ref = reference_grid(sc, t)
+    ref, q_ref, u_ref, udot_ref, trailer_refs = reference_grid(sc, t)
     tau_d_all = np.ascontiguousarray(sc.disturbance.sample(t, sc.seed))
     fl = sc.faults
     NQ = np.zeros((N, nq))
     NU = np.zeros((N, m))
-    if any(fl.q_noise_std) or any(fl.u_noise_std[:m]):  # its own seeded stream
+    q_std, u_std = per_entry(fl.q_noise_std, nq), per_entry(fl.u_noise_std, m)  # §13.6
+    if any(q_std) or any(u_std):  # its own seeded stream
         rng = np.random.default_rng([sc.seed, 1])
-        NQ = rng.normal(size=(N, nq)) * np.asarray(fl.q_noise_std)
-        NU = rng.normal(size=(N, m)) * np.asarray(fl.u_noise_std[:m])
+        NQ = rng.normal(size=(N, nq)) * q_std
+        NU = rng.normal(size=(N, m)) * u_std
     delay = int(round(fl.measurement_delay / h))
     x0 = np.empty(nq + m)
-    x0[:nq] = plant.from_posture_error(q_ref[0], sc.initial_error)  # docs/model.md §10.6
+    x0[:nq] = plant.from_posture_error(q_ref[0], per_entry(sc.initial_error, nq))  # §10.6
     x0[nq:] = plant.reference_inputs(u_ref[0]) if sc.initial_velocity == "reference" else 0.0
-    tau_lim = np.asarray(fl.torque_limit[:m] if fl.torque_limit else np.full(m, np.inf))
-    rate_lim = np.asarray(fl.torque_rate_limit[:m] if fl.torque_rate_limit
-                          else np.full(m, np.inf))
-    return RunSetup(plant, model, h, K, n_mpc, N, t, ref, q_ref, u_ref, udot_ref, trailer_ref,
+    tau_lim, rate_lim = fl.torque_limits(plant.n_tau)
+    return RunSetup(plant, model, h, K, n_mpc, N, t, ref, q_ref, u_ref, udot_ref, trailer_refs,
                     tau_d_all, NQ, NU, delay, x0, tau_lim, rate_lim)
