@@ -217,6 +217,9 @@ def _build(cls, values: dict, source: str, key: str):
             raise ScenarioFileError(_object_error(
                 exc, source, f"{key}geometry", {f.name for f in dataclasses.fields(
                     VehicleGeometry)})) from None
+    if cls is Scenario and isinstance(kwargs.get("vehicle"), Mapping):  # [vehicle] kind, trailers
+        kwargs["vehicle"] = _build_train(kwargs["vehicle"], kwargs.pop("params", None), source,
+                                         f"{key}vehicle")
     if cls is Scenario and kwargs.get("duration") == "path":
         path = kwargs.get("path", Scenario().path)
         if path.duration is None:
@@ -228,6 +231,22 @@ def _build(cls, values: dict, source: str, key: str):
         return cls(**kwargs)
     except (SettingsError, ParameterError, PathError) as exc:
         raise ScenarioFileError(_object_error(exc, source, key.rstrip("."), names)) from None
+
+
+def _build_train(spec: Mapping, params, source: str, key: str):
+    """The model of a ``[vehicle]`` table: its kind towing its trailers (each table's unset
+    fields the trailer of ``[params]``)."""
+    from trailersim.model import TrailerParams, with_trailers
+
+    params = params if params is not None else VehicleParams.paper()
+    trailers = spec["trailers"]
+    try:
+        if isinstance(trailers, list):
+            own = TrailerParams.from_vehicle(params)
+            trailers = tuple(own.replace(**cart) for cart in trailers)
+        return with_trailers(spec["kind"], trailers, params)
+    except (SettingsError, ParameterError) as exc:
+        raise ScenarioFileError(f"{source}: {key}: {exc}") from None
 
 
 class _GeometryOverrides(dict):
@@ -355,8 +374,15 @@ def _default_of(f: dataclasses.Field):
 
 
 def _to_plain(tp, value, key: str):
-    from trailersim.model import VEHICLES, VehicleModel
+    from trailersim.model import VEHICLES, TrailerParams, VehicleModel, train_spec
 
+    if isinstance(value, VehicleModel) and train_spec(value) is not None:  # [vehicle] table
+        kind, trailers = train_spec(value)
+        if not isinstance(trailers, int):
+            own = TrailerParams.from_vehicle(value.params)
+            trailers = [{f: getattr(c, f) for f in ("d", "a", "m2", "J2", "m4", "Itw")
+                         if getattr(c, f) != getattr(own, f)} for c in trailers]
+        return {"kind": kind, "trailers": trailers}
     if isinstance(value, VehicleModel):  # a file names a registered vehicle
         if VEHICLES.get(value.name) is type(value):
             return value.name

@@ -303,10 +303,64 @@ def _vehicle_name() -> _ValueType:
     return _ValueType(check, "one of " + ", ".join(json.dumps(x) for x in VEHICLES))
 
 
+def _vehicle_table() -> _ValueType:
+    """``[vehicle] kind = "active", trailers = N`` or ``[[vehicle.trailers]]`` tables, one per cart
+    with fields of :class:`~trailersim.model.TrailerParams` (docs/trains.md); checked here for
+    structure and types, the values by the models."""
+    from trailersim.model import MAX_TRAILERS, VEHICLES, TrailerParams
+
+    names = [f.name for f in dataclasses.fields(TrailerParams)]
+    kinds = [n for n, c in VEHICLES.items() if getattr(c, "train_class", None) is not None
+             and c.train_class is not c]
+    expected = ('a table {kind = ' + " or ".join(json.dumps(k) for k in kinds)
+                + f', trailers = 1..{MAX_TRAILERS} or [[vehicle.trailers]] tables}}')
+
+    def check(v):
+        if not isinstance(v, dict):
+            _fail("not a table", expected)
+        extra = sorted(set(v) - {"kind", "trailers"})
+        if extra:
+            _fail(f"unknown key {extra[0]!r} (keys: kind, trailers)", expected)
+        kind = v.get("kind")
+        if kind not in kinds:
+            _fail(f"kind = {_show(kind)} is not one of " + ", ".join(map(json.dumps, kinds)),
+                  expected)
+        tr = v.get("trailers", 1)
+        if _is_int(tr):
+            if not 1 <= tr <= MAX_TRAILERS:
+                _fail(f"trailers = {tr} is outside 1..{MAX_TRAILERS}", expected)
+        elif isinstance(tr, list) and 1 <= len(tr) <= MAX_TRAILERS:
+            for i, cart in enumerate(tr):
+                if not isinstance(cart, dict):
+                    _fail(f"trailers[{i}] = {_show(cart)} is not a table", expected)
+                for k, x in cart.items():
+                    if k not in names:
+                        _fail(f"trailers[{i}].{k}: unknown key (fields: {', '.join(names)})",
+                              expected)
+                    if not _is_number(x):
+                        _fail(f"trailers[{i}].{k} = {_show(x)} is not a number", expected)
+        else:
+            _fail(f"trailers = {_show(tr)} is neither a count nor 1..{MAX_TRAILERS} tables",
+                  expected)
+        return {"kind": kind, "trailers": tr}
+
+    return _ValueType(check, expected)
+
+
+def _vehicle_value() -> _ValueType:
+    """A registered name, or a ``[vehicle]`` table (each checked with its own message)."""
+    name, table = _vehicle_name(), _vehicle_table()
+
+    def check(v):
+        return table.check(v) if isinstance(v, dict) else name.check(v)
+
+    return _ValueType(check, f"{name.expected}, or {table.expected}")
+
+
 #: Value types of particular fields that the annotation alone does not say.
 _SPECIAL_VALUES = {
     (Scenario, "duration"): _one_of([_SIMPLE[float], _choice(("path",))]),
-    (Scenario, "vehicle"): _vehicle_name(),
+    (Scenario, "vehicle"): _vehicle_value(),
     # a file names its QP solver; a callable solver is for Python callers only
     (MPCSettings, "solver"): _SIMPLE[str],
 }

@@ -39,6 +39,7 @@ __all__ = [
     "register_vehicle",
     "vehicle_model",
     "with_trailers",
+    "train_spec",
     "rk4_step",
     "wrap_angle",
 ]
@@ -116,3 +117,16 @@ def with_trailers(vehicle: str | VehicleModel, trailers, params: VehicleParams |
             not isinstance(model, cls)):
         return model
     return cls(params=model.params, trailers=trailers)
+
+
+def train_spec(model: VehicleModel) -> tuple[str, int | tuple[TrailerParams, ...]] | None:
+    """What :func:`with_trailers` needs to build ``model`` again: the registered name of its kind
+    of vehicle and its trailers (a count when every cart is the trailer of ``model.params``, else
+    every cart); None for a model that is not a train (what a scenario file writes as
+    ``[vehicle] kind, trailers``)."""
+    if not isinstance(model, (TrainVehicle, PassiveTrainVehicle)):
+        return None
+    base = ActiveVehicle if isinstance(model, TrainVehicle) else PassiveVehicle
+    own = TrailerParams.from_vehicle(model.params)
+    carts = tuple(model.carts)
+    return base.name, (len(carts) if all(c == own for c in carts) else carts)
