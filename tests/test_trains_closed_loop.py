@@ -148,3 +148,66 @@ def test_a_train_jackknifes_at_any_hitch():
     sc = _circle("active", 2, 2.0).replace(jackknife_angle=0.2)  # the second hitch is 0.27 rad
     res = ts.simulate(sc)
     assert res.status == "jackknifed" and "θ1 − θ2" in res.message
+
+
+def test_on_the_lotus_every_active_cart_tracks_and_passive_carts_cut_more_each():
+    """The issue's lotus claim: 3 carts, the paper's experiment (eq. 47 unknown, qe(0) of
+    Section 6), every active cart within 3 cm of the path after the transient; the passive carts'
+    off-tracking grows with the cart's index."""
+    active = ts.simulate(ts.Scenario.paper(vehicle="active", trailers=3))
+    passive = ts.simulate(ts.Scenario.paper(vehicle="passive", trailers=3))
+    assert active.scenario.planner == "exact"  # a train's default (docs/trains.md)
+    assert active.ok and passive.ok
+    on = [c["off_tracking_m"] for c in active.metrics(swept=False)["carts"]]
+    off = [c["off_tracking_m"] for c in passive.metrics(swept=False)["carts"]]
+    assert max(on) <= 0.03, on
+    assert off[0] < off[1] < off[2], off
+    assert min(off) > 3 * max(on)
+
+
+# ---------------------------------------------------------------------------- files
+
+
+def test_vehicle_tables_in_scenario_files_read_and_write_back(tmp_path):
+    from trailersim.files import dump_scenario, load_scenario
+
+    f = tmp_path / "train.toml"
+    f.write_text('duration = 2.0\n[params]\nm2 = 0.8\n[vehicle]\nkind = "passive"\n'
+                 '[[vehicle.trailers]]\nd = 0.5\n[[vehicle.trailers]]\nm2 = 1.0\n')
+    sc = load_scenario(f)
+    assert sc.model.name == "passive_train" and sc.model.hitch_lengths == (0.5, 0.4)
+    assert [c.m2 for c in sc.model.carts] == [0.8, 1.0]  # unset fields: the [params] trailer
+    back = dump_scenario(sc, tmp_path / "back.toml")
+    assert load_scenario(back) == sc
+    f.write_text('[vehicle]\nkind = "active"\ntrailers = 3\n')
+    sc = load_scenario(f)
+    assert sc.model == TrainVehicle(trailers=3)
+    assert "trailers = 3" in (dump_scenario(sc, tmp_path / "b3.toml")).read_text()
+
+
+@pytest.mark.parametrize("body, words", [
+    ('[vehicle]\nkind = "active"\ntrailers = 30\n', "trailers = 30 is outside 1..20"),
+    ('[vehicle]\nkind = "tram"\n', 'kind = "tram" is not one of'),
+    ('[vehicle]\nkind = "active"\ncarts = 2\n', "unknown key 'carts'"),
+    ('[vehicle]\nkind = "active"\n[[vehicle.trailers]]\ndd = 1\n', "trailers[0].dd: unknown key"),
+    ('[vehicle]\nkind = "active"\n[[vehicle.trailers]]\nd = -1\n', "TrailerParams.d = -1.0"),
+])
+def test_vehicle_table_errors_name_the_key_and_the_value(tmp_path, body, words):
+    from trailersim.errors import ScenarioFileError
+    from trailersim.files import load_scenario
+
+    f = tmp_path / "bad.toml"
+    f.write_text(body)
+    with pytest.raises(ScenarioFileError) as info:
+        load_scenario(f)
+    msg = str(info.value)
+    assert words in msg and "vehicle" in msg and len(msg.splitlines()) == 1, msg
+
+
+def test_the_tugger_example_file_is_a_three_cart_train():
+    from pathlib import Path
+
+    from trailersim.files import load_scenario
+
+    sc = load_scenario(Path(__file__).parent.parent / "examples" / "tugger_train.toml")
+    assert sc.model.n_trailers == 3 and sc.planner == "exact"

@@ -284,7 +284,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
 def _add_swept(out: dict, result, start: float) -> None:
     """The ``swept`` and ``site`` entries (docs/swept_path.md §4); a note instead when the run's
     configurations are not all finite (a run ended by NaN)."""
-    if not np.all(np.isfinite(result.q[:, :4])) or result.t.size < 2:
+    if not np.all(np.isfinite(result.q)) or result.t.size < 2:
         out.setdefault("notes", []).append(
             "no swept-path analysis: the run's configurations are not all finite")
         return

@@ -246,9 +246,14 @@ class Scenario:
 
         ``trailers``: the same kind of vehicle towing that many carts (a count, or a sequence of
         :class:`~trailersim.model.TrailerParams`; :func:`~trailersim.model.with_trailers`), with
-        the paper's per-entry settings sized to the train (docs/model.md §13.6)."""
+        the paper's per-entry settings sized to the train (docs/model.md §13.6). A train of two
+        or more carts is planned with ``planner="exact"`` (every cart on the path) unless
+        ``planner`` is given: eq. 14 generalised holds the carts on the path only at constant
+        curvature (docs/trains.md)."""
         if trailers is not None:
             vehicle = with_trailers(vehicle, trailers, changes.pop("params", None))
+            if vehicle.n_trailers > 1:
+                changes.setdefault("planner", "exact")
         return cls(vehicle=vehicle).replace(**changes) if changes else cls(vehicle=vehicle)
 
     def _resolve_vehicle(self) -> None:
