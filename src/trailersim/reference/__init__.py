@@ -9,7 +9,8 @@ with the paper's planner (eq. 14, ``planner="paper"``) or the exact same-path pl
 Modules: :mod:`~trailersim.reference.trajectory` (:class:`ReferenceTrajectory`, its grid, the
 validation and the angle branches), :mod:`~trailersim.reference.planners` (the formulas of
 both planners and the exact planner's solver) and :mod:`~trailersim.reference.cusps` (the paper
-planner through a cusp, where the gear flips and P stops; docs/reversing.md). Every public name
+planner through a cusp, where the gear flips and P stops; docs/reversing.md) and
+:mod:`~trailersim.reference.train` (a train's reference, every cart; docs/trains.md). Every public name
 is importable from ``trailersim.reference``.
 
 References
@@ -19,6 +20,8 @@ References
    doi:10.1016/j.ejcon.2019.12.003. Eqs. 10-16.
 """
 
+from trailersim.reference.train import TrainReference, TrainReferenceState
 from trailersim.reference.trajectory import PLANNERS, ReferenceState, ReferenceTrajectory
 
-__all__ = ["PLANNERS", "ReferenceState", "ReferenceTrajectory"]
+__all__ = ["PLANNERS", "ReferenceState", "ReferenceTrajectory", "TrainReference",
+           "TrainReferenceState"]
