@@ -101,7 +101,7 @@ def _measure(j, x, Q, U, NQ, NU, delay, nx, qm, um):
 
 @njit(cache=True, error_model="numpy")
 def run_segment(
-    active, j0, j1, jlast, h, x, ubar, integ, tau_prev,
+    active, j0, j1, jlast, h, x, ubar, held, integ, tau_prev,
     kp, km, g, ucdot_mode, known, cos_min,
     has_lim, tau_lim, has_rate, rate_lim, limits_known, delay, NQ, NU,
     q_ref, cs_ref, u_ref, udot_ref, taud,
@@ -111,6 +111,9 @@ def run_segment(
 
     Per step: measurement (delay, noise), eq. 29, u̇c, SMC torque (eq. 33) with the model
     constants ``km``, actuator limits, records, then one RK4 step of the plant (``kp``).
+    With ``held`` true, ``ubar`` is not the MPC's ū but the desired velocities ``uc`` themselves,
+    held over the segment with ``u̇c = 0`` (a velocity command of a policy,
+    :mod:`trailersim.gym`: the cascade of a posture controller without ``desired``).
     State ``x = [q; u]``, ``integ`` (∫ε) and ``tau_prev`` are updated in place.
 
     Returns
@@ -153,11 +156,15 @@ def run_segment(
         c = ce
         if abs(c) < cos_min:
             c = math.copysign(cos_min, c)
-        uc[0] = (ubar[0] + u_ref[j, 0]) / c
-        uc[1] = ubar[1] + u_ref[j, 1]
-        if active:
-            uc[2] = ubar[2] + u_ref[j, 2]
-        if ucdot_mode == 2:
+        if held:
+            for i in range(m):
+                uc[i] = ubar[i]
+        else:
+            uc[0] = (ubar[0] + u_ref[j, 0]) / c
+            uc[1] = ubar[1] + u_ref[j, 1]
+            if active:
+                uc[2] = ubar[2] + u_ref[j, 2]
+        if held or ucdot_mode == 2:
             ucd[0] = 0.0
             ucd[1] = 0.0
             ucd[2] = 0.0

@@ -132,8 +132,8 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
             if progress is not None:
                 progress(t[j0])
             code, last = _kernels.run_segment(
-                active, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, km, gains, ucdot_mode,
-                s_.known_disturbance, COS_MIN, fl.torque_limit is not None, tau_lim3,
+                active, j0, j1, N - 1, h, x, ubar, False, integ, tau_prev, kp, km, gains,
+                ucdot_mode, s_.known_disturbance, COS_MIN, fl.torque_limit is not None, tau_lim3,
                 fl.torque_rate_limit is not None, rate_lim3, fl.limits_known, delay, NQ, NU,
                 q_ref, cs_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
                 sc.divergence_bound)

@@ -12,6 +12,9 @@ Every plant step ``h`` (1 ms by default):
 5. the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step
    (:func:`~trailersim.model.rk4_step`), torque and disturbance held over the step.
 
+Steps 1–5 are the calls of a :class:`~trailersim.sim.stepper.PlantStepper`, which the Gymnasium
+environments (:mod:`trailersim.gym`) step the same way.
+
 A velocity-output controller is composed with the scenario's torque layer
 (:class:`~trailersim.control.cascade.Cascade`), so the loop itself only ever applies torques.
 A numerical failure (a NaN state, P beyond ``divergence_bound``) or a failing controller ends the
@@ -20,20 +23,13 @@ run: the result keeps everything recorded up to that instant and says why in ``s
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
-from trailersim.control.base import (
-    ControllerFailure,
-    Observation,
-    ReferenceSample,
-    check_controller,
-)
-from trailersim.model import rk4_step
+from trailersim.control.base import ControllerFailure, check_controller
 from trailersim.sim.result import SimulationResult, Status
-from trailersim.sim.setup import prepare
+from trailersim.sim.stepper import PlantStepper
 
 __all__ = ["run_loop"]
 
@@ -45,48 +41,26 @@ def _name(controller) -> str:
 
 def run_loop(sc, controller, progress=None) -> SimulationResult:
     """Run ``sc`` with ``controller`` (torque output; see :func:`trailersim.simulate`)."""
-    rs = prepare(sc)
-    plant, model = rs.plant, rs.model
-    nq, ntau = plant.n_q, plant.n_tau
-    h, N, t = rs.h, rs.N, rs.t
-    q_ref, u_ref, udot_ref, trailer_ref = rs.q_ref, rs.u_ref, rs.udot_ref, rs.trailer_ref
-    ur_model = plant.reference_inputs(u_ref)
-    udr_model = plant.reference_inputs(udot_ref)
+    st = PlantStepper(sc)
+    rs = st.rs
+    N, t = rs.N, rs.t
+    ntau = st.ntau
     controller.reset(sc)
-    Kc = check_controller(controller, h)
+    Kc = check_controller(controller, rs.h)
     if controller.output != "torque":
         raise ControllerFailure(Status.CONTROLLER_FAILED,
                                 "the loop applies torques: compose a velocity controller with a "
                                 "torque layer (trailersim.control.cascade.Cascade)")
 
-    x = rs.x0.copy()
-    tau = np.zeros(ntau)
-    tau_prev = np.zeros(ntau)
-    Q, U, QE, TAU = rs.records()
-
-    def measured(j: int) -> tuple[np.ndarray, np.ndarray]:
-        """What the controller sees at sample j: the state ``delay`` steps ago, plus noise."""
-        jd = j - rs.delay
-        if jd >= j or (jd < 0 and j == 0):
-            base_q, base_u = x[:nq], x[nq:]
-        else:
-            base_q, base_u = Q[max(jd, 0)], U[max(jd, 0)]
-        return base_q + rs.NQ[j], base_u + rs.NU[j]
-
     status, message = Status.OK, "completed"
-    last = -1
     start = time.perf_counter()
     try:
         for j in range(N):
-            tau_d = plant.project_disturbance(x[:nq], rs.tau_d_all[j])
+            tau_d = st.disturbance(j)
             if progress is not None and j % 100 == 0:
                 progress(t[j])
             if j % Kc == 0:
-                qm, um = measured(j)
-                obs = Observation(
-                    t=float(t[j]), k=j, q=qm, u=um,
-                    ref=ReferenceSample(q_ref[j], ur_model[j], udr_model[j], trailer_ref[j]),
-                    reference=rs.reference, model=model, disturbance=tau_d, dt=h)
+                obs = st.observation(j, tau_d)
                 try:
                     cmd = np.asarray(controller.step(obs), dtype=float)
                 except ControllerFailure as exc:
@@ -104,46 +78,26 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
                     message = (f"the controller {_name(controller)} returned {cmd!r} at "
                                f"t = {t[j]:.3f} s: expected {ntau} finite torques")
                     break
-                # the actuator: rate, then magnitude limits
-                lo, hi = tau_prev - rs.rate_lim * h, tau_prev + rs.rate_lim * h
-                tau = np.clip(np.clip(cmd, lo, hi), -rs.tau_lim, rs.tau_lim)
-            tau_prev = tau
-            QE[j] = plant.posture_error(x[:nq], q_ref[j])
-            Q[j], U[j], TAU[j] = x[:nq], x[nq:], tau
-            last = j
-            if rs.jackknife_index(sc, Q, j, j + 1) == j:
-                status, message = Status.JACKKNIFED, None
-                break
-            if j == N - 1:
-                break
-            try:
-                with np.errstate(all="ignore"):
-                    qn, un = rk4_step(plant, x[:nq], x[nq:], tau, tau_d, h)
-            except (ValueError, OverflowError):  # math.cos(inf) and the like: a NaN state
-                status, message = Status.NAN, None
-                break
-            x = np.concatenate([qn, un])
-            if not np.all(np.isfinite(x)):
-                status, message = Status.NAN, None
-                break
-            if math.hypot(x[0] - q_ref[j + 1, 0], x[1] - q_ref[j + 1, 1]) > sc.divergence_bound:
-                status, message = Status.DIVERGED, None
+                st.actuate(cmd)
+            end = st.advance(j, tau_d)
+            if end is not None:
+                if end != Status.OK:
+                    status, message = end, None
                 break
     except KeyboardInterrupt:
         status, message = Status.INTERRUPTED, None
     compute_time = time.perf_counter() - start
     if progress is not None:
-        progress(t[max(last, 0)], final=True)
+        progress(t[max(st.last, 0)], final=True)
 
-    n = last + 1
+    n = st.last + 1
     info = {}
     if callable(getattr(controller, "info", None)):
         try:
             info = {k: _trim(v, n) for k, v in dict(controller.info()).items()}
         except Exception as exc:  # records are a courtesy: never lose the run for them
             info = {"info_error": np.array([f"{type(exc).__name__}: {exc}"])}
-    return rs.result(sc, status, message, n, (Q, U, QE, TAU), info, "reference",
-                     _name(controller), compute_time)
+    return st.result(status, message, info, "reference", _name(controller), compute_time)
 
 
 def _trim(a, n: int):
