@@ -20,6 +20,7 @@ FORBIDDEN = {
     "reference": ("control", "sim", "files", "batch", "cli"),
     "files": ("batch", "cli"),
     "batch": ("cli",),
+    "gym": ("batch", "cli", "report"),
 }
 
 

@@ -18,6 +18,7 @@ from trailersim import paths
 from trailersim.control.base import Controller, ControllerFailure, Observation
 from trailersim.control.cascade import Cascade, MPCPosture, SlidingModeTorque
 from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.policy import PolicyController
 from trailersim.control.reversing import HitchCascade, HitchCascadeSettings
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import (
@@ -84,6 +85,7 @@ __all__ = [
     "SlidingModeTorque",
     "HitchCascade",
     "HitchCascadeSettings",
+    "PolicyController",
     "Status",
     "Scenario",
     "SimulationResult",

@@ -32,7 +32,7 @@ import numpy as np
 
 from trailersim.model import wrap_angle
 
-__all__ = ["compute_metrics", "path_offsets", "ERROR_KEYS", "index_weights"]
+__all__ = ["compute_metrics", "paper_indices", "path_offsets", "ERROR_KEYS", "index_weights"]
 
 ERROR_KEYS = ("x1", "y1", "phi", "x2", "y2", "theta", "v", "w1", "w2")
 
@@ -72,6 +72,18 @@ def error_signals(result) -> dict[str, np.ndarray]:
         "w2": ur[:, 2] - w2,
         "hitch": wrap_angle((q[:, 2] - q[:, 3]) - (qr[:, 2] - qr[:, 3])),
     }
+
+
+def paper_indices(result, e: dict | None = None) -> dict[str, dict[str, float]]:
+    """The paper's indices of a run (eqs. 48–49) both ways: ``{"signed_area": {...}, "iae":
+    {...}}``, each with the areas of every error of :data:`ERROR_KEYS` and ``ef``, ``er``,
+    ``em``. ``e``: the run's :func:`error_signals`, if already computed. The cheap part of
+    :func:`compute_metrics` (the Gymnasium environments report it at every episode's end)."""
+    t = result.t
+    e = error_signals(result) if e is None else e
+    signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
+    iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
+    return {"signed_area": _indices(signed), "iae": _indices(iae)}
 
 
 def path_offsets(path_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -155,8 +167,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
     """
     t = result.t
     e = error_signals(result)
-    signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
-    iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
+    indices = paper_indices(result, e)
     info = result.info
     # a run no longer than the transient has no "after the transient": the measures that
     # skip it are taken over the whole run instead, and the result says so (not the last
@@ -175,8 +186,8 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         "status": result.status,
         "duration_s": float(t[-1]),
         "transient_s": float(transient),
-        "signed_area": _indices(signed),
-        "iae": _indices(iae),
+        "signed_area": indices["signed_area"],
+        "iae": indices["iae"],
         "rms": {k: float(np.sqrt(np.mean(e[k] ** 2))) for k in ERROR_KEYS},
         "max_abs": {k: float(np.max(np.abs(e[k]))) for k in ERROR_KEYS},
         "final_window_rms": {k: float(np.sqrt(np.mean(e[k][fw] ** 2))) for k in ERROR_KEYS},

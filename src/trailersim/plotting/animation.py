@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Track", "tracks_from_results", "tracks_from_folder", "animate", "render",
-           "render_frame", "ANIMATION_FILES"]
+           "render_frame", "render_array", "ANIMATION_FILES"]
 
 #: File names written into a run folder.
 ANIMATION_FILES = ("animation.mp4", "animation.gif")
@@ -309,6 +309,32 @@ def render_frame(tracks, t: float, path=None) -> bytes:
 
         atomic_write_bytes(path, buf.getvalue())
     return buf.getvalue()
+
+
+def render_array(scenario, t, q, ref, t_now: float, name: str = "") -> np.ndarray:
+    """One frame of a run in progress as an RGB array (H, W, 3) of uint8: what a Gymnasium
+    environment's ``render()`` returns (:mod:`trailersim.gym`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gives the hitch length, the outlines and the site.
+    t : ndarray, shape (N,)
+        Times recorded so far [s].
+    q : ndarray, shape (N, 4)
+        Configurations ``[x1, y1, φ, θ]`` at ``t``.
+    ref : ndarray, shape (M, 2)
+        The whole reference path of P [m] (it sets the view, so the frames of an episode share
+        their axes).
+    t_now : float
+        The time shown [s].
+    """
+    tr = Track(name or scenario.vehicle_name, np.asarray(t, dtype=float),
+               np.asarray(q, dtype=float)[:, :4], np.asarray(ref, dtype=float),
+               float(scenario.params.d), _geometry(scenario),
+               bool(scenario.model.steered_trailer), scenario.site)
+    scene = _Scene([tr])
+    return np.asarray(scene.frame(min(float(t_now), float(tr.t[-1]))))[..., :3].copy()
 
 
 def _temp(path: Path) -> Path:

@@ -1,0 +1,379 @@
+"""What every trailersim environment shares: the scenario, the action, the plant, the episode.
+
+An environment is built from a scenario (a :class:`~trailersim.Scenario` or a scenario file):
+its vehicle model (any :class:`~trailersim.model.VehicleModel`, read through its sizes ``n_q``,
+``n_u``, ``n_tau``), its path, disturbance and faults. One environment step holds the agent's
+action for ``action_period`` seconds (default 0.1 s, the paper's MPC sample time): with the plant
+at 1 ms that is 100 plant steps. The action is
+
+- ``action="velocity"`` (default): the desired velocities ``uc`` (``[v, w1, w2]`` active,
+  ``[v, w1]`` passive), normalised to ``[−1, 1]`` by :attr:`TrailerEnv.velocity_bounds`, tracked
+  at the plant rate by the paper's sliding-mode torque layer (eq. 33, ``scenario.smc``) — the
+  cascade of Fig. 4 with the agent in the MPC's place;
+- ``action="torque"``: the torques (``[τr, τl, τm]`` / ``[τr, τl]``), normalised by
+  :attr:`TrailerEnv.torque_bounds`, applied through the actuator's limits (``scenario.faults``).
+
+The plant is stepped by a :class:`~trailersim.sim.stepper.PlantStepper` (the generic loop's own
+plant step) and, for velocity actions on a vehicle with a compiled kernel, by the fast engine's
+kernel (``_kernels.run_segment`` in its held-command mode), which the tests hold to the generic
+loop. An episode is one run of the scenario: it ends at ``scenario.duration`` (``truncated``) or
+when the run fails — jackknifed, diverged, NaN (``terminated``). At its end ``info["episode"]``
+holds the paper's indices (eqs. 48–49, :func:`trailersim.metrics.compute_metrics`) of the run,
+the same numbers :func:`trailersim.simulate` gives for the same scenario and command sequence.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+
+import gymnasium as gym
+import numpy as np
+
+from trailersim import _kernels
+from trailersim.control.cascade import COS_MIN, Cascade, SlidingModeTorque
+from trailersim.control.policy import PolicyController, command_from_action
+from trailersim.errors import SettingsError
+from trailersim.sim.result import Status
+from trailersim.sim.scenario import Scenario
+from trailersim.sim.setup import prepare
+from trailersim.sim.stepper import PlantStepper
+
+__all__ = ["TrailerEnv", "ACTIONS", "ENGINES"]
+
+ACTIONS = ("velocity", "torque")
+ENGINES = ("auto", "fast", "reference")
+
+#: Default torque bounds [N m] per actuator when the scenario has no torque limit.
+DEFAULT_TORQUE_BOUND = 5.0
+
+_UCDOT_MODES = {"exact": 0, "reference": 1, "none": 2}
+
+
+def load(scenario) -> Scenario:
+    """A scenario from a :class:`~trailersim.Scenario`, a scenario file path or None (the
+    paper's, Section 6)."""
+    if scenario is None:
+        return Scenario.paper()
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (str, os.PathLike)):
+        from trailersim.files.scenario import load_scenario
+
+        return load_scenario(scenario)
+    raise SettingsError(f"scenario = {scenario!r} is invalid: give a trailersim.Scenario or the "
+                        "path of a scenario file")
+
+
+class _HeldCommand:
+    """The agent's desired velocities, held: the posture controller of the environment's
+    cascade (no ``desired``: ``u̇c = 0``, as for any posture controller without it)."""
+
+    output = "velocity"
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+        self.command = None
+
+    def reset(self, scenario) -> None:
+        pass
+
+    def step(self, obs) -> np.ndarray:
+        return self.command
+
+
+class TrailerEnv(gym.Env):
+    """The base of the trailersim environments (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario, str or path, optional
+        The scenario (default: the paper's experiment, Section 6).
+    action : {"velocity", "torque"}
+        The action: desired velocities tracked by the sliding-mode layer, or torques.
+    action_period : float
+        Seconds an action is held [s] (one environment step); a multiple of the plant step.
+    duration : float, optional
+        Episode length [s] (default ``scenario.duration``).
+    initial_noise : float or sequence of n_q floats
+        Half-width of the uniform draw added at reset to ``scenario.initial_error``
+        ([m, m, rad, rad]); 0 starts every episode from the scenario's initial error.
+    randomize_seed : bool
+        Draw the scenario's seed (disturbance noise, sensor noise) at reset from the
+        environment's generator; False keeps ``scenario.seed``.
+    engine : {"auto", "fast", "reference"}
+        "auto": the compiled kernel for velocity actions on a vehicle that has one.
+    velocity_bounds, torque_bounds : sequence of floats, optional
+        The command of action ±1 per channel; defaults: :meth:`default_velocity_bounds`, the
+        scenario's torque limit or 5 N m.
+    failure_penalty : float
+        Subtracted from the reward of the step at which the run fails (jackknifed, diverged,
+        NaN), so that ending early never pays.
+    render_mode : {None, "rgb_array"}
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario=None, *, action: str = "velocity", action_period: float = 0.1,
+                 duration: float | None = None, initial_noise=0.05,
+                 randomize_seed: bool = True, engine: str = "auto", velocity_bounds=None,
+                 torque_bounds=None, failure_penalty: float = 10.0,
+                 render_mode: str | None = None) -> None:
+        base = load(scenario)
+        if duration is not None:
+            base = base.replace(duration=duration)
+        if action not in ACTIONS:
+            raise SettingsError(f"action = {action!r} is invalid: choose one of {ACTIONS}")
+        if engine not in ENGINES:
+            raise SettingsError(f"engine = {engine!r} is invalid: choose one of {ENGINES}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise SettingsError(f"render_mode = {render_mode!r} is invalid: choose None or "
+                                "'rgb_array'")
+        model = base.model
+        h = base.plant_step
+        ratio = action_period / h if isinstance(action_period, (int, float)) else math.nan
+        if not (math.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+            raise SettingsError(f"action_period = {action_period!r} s is invalid: give a positive "
+                                f"multiple of the plant step {h:g} s")
+        noise = np.broadcast_to(np.asarray(initial_noise, dtype=float), (model.n_q,)) if np.ndim(
+            initial_noise) <= 1 else np.full(model.n_q, np.nan)
+        if not np.all(np.isfinite(noise)) or np.any(noise < 0):
+            raise SettingsError(f"initial_noise = {initial_noise!r} is invalid: give one or "
+                                f"{model.n_q} finite numbers >= 0 ([m, m, rad, rad])")
+        if not (isinstance(failure_penalty, (int, float)) and math.isfinite(failure_penalty)):
+            raise SettingsError(f"failure_penalty = {failure_penalty!r} is invalid: give a "
+                                "finite number")
+        self.base_scenario, self.action_kind, self.render_mode = base, action, render_mode
+        self.action_period, self.Ka = float(action_period), int(round(ratio))
+        self.initial_noise, self.randomize_seed = noise.copy(), bool(randomize_seed)
+        self.failure_penalty = float(failure_penalty)
+        fast_ok = model.kernel is not None and action == "velocity"
+        if engine == "fast" and not fast_ok:
+            raise SettingsError("engine = 'fast' needs velocity actions on a vehicle with a "
+                                "compiled kernel: use engine='auto' or 'reference'")
+        self.engine = "fast" if fast_ok and engine != "reference" else "reference"
+        rs = prepare(base)
+        self.velocity_bounds = self._bounds("velocity_bounds", velocity_bounds, model.n_u,
+                                            self.default_velocity_bounds(base, rs))
+        tl = base.faults.torque_limit
+        self.torque_bounds = self._bounds(
+            "torque_bounds", torque_bounds, model.n_tau,
+            np.asarray(tl[: model.n_tau]) if tl else np.full(model.n_tau, DEFAULT_TORQUE_BOUND))
+        n_act = model.n_u if action == "velocity" else model.n_tau
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
+        self.scale = self.velocity_bounds if action == "velocity" else self.torque_bounds
+        self.scenario = base
+        self._st = None
+
+    # ---------------------------------------------------------------- the tasks' hooks
+    def observe(self, obs):
+        """The agent's observation of a :class:`~trailersim.control.base.Observation`."""
+        raise NotImplementedError
+
+    def reward(self, x: np.ndarray, j: int, command: np.ndarray, obs) -> float:
+        """The reward of reaching the true state ``x`` at sample ``j`` under ``command``, the
+        agent observing ``obs`` there (``self.status_failed``: the run failed in this step)."""
+        raise NotImplementedError
+
+    def success(self, x: np.ndarray, j: int, obs) -> bool:
+        """The task is done at ``x`` (ends the episode as terminated)."""
+        return False
+
+    def step_info(self, x: np.ndarray, j: int) -> dict:
+        return {}
+
+    # ---------------------------------------------------------------- shared machinery
+    @staticmethod
+    def default_velocity_bounds(sc, rs) -> np.ndarray:
+        """Per input, the largest reference velocity of the run plus the MPC's bound on ū
+        (eq. 26): the largest command the paper's posture controller can give
+        (``max_t |u_r| + max(|ū_min|, |ū_max|)``) [m/s, rad/s, ...]."""
+        ur = np.abs(rs.plant.reference_inputs(rs.u_ref)).max(axis=0)
+        ub = np.maximum(np.abs(sc.mpc.ubar_min), np.abs(sc.mpc.ubar_max))
+        ub = np.concatenate([ub, np.full(max(0, ur.size - ub.size), ub[-1])])[: ur.size]
+        return ur + ub
+
+    @staticmethod
+    def _bounds(name: str, value, n: int, default: np.ndarray) -> np.ndarray:
+        if value is None:
+            return np.asarray(default, dtype=float)
+        v = np.asarray(value, dtype=float)
+        if v.shape != (n,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise SettingsError(f"{name} = {value!r} is invalid: give {n} finite numbers > 0 "
+                                "(the command of action 1, one per channel)")
+        return v
+
+    def policy_controller(self, policy) -> PolicyController:
+        """``policy`` (a callable of this environment's observation) as a controller that
+        :func:`trailersim.simulate` runs exactly as this environment does."""
+        return PolicyController(policy, rate=self.action_period, output=self.action_kind,
+                                observe=self.observe, scale=self.scale)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        base = self.base_scenario
+        rng = self.np_random
+        e0 = np.asarray(base.initial_error) + rng.uniform(-1.0, 1.0, base.model.n_q) * (
+            self.initial_noise)
+        changes = {"initial_error": tuple(float(v) for v in e0)}
+        if self.randomize_seed:
+            changes["seed"] = int(rng.integers(2**31 - 1))
+        sc = self.scenario = base.replace(**changes)
+        st = self._st = PlantStepper(sc)
+        rs = st.rs
+        self.j, self.status, self.done, self.status_failed = 0, Status.OK, False, False
+        self.episode_return, self.steps = 0.0, 0
+        self.actions: list[np.ndarray] = []
+        if self.engine == "fast":
+            plant, model, s_ = rs.plant, rs.model, sc.smc
+            m = plant.n_u
+            self._k = dict(
+                active=plant.kernel == 0, kp=np.asarray(plant._k, dtype=float),
+                km=np.asarray(model._k, dtype=float),
+                gains=np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain]),
+                ucdot=_UCDOT_MODES[s_.ucdot],
+                tau_lim3=np.concatenate([rs.tau_lim, np.full(3 - m, np.inf)]),
+                rate_lim3=np.concatenate([rs.rate_lim, np.full(3 - m, np.inf)]),
+                cs_ref=np.column_stack([np.cos(rs.q_ref[:, 2]), np.sin(rs.q_ref[:, 2])]),
+                integ=np.zeros(m), tau_prev=np.zeros(m), held=np.zeros(m),
+                UC=np.empty((rs.N, m)), UB=np.empty((rs.N, m)), SURF=np.empty((rs.N, m)))
+        elif self.action_kind == "velocity":
+            self._posture = _HeldCommand(self.action_period)
+            self._cascade = Cascade(self._posture, SlidingModeTorque(sc.smc))
+            self._cascade.reset(sc)
+        return self._observation(0), {}
+
+    def _observation(self, j: int, recorded: np.ndarray | None = None):
+        """The agent's observation at sample ``j`` (of the recorded state ``recorded`` after a
+        failure, its non-finite entries zeroed)."""
+        st = self._st
+        obs = st.observation(j, st.disturbance(j))
+        if recorded is None:
+            return self.observe(obs)
+        nq = st.nq
+        obs = dataclasses.replace(obs, q=recorded[:nq], u=recorded[nq:])
+        out = self.observe(obs)
+        if isinstance(out, dict):
+            return {k: np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0) for k, v in out.items()}
+        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def step(self, action):
+        if self._st is None or self.done:
+            raise RuntimeError("step() called before reset() or after the episode ended: call "
+                               "reset() first")
+        cmd = command_from_action(action, self.scale)
+        st, rs = self._st, self._st.rs
+        j0 = self.j
+        j1 = min(j0 + self.Ka, rs.N - 1)
+        final = j1 == rs.N - 1
+        self.actions.append(np.asarray(action, dtype=np.float64).copy())
+        end = self._advance_fast(j0, j1, final, cmd) if self.engine == "fast" else (
+            self._advance_loop(j0, j1, final, cmd))
+        self.j = j1
+        failed = end is not None and end != Status.OK
+        if failed:  # the last recorded sample: the state after it may be NaN or far away
+            Q, U = st.records[0], st.records[1]
+            j_end = max(st.last, 0)
+            x = np.concatenate([Q[j_end], U[j_end]])
+        else:
+            j_end, x = j1, st.x
+        self.status_failed = failed
+        self.status = end if failed else Status.OK
+        obs = self._observation(j_end, x if failed else None)
+        reward = self.reward(x, j_end, cmd, obs)
+        success = not failed and self.success(x, j_end, obs)
+        terminated = failed or success
+        truncated = final and not terminated
+        self.done = terminated or truncated
+        self.episode_return += reward
+        self.steps += 1
+        info = {"t": float(rs.t[j_end]), "status": self.status, "is_success": bool(success),
+                **self.step_info(x, j_end)}
+        if self.done:
+            info["episode"] = self.episode_statistics()
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def _advance_loop(self, j0: int, j1: int, final: bool, cmd: np.ndarray):
+        """Plant steps j0 … j1 − 1 (and the final sample) in the generic stepper."""
+        st = self._st
+        if self.action_kind == "velocity":
+            self._posture.command = cmd
+        for j in range(j0, j1 + (1 if final else 0)):
+            tau_d = st.disturbance(j)
+            if self.action_kind == "velocity":
+                st.actuate(self._cascade.step(st.observation(j, tau_d)))
+            elif j == j0:
+                st.actuate(cmd)
+            end = st.advance(j, tau_d)
+            if end is not None:
+                return end
+        return None
+
+    def _advance_fast(self, j0: int, j1: int, final: bool, cmd: np.ndarray):
+        """The same plant steps in the fast engine's kernel (held command, ``u̇c = 0``)."""
+        st, rs, k, sc = self._st, self._st.rs, self._k, self.scenario
+        fl = sc.faults
+        Q, U, QE, TAU = st.records
+        k["held"][:] = cmd
+        code, last = _kernels.run_segment(
+            k["active"], j0, j1 + (1 if final else 0), rs.N - 1, rs.h, st.x, k["held"], True,
+            k["integ"], k["tau_prev"], k["kp"], k["km"], k["gains"], k["ucdot"],
+            sc.smc.known_disturbance, COS_MIN, fl.torque_limit is not None, k["tau_lim3"],
+            fl.torque_rate_limit is not None, k["rate_lim3"], fl.limits_known, rs.delay, rs.NQ,
+            rs.NU, rs.q_ref, k["cs_ref"], rs.u_ref, rs.udot_ref, rs.tau_d_all, Q, U, k["UC"],
+            k["UB"], TAU, k["SURF"], QE, sc.divergence_bound)
+        st.last = last
+        st.tau = TAU[last].copy()
+        if sc.jackknife_angle < math.pi:
+            seg = Q[j0: last + 1]
+            if np.max(np.abs(seg[:, 2] - seg[:, 3])) > sc.jackknife_angle:
+                jk = rs.jackknife_index(sc, Q, j0, last + 1)
+                if jk >= 0:
+                    st.last = jk
+                    return Status.JACKKNIFED
+        if code != _kernels.OK:
+            return {_kernels.NAN: Status.NAN, _kernels.DIVERGED: Status.DIVERGED}[code]
+        return Status.OK if final else None
+
+    def result(self):
+        """The episode so far as a :class:`~trailersim.SimulationResult` (the samples
+        recorded)."""
+        if self._st is None:
+            raise RuntimeError("result() called before reset()")
+        st = self._st
+        info = {}
+        if self.engine == "fast" and self.action_kind == "velocity":
+            n = st.last + 1
+            info = {"uc": self._k["UC"][:n], "surface": self._k["SURF"][:n]}
+        message = "completed" if self.status == Status.OK else None
+        return st.result(self.status, message, info, self.engine,
+                         f"{type(self).__name__} policy ({self.action_kind})", 0.0)
+
+    def episode_statistics(self) -> dict:
+        """The episode's return, length, status and the paper's indices (eqs. 48–49):
+        ``iae`` (∫|e| dt) and ``signed_area`` (|∫e dt|) of ``ef``, ``er``, ``em``."""
+        from trailersim.metrics import paper_indices
+
+        m = paper_indices(self.result())
+        keys = ("ef", "er", "em")
+        return {"return": self.episode_return, "length": self.steps, "status": self.status,
+                "duration_s": float(self._st.rs.t[self._st.last]),
+                "iae": {k: float(m["iae"][k]) for k in keys},
+                "signed_area": {k: float(m["signed_area"][k]) for k in keys}}
+
+    def render(self):
+        """The bodies, their trails and the reference path, as an RGB array (H, W, 3)."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._st is None:
+            raise RuntimeError("render() called before reset()")
+        from trailersim.plotting.animation import render_array
+
+        st = self._st
+        n = max(st.last + 1, 1)
+        Q = st.records[0][:n] if st.last >= 0 else st.x[None, : st.nq]
+        rs = st.rs
+        stride = max(1, self.Ka // 10)
+        return render_array(self.scenario, rs.t[:n:stride], Q[::stride], rs.q_ref[:, :2],
+                            float(rs.t[min(self.j, rs.N - 1)]), name=type(self).__name__)

@@ -1,0 +1,200 @@
+"""The Gymnasium environments (trailersim.gym) and a policy as a controller."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import pytest
+
+import trailersim as ts
+from trailersim.metrics import paper_indices
+
+gym = pytest.importorskip("gymnasium")
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import trailersim.gym  # noqa: E402  (registers the environments)
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def feedback(x):
+    """A fixed linear policy on the tracking observation: feed-forward plus error feedback."""
+    return np.tanh(np.array([x[7] - 0.5 * x[0], x[8] - 0.5 * x[1] - 0.3 * x[2],
+                             x[9] - 0.3 * x[3]]))
+
+
+def run_episode(env, policy, seed):
+    obs, _ = env.reset(seed=seed)
+    rewards, observations = [], [obs]
+    while True:
+        obs, r, term, trunc, info = env.step(policy(obs))
+        rewards.append(r)
+        observations.append(obs)
+        if term or trunc:
+            return np.array(rewards), observations, info
+
+
+def test_importing_trailersim_does_not_import_gymnasium():
+    code = "import sys, trailersim; assert 'gymnasium' not in sys.modules, 'imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+#: check_env warns of the unbounded observation boxes (errors and positions are unbounded)
+UNBOUNDED = pytest.mark.filterwarnings("ignore:.*Box observation space .* infinity")
+
+
+@UNBOUNDED
+@pytest.mark.parametrize("env_id", trailersim.gym.ENV_IDS)
+def test_check_env_passes_for_every_registered_environment(env_id):
+    env = gym.make(env_id, duration=1.0, render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+
+
+@UNBOUNDED
+def test_check_env_passes_with_torque_actions_and_a_model_without_a_kernel():
+    @dataclasses.dataclass(frozen=True)
+    class HeavyCart(ts.ActiveVehicle):
+        name: ClassVar[str] = "heavy_cart_gym"
+        kernel: ClassVar[int | None] = None
+
+    sc = ts.Scenario.paper(vehicle=HeavyCart(ts.VehicleParams.paper().replace(m2=5.0)),
+                           duration=0.5)
+    for action in ("velocity", "torque"):
+        env = trailersim.gym.TrackingEnv(sc, action=action)
+        assert env.engine == "reference"
+        check_env(env, skip_render_check=True)
+
+
+def test_the_same_seed_gives_the_same_episode_and_another_seed_another():
+    env = gym.make("trailersim/Tracking-v0", duration=3.0)
+    r1, o1, _ = run_episode(env, feedback, seed=7)
+    r2, o2, _ = run_episode(env, feedback, seed=7)
+    r3, o3, _ = run_episode(env, feedback, seed=8)
+    assert np.array_equal(r1, r2)
+    assert all(np.array_equal(a, b) for a, b in zip(o1, o2))
+    assert not np.array_equal(o1[0], o3[0])  # the initial error is drawn from the seed
+
+
+@pytest.mark.parametrize("vehicle,engine", [("active", "fast"), ("active", "reference"),
+                                            ("passive", "fast")])
+def test_the_episode_indices_equal_those_of_simulate_with_the_policy_as_controller(vehicle,
+                                                                                   engine):
+    def policy(x):
+        return feedback(x)[: env.action_space.shape[0]] if vehicle == "active" else np.tanh(
+            np.array([x[6] - 0.5 * x[0], x[7] - 0.5 * x[1] - 0.3 * x[2]]))
+
+    env = gym.make("trailersim/Tracking-v0", scenario=ts.Scenario.paper(vehicle=vehicle),
+                   duration=8.0, engine=engine)
+    rewards, _, info = run_episode(env, policy, seed=1)
+    u = env.unwrapped
+    assert u.engine == engine and rewards.size == 80
+    res = ts.simulate(u.scenario, controller=u.policy_controller(policy))
+    assert res.status == "ok" and res.engine == "reference"
+    ours = u.result()
+    np.testing.assert_allclose(ours.q, res.q, rtol=0, atol=1e-9)
+    expected = paper_indices(res)["iae"]
+    for key in ("ef", "er", "em"):
+        assert info["episode"]["iae"][key] == pytest.approx(expected[key], rel=1e-9)
+    assert info["episode"]["status"] == "ok" and info["episode"]["length"] == 80
+
+
+def test_torque_actions_run_as_a_torque_policy_through_simulate():
+    env = trailersim.gym.TrackingEnv(ts.Scenario.paper(duration=2.0), action="torque",
+                                     initial_noise=0.0)
+
+    def policy(x):
+        return np.array([0.2, 0.25, -0.1]) + 0.05 * np.tanh(x[:3])
+
+    _, _, info = run_episode(env, policy, seed=0)
+    res = ts.simulate(env.scenario, controller=env.policy_controller(policy))
+    np.testing.assert_allclose(env.result().q, res.q, rtol=0, atol=1e-12)
+    assert info["episode"]["iae"]["er"] == pytest.approx(paper_indices(res)["iae"]["er"],
+                                                         rel=1e-12)
+
+
+def test_an_environment_from_a_scenario_file_and_bad_options():
+    env = trailersim.gym.TrackingEnv(str(EXAMPLES / "paper.toml"), duration=1.0)
+    assert env.scenario.path == ts.Scenario.paper().path
+    with pytest.raises(ts.SettingsError, match="action = 'force' is invalid"):
+        trailersim.gym.TrackingEnv(action="force")
+    with pytest.raises(ts.SettingsError, match="action_period = 0.0015"):
+        trailersim.gym.TrackingEnv(action_period=0.0015)
+    with pytest.raises(ts.SettingsError, match="velocity_bounds"):
+        trailersim.gym.TrackingEnv(velocity_bounds=[1.0, -1.0, 1.0])
+    with pytest.raises(ts.SettingsError, match="engine = 'fast' needs"):
+        trailersim.gym.TrackingEnv(action="torque", engine="fast")
+
+
+def test_docking_goal_reward_is_the_vectorised_compute_reward():
+    env = gym.make("trailersim/Docking-v0", duration=2.0)
+    u = env.unwrapped
+    obs, _ = env.reset(seed=0)
+    path_end = u.scenario.path.evaluate(u.scenario.path.duration)[0]
+    # the goal is the trailer pose at the end of the lane change: K one hitch length behind P
+    assert obs["desired_goal"][:2] == pytest.approx(path_end - [u.scenario.params.d, 0.0],
+                                                    abs=1e-6)
+    goals, achieved, rewards, infos = [], [], [], []
+    for _ in range(5):
+        obs, r, term, trunc, info = env.step(np.array([0.5, 0.0, 0.0]))
+        achieved.append(obs["achieved_goal"])
+        goals.append(obs["desired_goal"])
+        rewards.append(r)
+        infos.append(info)
+    vec = u.compute_reward(np.array(achieved), np.array(goals), infos)
+    np.testing.assert_allclose(vec, rewards, rtol=1e-12)
+    assert u.compute_reward(goals[0], goals[0], {}) == 0.0
+    assert u.compute_reward(goals[0], goals[0], {"failed": True}) == -u.failure_penalty
+    assert u.is_success(goals[0], goals[0]) and not u.is_success(achieved[0], goals[0])
+
+
+def test_render_draws_the_bodies():
+    env = gym.make("trailersim/Tracking-v0", duration=1.0, render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    for _ in range(5):
+        env.step(np.zeros(3, dtype=np.float32))
+    img = env.render()
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+    assert img.shape == first.shape and not np.array_equal(img, first)  # the bodies moved
+    assert (img < 100).any(axis=2).mean() > 0.002  # dark pixels: outlines, wheels, text
+
+
+def test_a_short_cross_entropy_search_improves_the_return_over_random_actions():
+    """Smoke training: the cross-entropy method over a linear policy (numpy only, about 150
+    episodes of 5 s, 1-2 s): its return is better than half that of uniform random actions."""
+    sc = ts.Scenario.paper(duration=5.0, initial_error=(0.0, 0.0, 0.0, 0.0))
+    env = trailersim.gym.TrackingEnv(sc, initial_noise=0.0)
+    n_obs, n_act = env.observation_space.shape[0], env.action_space.shape[0]
+    rng = np.random.default_rng(0)
+
+    def episode_return(policy):
+        rewards, _, _ = run_episode(env, policy, seed=0)
+        return rewards.sum()
+
+    env.action_space.seed(0)
+    random_return = np.mean([episode_return(lambda x: env.action_space.sample())
+                             for _ in range(10)])
+    mean, std = np.zeros((n_act, n_obs + 1)), np.full((n_act, n_obs + 1), 0.3)
+    for _ in range(6):
+        pop = mean + std * rng.standard_normal((24, *mean.shape))
+        returns = np.array([episode_return(lambda x, W=W: np.tanh(W[:, :-1] @ x + W[:, -1]))
+                            for W in pop])
+        elite = pop[np.argsort(returns)[-5:]]
+        mean, std = elite.mean(axis=0), elite.std(axis=0) + 0.02
+    learned = episode_return(lambda x: np.tanh(mean[:, :-1] @ x + mean[:, -1]))
+    assert random_return < -2.0 and learned > 0.5 * random_return, (learned, random_return)
+
+
+def test_policy_controller_bad_input():
+    with pytest.raises(ts.SettingsError, match="policy = 3 is invalid"):
+        ts.PolicyController(3)
+    with pytest.raises(ts.SettingsError, match="output = 'force' is invalid"):
+        ts.PolicyController(lambda x: x, output="force")
+    pc = ts.PolicyController(lambda x: x[-3:], scale=[1.0, 0.0, 1.0])
+    with pytest.raises(ts.SettingsError, match="scale"):
+        pc.reset(ts.Scenario.paper(duration=1.0))
