@@ -226,23 +226,38 @@ class TrailerEnv(gym.Env):
         self.episode_return, self.steps = 0.0, 0
         self.actions: list[np.ndarray] = []
         if self.engine == "fast":
-            plant, model, s_ = rs.plant, rs.model, sc.smc
+            plant, model, s_, fl = rs.plant, rs.model, sc.smc, sc.faults
             m = plant.n_u
-            self._k = dict(
-                active=plant.kernel == 0, kp=np.asarray(plant._k, dtype=float),
-                km=np.asarray(model._k, dtype=float),
-                gains=np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain]),
-                ucdot=_UCDOT_MODES[s_.ucdot],
-                tau_lim3=np.concatenate([rs.tau_lim, np.full(3 - m, np.inf)]),
-                rate_lim3=np.concatenate([rs.rate_lim, np.full(3 - m, np.inf)]),
-                cs_ref=np.column_stack([np.cos(rs.q_ref[:, 2]), np.sin(rs.q_ref[:, 2])]),
-                integ=np.zeros(m), tau_prev=np.zeros(m), held=np.zeros(m),
-                UC=np.empty((rs.N, m)), UB=np.empty((rs.N, m)), SURF=np.empty((rs.N, m)))
+            self._held = np.zeros(m)
+            self._UC, self._SURF = np.empty((rs.N, m)), np.empty((rs.N, m))
+            Q, U, QE, TAU = st.records
+            # run_segment's arguments after (active, j0, j1): fixed over the episode
+            self._tail = (
+                rs.N - 1, rs.h, st.x, self._held, True, np.zeros(m), np.zeros(m),
+                np.asarray(plant._k, dtype=float), np.asarray(model._k, dtype=float),
+                np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain]),
+                _UCDOT_MODES[s_.ucdot], s_.known_disturbance, COS_MIN,
+                fl.torque_limit is not None, np.concatenate([rs.tau_lim, np.full(3 - m, np.inf)]),
+                fl.torque_rate_limit is not None,
+                np.concatenate([rs.rate_lim, np.full(3 - m, np.inf)]), fl.limits_known,
+                rs.delay, rs.NQ, rs.NU, rs.q_ref, self._cos_sin(rs.q_ref), rs.u_ref,
+                rs.udot_ref, rs.tau_d_all, Q, U, self._UC, np.empty((rs.N, m)), TAU,
+                self._SURF, QE, sc.divergence_bound)
+            self._active = plant.kernel == 0
         elif self.action_kind == "velocity":
             self._posture = _HeldCommand(self.action_period)
             self._cascade = Cascade(self._posture, SlidingModeTorque(sc.smc))
             self._cascade.reset(sc)
         return self._observation(0), {}
+
+    def _cos_sin(self, q_ref: np.ndarray) -> np.ndarray:
+        """``[cos φr, sin φr]`` of the reference (the kernel's input), kept while the reference
+        is the same array (the setup caches it across episodes)."""
+        cached = getattr(self, "_cs_cache", None)
+        if cached is None or cached[0] is not q_ref:
+            cached = self._cs_cache = (q_ref, np.column_stack([np.cos(q_ref[:, 2]),
+                                                               np.sin(q_ref[:, 2])]))
+        return cached[1]
 
     def _observation(self, j: int, recorded: np.ndarray | None = None):
         """The agent's observation at sample ``j`` (of the recorded state ``recorded`` after a
@@ -312,17 +327,11 @@ class TrailerEnv(gym.Env):
 
     def _advance_fast(self, j0: int, j1: int, final: bool, cmd: np.ndarray):
         """The same plant steps in the fast engine's kernel (held command, ``u̇c = 0``)."""
-        st, rs, k, sc = self._st, self._st.rs, self._k, self.scenario
-        fl = sc.faults
-        Q, U, QE, TAU = st.records
-        k["held"][:] = cmd
-        code, last = _kernels.run_segment(
-            k["active"], j0, j1 + (1 if final else 0), rs.N - 1, rs.h, st.x, k["held"], True,
-            k["integ"], k["tau_prev"], k["kp"], k["km"], k["gains"], k["ucdot"],
-            sc.smc.known_disturbance, COS_MIN, fl.torque_limit is not None, k["tau_lim3"],
-            fl.torque_rate_limit is not None, k["rate_lim3"], fl.limits_known, rs.delay, rs.NQ,
-            rs.NU, rs.q_ref, k["cs_ref"], rs.u_ref, rs.udot_ref, rs.tau_d_all, Q, U, k["UC"],
-            k["UB"], TAU, k["SURF"], QE, sc.divergence_bound)
+        st, rs, sc = self._st, self._st.rs, self.scenario
+        Q, TAU = st.records[0], st.records[3]
+        self._held[:] = cmd
+        code, last = _kernels.run_segment(self._active, j0, j1 + (1 if final else 0),
+                                          *self._tail)
         st.last = last
         st.tau = TAU[last].copy()
         if sc.jackknife_angle < math.pi:
@@ -345,7 +354,7 @@ class TrailerEnv(gym.Env):
         info = {}
         if self.engine == "fast" and self.action_kind == "velocity":
             n = st.last + 1
-            info = {"uc": self._k["UC"][:n], "surface": self._k["SURF"][:n]}
+            info = {"uc": self._UC[:n], "surface": self._SURF[:n]}
         message = "completed" if self.status == Status.OK else None
         return st.result(self.status, message, info, self.engine,
                          f"{type(self).__name__} policy ({self.action_kind})", 0.0)

@@ -15,12 +15,13 @@ import numpy as np
 from trailersim.control.policy import tracking_observation
 from trailersim.errors import SettingsError
 from trailersim.gym.core import TrailerEnv, load
-from trailersim.model import wrap_angle
 from trailersim.paths import LaneChange
 from trailersim.reference import ReferenceTrajectory
 from trailersim.sim.scenario import Scenario
 
 __all__ = ["TrackingEnv", "DockingEnv", "docking_scenario"]
+
+TWO_PI = 2.0 * math.pi
 
 
 class TrackingEnv(TrailerEnv):
@@ -56,21 +57,24 @@ class TrackingEnv(TrailerEnv):
 
     def errors(self, x: np.ndarray, j: int) -> np.ndarray:
         """World-frame errors of the true state at sample ``j``:
-        ``[ex1, ey1, eφ, ex2, ey2, eθ]`` [m, m, rad, m, m, rad] (metrics.error_signals)."""
+        ``[ex1, ey1, eφ, ex2, ey2, eθ]`` [m, m, rad, m, m, rad] (metrics.error_signals; the
+        angles wrapped to [−π, π])."""
         rs = self._st.rs
         q = x[: self._st.nq]
         k = self._st.plant.trailer_point(q)
-        return np.array([q[0] - rs.q_ref[j, 0], q[1] - rs.q_ref[j, 1],
-                         wrap_angle(q[2] - rs.q_ref[j, 2]), k[0] - rs.trailer_ref[j, 0],
-                         k[1] - rs.trailer_ref[j, 1], wrap_angle(q[3] - rs.q_ref[j, 3])])
+        qr = rs.q_ref[j]
+        kr = rs.trailer_ref[j]
+        return np.array([q[0] - qr[0], q[1] - qr[1], math.remainder(q[2] - qr[2], TWO_PI),
+                         k[0] - kr[0], k[1] - kr[1], math.remainder(q[3] - qr[3], TWO_PI)])
 
     def reward(self, x, j, command, obs) -> float:
-        e = np.abs(self.errors(x, j))
+        ex1, ey1, ephi, ex2, ey2, eth = self.errors(x, j)
         a = command / self.scale
         dt = self.action_period
-        return float(-dt * (100.0 * (e[0] + e[1] + e[3] + e[4]) + 10.0 * (e[2] + e[5])) / 100.0
-                     - self.effort_weight * dt * float(a @ a)
-                     - (self.failure_penalty if self.status_failed else 0.0))
+        return (-dt * (100.0 * (abs(ex1) + abs(ey1) + abs(ex2) + abs(ey2))
+                       + 10.0 * (abs(ephi) + abs(eth))) / 100.0
+                - self.effort_weight * dt * float(a @ a)
+                - (self.failure_penalty if self.status_failed else 0.0))
 
 
 def docking_scenario() -> Scenario:
