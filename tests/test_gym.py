@@ -198,3 +198,11 @@ def test_policy_controller_bad_input():
     pc = ts.PolicyController(lambda x: x[-3:], scale=[1.0, 0.0, 1.0])
     with pytest.raises(ts.SettingsError, match="scale"):
         pc.reset(ts.Scenario.paper(duration=1.0))
+
+
+def test_the_bench_case_steps_the_fast_engine_100_plant_steps_per_environment_step():
+    from trailersim.bench.suite import gym_steps
+
+    r = gym_steps(n_steps=300, repeats=1)
+    assert r["engine"] == "fast" and r["plant_steps_per_env_step"] == 100
+    assert r["cpu_s_median"] > 0 and 0 < r["s_median"] < 60

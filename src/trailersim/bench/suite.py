@@ -10,6 +10,10 @@ Measured on the machine it runs on, in one run:
 - the CLI's wall time, ``trailersim paper`` in a fresh process with figures: cold (an empty
   compilation cache: import, numba compilation, figures) and warm (cache filled);
 - batch throughput: closed-loop paper runs per second over a Monte Carlo batch on all cores;
+- the Gymnasium environment (``pip install 'trailersim[gym]'``): 10,000 steps of
+  ``trailersim/Tracking-v0`` made by ``gymnasium.make`` (its wrappers included) on the fast
+  engine — one step holds the action 0.1 s, 100 plant steps of 1 ms with the sliding-mode layer —
+  with seeded uniform random actions, resets (and their episode statistics) included;
 - the peers (``pip install '.[bench]'``): the same MPC in cvxpy and in do-mpc on the same 800 QPs,
   checked to give the same moves; the ratio peer ÷ ours is reported twice: ``ratio_isolated``,
   each controller timed alone over the 800 steps (ours included), and ``ratio_interleaved``,
@@ -43,6 +47,7 @@ TARGETS = {
     "ratio_isolated_cvxpy": 100.0,
     "ratio_isolated_do_mpc": 250.0,
     "ratio_interleaved_cvxpy": 40.0,
+    "gym_10k_steps_s": 2.0,
 }
 
 
@@ -125,6 +130,41 @@ def _study_throughput(n_runs: int, workers: int) -> dict:
     return out
 
 
+def gym_steps(n_steps: int = 10_000, repeats: int = 3) -> dict:
+    """Time of ``n_steps`` steps of ``trailersim/Tracking-v0`` (fast engine, plant at 1 ms,
+    action every 0.1 s), seeded random actions, resets included: wall and CPU time of the
+    process (the time it ran on its core: on a shared machine the wall time also counts the
+    time it waited for one), median and all repeats [s]."""
+    try:
+        import gymnasium
+
+        import trailersim.gym  # noqa: F401  (registers the environments)
+    except ImportError as exc:
+        return {"available": False, "reason": f"{exc} (pip install 'trailersim[gym]')"}
+    env = gymnasium.make("trailersim/Tracking-v0")
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(n_steps)]
+    env.reset(seed=0)
+    for a in actions[:200]:  # warm up: compilation cache, first episode
+        if any(env.step(a)[2:4]):
+            env.reset()
+    times, cpu, resets = [], [], 0
+    for r in range(repeats):
+        env.reset(seed=r)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+                resets += 1
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return {"s_median": float(np.median(times)), "s_all": [float(x) for x in times],
+            "cpu_s_median": float(np.median(cpu)), "cpu_s_all": [float(x) for x in cpu],
+            "n_steps": n_steps, "plant_steps_per_env_step": env.unwrapped.Ka,
+            "engine": env.unwrapped.engine, "resets_per_repeat": resets / repeats}
+
+
 def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
                    progress=print) -> dict:
     """Run the suite; returns the dict written by ``trailersim bench --json``.
@@ -185,6 +225,12 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
     out["batch_runs_per_s"] = st["processes"].get("runs_per_s")
     out["batch"] = {"runs": n_runs, "workers": workers}
 
+    progress("gym: 10,000 steps of trailersim/Tracking-v0 (fast engine) …")
+    out["gym"] = gym_steps(repeats=1 if quick else 3)
+    if "s_median" in out["gym"]:
+        out["gym_10k_steps_s"] = out["gym"]["cpu_s_median"]
+        out["gym_10k_steps_wall_s"] = out["gym"]["s_median"]
+
     if peers:
         progress("peers: cvxpy and do-mpc on the same QPs …")
         res = compare_peers(inputs, kind="active", max_steps=100 if quick else None)
@@ -242,6 +288,9 @@ def format_table(r: dict) -> str:
     dk = r.get("study_runs_per_s", {}).get("dask", {})
     if "runs_per_s" in dk:
         row(f"  same through Dask LocalCluster ({dk['workers']} workers)", dk["runs_per_s"], "")
+    row("gym: 10,000 Tracking-v0 steps, CPU time [s]", r.get("gym_10k_steps_s"), "",
+        TARGETS["gym_10k_steps_s"])
+    row("  same, wall time [s]", r.get("gym_10k_steps_wall_s"), "")
     peers = r.get("peers", {})
     row("ours on the peers' steps, alone [µs]", peers.get("ours_isolated_us_median"), "")
     row("  same, interleaved with the peers [µs]", peers.get("ours_interleaved_us_median"), "")
