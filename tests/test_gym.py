@@ -99,8 +99,19 @@ def test_the_episode_indices_equal_those_of_simulate_with_the_policy_as_controll
     np.testing.assert_allclose(ours.q, res.q, rtol=0, atol=1e-9)
     expected = paper_indices(res)["iae"]
     for key in ("ef", "er", "em"):
-        assert info["episode"]["iae"][key] == pytest.approx(expected[key], rel=1e-9)
-    assert info["episode"]["status"] == "ok" and info["episode"]["length"] == 80
+        assert info["statistics"]["iae"][key] == pytest.approx(expected[key], rel=1e-9)
+    assert info["statistics"]["status"] == "ok" and info["statistics"]["length"] == 80
+
+
+def test_the_statistics_live_beside_gymnasiums_episode_record():
+    env = gym.wrappers.RecordEpisodeStatistics(gym.make("trailersim/Tracking-v0", duration=0.5))
+    env.reset(seed=0)
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+        if term or trunc:
+            break
+    assert info["episode"]["l"] == info["statistics"]["length"] == 5
+    assert info["episode"]["r"] == pytest.approx(info["statistics"]["return"])
 
 
 def test_torque_actions_run_as_a_torque_policy_through_simulate():
@@ -113,7 +124,7 @@ def test_torque_actions_run_as_a_torque_policy_through_simulate():
     _, _, info = run_episode(env, policy, seed=0)
     res = ts.simulate(env.scenario, controller=env.policy_controller(policy))
     np.testing.assert_allclose(env.result().q, res.q, rtol=0, atol=1e-12)
-    assert info["episode"]["iae"]["er"] == pytest.approx(paper_indices(res)["iae"]["er"],
+    assert info["statistics"]["iae"]["er"] == pytest.approx(paper_indices(res)["iae"]["er"],
                                                          rel=1e-12)
 
 

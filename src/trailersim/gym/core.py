@@ -17,9 +17,10 @@ The plant is stepped by a :class:`~trailersim.sim.stepper.PlantStepper` (the gen
 plant step) and, for velocity actions on a vehicle with a compiled kernel, by the fast engine's
 kernel (``_kernels.run_segment`` in its held-command mode), which the tests hold to the generic
 loop. An episode is one run of the scenario: it ends at ``scenario.duration`` (``truncated``) or
-when the run fails — jackknifed, diverged, NaN (``terminated``). At its end ``info["episode"]``
-holds the paper's indices (eqs. 48–49, :func:`trailersim.metrics.compute_metrics`) of the run,
-the same numbers :func:`trailersim.simulate` gives for the same scenario and command sequence.
+when the run fails — jackknifed, diverged, NaN (``terminated``). At its end
+``info["statistics"]`` (beside gymnasium's ``RecordEpisodeStatistics`` key ``"episode"``) holds
+the paper's indices (eqs. 48–49, :func:`trailersim.metrics.paper_indices`) of the run, the same
+numbers :func:`trailersim.simulate` gives for the same scenario and command sequence.
 """
 
 from __future__ import annotations
@@ -306,7 +307,7 @@ class TrailerEnv(gym.Env):
         info = {"t": float(rs.t[j_end]), "status": self.status, "is_success": bool(success),
                 **self.step_info(x, j_end)}
         if self.done:
-            info["episode"] = self.episode_statistics()
+            info["statistics"] = self.episode_statistics()
         return obs, float(reward), bool(terminated), bool(truncated), info
 
     def _advance_loop(self, j0: int, j1: int, final: bool, cmd: np.ndarray):
