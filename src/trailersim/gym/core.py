@@ -110,7 +110,8 @@ class TrailerEnv(gym.Env):
         scenario's torque limit or 5 N m.
     failure_penalty : float
         Subtracted from the reward of the step at which the run fails (jackknifed, diverged,
-        NaN), so that ending early never pays.
+        NaN). That step also pays its own cost once for every step the episode had left (as if
+        the failing state were held to the end), so that ending early never pays.
     render_mode : {None, "rgb_array"}
     """
 
@@ -174,7 +175,8 @@ class TrailerEnv(gym.Env):
 
     def reward(self, x: np.ndarray, j: int, command: np.ndarray, obs) -> float:
         """The reward of reaching the true state ``x`` at sample ``j`` under ``command``, the
-        agent observing ``obs`` there (``self.status_failed``: the run failed in this step)."""
+        agent observing ``obs`` there (``self.status_failed``: the run failed in this step, with
+        ``self.remaining_steps`` steps left)."""
         raise NotImplementedError
 
     def success(self, x: np.ndarray, j: int, obs) -> bool:
@@ -224,6 +226,7 @@ class TrailerEnv(gym.Env):
         st = self._st = PlantStepper(sc)
         rs = st.rs
         self.j, self.status, self.done, self.status_failed = 0, Status.OK, False, False
+        self.remaining_steps = 0
         self.episode_return, self.steps = 0.0, 0
         self.actions: list[np.ndarray] = []
         if self.engine == "fast":
@@ -295,6 +298,8 @@ class TrailerEnv(gym.Env):
         else:
             j_end, x = j1, st.x
         self.status_failed = failed
+        #: the environment steps the episode still had after this one (0 unless it failed)
+        self.remaining_steps = -(-(rs.N - 1 - j1) // self.Ka) if failed else 0
         self.status = end if failed else Status.OK
         obs = self._observation(j_end, x if failed else None)
         reward = self.reward(x, j_end, cmd, obs)

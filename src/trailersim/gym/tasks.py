@@ -37,8 +37,10 @@ class TrackingEnv(TrailerEnv):
 
         r = −Δt [100 (|ex1| + |ey1| + |ex2| + |ey2|) + 10 (|eφ| + |eθ|)] / 100 − c Δt |a|²
 
-    so that without effort the return approximates ``−(ef + er) / 100`` of the run; minus
-    ``failure_penalty`` at a failure. Other parameters: :class:`~trailersim.gym.core.TrailerEnv`.
+    so that without effort the return approximates ``−(ef + er) / 100`` of the run. At a failure
+    the error term counts ``1 + remaining_steps`` times (the failing error held to the end) and
+    ``failure_penalty`` is subtracted. Other parameters:
+    :class:`~trailersim.gym.core.TrailerEnv`.
     """
 
     def __init__(self, scenario=None, *, effort_weight: float = 0.01, **kwargs) -> None:
@@ -71,10 +73,11 @@ class TrackingEnv(TrailerEnv):
         ex1, ey1, ephi, ex2, ey2, eth = self.errors(x, j)
         a = command / self.scale
         dt = self.action_period
-        return (-dt * (100.0 * (abs(ex1) + abs(ey1) + abs(ex2) + abs(ey2))
-                       + 10.0 * (abs(ephi) + abs(eth))) / 100.0
-                - self.effort_weight * dt * float(a @ a)
-                - (self.failure_penalty if self.status_failed else 0.0))
+        cost = dt * (100.0 * (abs(ex1) + abs(ey1) + abs(ex2) + abs(ey2))
+                     + 10.0 * (abs(ephi) + abs(eth))) / 100.0
+        if self.status_failed:
+            cost = cost * (1 + self.remaining_steps) + self.failure_penalty
+        return -cost - self.effort_weight * dt * float(a @ a)
 
 
 def docking_scenario() -> Scenario:
@@ -98,9 +101,9 @@ class DockingEnv(TrailerEnv):
     - ``desired_goal``: the same of the goal pose;
 
     and :meth:`compute_reward` ``(achieved_goal, desired_goal, info)``, vectorised, for hindsight
-    relabelling: ``−(|achieved − desired| · weights)^p`` (``p = 0.5``) minus ``failure_penalty``
-    where ``info["failed"]``. The episode ends as a success (``terminated``,
-    ``info["is_success"]``) when K is within ``goal_tolerance[0]`` [m] of the goal and the
+    relabelling: ``−(|achieved − desired| · weights)^p`` (``p = 0.5``); where ``info["failed"]``,
+    that counted ``1 + info["remaining_steps"]`` times and minus ``failure_penalty``. The
+    episode ends as a success (``terminated``, ``info["is_success"]``) when K is within ``goal_tolerance[0]`` [m] of the goal and the
     heading within ``goal_tolerance[1]`` [rad]; the reference's timing does not bind here (the
     divergence bound of the scenario is raised to ``divergence_bound``, 1000 m by default).
     Other parameters: :class:`~trailersim.gym.core.TrailerEnv`.
@@ -152,16 +155,19 @@ class DockingEnv(TrailerEnv):
                 "desired_goal": self.goal.astype(np.float32)}
 
     def compute_reward(self, achieved_goal, desired_goal, info):
-        """``−(|achieved − desired| · weights)^p − failure_penalty · failed``; any leading
-        shape (``info`` a dict, or one dict per goal pair)."""
+        """``−(|achieved − desired| · weights)^p``, and at a failure that times ``1 +
+        remaining_steps`` minus ``failure_penalty``; any leading shape (``info`` a dict, or one
+        dict per goal pair)."""
         d = np.abs(np.asarray(achieved_goal, dtype=float) - np.asarray(desired_goal, dtype=float))
         r = -np.power(d @ self.reward_weights, self.reward_power)
+        infos = [info] if isinstance(info, dict) else list(np.ravel(info))
+        failed = np.array([bool(i.get("failed", False)) for i in infos], dtype=float)
+        left = np.array([float(i.get("remaining_steps", 0)) for i in infos])
         if isinstance(info, dict):
-            failed = float(bool(info.get("failed", False)))
+            failed, left = failed[0], left[0]
         else:
-            failed = np.array([bool(i.get("failed", False)) for i in np.ravel(info)],
-                              dtype=float).reshape(np.shape(r))
-        return r - self.failure_penalty * failed
+            failed, left = failed.reshape(np.shape(r)), left.reshape(np.shape(r))
+        return r * (1.0 + failed * left) - self.failure_penalty * failed
 
     def is_success(self, achieved_goal, desired_goal) -> np.ndarray:
         """K within ``goal_tolerance[0]`` of the goal and the heading within
@@ -173,11 +179,11 @@ class DockingEnv(TrailerEnv):
         return (dist <= self.goal_tolerance[0]) & (dth <= self.goal_tolerance[1])
 
     def reward(self, x, j, command, obs) -> float:
-        info = {"failed": self.status_failed}
+        info = self.step_info(x, j)
         return float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
 
     def success(self, x, j, obs) -> bool:
         return bool(self.is_success(obs["achieved_goal"], obs["desired_goal"]))
 
     def step_info(self, x, j) -> dict:
-        return {"failed": self.status_failed}
+        return {"failed": self.status_failed, "remaining_steps": self.remaining_steps}
