@@ -103,9 +103,10 @@ class DockingEnv(TrailerEnv):
     and :meth:`compute_reward` ``(achieved_goal, desired_goal, info)``, vectorised, for hindsight
     relabelling: ``−(|achieved − desired| · weights)^p`` (``p = 0.5``); where ``info["failed"]``,
     that counted ``1 + info["remaining_steps"]`` times and minus ``failure_penalty``. The
-    episode ends as a success (``terminated``, ``info["is_success"]``) when K is within ``goal_tolerance[0]`` [m] of the goal and the
-    heading within ``goal_tolerance[1]`` [rad]; the reference's timing does not bind here (the
-    divergence bound of the scenario is raised to ``divergence_bound``, 1000 m by default).
+    episode ends as a success (``terminated``, ``info["is_success"]``) when K is within
+    ``goal_tolerance[0]`` [m] of the goal and the heading within ``goal_tolerance[1]`` [rad];
+    the reference's timing does not bind here (the divergence bound of the scenario is raised
+    to ``divergence_bound``, 1000 m by default).
     Other parameters: :class:`~trailersim.gym.core.TrailerEnv`.
     """
 
