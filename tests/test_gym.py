@@ -217,3 +217,23 @@ def test_the_bench_case_steps_the_fast_engine_100_plant_steps_per_environment_st
     r = gym_steps(n_steps=300, repeats=1)
     assert r["engine"] == "fast" and r["plant_steps_per_env_step"] == 100
     assert r["cpu_s_median"] > 0 and 0 < r["s_median"] < 60
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_a_jackknife_ends_the_episode_as_simulate_ends_the_run_and_costs_the_steps_left(engine):
+    env = trailersim.gym.TrackingEnv(ts.Scenario.paper(duration=10.0), engine=engine)
+
+    def spin(x):  # the hitch motor turned hard one way: the trailer folds
+        return np.array([0.5, 0.0, 1.0])
+
+    rewards, _, info = run_episode(env, spin, seed=0)
+    assert info["status"] == "jackknifed" and info["failed"]
+    assert info["remaining_steps"] == 100 - rewards.size > 0
+    assert rewards[-1] < -env.failure_penalty + (1 + info["remaining_steps"]) * rewards[-2]
+    res = ts.simulate(env.scenario, controller=env.policy_controller(spin))
+    assert res.status == "jackknifed"
+    ours = env.result()
+    assert ours.status == "jackknifed" and ours.t.size == res.t.size
+    np.testing.assert_allclose(ours.q, res.q, rtol=0, atol=1e-9)
+    assert info["statistics"]["iae"]["er"] == pytest.approx(paper_indices(res)["iae"]["er"],
+                                                             rel=1e-9)

@@ -184,7 +184,9 @@ class TrailerEnv(gym.Env):
         return False
 
     def step_info(self, x: np.ndarray, j: int) -> dict:
-        return {}
+        """What ``info`` holds besides ``t``, ``status``, ``is_success``: ``failed`` (the run
+        failed in this step) and ``remaining_steps`` (the steps it still had)."""
+        return {"failed": self.status_failed, "remaining_steps": self.remaining_steps}
 
     # ---------------------------------------------------------------- shared machinery
     @staticmethod

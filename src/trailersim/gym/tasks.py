@@ -185,6 +185,3 @@ class DockingEnv(TrailerEnv):
 
     def success(self, x, j, obs) -> bool:
         return bool(self.is_success(obs["achieved_goal"], obs["desired_goal"]))
-
-    def step_info(self, x, j) -> dict:
-        return {"failed": self.status_failed, "remaining_steps": self.remaining_steps}
