@@ -137,6 +137,17 @@ def test_an_environment_from_a_scenario_file_and_bad_options():
         trailersim.gym.TrackingEnv(action_period=0.0015)
     with pytest.raises(ts.SettingsError, match="velocity_bounds"):
         trailersim.gym.TrackingEnv(velocity_bounds=[1.0, -1.0, 1.0])
+    with pytest.raises(ts.SettingsError, match="initial_noise = 'wide' is invalid"):
+        trailersim.gym.TrackingEnv(initial_noise="wide")
+    with pytest.raises(ts.SettingsError, match="initial_noise"):
+        trailersim.gym.TrackingEnv(initial_noise=[0.1, 0.1])
+    with pytest.raises(ts.SettingsError, match="torque_bounds = 'big' is invalid"):
+        trailersim.gym.TrackingEnv(torque_bounds="big")
+    env.reset(seed=0)
+    with pytest.raises(ts.SettingsError, match=r"action = .* is invalid: give 3 finite"):
+        env.step(np.zeros(2))
+    with pytest.raises(ts.SettingsError, match=r"action = .* is invalid"):
+        env.step(np.array([0.0, np.nan, 0.0]))
     with pytest.raises(ts.SettingsError, match="engine = 'fast' needs"):
         trailersim.gym.TrackingEnv(action="torque", engine="fast")
 
@@ -206,9 +217,10 @@ def test_policy_controller_bad_input():
         ts.PolicyController(3)
     with pytest.raises(ts.SettingsError, match="output = 'force' is invalid"):
         ts.PolicyController(lambda x: x, output="force")
-    pc = ts.PolicyController(lambda x: x[-3:], scale=[1.0, 0.0, 1.0])
-    with pytest.raises(ts.SettingsError, match="scale"):
-        pc.reset(ts.Scenario.paper(duration=1.0))
+    for scale in ([1.0, 0.0, 1.0], [1.0, 2.0], "one"):
+        pc = ts.PolicyController(lambda x: x[-3:], scale=scale)
+        with pytest.raises(ts.SettingsError, match="scale = .* is invalid: give 3 finite"):
+            pc.reset(ts.Scenario.paper(duration=1.0))
 
 
 def test_the_bench_case_steps_the_fast_engine_100_plant_steps_per_environment_step():

@@ -106,8 +106,10 @@ class PolicyController:
     def _vector(name: str, value, n: int) -> np.ndarray:
         if value is None:
             return np.ones(n)
-        v = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy() if np.ndim(value) < 2 \
-            else np.full(n, np.nan)
+        try:
+            v = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+        except (TypeError, ValueError):  # not numbers, or not one or n of them
+            v = np.full(n, np.nan)
         if not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise SettingsError(f"PolicyController {name} = {value!r} is invalid: give {n} "
                                 "finite numbers > 0 (one per channel)")

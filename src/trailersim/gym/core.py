@@ -134,12 +134,15 @@ class TrailerEnv(gym.Env):
                                 "'rgb_array'")
         model = base.model
         h = base.plant_step
-        ratio = action_period / h if isinstance(action_period, (int, float)) else math.nan
+        ratio = action_period / h if isinstance(action_period, (int, float)) and not isinstance(
+            action_period, bool) else math.nan
         if not (math.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
             raise SettingsError(f"action_period = {action_period!r} s is invalid: give a positive "
                                 f"multiple of the plant step {h:g} s")
-        noise = np.broadcast_to(np.asarray(initial_noise, dtype=float), (model.n_q,)) if np.ndim(
-            initial_noise) <= 1 else np.full(model.n_q, np.nan)
+        try:
+            noise = np.broadcast_to(np.asarray(initial_noise, dtype=float), (model.n_q,)).copy()
+        except (TypeError, ValueError):  # not numbers, or not one or n_q of them
+            noise = np.full(model.n_q, np.nan)
         if not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise SettingsError(f"initial_noise = {initial_noise!r} is invalid: give one or "
                                 f"{model.n_q} finite numbers >= 0 ([m, m, rad, rad])")
@@ -203,7 +206,10 @@ class TrailerEnv(gym.Env):
     def _bounds(name: str, value, n: int, default: np.ndarray) -> np.ndarray:
         if value is None:
             return np.asarray(default, dtype=float)
-        v = np.asarray(value, dtype=float)
+        try:
+            v = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            v = np.full(n + 1, np.nan)
         if v.shape != (n,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise SettingsError(f"{name} = {value!r} is invalid: give {n} finite numbers > 0 "
                                 "(the command of action 1, one per channel)")
@@ -283,12 +289,20 @@ class TrailerEnv(gym.Env):
         if self._st is None or self.done:
             raise RuntimeError("step() called before reset() or after the episode ended: call "
                                "reset() first")
-        cmd = command_from_action(action, self.scale)
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            a = None
+        if a is None or a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
+            n = self.action_space.shape[0]
+            raise SettingsError(f"action = {action!r} is invalid: give {n} finite numbers in "
+                                "[-1, 1]")
+        cmd = command_from_action(a, self.scale)
         st, rs = self._st, self._st.rs
         j0 = self.j
         j1 = min(j0 + self.Ka, rs.N - 1)
         final = j1 == rs.N - 1
-        self.actions.append(np.asarray(action, dtype=np.float64).copy())
+        self.actions.append(a.copy())
         end = self._advance_fast(j0, j1, final, cmd) if self.engine == "fast" else (
             self._advance_loop(j0, j1, final, cmd))
         self.j = j1
