@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
-pytest.importorskip("commonroad")
+if os.environ.get("CI", "").strip().lower() not in ("true", "1", "yes"):  # in the test extra
+    pytest.importorskip("commonroad")
 
 from trailersim.cli import main  # noqa: E402
 from trailersim.commonroad_export import read_commonroad, sample_run  # noqa: E402

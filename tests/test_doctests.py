@@ -4,15 +4,20 @@ from __future__ import annotations
 
 import doctest
 import importlib
+import importlib.util
 import pkgutil
 
 import pytest
 
 import trailersim
 
+#: trailersim.gym needs its extra (gymnasium); tests/test_gym.py fails without it in CI
+_NO_GYM = importlib.util.find_spec("gymnasium") is None
+
 MODULES = sorted(
     m.name for m in pkgutil.walk_packages(trailersim.__path__, "trailersim.")
     if not m.name.startswith("trailersim.bench.")  # the peers import optional packages
+    and not (_NO_GYM and m.name.startswith("trailersim.gym"))
 )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,7 +15,10 @@ import pytest
 import trailersim as ts
 from trailersim.metrics import paper_indices
 
-gym = pytest.importorskip("gymnasium")
+if os.environ.get("CI", "").strip().lower() in ("true", "1", "yes"):  # the test extra has it
+    import gymnasium as gym
+else:
+    gym = pytest.importorskip("gymnasium")
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import trailersim.gym  # noqa: E402  (registers the environments)
