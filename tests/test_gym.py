@@ -43,8 +43,9 @@ def run_episode(env, policy, seed):
             return np.array(rewards), observations, info
 
 
-def test_importing_trailersim_does_not_import_gymnasium():
-    code = "import sys, trailersim; assert 'gymnasium' not in sys.modules, 'imported'"
+def test_importing_trailersim_and_its_cli_imports_neither_gymnasium_nor_commonroad():
+    code = ("import sys, trailersim, trailersim.cli; "
+            "bad = {'gymnasium', 'commonroad'} & set(sys.modules); assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
