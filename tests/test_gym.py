@@ -254,3 +254,18 @@ def test_a_jackknife_ends_the_episode_as_simulate_ends_the_run_and_costs_the_ste
     np.testing.assert_allclose(ours.q, res.q, rtol=0, atol=1e-9)
     assert info["statistics"]["iae"]["er"] == pytest.approx(paper_indices(res)["iae"]["er"],
                                                              rel=1e-9)
+
+
+def test_reaching_the_docking_goal_ends_the_episode_as_a_success():
+    # a goal 2.5 cm ahead of the start (the straight line's reference at the run's end, 0.5 s)
+    sc = ts.Scenario.paper(path=ts.paths.StraightLine(speed=0.05), duration=0.5,
+                           initial_error=(0.0, 0.0, 0.0, 0.0))
+    env = trailersim.gym.DockingEnv(sc, initial_noise=0.0)
+    obs, _ = env.reset(seed=0)
+    gap = obs["achieved_goal"][:2] - obs["desired_goal"][:2]
+    assert np.hypot(*gap) == pytest.approx(0.025, abs=1e-6)
+    obs, reward, terminated, truncated, info = env.step(np.zeros(3, dtype=np.float32))
+    assert terminated and not truncated and info["is_success"] and info["status"] == "ok"
+    assert info["statistics"]["length"] == 1
+    assert reward == pytest.approx(env.compute_reward(obs["achieved_goal"],
+                                                      obs["desired_goal"], info))
