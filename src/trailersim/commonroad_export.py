@@ -16,7 +16,7 @@ site, read back by commonroad-io's own reader with the same numbers (to the last
   the run's continuous angles, not wrapped;
 - the states are sampled at ``rate`` Hz (the scenario's ``dt = 1 / rate``), interpolated
   linearly in the folder's time series (every 10th plant step, 100 Hz);
-- the site's obstacles (docs/swept_path.md §5) are static obstacles with polygon shapes of their
+- the site's obstacles (docs/swept_path.md §3) are static obstacles with polygon shapes of their
   outer boundary (walls ``building``, keep-out zones ``constructionZone``, racks ``unknown``);
 - the scenario id is ``ZAM_Trailersim-1`` (``ZAM``: CommonRoad's country code of artificial
   scenarios); the file's ``source`` attribute names the vehicles and their obstacle ids.
