@@ -32,7 +32,8 @@ import numpy as np
 
 from trailersim.model import wrap_angle
 
-__all__ = ["compute_metrics", "cart_metrics", "path_offsets", "ERROR_KEYS", "index_weights"]
+__all__ = ["compute_metrics", "cart_metrics", "paper_indices", "path_offsets", "ERROR_KEYS",
+           "index_weights"]
 
 ERROR_KEYS = ("x1", "y1", "phi", "x2", "y2", "theta", "v", "w1", "w2")
 
@@ -108,6 +109,18 @@ def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray) -> list[dict]:
             "hitch_error_max_rad": float(np.max(np.abs(eh[late]))),
         })
     return out
+
+
+def paper_indices(result, e: dict | None = None) -> dict[str, dict[str, float]]:
+    """The paper's indices of a run (eqs. 48–49) both ways: ``{"signed_area": {...}, "iae":
+    {...}}``, each with the areas of every error of :data:`ERROR_KEYS` and ``ef``, ``er``,
+    ``em``. ``e``: the run's :func:`error_signals`, if already computed. The cheap part of
+    :func:`compute_metrics` (the Gymnasium environments report it at every episode's end)."""
+    t = result.t
+    e = error_signals(result) if e is None else e
+    signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
+    iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
+    return {"signed_area": _indices(signed), "iae": _indices(iae)}
 
 
 def path_offsets(path_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -191,8 +204,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
     """
     t = result.t
     e = error_signals(result)
-    signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
-    iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
+    indices = paper_indices(result, e)
     info = result.info
     # a run no longer than the transient has no "after the transient": the measures that
     # skip it are taken over the whole run instead, and the result says so (not the last
@@ -212,8 +224,8 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         "status": result.status,
         "duration_s": float(t[-1]),
         "transient_s": float(transient),
-        "signed_area": _indices(signed),
-        "iae": _indices(iae),
+        "signed_area": indices["signed_area"],
+        "iae": indices["iae"],
         "rms": {k: float(np.sqrt(np.mean(e[k] ** 2))) for k in ERROR_KEYS},
         "max_abs": {k: float(np.max(np.abs(e[k]))) for k in ERROR_KEYS},
         "final_window_rms": {k: float(np.sqrt(np.mean(e[k][fw] ** 2))) for k in ERROR_KEYS},

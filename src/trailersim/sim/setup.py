@@ -67,6 +67,11 @@ class RunSetup:
     tau_lim: np.ndarray
     rate_lim: np.ndarray
 
+    @property
+    def trailer_ref(self) -> np.ndarray:
+        """(N, 2) the last cart's K_r, as ``plant.trailer_point`` (the paper's K for one)."""
+        return self.trailer_refs[:, -1]
+
     def jackknife_index(self, sc, Q: np.ndarray, lo: int, hi: int) -> int:
         """The first sample j in ``[lo, hi)`` whose hitch angle |φ − θ| (wrapped to (−π, π])
         exceeds ``sc.jackknife_angle``, or −1 (always −1 when the limit is π: disabled)."""
