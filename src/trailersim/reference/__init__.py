@@ -10,8 +10,8 @@ Modules: :mod:`~trailersim.reference.trajectory` (:class:`ReferenceTrajectory`, 
 validation and the angle branches), :mod:`~trailersim.reference.planners` (the formulas of
 both planners and the exact planner's solver) and :mod:`~trailersim.reference.cusps` (the paper
 planner through a cusp, where the gear flips and P stops; docs/reversing.md) and
-:mod:`~trailersim.reference.train` (a train's reference, every cart; docs/trains.md). Every public name
-is importable from ``trailersim.reference``.
+:mod:`~trailersim.reference.train` (a train's reference, every cart; docs/trains.md). Every
+public name is importable from ``trailersim.reference``.
 
 References
 ----------
