@@ -388,3 +388,56 @@ def test_docking_route_with_stops_at_both_ends_and_a_cusp():
     assert abs(np.degrees(res.q[-1, 3] - goal_theta)) <= 1.0
     passive = ts.simulate(sc.replace(vehicle="passive"))
     assert passive.status == "jackknifed" and "jackknife_angle" in passive.message
+
+
+# -- the passive vehicle through cusps: K's foot on the path --------------------------------------
+
+
+def test_path_foot_keeps_to_the_run_being_driven():
+    """K's foot is the nearest point of the run (stretch between stops) being driven: where the
+    docking route's reverse leg runs back over its forward one it lies on the reverse leg, and
+    behind the start at rest (P' = 0 to fourth order there) it is the start."""
+    from trailersim.control.reversing import PathFoot
+    from trailersim.files import load_scenario
+
+    ref = load_scenario(EXAMPLES / "route_docking.toml").make_reference()
+    path, stops = ref.path, ref.cusp_times
+    np.testing.assert_allclose(stops, [0.0, 34.375, 66.473968], atol=1e-6)
+    assert PathFoot(ref, window=1.2).project(np.array([-0.4, 0.05]), 1.0) == 0.0
+    K = np.array([4.5, 0.01])
+    s = PathFoot(ref, window=1.2).project(K, 40.0)  # 4.5 m is passed at 7.8 s and at 44.06 s
+    D = path.evaluate(s)
+    assert s == pytest.approx(44.0625, abs=1e-6) and path.direction(s) == -1.0
+    assert abs((K - D[0]) @ D[1]) < 1e-12  # the exact foot (Newton's step)
+    # K_r all along: the foot is the nearest point of the run being driven (brute force)
+    foot = PathFoot(ref, window=1.2)
+    t = np.arange(0.0, ref.duration, 0.25)
+    r = ref.at(t)
+    dense_t = np.linspace(0.0, ref.duration, 200_001)
+    dense = path.evaluate(dense_t)[:, 0]
+    run_of = np.searchsorted(stops, dense_t, side="right")
+    for ti, k in zip(t, np.column_stack([r.x2, r.y2]), strict=True):
+        s = foot.project(k, ti)
+        run = int(np.searchsorted(stops, ti, side="right"))
+        assert path.direction(s) == path.direction(ti)
+        in_run = (run_of == run) | (dense_t == stops[run - 1])
+        nearest = np.hypot(*(dense[in_run] - k).T).min()
+        found = np.hypot(*(path.evaluate(s)[0] - k))
+        assert nearest - 5e-5 <= found <= nearest + 1e-9  # the samples are 66 µm apart
+
+
+def test_hitch_cascade_docks_the_passive_vehicle():
+    """Issue 12: the passive vehicle with its reversing controller docks (the route's reverse leg
+    runs back over its forward one; before K's foot kept to the run being driven it diverged at
+    56.7 s, the foot stuck at the start where P' = 0)."""
+    from trailersim.files import load_scenario
+
+    sc = load_scenario(EXAMPLES / "route_docking.toml").replace(vehicle="passive")
+    res = ts.simulate(sc, controller=ts.HitchCascade())
+    assert res.status == "ok"
+    info = res.info
+    np.testing.assert_array_equal(sc.path.direction(np.maximum(info["foot_time"], 0.0)),
+                                  sc.path.direction(info["t_hitch"]))
+    assert np.hypot(*(res.trailer[-1] - res.trailer_ref[-1])) < 0.005  # measured 0.58 mm
+    assert abs(np.degrees(res.q[-1, 3] - res.q_ref[-1, 3])) < 0.5  # measured 0.066°
+    assert np.abs(res.model.hitch_angle(res.q)).max() < math.radians(35)  # measured 27.0°

@@ -11,7 +11,8 @@ differential-drive tractor, whose yaw rate ``w1`` is an input:
    The trailer axle K moves along θ at ``v2 = v cos β`` like a unicycle; a passive trailer on
    the path has the path's heading at K (not the chord angle θr of the same-path reference,
    which a passive hitch cannot hold, docs/model.md §11.5). So K is projected on the path of P,
-   ``P(s_K)`` with ``(K − P(s_K)) · P'(s_K) = 0``, whose heading ``θp`` (the tangent, + π where
+   ``P(s_K)`` with ``(K − P(s_K)) · P'(s_K) = 0`` (:class:`PathFoot`: in the run between
+   cusps being driven, within 3 d of arc length of P), whose heading ``θp`` (the tangent, + π where
    the path is in reverse gear) and curvature as the vehicle sees it, ``c = w1/v`` (the signed
    curvature times the gear at s_K), give the lateral error ``e_y`` and the heading error
    ``e_θ = θ − θp``. Per metre ``ℓ`` travelled by K (``σ = sign v2``)::
@@ -58,7 +59,7 @@ from trailersim.control.base import Observation
 from trailersim.errors import SettingsError
 from trailersim.model import wrap_angle
 
-__all__ = ["HitchCascade", "HitchCascadeSettings"]
+__all__ = ["HitchCascade", "HitchCascadeSettings", "PathFoot"]
 
 _COS_BETA_MIN = 0.3  # the division v = v2 / cos β is kept finite
 
@@ -132,9 +133,10 @@ class HitchCascade:
     Notes
     -----
     ``output = "velocity"`` (``[v, w1]``), ``rate = settings.rate``. :meth:`info` records, per
-    call, ``t_hitch``, ``hitch_desired`` (β_des [rad]) and ``trailer_error`` (``[e_x, e_y, e_θ]``
-    [m, m, rad]). For a vehicle whose trailer is steered (the active one) it refuses in
-    ``reset``: there θ is an input and the paper's MPC drives it (docs/reversing.md).
+    call, ``t_hitch``, ``hitch_desired`` (β_des [rad]), ``trailer_error`` (``[e_x, e_y, e_θ]``
+    [m, m, rad]) and ``foot_time`` (the path time s_K of K's foot [s]). For a vehicle whose
+    trailer is steered (the active one) it refuses in ``reset``: there θ is an input and the
+    paper's MPC drives it (docs/reversing.md).
 
     References
     ----------
@@ -167,27 +169,8 @@ class HitchCascade:
         self.d = float(scenario.params.d)
         s = self.settings
         self._gains = {sg: trailer_lq_gain(sg, s.q_lateral, s.q_heading) for sg in (-1.0, 1.0)}
-        self._rec: list[tuple[float, float, float, float, float]] = []
-        self._s_K: float | None = None  # the path time of K's projection, followed step by step
-
-    def _project(self, path, K: np.ndarray, t: float, v: float) -> np.ndarray:
-        """``path.evaluate(s_K)`` at the projection of K on the path (Newton from the previous
-        one; the first time, the nearest of a coarse sampling within 3 d of arc length)."""
-        if self._s_K is None:
-            span = 3.0 * self.d / max(abs(v), 1e-6)
-            grid = t + np.linspace(-span, span, 121)
-            P = np.asarray(path.evaluate(grid), dtype=float)[:, 0]
-            self._s_K = float(grid[int(np.argmin(np.sum((P - K) ** 2, axis=1)))])
-        s_K = self._s_K
-        for _ in range(3):
-            D = np.asarray(path.evaluate(s_K), dtype=float)
-            r = K - D[0]
-            g = r @ D[1]
-            gp = r @ D[2] - D[1] @ D[1]
-            if gp < 0:  # a minimum of the distance: Newton's step
-                s_K -= g / gp
-        self._s_K = s_K
-        return np.asarray(path.evaluate(s_K), dtype=float)
+        self._rec: list[tuple[float, float, float, float, float, float]] = []
+        self._foot: PathFoot | None = None  # built at the first step, from the reference
 
     def step(self, obs: Observation) -> np.ndarray:
         s, d = self.settings, self.d
@@ -196,21 +179,25 @@ class HitchCascade:
         x2, y2 = x - d * math.cos(theta), y - d * math.sin(theta)
         ct, st = math.cos(r.theta), math.sin(r.theta)
         ex = ct * (x2 - r.x2) + st * (y2 - r.y2)  # along θr, from the time reference K_r
-        # K projected on the path of P: the path's heading θp and curvature κ there
-        D = self._project(obs.reference.path, np.array([x2, y2]), obs.t, float(r.v))
+        # K projected on the path of P (in the run being driven, near P and the last foot):
+        # the path's heading θp and curvature κ there
+        if self._foot is None:
+            self._foot = PathFoot(obs.reference, window=3.0 * d)
+        s_K = self._foot.project(np.array([x2, y2]), obs.t)
+        path = obs.reference.path
+        D = np.asarray(path.evaluate(s_K), dtype=float)
         (px, py), (p1x, p1y), (p2x, p2y) = D[0], D[1], D[2]
         speed2 = p1x * p1x + p1y * p1y
-        # the gear at K's projection (not the vehicle's: on a route that comes back along itself
-        # through a cusp, the nearest point may be on the other leg): heading and curvature as
-        # the vehicle sees them there, c = w1 / v, the same on either leg
-        direction = getattr(obs.reference.path, "direction", None)
-        gear = 1.0 if direction is None else float(np.asarray(direction(self._s_K)))
-        heading = getattr(obs.reference.path, "heading", None)
-        curvature = getattr(obs.reference.path, "curvature", None)
+        # the gear at K's foot (that of the run being driven): heading and curvature as the
+        # vehicle sees them there, c = w1 / v
+        direction = getattr(path, "direction", None)
+        gear = 1.0 if direction is None else float(np.asarray(direction(s_K)))
+        heading = getattr(path, "heading", None)
+        curvature = getattr(path, "curvature", None)
         if callable(heading) and callable(curvature):  # the path's geometry (a Route's): also
             # where P stops, at a cusp or an end, and its time derivatives vanish
-            c = gear * float(np.asarray(curvature(self._s_K)))
-            theta_p = float(np.asarray(heading(self._s_K)))
+            c = gear * float(np.asarray(curvature(s_K)))
+            theta_p = float(np.asarray(heading(s_K)))
         else:
             c = gear * (p1x * p2y - p1y * p2x) / speed2**1.5
             theta_p = math.atan2(p1y, p1x) + (math.pi if gear < 0 else 0.0)
@@ -234,9 +221,105 @@ class HitchCascade:
         a = -(v / d) * math.cos(beta_des)
         k_beta = a + math.sqrt(a * a + s.q_hitch)
         w1 = (v / d) * math.sin(beta_des) - k_beta * wrap_angle(beta - beta_des)
-        self._rec.append((obs.t, beta_des, ex, ey, eth))
+        self._rec.append((obs.t, beta_des, ex, ey, eth, s_K))
         return np.array([v, w1])
 
     def info(self) -> dict:
-        rec = np.array(self._rec) if self._rec else np.empty((0, 5))
-        return {"t_hitch": rec[:, 0], "hitch_desired": rec[:, 1], "trailer_error": rec[:, 2:]}
+        rec = np.array(self._rec) if self._rec else np.empty((0, 6))
+        return {"t_hitch": rec[:, 0], "hitch_desired": rec[:, 1], "trailer_error": rec[:, 2:5],
+                "foot_time": rec[:, 5]}
+
+
+class PathFoot:
+    """The foot of a point K on the path of P: the path time ``s_K`` of the nearest point.
+
+    Searched on a polyline of the path (vertices at most ``spacing`` apart, the path's time grid
+    with the cusps inserted) and polished by one Newton step on ``(K − P(s)) · P'(s) = 0`` where
+    that step stays on the segment found, restricted to
+
+    - **the run being driven at t**: the stretch between the two cusps (or stopped ends,
+      ``reference.cusp_times``) around t, where the gear is that of t. A route that comes back
+      along itself passes its points once per run, and an end at rest has P' = 0 (to fourth
+      order on a route): there a search in time alone cannot tell the legs apart or move at all;
+    - **a window of arc length** ``window`` on either side of P(t) and of the previous foot.
+
+    Beyond the ends of the run (K behind a start, ahead of an end) the foot is the run's end
+    point: K is measured against the line tangent there.
+
+    Parameters
+    ----------
+    reference : ReferenceTrajectory
+        Its ``path``, ``duration`` [s] and ``cusp_times`` [s].
+    window : float
+        Half width of the arc-length window [m] (HitchCascade: 3 d).
+    spacing : float
+        Largest vertex spacing of the polyline [m] (default 2 mm: the polyline is within
+        κ spacing² / 8 of the path, 5e-7 m at κ = 1 /m).
+    """
+
+    #: Most vertices of the polyline (the spacing grows beyond).
+    MAX_VERTICES = 400_000
+
+    def __init__(self, reference, window: float, spacing: float = 2e-3) -> None:
+        self.path = reference.path
+        self.window = float(window)
+        self.cusps = np.asarray(reference.cusp_times, dtype=float)
+        T = float(reference.duration)
+        probe = np.linspace(0.0, T, 2001)
+        v_max = float(np.max(np.hypot(*self._evaluate(probe)[:, 1].T)))
+        v_max = max(v_max, 1e-9)
+        pad = [self._pad(0.0, -1.0, v_max), self._pad(T, 1.0, v_max)]
+        t0, t1 = -pad[0], T + pad[1]
+        dt = min(0.01, spacing / v_max)
+        dt = max(dt, (t1 - t0) / self.MAX_VERTICES)
+        t = np.linspace(t0, t1, int(math.ceil((t1 - t0) / dt)) + 1)
+        self.t = np.unique(np.concatenate([t, self.cusps]))
+        self.p = self._evaluate(self.t)[:, 0]
+        self.S = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.p, axis=0).T))])
+        self._S_prev: float | None = None
+
+    def _evaluate(self, t) -> np.ndarray:
+        return np.asarray(self.path.evaluate(np.asarray(t, dtype=float)), dtype=float)
+
+    def _pad(self, end: float, side: float, v_max: float) -> float:
+        """Time [s] beyond ``end`` over which P runs at least ``window`` of arc length (at most
+        2**10 times the time at the top speed)."""
+        tau = self.window / v_max
+        for _ in range(10):
+            p = self._evaluate(end + side * np.linspace(0.0, tau, 201))[:, 0]
+            if np.sum(np.hypot(*np.diff(p, axis=0).T)) >= self.window:
+                break
+            tau *= 2.0
+        return tau
+
+    def project(self, K: np.ndarray, t: float) -> float:
+        """The path time ``s_K`` of K's foot at time ``t`` [s]."""
+        t_, S = self.t, self.S
+        run = int(np.searchsorted(self.cusps, t, side="right"))
+        a = self.cusps[run - 1] if run > 0 else -np.inf
+        b = self.cusps[run] if run < self.cusps.size else np.inf
+        lo_run = int(np.searchsorted(t_, a, side="left"))
+        hi_run = int(np.searchsorted(t_, b, side="right")) - 1
+        S_P = float(np.interp(t, t_, S))
+        S_lo = min(S_P, self._S_prev if self._S_prev is not None else S_P) - self.window
+        S_hi = max(S_P, self._S_prev if self._S_prev is not None else S_P) + self.window
+        lo = max(lo_run, int(np.searchsorted(S, S_lo, side="left")) - 1, 0)
+        hi = min(hi_run, int(np.searchsorted(S, S_hi, side="right")), t_.size - 1)
+        if hi <= lo:  # the window is narrower than one segment of the run
+            lo, hi = max(min(lo, hi_run - 1), 0), max(min(lo, hi_run - 1), 0) + 1
+        A, B = self.p[lo:hi], self.p[lo + 1: hi + 1]
+        AB = B - A
+        lam = np.einsum("ij,ij->i", K - A, AB) / np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-300)
+        lam = np.clip(lam, 0.0, 1.0)
+        dist2 = np.sum((A + lam[:, None] * AB - K) ** 2, axis=1)
+        k = int(np.argmin(dist2))
+        ta, tb = t_[lo + k], t_[lo + k + 1]
+        s_K = float(ta + lam[k] * (tb - ta))
+        D = self._evaluate(s_K)
+        r = K - D[0]
+        g, gp = r @ D[1], r @ D[2] - D[1] @ D[1]
+        if gp < 0 and ta <= s_K - g / gp <= tb:  # Newton's step towards the exact foot
+            s_K -= g / gp
+        self._S_prev = float(S[lo + k] + lam[k] * (S[lo + k + 1] - S[lo + k]))
+        return s_K
+

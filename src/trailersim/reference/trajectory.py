@@ -243,6 +243,14 @@ class ReferenceTrajectory:
         return self._duration
 
     @property
+    def cusp_times(self) -> np.ndarray:
+        """Times [s] at which P stops and the gear changes (a copy, sorted): the cusps where
+        ``path.direction`` flips, and the ends of ``[0, duration]`` where P is at rest (planned
+        as cusps, docs/reversing.md); empty for a path driven in one gear without stops. Between
+        two of them the vehicle drives one stretch (a run) in one gear."""
+        return self._cusps.copy()
+
+    @property
     def t_grid(self) -> np.ndarray:
         """The construction grid [s] (a copy)."""
         return self._t.copy()
