@@ -441,3 +441,27 @@ def test_hitch_cascade_docks_the_passive_vehicle():
     assert np.hypot(*(res.trailer[-1] - res.trailer_ref[-1])) < 0.005  # measured 0.58 mm
     assert abs(np.degrees(res.q[-1, 3] - res.q_ref[-1, 3])) < 0.5  # measured 0.066°
     assert np.abs(res.model.hitch_angle(res.q)).max() < math.radians(35)  # measured 27.0°
+
+
+def test_three_point_turn_turns_the_active_vehicle_round_in_a_narrow_road():
+    """examples/three_point_turn.toml: forwards, stop, reverse, stop, forwards; P stays within a
+    band of 1.3 m (a U-turn at min_radius 0.8 m needs 1.6 m), the heading turns by pi, and the
+    active vehicle ends near the goal; the passive vehicle under the paper's controller
+    jackknifes."""
+    from trailersim.files import load_scenario
+
+    sc = load_scenario(EXAMPLES / "three_point_turn.toml")
+    path = sc.path
+    np.testing.assert_array_equal(path.direction([5.0, 25.0, 50.0]), [1.0, -1.0, 1.0])
+    assert path.stop_times.size == 4  # start, two cusps, end
+    y = path.position(np.linspace(0.0, path.duration, 20_001))[:, 1]
+    assert y.min() >= -1e-12 and y.max() <= 1.3 + 1e-12 < 2 * path.min_radius
+    assert path.heading(path.duration) - path.heading(0.0) == pytest.approx(math.pi, abs=1e-9)
+    res = ts.simulate(sc)
+    assert res.status == "ok"
+    k_err = np.hypot(*(res.trailer[-1] - res.trailer_ref[-1]))
+    assert k_err < 0.03  # measured 2.39 cm, lateral: eq. 47's disturbance at 30-40 s
+    assert abs(np.degrees(res.q[-1, 3] - res.q_ref[-1, 3])) < 1.0  # measured 5e-5°
+    calm = ts.simulate(sc.replace(disturbance=NoDisturbance()))
+    assert np.hypot(*(calm.trailer[-1] - calm.trailer_ref[-1])) < 1e-4  # measured 0.01 mm
+    assert ts.simulate(sc.replace(vehicle="passive")).status == "jackknifed"
