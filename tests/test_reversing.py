@@ -461,7 +461,7 @@ def test_three_point_turn_turns_the_active_vehicle_round_in_a_narrow_road():
     assert res.status == "ok"
     k_err = np.hypot(*(res.trailer[-1] - res.trailer_ref[-1]))
     assert k_err < 0.03  # measured 2.39 cm, lateral: eq. 47's disturbance at 30-40 s
-    assert abs(np.degrees(res.q[-1, 3] - res.q_ref[-1, 3])) < 1.0  # measured 5e-5°
+    assert abs(np.degrees(res.q[-1, 3] - res.q_ref[-1, 3])) < 1.0  # measured 4e-9°
     calm = ts.simulate(sc.replace(disturbance=NoDisturbance()))
     assert np.hypot(*(calm.trailer[-1] - calm.trailer_ref[-1])) < 1e-4  # measured 0.01 mm
     assert ts.simulate(sc.replace(vehicle="passive")).status == "jackknifed"
