@@ -203,8 +203,6 @@ def test_cusps_the_planners_cannot_take_are_refused_in_one_line():
     with pytest.raises(PathError, match=r"direction flips at t=40 .* while P moves") as err:
         ReferenceTrajectory(Flip(), D)
     assert "\n" not in str(err.value)
-    with pytest.raises(PathError, match=r"exact planner does not plan through cusps"):
-        ReferenceTrajectory(ArcShuttle(), D, planner="exact")
 
     class Bend(Lotus):  # P(t) = (tau^2, tau^3) / 100, tau = t - 1: the curvature jumps
         def evaluate(self, t):
@@ -239,6 +237,85 @@ def test_cusps_the_planners_cannot_take_are_refused_in_one_line():
 
     with pytest.raises(PathError, match=r"direction\(t\) must return \+1.0 or -1.0"):
         ReferenceTrajectory(Zero(radius=1.0, speed=0.1), D)
+
+
+def test_the_exact_planner_plans_through_a_cusp_where_the_path_retraces_itself():
+    """K_r at the chord d behind the vehicle's heading: the earlier-time search before the cusp,
+    the later-time one after; on the shuttle (the arc driven back along itself) both give the
+    same point, K_r stays on the arc with the same-path hitch angle, and the rates are those of
+    the angles."""
+    p = ArcShuttle()
+    ref = ReferenceTrajectory(p, ts.VehicleParams.paper(), planner="exact")
+    t = np.concatenate([np.linspace(0.0, p.duration, 1001), p.cusp + np.linspace(-0.3, 0.3, 601)])
+    r = ref.at(t)
+    assert np.all(np.isfinite(np.array(r)))
+    np.testing.assert_allclose(np.hypot(r.x2, r.y2), 1.0, atol=1e-12)  # on the arc
+    np.testing.assert_allclose(np.hypot(r.x - r.x2, r.y - r.y2), 0.4, atol=1e-12)
+    np.testing.assert_allclose(r.phi - r.theta, math.asin(0.4 / 2.0), atol=1e-9)  # 4e-10
+    away = np.abs(t - p.cusp) > 1e-9
+    np.testing.assert_array_equal(np.sign(r.v[away]), np.where(t[away] < p.cusp, 1.0, -1.0))
+    h = 1e-5
+    rp, rm = ref.at(t + h), ref.at(t - h)
+    for angle, rate, tol in (("phi", "w1", 1e-7), ("theta", "w2", 1e-9), ("v", "v_dot", 1e-9),
+                             ("w1", "w1_dot", 1e-9), ("w2", "w2_dot", 1e-9)):
+        fd = (getattr(rp, angle) - getattr(rm, angle)) / (2 * h)
+        np.testing.assert_allclose(fd, getattr(r, rate), atol=tol, err_msg=angle)
+    one = ref.at(p.cusp + 0.004)  # a scalar call agrees with the vector one
+    assert one.x2 == ref.at(np.array([p.cusp + 0.004])).x2[0]
+
+
+def test_the_exact_planner_through_a_route_cusp():
+    """A docking route that keeps moving at its ends (stop_at_ends = false): the forward leg runs
+    1.25 m straight into the cusp, more than d, so the route retraces itself there. K_r lies on
+    the run it is searched in, the chord is d, and the rates match the angles (v_r's excepted
+    in the cusp's window: there v_r and v_dot_r are interpolated apart, 2 % of v_dot_r's top,
+    either planner); the active vehicle follows it."""
+    from trailersim.metrics import path_offsets
+
+    route = ts.paths.Route([[0, 0], [4, 0], [2, 0], [2, -2]], speed=0.2, min_radius=0.6,
+                           transition_length=0.3, directions=["forward", "reverse", "reverse"],
+                           stop_at_ends=False)
+    (tc,) = route.stop_times
+    ref = ReferenceTrajectory(route, ts.VehicleParams.paper(), planner="exact")
+    t = np.linspace(0.0, route.duration, 4001)
+    r = ref.at(t)
+    K = np.column_stack([r.x2, r.y2])
+    np.testing.assert_allclose(np.hypot(r.x - r.x2, r.y - r.y2), 0.4, atol=1e-12)
+    for run in (t < tc, t >= tc):  # forwards K_r is behind P in time, reversing ahead of it
+        span = np.linspace(-10.0, tc, 200_001) if run[0] else np.linspace(tc, t[-1] + 10, 200_001)
+        assert np.abs(path_offsets(route.position(span), K[run])).max() < 1e-6
+    assert np.degrees(np.abs(r.phi - r.theta)).max() < 20.0  # measured 19.47° (the corner)
+    h = 1e-4
+    rp, rm = ref.at(t + h), ref.at(t - h)
+    for angle, rate in (("phi", "w1"), ("theta", "w2"), ("w1", "w1_dot"), ("w2", "w2_dot")):
+        fd = (getattr(rp, angle) - getattr(rm, angle)) / (2 * h)
+        np.testing.assert_allclose(fd, getattr(r, rate), atol=1e-7, err_msg=angle)
+    res = ts.simulate(ts.Scenario.paper(path=route, duration=route.duration, planner="exact",
+                                        initial_error=(0.0, 0.0, 0.0, 0.0)))
+    assert res.status == "ok"
+    assert np.hypot(*(res.trailer[-1] - res.trailer_ref[-1])) < 0.02  # measured 1.74 cm
+
+
+def test_the_exact_planner_refuses_cusps_it_cannot_plan_in_one_line():
+    from trailersim.files import load_scenario
+    from trailersim.reference.cusps import check_exact_side
+
+    params = ts.VehicleParams.paper()
+    dock = load_scenario(EXAMPLES / "route_docking.toml").path
+    with pytest.raises(PathError, match=r"at rest at its start t=0 s .* stop_at_ends = false"):
+        ReferenceTrajectory(dock, params, planner="exact")
+    turn = dataclasses.replace(load_scenario(EXAMPLES / "three_point_turn.toml").path,
+                               stop_at_ends=False)  # 0.198 m of straight into cusp 1, < d
+    with pytest.raises(PathError, match=r"cusp at t=16.87.* differ by 0.0096 m") as err:
+        ReferenceTrajectory(turn, params, planner="exact")
+    assert "\n" not in str(err.value)
+    back = ts.paths.Route([[0, 0], [3, 0], [1, 0], [4, 0]], speed=0.2, min_radius=0.6,
+                          directions=["forward", "reverse", "forward"], stop_at_ends=False)
+    with pytest.raises(PathError, match=r"jumps along the path"):  # reverse into a far end
+        ReferenceTrajectory(back, params, planner="exact")
+    D0 = np.zeros((1, 5, 2))
+    with pytest.raises(PathError, match=r"in front of the vehicle \(hitch angle 180 deg\)"):
+        check_exact_side(np.zeros(1), D0, np.array([math.pi]), np.array([0.0]))
 
 
 def test_active_vehicle_drives_through_a_cusp_in_both_engines_alike():

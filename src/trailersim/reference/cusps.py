@@ -16,6 +16,13 @@ where the derivative is planned too (``phi_r`` with ``w1_r``, the hitch angle wi
 ``w1_r - w2_r``, ...), linearly otherwise; positions are the path's own. It requires ``c``
 continuous through the cusp (eq. 14's hitch angle would jump otherwise): a route that reverses
 back along the curve it came on has that by construction.
+
+The exact planner (:func:`exact_through_cusps`) puts K_r at the chord d behind the vehicle's
+heading: the latest earlier time with ``|P(t) - P(s*)| = d`` in forward runs, the earliest later
+one in reverse runs. Its trailer part (the chord angle, ``s*'``, ``w2_r`` and its rate) has no
+0/0 at a stop; only the tractor part is interpolated through the window. It requires the path to
+retrace itself within d of every cusp (both searches then give the same K_r at the cusp) and to
+keep moving at its ends; otherwise PathError in one line.
 """
 
 from __future__ import annotations
@@ -29,6 +36,8 @@ from trailersim.reference.planners import (
     _fmt_where,
     _paper_trailer,
     _paper_z,
+    _solve_grid,
+    _solve_grid_ahead,
     _Tractor,
     _tractor,
     _Trailer,
@@ -155,14 +164,16 @@ def patch(path: object, d: float, tt: np.ndarray, tr: _Tractor, z: np.ndarray,
     """``(tr, z, trailer)`` with their values inside ``(t_c - delta, t_c + delta)`` of every cusp
     interpolated between the anchors (see the module docstring): cubic Hermite for the
     quantities whose derivative is planned too (so that, e.g., d phi_r / dt = w1_r holds there to
-    the interpolation's order), linear for the rest."""
+    the interpolation's order), linear for the rest. ``z`` and ``trailer`` None (the exact
+    planner): the tractor part only."""
     near = [(float(tc), np.flatnonzero(np.abs(tt - tc) < delta)) for tc in cusps]
     near = [(tc, idx) for tc, idx in near if idx.size]
     if not near:
         return tr, z, trailer
     trf = {k: np.array(v, dtype=float) for k, v in tr._asdict().items()}
-    tlf = {k: np.array(v, dtype=float) for k, v in trailer._asdict().items() if v is not None}
-    z = np.array(z, dtype=float)
+    tlf = {} if trailer is None else {k: np.array(v, dtype=float)
+                                      for k, v in trailer._asdict().items() if v is not None}
+    z = None if z is None else np.array(z, dtype=float)
     h = 2.0 * delta
     for tc, idx in near:
         _, tra, za, tla = _anchors(path, d, tc, delta)
@@ -181,6 +192,8 @@ def patch(path: object, d: float, tt: np.ndarray, tr: _Tractor, z: np.ndarray,
         for name in set(trf) - done:
             a0, a1 = getattr(tra, name)
             trf[name][idx] = a0 + x * (a1 - a0)
+        if trailer is None:  # the exact planner: the tractor part only
+            continue
         # eq. 14's hitch arcsin z, whose rate is w1_r - w2_r, and w2_r with its rate
         g0, g1 = tla.hitch_or_theta
         q0, q1 = tra.w1 - tla.w2
@@ -190,6 +203,8 @@ def patch(path: object, d: float, tt: np.ndarray, tr: _Tractor, z: np.ndarray,
         tlf["w2"][idx] = _hermite(x, h, w0, r0, w1_, r1)
         tlf["w2_dot"][idx] = r0 + x * (r1 - r0)
         z[idx] = za[0] + x * (za[1] - za[0])
+    if trailer is None:
+        return _Tractor(**trf), None, None
     return _Tractor(**trf), z, _Trailer(**{**trailer._asdict(), **tlf})
 
 
@@ -254,3 +269,95 @@ def stopped_ends(path: object, T: float, D: np.ndarray, v_max: float) -> tuple[f
 def window(path: object, tc: float, v_max: float) -> float:
     """The half width of the window planned by interpolation at the cusp at ``tc``."""
     return _window(path, tc, _ANCHOR_SPEED * v_max)
+
+
+# -- the exact planner through cusps ---------------------------------------------------------------
+
+_MAX_CUSP_MISMATCH = 1e-6  # [d] the two searches must find the same K_r at a cusp
+
+
+def exact_through_cusps(path: object, evaluate_checked, d: float, t: np.ndarray, D: np.ndarray,
+                        dt: float, cusps: np.ndarray, v_max: float):
+    """The exact planner's s* on the grid of a path with cusps: K_r = P(s*) at the chord d
+    **behind the vehicle's heading**, i.e. the latest earlier time with |P(t) − P(s*)| = d in
+    forward runs and the earliest later time in reverse runs, each run (stretch between two
+    cusps) searched apart. At a cusp both searches must give the same point, which they do where
+    the path retraces itself within d of it (a route's cusp between two collinear legs, the
+    forward leg into it at least d long); PathError in one line where they differ.
+
+    Returns ``(s, path.evaluate(s), runs)``: ``runs`` the run of each grid node.
+    """
+    for end in (t[0], t[-1]):
+        if np.any(cusps == end):
+            D_end = evaluate_checked(np.array([end]), "at an end at rest")
+            raise PathError(
+                f"exact planner: the path is at rest at its {'start' if end == t[0] else 'end'} "
+                f"{_fmt_where(float(end), D_end[0, 0])}, so it does not extend d = {d:g} m "
+                "behind the vehicle there (the trailer point would be in front of it); use "
+                "planner='paper', or a path that keeps moving at its ends (a Route with "
+                "stop_at_ends = false)")
+    runs = np.searchsorted(cusps, t, side="right")
+    signs = directions(path, t)
+    floor = _ANCHOR_SPEED * v_max  # the look-back's node spacing where P stops among the nodes
+    s, Ds = np.empty(t.size), np.empty(D.shape)
+    for r in np.unique(runs):
+        idx = np.flatnonzero(runs == r)
+        if signs[idx[0]] > 0:
+            s[idx], Ds[idx] = _solve_grid(path, evaluate_checked, d, t[idx], D[idx],
+                                          _tractor(D[idx]), dt, floor)
+        else:
+            s[idx], Ds[idx] = _solve_grid_ahead(path, evaluate_checked, d, t[idx], dt, floor)
+    for tc in cusps:
+        if not t[0] < tc < t[-1]:
+            continue  # an end at rest: only one side is driven
+        one = np.array([float(tc)])
+        Dc = evaluate_checked(one, "at a cusp")
+        _, behind = _solve_grid(path, evaluate_checked, d, one, Dc, _tractor(Dc), dt, floor)
+        _, ahead = _solve_grid_ahead(path, evaluate_checked, d, one, dt, floor)
+        gap = float(np.hypot(*(behind[0, 0] - ahead[0, 0])))
+        if not gap <= _MAX_CUSP_MISMATCH * d:
+            raise PathError(
+                f"exact planner: at the cusp at {_fmt_where(float(tc), Dc[0, 0])} the trailer "
+                f"point at the chord d = {d:g} m before the stop, {_xy(behind[0, 0])}, and after "
+                f"it, {_xy(ahead[0, 0])}, differ by {gap:.3g} m: the path must retrace itself "
+                "within d of a cusp (K_r would jump); use planner='paper'")
+    return s, Ds, runs
+
+
+def _xy(p: np.ndarray) -> str:
+    return f"({p[0]:.6g}, {p[1]:.6g}) m"
+
+
+def check_exact_side(t: np.ndarray, D: np.ndarray, phi: np.ndarray, theta: np.ndarray) -> None:
+    """PathError where the exact planner's K_r is not behind the vehicle's heading,
+    |φr − θr| ≥ π/2: at an end at rest, or at a cusp where the route turns back at its far end,
+    the path does not reach d behind the vehicle and the chord finds a point in front of it."""
+    hitch = np.abs((phi - theta + math.pi) % (2.0 * math.pi) - math.pi)
+    bad = np.flatnonzero(~(hitch < 0.5 * math.pi))
+    if bad.size:
+        i = int(bad[0])
+        raise PathError(
+            f"exact planner: at {_fmt_where(float(t[i]), D[i, 0])} the trailer point on the "
+            f"path at the chord d would be in front of the vehicle (hitch angle "
+            f"{math.degrees(hitch[i]):.4g} deg): the path does not extend d behind the vehicle "
+            "there (an end at rest, or a cusp at the route's far end); use planner='paper'")
+
+
+def exact_guess(t: np.ndarray, s: np.ndarray, s_dot: np.ndarray, runs: np.ndarray,
+                cusps: np.ndarray, tt: np.ndarray) -> np.ndarray:
+    """The starting guess of s* at times ``tt`` through cusps: the cubic Hermite interpolant of
+    the grid's s* and ds*/dt between two nodes of the run of ``tt``, or the linear extension
+    from the one node of that run where the interval straddles a cusp (s* jumps there)."""
+    run = np.searchsorted(cusps, tt, side="right")
+    j = np.clip(np.searchsorted(t, tt, side="right") - 1, 0, t.size - 2)
+    h = t[j + 1] - t[j]
+    x = np.clip((tt - t[j]) / h, 0.0, 1.0)
+    x2, x3 = x * x, x * x * x
+    herm = ((2 * x3 - 3 * x2 + 1) * s[j] + (x3 - 2 * x2 + x) * h * s_dot[j]
+            + (-2 * x3 + 3 * x2) * s[j + 1] + (x3 - x2) * h * s_dot[j + 1])
+    left = s[j] + s_dot[j] * (tt - t[j])
+    right = s[j + 1] + s_dot[j + 1] * (tt - t[j + 1])
+    same_left, same_right = runs[j] == run, runs[j + 1] == run
+    guess = np.where(same_left & same_right, herm, np.where(same_left, left, right))
+    guess = np.where(tt < t[0], s[0] + s_dot[0] * (tt - t[0]), guess)
+    return np.where(tt > t[-1], s[-1] + s_dot[-1] * (tt - t[-1]), guess)

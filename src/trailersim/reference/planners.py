@@ -214,18 +214,21 @@ def _solve_grid(
     D: np.ndarray,
     tr: _Tractor,
     dt: float,
+    v_floor: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """s* on the grid: march back node by node to bracket, then safeguarded Newton.
 
     ``evaluate_checked(t, where)`` evaluates the path with its output validated (shape,
-    finiteness), ``where`` naming the times in the error message.
+    finiteness), ``where`` naming the times in the error message. ``v_floor`` [m/s] bounds the
+    speed that sets the spacing of the look-back's nodes from below (where P stops at a cusp
+    among the nodes, its speed there is 0).
     """
     lookback = _LOOKBACK * d
     # Extend the grid before t = 0 until it covers `lookback` of arc length.
     back_t: list[np.ndarray] = []
     back_D: list[np.ndarray] = []
     covered, t_end = 0.0, float(t[0])
-    v_min = float(np.min(np.abs(tr.v)))
+    v_min = max(float(np.min(np.abs(tr.v))), v_floor)
     n_back = 0
     for _ in range(64):
         step = v_min * dt  # [m] arc length per node, at the slowest
@@ -330,6 +333,7 @@ def _solve_grid_ahead(
     d: float,
     t: np.ndarray,
     dt: float,
+    v_floor: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """s* on the grid in reverse gear: the earliest *later* time with ``|P(t) - P(s*)| = d``
     (the trailer leads along the motion), by the look-back search of :func:`_solve_grid` on the
@@ -342,7 +346,7 @@ def _solve_grid_ahead(
         return evaluate_checked(-tt, where) * _TimeMirror._SIGNS
 
     Dm = checked(tm, "on [0, duration]")
-    sm, _ = _solve_grid(mirror, checked, d, tm, Dm, _tractor(Dm), dt)
+    sm, _ = _solve_grid(mirror, checked, d, tm, Dm, _tractor(Dm), dt, v_floor)
     s = -sm[::-1]
     return s, np.asarray(path.evaluate(s), dtype=float)
 
@@ -373,23 +377,28 @@ def _raise_no_s(
 
 def _check_exact(
     t: np.ndarray, D: np.ndarray, s: np.ndarray, ex: _Exact, dt: float, d: float,
-    sign: float = 1.0,
+    sign: float | np.ndarray = 1.0, runs: np.ndarray | None = None,
 ) -> None:
     """PathError where the exact planner's K_r is not transversal or jumps along the path
-    (``sign = -1``: reverse gear, K_r ahead of P along the motion, ``Delta . P'(s*) < 0``)."""
-    bad = np.flatnonzero(~(sign * ex.transversality >= _MIN_TRANSVERSALITY))
+    (``sign = -1``: reverse gear, K_r ahead of P along the motion, ``Delta . P'(s*) < 0``; an
+    array: the gear per node). ``runs``: the run (stretch between cusps) of each node; s*
+    may jump between two runs (docs/reversing.md)."""
+    trans = sign * ex.transversality
+    bad = np.flatnonzero(~(trans >= _MIN_TRANSVERSALITY))
     if bad.size:
         i = int(bad[0])
         raise PathError(
             f"exact planner: at {_fmt_where(t[i], D[i, 0])} the chord from K_r = "
             f"({ex.x2[i]:.6g}, {ex.y2[i]:.6g}) m to P_r is (nearly) perpendicular to the "
-            f"path at K_r (cos = {sign * ex.transversality[i]:.3g}): the trailer point would "
+            f"path at K_r (cos = {trans[i]:.3g}): the trailer point would "
             "jump; "
             "use planner='paper', a smaller d or a path that does not come back within d "
             "of itself"
         )
     predicted = 0.5 * (ex.s_dot[1:] + ex.s_dot[:-1]) * dt
     jump = np.flatnonzero(np.abs(np.diff(s) - predicted) > 0.1 * (dt + np.abs(predicted)))
+    if runs is not None:
+        jump = jump[runs[jump] == runs[jump + 1]]
     if jump.size:
         i = int(jump[0])
         raise PathError(
@@ -409,6 +418,7 @@ def _solve_at(
     s_dot_grid: np.ndarray,
     tt: np.ndarray,
     P0: np.ndarray,
+    guess: np.ndarray | None = None,
 ) -> np.ndarray:
     """s* at arbitrary times: grid-interpolated guess, then Newton steps.
 
@@ -416,9 +426,12 @@ def _solve_at(
     at a 0.01 s grid) inside ``[0, duration]``, its linear extension outside. Each element
     stops after its own first Newton step below ``_NEWTON_STEP_TOL`` (its error is then
     ~C step^2, C ~ v / 2d, i.e. rounding); the sequence of an element does not depend on the
-    others, so a scalar and a vector call agree exactly.
+    others, so a scalar and a vector call agree exactly. ``guess`` replaces the interpolated
+    guess (through cusps, where s* jumps between two grid nodes: ``cusps.exact_guess``).
     """
     d2 = d**2
+    if guess is not None:
+        return _newton_at(path, d2, np.array(guess, dtype=float), P0)
     t, sg, sd = t_grid, s_grid, s_dot_grid
     j = np.clip(np.searchsorted(t, tt, side="right") - 1, 0, t.size - 2)
     h = t[j + 1] - t[j]
@@ -432,6 +445,11 @@ def _solve_at(
     )
     s = np.where(tt < t[0], sg[0] + sd[0] * (tt - t[0]), s)
     s = np.where(tt > t[-1], sg[-1] + sd[-1] * (tt - t[-1]), s)
+    return _newton_at(path, d2, s, P0)
+
+
+def _newton_at(path: object, d2: float, s: np.ndarray, P0: np.ndarray) -> np.ndarray:
+    """Newton's steps on ``|P0 - P(s)|^2 = d^2`` from ``s`` (in place), element by element."""
     todo = np.arange(s.size)
     for _ in range(_NEWTON_MAX_AT):
         Ds = np.asarray(path.evaluate(s[todo]), dtype=float)

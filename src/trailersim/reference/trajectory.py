@@ -285,6 +285,16 @@ class ReferenceTrajectory:
                     w2 = trailer.w2
                     s_grid = None
                     ex = None
+                elif self._cusps.size:  # K_r behind the heading, run by run
+                    v_max = float(np.max(np.hypot(D[:, 1, 0], D[:, 1, 1])))
+                    s_grid, Ds, self._runs = _cusps.exact_through_cusps(
+                        self._path, self._evaluate_checked, d, t, D, dt, self._cusps, v_max)
+                    with np.errstate(all="ignore"):
+                        ex = _exact_trailer(D, Ds)
+                    _check_exact(t, D, s_grid, ex, dt, d, _cusps.directions(self._path, t),
+                                 self._runs)
+                    _cusps.check_exact_side(t, D, tr.phi_wrapped, ex.theta_wrapped)
+                    w2 = ex.w2
                 else:
                     if self._sign is None:
                         s_grid, Ds = _solve_grid(self._path, self._evaluate_checked, d, t, D, tr,
@@ -374,12 +384,6 @@ class ReferenceTrajectory:
         if not self._cusps.size:
             self._sign = -1.0 if signs[0] < 0 else None
             return
-        if self._planner == "exact":
-            i = int(np.searchsorted(t, self._cusps[0]))
-            raise PathError(
-                f"the path changes direction (a cusp) at {_fmt_where(t[i], D[i, 0])}: the "
-                "exact planner does not plan through cusps (its K_r would jump from behind P to "
-                "ahead of it); use planner='paper', or simulate each part as its own run")
         _cusps.check_continuity(self._path, self._d, self._cusps, self._delta)
 
     def _near_cusp(self, tt: np.ndarray) -> np.ndarray:
@@ -395,6 +399,9 @@ class ReferenceTrajectory:
             sign = self._sign
         tr = _tractor(D, sign)
         if self._planner != "paper":
+            if self._cusps.size:  # the tractor part through the cusps' windows
+                tr, _, _ = _cusps.patch(self._path, self._d, tt, tr, None, None, self._cusps,
+                                        self._delta)
             return tr, None, None
         z, trailer = _paper_z(tr, self._d), _paper_trailer(tr, self._d)
         if self._cusps.size:
@@ -497,7 +504,10 @@ class ReferenceTrajectory:
                 x2 = D[:, 0, 0] - self._d * np.cos(theta)  # eq. 12
                 y2 = D[:, 0, 1] - self._d * np.sin(theta)
             else:
-                s = _solve_at(self._path, self._d, self._t, self._s, self._s_dot, tt, D[:, 0])
+                guess = None if not self._cusps.size else _cusps.exact_guess(
+                    self._t, self._s, self._s_dot, self._runs, self._cusps, tt)
+                s = _solve_at(self._path, self._d, self._t, self._s, self._s_dot, tt, D[:, 0],
+                              guess)
                 Ds = np.asarray(self._path.evaluate(s), dtype=float)
                 ex = _exact_trailer(D, Ds)
                 res = np.abs(np.sqrt(_dot(D[:, 0] - Ds[:, 0], D[:, 0] - Ds[:, 0])) - self._d)
