@@ -141,8 +141,9 @@ class ReferenceTrajectory:
         If the path cannot be followed on ``[0, duration]``: output not finite or of the wrong
         shape, speed v_r vanishing (other than at a cusp), turning radius not above d/2 (paper
         planner), no s* or a non-transversal / jumping s* (exact planner), no duration known, a
-        direction that is not +-1, flips while P moves, or flips under the exact planner or
-        with a jump of eq. 14's hitch angle. The message says what, where (t, x, y) and how to
+        direction that is not +-1, flips while P moves, or flips with a jump of eq. 14's hitch
+        angle; under the exact planner, a cusp where the path does not retrace itself within d,
+        or an end at rest (docs/reversing.md). The message says what, where (t, x, y) and how to
         fix it.
     trailersim.errors.ParameterError
         If ``params.d`` is missing or not a finite number > 0.
