@@ -203,8 +203,6 @@ def test_cusps_the_planners_cannot_take_are_refused_in_one_line():
     with pytest.raises(PathError, match=r"direction flips at t=40 .* while P moves") as err:
         ReferenceTrajectory(Flip(), D)
     assert "\n" not in str(err.value)
-    with pytest.raises(PathError, match=r"exact planner does not plan through cusps"):
-        ReferenceTrajectory(ArcShuttle(), D, planner="exact")
 
     class Bend(Lotus):  # P(t) = (tau^2, tau^3) / 100, tau = t - 1: the curvature jumps
         def evaluate(self, t):
@@ -239,6 +237,85 @@ def test_cusps_the_planners_cannot_take_are_refused_in_one_line():
 
     with pytest.raises(PathError, match=r"direction\(t\) must return \+1.0 or -1.0"):
         ReferenceTrajectory(Zero(radius=1.0, speed=0.1), D)
+
+
+def test_the_exact_planner_plans_through_a_cusp_where_the_path_retraces_itself():
+    """K_r at the chord d behind the vehicle's heading: the earlier-time search before the cusp,
+    the later-time one after; on the shuttle (the arc driven back along itself) both give the
+    same point, K_r stays on the arc with the same-path hitch angle, and the rates are those of
+    the angles."""
+    p = ArcShuttle()
+    ref = ReferenceTrajectory(p, ts.VehicleParams.paper(), planner="exact")
+    t = np.concatenate([np.linspace(0.0, p.duration, 1001), p.cusp + np.linspace(-0.3, 0.3, 601)])
+    r = ref.at(t)
+    assert np.all(np.isfinite(np.array(r)))
+    np.testing.assert_allclose(np.hypot(r.x2, r.y2), 1.0, atol=1e-12)  # on the arc
+    np.testing.assert_allclose(np.hypot(r.x - r.x2, r.y - r.y2), 0.4, atol=1e-12)
+    np.testing.assert_allclose(r.phi - r.theta, math.asin(0.4 / 2.0), atol=1e-9)  # 4e-10
+    away = np.abs(t - p.cusp) > 1e-9
+    np.testing.assert_array_equal(np.sign(r.v[away]), np.where(t[away] < p.cusp, 1.0, -1.0))
+    h = 1e-5
+    rp, rm = ref.at(t + h), ref.at(t - h)
+    for angle, rate, tol in (("phi", "w1", 1e-7), ("theta", "w2", 1e-9), ("v", "v_dot", 1e-9),
+                             ("w1", "w1_dot", 1e-9), ("w2", "w2_dot", 1e-9)):
+        fd = (getattr(rp, angle) - getattr(rm, angle)) / (2 * h)
+        np.testing.assert_allclose(fd, getattr(r, rate), atol=tol, err_msg=angle)
+    one = ref.at(p.cusp + 0.004)  # a scalar call agrees with the vector one
+    assert one.x2 == ref.at(np.array([p.cusp + 0.004])).x2[0]
+
+
+def test_the_exact_planner_through_a_route_cusp():
+    """A docking route that keeps moving at its ends (stop_at_ends = false): the forward leg runs
+    1.25 m straight into the cusp, more than d, so the route retraces itself there. K_r lies on
+    the run it is searched in, the chord is d, and the rates match the angles (v_r's excepted
+    in the cusp's window: there v_r and v_dot_r are interpolated apart, 2 % of v_dot_r's top,
+    either planner); the active vehicle follows it."""
+    from trailersim.metrics import path_offsets
+
+    route = ts.paths.Route([[0, 0], [4, 0], [2, 0], [2, -2]], speed=0.2, min_radius=0.6,
+                           transition_length=0.3, directions=["forward", "reverse", "reverse"],
+                           stop_at_ends=False)
+    (tc,) = route.stop_times
+    ref = ReferenceTrajectory(route, ts.VehicleParams.paper(), planner="exact")
+    t = np.linspace(0.0, route.duration, 4001)
+    r = ref.at(t)
+    K = np.column_stack([r.x2, r.y2])
+    np.testing.assert_allclose(np.hypot(r.x - r.x2, r.y - r.y2), 0.4, atol=1e-12)
+    for run in (t < tc, t >= tc):  # forwards K_r is behind P in time, reversing ahead of it
+        span = np.linspace(-10.0, tc, 200_001) if run[0] else np.linspace(tc, t[-1] + 10, 200_001)
+        assert np.abs(path_offsets(route.position(span), K[run])).max() < 1e-6
+    assert np.degrees(np.abs(r.phi - r.theta)).max() < 20.0  # measured 19.47° (the corner)
+    h = 1e-4
+    rp, rm = ref.at(t + h), ref.at(t - h)
+    for angle, rate in (("phi", "w1"), ("theta", "w2"), ("w1", "w1_dot"), ("w2", "w2_dot")):
+        fd = (getattr(rp, angle) - getattr(rm, angle)) / (2 * h)
+        np.testing.assert_allclose(fd, getattr(r, rate), atol=1e-7, err_msg=angle)
+    res = ts.simulate(ts.Scenario.paper(path=route, duration=route.duration, planner="exact",
+                                        initial_error=(0.0, 0.0, 0.0, 0.0)))
+    assert res.status == "ok"
+    assert np.hypot(*(res.trailer[-1] - res.trailer_ref[-1])) < 0.02  # measured 1.74 cm
+
+
+def test_the_exact_planner_refuses_cusps_it_cannot_plan_in_one_line():
+    from trailersim.files import load_scenario
+    from trailersim.reference.cusps import check_exact_side
+
+    params = ts.VehicleParams.paper()
+    dock = load_scenario(EXAMPLES / "route_docking.toml").path
+    with pytest.raises(PathError, match=r"at rest at its start t=0 s .* stop_at_ends = false"):
+        ReferenceTrajectory(dock, params, planner="exact")
+    turn = dataclasses.replace(load_scenario(EXAMPLES / "three_point_turn.toml").path,
+                               stop_at_ends=False)  # 0.198 m of straight into cusp 1, < d
+    with pytest.raises(PathError, match=r"cusp at t=16.87.* differ by 0.0096 m") as err:
+        ReferenceTrajectory(turn, params, planner="exact")
+    assert "\n" not in str(err.value)
+    back = ts.paths.Route([[0, 0], [3, 0], [1, 0], [4, 0]], speed=0.2, min_radius=0.6,
+                          directions=["forward", "reverse", "forward"], stop_at_ends=False)
+    with pytest.raises(PathError, match=r"jumps along the path"):  # reverse into a far end
+        ReferenceTrajectory(back, params, planner="exact")
+    D0 = np.zeros((1, 5, 2))
+    with pytest.raises(PathError, match=r"in front of the vehicle \(hitch angle 180 deg\)"):
+        check_exact_side(np.zeros(1), D0, np.array([math.pi]), np.array([0.0]))
 
 
 def test_active_vehicle_drives_through_a_cusp_in_both_engines_alike():
@@ -388,3 +465,80 @@ def test_docking_route_with_stops_at_both_ends_and_a_cusp():
     assert abs(np.degrees(res.q[-1, 3] - goal_theta)) <= 1.0
     passive = ts.simulate(sc.replace(vehicle="passive"))
     assert passive.status == "jackknifed" and "jackknife_angle" in passive.message
+
+
+# -- the passive vehicle through cusps: K's foot on the path --------------------------------------
+
+
+def test_path_foot_keeps_to_the_run_being_driven():
+    """K's foot is the nearest point of the run (stretch between stops) being driven: where the
+    docking route's reverse leg runs back over its forward one it lies on the reverse leg, and
+    behind the start at rest (P' = 0 to fourth order there) it is the start."""
+    from trailersim.control.reversing import PathFoot
+    from trailersim.files import load_scenario
+
+    ref = load_scenario(EXAMPLES / "route_docking.toml").make_reference()
+    path, stops = ref.path, ref.cusp_times
+    np.testing.assert_allclose(stops, [0.0, 34.375, 66.473968], atol=1e-6)
+    assert PathFoot(ref, window=1.2).project(np.array([-0.4, 0.05]), 1.0) == 0.0
+    K = np.array([4.5, 0.01])
+    s = PathFoot(ref, window=1.2).project(K, 40.0)  # 4.5 m is passed at 7.8 s and at 44.06 s
+    D = path.evaluate(s)
+    assert s == pytest.approx(44.0625, abs=1e-6) and path.direction(s) == -1.0
+    assert abs((K - D[0]) @ D[1]) < 1e-12  # the exact foot (Newton's step)
+    # K_r all along: the foot is the nearest point of the run being driven (brute force)
+    foot = PathFoot(ref, window=1.2)
+    t = np.arange(0.0, ref.duration, 0.25)
+    r = ref.at(t)
+    dense_t = np.linspace(0.0, ref.duration, 200_001)
+    dense = path.evaluate(dense_t)[:, 0]
+    run_of = np.searchsorted(stops, dense_t, side="right")
+    for ti, k in zip(t, np.column_stack([r.x2, r.y2]), strict=True):
+        s = foot.project(k, ti)
+        run = int(np.searchsorted(stops, ti, side="right"))
+        assert path.direction(s) == path.direction(ti)
+        in_run = (run_of == run) | (dense_t == stops[run - 1])
+        nearest = np.hypot(*(dense[in_run] - k).T).min()
+        found = np.hypot(*(path.evaluate(s)[0] - k))
+        assert nearest - 5e-5 <= found <= nearest + 1e-9  # the samples are 66 µm apart
+
+
+def test_hitch_cascade_docks_the_passive_vehicle():
+    """Issue 12: the passive vehicle with its reversing controller docks (the route's reverse leg
+    runs back over its forward one; before K's foot kept to the run being driven it diverged at
+    56.7 s, the foot stuck at the start where P' = 0)."""
+    from trailersim.files import load_scenario
+
+    sc = load_scenario(EXAMPLES / "route_docking.toml").replace(vehicle="passive")
+    res = ts.simulate(sc, controller=ts.HitchCascade())
+    assert res.status == "ok"
+    info = res.info
+    np.testing.assert_array_equal(sc.path.direction(np.maximum(info["foot_time"], 0.0)),
+                                  sc.path.direction(info["t_hitch"]))
+    assert np.hypot(*(res.trailer[-1] - res.trailer_ref[-1])) < 0.005  # measured 0.58 mm
+    assert abs(np.degrees(res.q[-1, 3] - res.q_ref[-1, 3])) < 0.5  # measured 0.066°
+    assert np.abs(res.model.hitch_angle(res.q)).max() < math.radians(35)  # measured 27.0°
+
+
+def test_three_point_turn_turns_the_active_vehicle_round_in_a_narrow_road():
+    """examples/three_point_turn.toml: forwards, stop, reverse, stop, forwards; P stays within a
+    band of 1.3 m (a U-turn at min_radius 0.8 m needs 1.6 m), the heading turns by pi, and the
+    active vehicle ends near the goal; the passive vehicle under the paper's controller
+    jackknifes."""
+    from trailersim.files import load_scenario
+
+    sc = load_scenario(EXAMPLES / "three_point_turn.toml")
+    path = sc.path
+    np.testing.assert_array_equal(path.direction([5.0, 25.0, 50.0]), [1.0, -1.0, 1.0])
+    assert path.stop_times.size == 4  # start, two cusps, end
+    y = path.position(np.linspace(0.0, path.duration, 20_001))[:, 1]
+    assert y.min() >= -1e-12 and y.max() <= 1.3 + 1e-12 < 2 * path.min_radius
+    assert path.heading(path.duration) - path.heading(0.0) == pytest.approx(math.pi, abs=1e-9)
+    res = ts.simulate(sc)
+    assert res.status == "ok"
+    k_err = np.hypot(*(res.trailer[-1] - res.trailer_ref[-1]))
+    assert k_err < 0.03  # measured 2.39 cm, lateral: eq. 47's disturbance at 30-40 s
+    assert abs(np.degrees(res.q[-1, 3] - res.q_ref[-1, 3])) < 1.0  # measured 4e-9°
+    calm = ts.simulate(sc.replace(disturbance=NoDisturbance()))
+    assert np.hypot(*(calm.trailer[-1] - calm.trailer_ref[-1])) < 1e-4  # measured 0.01 mm
+    assert ts.simulate(sc.replace(vehicle="passive")).status == "jackknifed"

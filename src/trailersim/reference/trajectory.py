@@ -168,8 +168,9 @@ class ReferenceTrajectory:
         If the path cannot be followed on ``[0, duration]``: output not finite or of the wrong
         shape, speed v_r vanishing (other than at a cusp), turning radius not above d/2 (paper
         planner), no s* or a non-transversal / jumping s* (exact planner), no duration known, a
-        direction that is not +-1, flips while P moves, or flips under the exact planner or
-        with a jump of eq. 14's hitch angle. The message says what, where (t, x, y) and how to
+        direction that is not +-1, flips while P moves, or flips with a jump of eq. 14's hitch
+        angle; under the exact planner, a cusp where the path does not retrace itself within d,
+        or an end at rest (docs/reversing.md). The message says what, where (t, x, y) and how to
         fix it.
     trailersim.errors.ParameterError
         If ``params.d`` is missing or not a finite number > 0.
@@ -270,6 +271,14 @@ class ReferenceTrajectory:
         return self._duration
 
     @property
+    def cusp_times(self) -> np.ndarray:
+        """Times [s] at which P stops and the gear changes (a copy, sorted): the cusps where
+        ``path.direction`` flips, and the ends of ``[0, duration]`` where P is at rest (planned
+        as cusps, docs/reversing.md); empty for a path driven in one gear without stops. Between
+        two of them the vehicle drives one stretch (a run) in one gear."""
+        return self._cusps.copy()
+
+    @property
     def t_grid(self) -> np.ndarray:
         """The construction grid [s] (a copy)."""
         return self._t.copy()
@@ -304,6 +313,16 @@ class ReferenceTrajectory:
                     w2 = trailer.w2
                     s_grid = None
                     ex = None
+                elif self._cusps.size:  # K_r behind the heading, run by run
+                    v_max = float(np.max(np.hypot(D[:, 1, 0], D[:, 1, 1])))
+                    s_grid, Ds, self._runs = _cusps.exact_through_cusps(
+                        self._path, self._evaluate_checked, d, t, D, dt, self._cusps, v_max)
+                    with np.errstate(all="ignore"):
+                        ex = _exact_trailer(D, Ds)
+                    _check_exact(t, D, s_grid, ex, dt, d, _cusps.directions(self._path, t),
+                                 self._runs)
+                    _cusps.check_exact_side(t, D, tr.phi_wrapped, ex.theta_wrapped)
+                    w2 = ex.w2
                 else:
                     if self._sign is None:
                         s_grid, Ds = _solve_grid(self._path, self._evaluate_checked, d, t, D, tr,
@@ -393,12 +412,6 @@ class ReferenceTrajectory:
         if not self._cusps.size:
             self._sign = -1.0 if signs[0] < 0 else None
             return
-        if self._planner == "exact":
-            i = int(np.searchsorted(t, self._cusps[0]))
-            raise PathError(
-                f"the path changes direction (a cusp) at {_fmt_where(t[i], D[i, 0])}: the "
-                "exact planner does not plan through cusps (its K_r would jump from behind P to "
-                "ahead of it); use planner='paper', or simulate each part as its own run")
         _cusps.check_continuity(self._path, self._d, self._cusps, self._delta)
 
     def _near_cusp(self, tt: np.ndarray) -> np.ndarray:
@@ -414,6 +427,9 @@ class ReferenceTrajectory:
             sign = self._sign
         tr = _tractor(D, sign)
         if self._planner != "paper":
+            if self._cusps.size:  # the tractor part through the cusps' windows
+                tr, _, _ = _cusps.patch(self._path, self._d, tt, tr, None, None, self._cusps,
+                                        self._delta)
             return tr, None, None
         z, trailer = _paper_z(tr, self._d), _paper_trailer(tr, self._d)
         if self._cusps.size:
@@ -533,7 +549,9 @@ class ReferenceTrajectory:
     def _exact_at(self, tt: np.ndarray, D: np.ndarray):
         """The exact planner's s* at the times ``tt`` (1-D, ``D = path.evaluate(tt)``) and its
         formulas there (:func:`~trailersim.reference.planners._exact_trailer`)."""
-        s = _solve_at(self._path, self._d, self._t, self._s, self._s_dot, tt, D[:, 0])
+        guess = None if not self._cusps.size else _cusps.exact_guess(
+            self._t, self._s, self._s_dot, self._runs, self._cusps, tt)
+        s = _solve_at(self._path, self._d, self._t, self._s, self._s_dot, tt, D[:, 0], guess)
         Ds = np.asarray(self._path.evaluate(s), dtype=float)
         ex = _exact_trailer(D, Ds)
         res = np.abs(np.sqrt(_dot(D[:, 0] - Ds[:, 0], D[:, 0] - Ds[:, 0])) - self._d)
