@@ -17,7 +17,7 @@ import dataclasses
 
 import numpy as np
 
-from trailersim.geometry import vehicle_outlines
+from trailersim.geometry import VehicleLayout
 
 __all__ = ["site_clearance", "Clearance", "Conflict"]
 
@@ -31,7 +31,8 @@ class Conflict:
     obstacle, kind : str
         The obstacle's name and kind.
     outline : str
-        The vehicle's outline (``"trailer"``, ``"tractor_wheel_left"``, ...).
+        The vehicle's outline (``"trailer"``, ``"tractor_wheel_left"``, a train's
+        ``"trailer2"``, ...).
     t_start, t_end : float
         First and last recorded step of the conflict [s].
     t_worst : float
@@ -122,19 +123,11 @@ class Clearance:
         }
 
 
-def _polygons(q, d, geometry, name):
-    """The outline ``name`` placed at configurations ``q`` (N, 4), as N shapely polygons."""
+def _polygons(q, layout: VehicleLayout, name):
+    """The outline ``name`` placed at configurations ``q`` (N, 3 + n), as N shapely polygons."""
     import shapely
 
-    body, local = geometry.local_outlines()[name]
-    if body == "tractor":
-        ox, oy, ang = q[:, 0], q[:, 1], q[:, 2]
-    else:
-        ox, oy, ang = q[:, 0] - d * np.cos(q[:, 3]), q[:, 1] - d * np.sin(q[:, 3]), q[:, 3]
-    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
-    xy = np.stack([ox[:, None] + c * local[:, 0] - s * local[:, 1],
-                   oy[:, None] + s * local[:, 0] + c * local[:, 1]], axis=-1)
-    return shapely.polygons(xy)
+    return shapely.polygons(layout.place(q, (name,))[name])
 
 
 def _in_conflict(polys, obstacle, margin: float) -> np.ndarray:
@@ -146,7 +139,7 @@ def _in_conflict(polys, obstacle, margin: float) -> np.ndarray:
 
 
 def site_clearance(result, site, *, margin: float | None = None, samples=None,
-                   corners=None) -> Clearance:
+                   corners=None, layout=None) -> Clearance:
     """The clearance of ``result``'s run from ``site`` (module docstring).
 
     Parameters
@@ -159,6 +152,9 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     samples, corners : optional
         The sample indices of :func:`trailersim.swept.sample_indices` and the outlines there
         (:func:`~trailersim.geometry.vehicle_outlines`), when the caller has them.
+    layout : VehicleLayout, optional
+        The bodies (default :meth:`~trailersim.geometry.VehicleLayout.for_scenario` of the
+        run's scenario: every body of a train).
 
     Returns
     -------
@@ -166,19 +162,19 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     """
     import shapely
 
-    from trailersim.swept import interval_hulls, sample_indices
+    from trailersim.swept import _configurations, interval_hulls, sample_indices
 
     if not site.obstacles:
         raise ValueError("site_clearance: the site has no obstacles (give at least one)")
     margin = site.margin if margin is None else float(margin)
     sc = result.scenario
     t = np.asarray(result.t, dtype=float)
-    q = np.asarray(result.q, dtype=float)[:, :4]
-    d, geometry = float(sc.params.d), sc.vehicle_geometry
+    layout = VehicleLayout.for_scenario(sc) if layout is None else layout
+    q = _configurations(result.q, layout)
     if samples is None:
-        samples = sample_indices(q, d, geometry)
+        samples = sample_indices(q, None, layout)
     if corners is None:
-        corners = vehicle_outlines(q[samples], d, geometry)
+        corners = layout.place(q[samples])
     obstacles = site.geometries()
     union = shapely.union_all(obstacles)
     shapely.prepare(union)
@@ -195,7 +191,7 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
             if bound[j] > best[0] or (bound[j] == best[0] and samples[j] >= best[1]):
                 break
             rows = np.arange(samples[j], samples[j + 1] + 1)
-            polys = _polygons(q[rows], d, geometry, name)
+            polys = _polygons(q[rows], layout, name)
             dist = shapely.distance(polys, union)
             k = int(np.argmin(dist))
             if (dist[k], rows[k]) < best[:2]:
@@ -205,7 +201,7 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
             continue
         rows = np.unique(np.concatenate([np.arange(samples[j], samples[j + 1] + 1)
                                          for j in near]))
-        polys = _polygons(q[rows], d, geometry, name)
+        polys = _polygons(q[rows], layout, name)
         for oi, obs in enumerate(obstacles):
             hit = _in_conflict(polys, obs, margin)
             if hit.any():

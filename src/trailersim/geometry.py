@@ -9,7 +9,9 @@ from b, d, r as a laboratory robot of that size would be (documented per field);
 a real vehicle.
 
 Frames: the tractor's origin is P (its axle midpoint, also the hitch), x forward along φ; the
-trailer's origin is K (its axle midpoint), x forward along θ (towards P).
+trailer's origin is K (its axle midpoint), x forward along θ (towards P). A train
+(docs/model.md §13) has N carts, cart i at K_i = K_{i−1} − d_i [cos θ_i, sin θ_i] (K_0 = P)
+heading θ_i, each drawn with the trailer outlines (:class:`VehicleLayout`).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import numpy as np
 from trailersim._validate import as_real
 from trailersim.errors import ParameterError
 
-__all__ = ["VehicleGeometry", "vehicle_outlines", "OUTLINE_NAMES"]
+__all__ = ["VehicleGeometry", "VehicleLayout", "vehicle_outlines", "cart_names", "OUTLINE_NAMES"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -80,9 +82,11 @@ class VehicleGeometry:
                     f"{body}_rear > 0")
 
     @classmethod
-    def for_params(cls, params) -> VehicleGeometry:
+    def for_params(cls, params, d: float | None = None) -> VehicleGeometry:
         """Assumed outlines for a vehicle of the paper's layout with half track ``b``, hitch
-        length ``d`` and wheel radius ``r`` (``params``: a :class:`~trailersim.VehicleParams`).
+        length ``d`` and wheel radius ``r`` (``params``: a :class:`~trailersim.VehicleParams`;
+        ``d`` [m], default ``params.d``: the hitch length the trailer is sized for, a train's
+        cart i is sized for its own d_i).
 
         Assumptions (the paper gives none of these): wheels ``2r`` in diameter and ``r/2`` wide,
         centred at ``±b``; each body as wide as its track (``2b``), the wheels outside it; the
@@ -91,7 +95,8 @@ class VehicleGeometry:
         For Table 3 (b = 0.06 m, d = 0.4 m, r = 0.05 m, l = 0.03 m): tractor 0.20 × 0.12 m from
         0.07 m behind P to 0.13 m ahead, trailer 0.20 × 0.12 m, wheels 0.10 × 0.025 m.
         """
-        b, d, r, l = params.b, params.d, params.r, params.l
+        b, r, l = params.b, params.r, params.l
+        d = params.d if d is None else d
         half_tractor = 2.0 * r
         return cls(
             tractor_front=l + half_tractor,
@@ -141,29 +146,166 @@ class VehicleGeometry:
         return out
 
 
-#: Names of the outlines :func:`vehicle_outlines` returns for a geometry with two trailer wheel
-#: pairs, in drawing order.
+
+#: Names of the outlines :func:`vehicle_outlines` returns for one trailer with two wheel pairs,
+#: in drawing order (a train's: :meth:`VehicleLayout.local_outlines`).
 OUTLINE_NAMES = ("tractor", "trailer", "tractor_wheel_left", "tractor_wheel_right",
                  "trailer_wheel_front_left", "trailer_wheel_front_right",
                  "trailer_wheel_rear_left", "trailer_wheel_rear_right")
 
 
-def vehicle_outlines(q, d: float, geometry: VehicleGeometry) -> dict[str, np.ndarray]:
+def cart_names(n: int) -> tuple[str, ...]:
+    """The body names of ``n`` carts: ``("trailer",)`` for one, ``"trailer1"`` … ``"trailerN"``
+    for a train (its outlines' names start with them: ``"trailer2_wheel_rear_left"``)."""
+    return ("trailer",) if n == 1 else tuple(f"trailer{i}" for i in range(1, n + 1))
+
+
+def _lengths(d) -> tuple[float, ...]:
+    ds = (d,) if np.ndim(d) == 0 else tuple(np.asarray(d, dtype=float).ravel())
+    values = tuple(as_real(v) for v in ds)
+    if not values or any(v is None or not math.isfinite(v) or v <= 0 for v in values):
+        raise ParameterError(f"hitch length(s) d = {d!r} are invalid: give a finite length > 0 "
+                             "[m], or one per cart (model.hitch_lengths)")
+    return tuple(float(v) for v in values)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class VehicleLayout:
+    """The bodies of a tractor with N carts and their outlines, placed at configurations
+    ``q = [x1, y1, φ, θ1 … θN]`` (N = 1: the paper's ``[x1, y1, φ, θ]``).
+
+    Body ``"tractor"`` has its origin at P and heading φ; cart i (body
+    ``cart_names(N)[i − 1]``) at K_i = K_{i−1} − d_i [cos θ_i, sin θ_i] (K_0 = P, eq. 12 for
+    each hitch, docs/model.md §13) with heading θ_i, drawn with the trailer outlines of its
+    geometry (each body and wheel of :meth:`VehicleGeometry.local_outlines`).
+
+    Attributes
+    ----------
+    hitch_lengths : tuple of float
+        d_1 … d_N [m] (``model.hitch_lengths``).
+    geometries : tuple of VehicleGeometry
+        One per cart (cart i's trailer outlines; the tractor's are the first's), or one for all.
+    """
+
+    hitch_lengths: tuple
+    geometries: tuple
+    _local: dict = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        d = _lengths(self.hitch_lengths)
+        g = ((self.geometries,) if isinstance(self.geometries, VehicleGeometry)
+             else tuple(self.geometries))
+        if len(g) == 1:
+            g = g * len(d)
+        if len(g) != len(d) or not all(isinstance(x, VehicleGeometry) for x in g):
+            raise ParameterError(
+                f"VehicleLayout.geometries: got {len(g)} for {len(d)} cart(s); give one "
+                "VehicleGeometry, or one per cart")
+        object.__setattr__(self, "hitch_lengths", d)
+        object.__setattr__(self, "geometries", g)
+        carts = cart_names(len(d))
+        tractor = {n: v for n, v in g[0].local_outlines().items() if v[0] == "tractor"}
+        per_cart = []
+        for cart, geo in zip(carts, g):
+            per_cart.append({cart + n[len("trailer"):]: (cart, c)
+                             for n, (b, c) in geo.local_outlines().items() if b == "trailer"})
+        # bodies first, then the wheels (the drawing order of one trailer)
+        items = list(tractor.items()) + [kv for o in per_cart for kv in o.items()]
+        bodies = set(("tractor", *carts))
+        local = dict([kv for kv in items if kv[0] in bodies]
+                     + [kv for kv in items if kv[0] not in bodies])
+        object.__setattr__(self, "_local", local)
+
+    @classmethod
+    def of(cls, d, geometry) -> VehicleLayout:
+        """The layout for hitch length(s) ``d`` [m] (a number: one trailer) and ``geometry``
+        (one :class:`VehicleGeometry`, or one per cart); a layout is returned as it is."""
+        if isinstance(geometry, cls):
+            return geometry
+        return cls(_lengths(d), geometry)
+
+    @classmethod
+    def for_scenario(cls, scenario) -> VehicleLayout:
+        """The layout of a :class:`~trailersim.Scenario`: its model's hitch lengths and its
+        ``geometry`` for every cart, or, without one, :meth:`VehicleGeometry.for_params` of its
+        ``params`` sized for each cart's own hitch length (identical to
+        ``scenario.vehicle_geometry`` for one trailer)."""
+        d = tuple(scenario.model.hitch_lengths)
+        if scenario.geometry is not None:
+            return cls(d, (scenario.geometry,))
+        return cls(d, tuple(VehicleGeometry.for_params(scenario.params, di) for di in d))
+
+    @property
+    def n_trailers(self) -> int:
+        """N, the number of carts."""
+        return len(self.hitch_lengths)
+
+    @property
+    def bodies(self) -> tuple[str, ...]:
+        """``("tractor", *cart_names(N))``."""
+        return ("tractor", *cart_names(self.n_trailers))
+
+    def local_outlines(self) -> dict[str, tuple[str, np.ndarray]]:
+        """Every outline in its body's frame, ``{name: (body, corners (4, 2))}``: the bodies
+        (tractor, carts in order), then the wheels (the tractor's, then each cart's)."""
+        return dict(self._local)
+
+    def frames(self, q) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Origin (..., 2) [m] and heading (...) [rad] of every body at configurations ``q``
+        (..., 3 + N)."""
+        q = self._check(q)
+        th = q[..., 3:]
+        steps = np.asarray(self.hitch_lengths)[:, None] * np.stack([np.cos(th), np.sin(th)],
+                                                                    axis=-1)
+        k = q[..., None, :2] - np.cumsum(steps, axis=-2)
+        out = {"tractor": (q[..., :2], q[..., 2])}
+        for i, cart in enumerate(cart_names(self.n_trailers)):
+            out[cart] = (k[..., i, :], th[..., i])
+        return out
+
+    def place(self, q, names=None) -> dict[str, np.ndarray]:
+        """The outlines ``names`` (default all) at configurations ``q`` (..., 3 + N), world
+        frame [m]: ``{name: corners (..., 4, 2)}``."""
+        frames = self.frames(q)
+        out = {}
+        for name in (self._local if names is None else names):
+            body, local = self._local[name]
+            (o, ang) = frames[body]
+            c, s = np.cos(ang)[..., None], np.sin(ang)[..., None]
+            X = o[..., 0, None] + c * local[:, 0] - s * local[:, 1]
+            Y = o[..., 1, None] + s * local[:, 0] + c * local[:, 1]
+            out[name] = np.stack([X, Y], axis=-1)
+        return out
+
+    def _check(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        n = 3 + self.n_trailers
+        if q.shape[-1:] != (n,):
+            raise ValueError(f"q must have shape (..., {n}) ([x1, y1, phi] and one heading per "
+                             f"cart), got {q.shape}")
+        return q
+
+
+def vehicle_outlines(q, d, geometry) -> dict[str, np.ndarray]:
     """The outlines placed at configurations ``q``.
 
     Parameters
     ----------
-    q : array_like, shape (..., 4)
-        Configurations ``[x1, y1, φ, θ]`` [m, m, rad, rad].
-    d : float
-        Hitch length P → K [m] (``params.d``): K = P − d [cos θ, sin θ] (eq. 12).
-    geometry : VehicleGeometry
+    q : array_like, shape (..., 3 + N)
+        Configurations ``[x1, y1, φ, θ1 … θN]`` [m, m, rad, rad…] (``[x1, y1, φ, θ]`` for one
+        trailer).
+    d : float or sequence of float
+        Hitch length P → K [m] (``params.d``): K = P − d [cos θ, sin θ] (eq. 12); for a train
+        one per cart (``model.hitch_lengths``).
+    geometry : VehicleGeometry, sequence of VehicleGeometry or VehicleLayout
+        The outlines (one for every cart, or one per cart).
 
     Returns
     -------
     dict of ndarray, shape (..., 4, 2)
         ``{name: corners}`` in the world frame [m], for every outline of
-        :meth:`VehicleGeometry.local_outlines`.
+        :meth:`VehicleLayout.local_outlines` (of :meth:`VehicleGeometry.local_outlines` for one
+        trailer).
 
     Examples
     --------
@@ -172,20 +314,8 @@ def vehicle_outlines(q, d: float, geometry: VehicleGeometry) -> dict[str, np.nda
     >>> box = vehicle_outlines([0.0, 0.0, 0.0, 0.0], 0.4, g)["trailer"]
     >>> box.min(axis=0).round(3).tolist(), box.max(axis=0).round(3).tolist()
     ([-0.5, -0.06], [-0.3, 0.06])
+    >>> train = vehicle_outlines([0.0, 0.0, 0.0, 0.0, 0.0], [0.4, 0.4], g)
+    >>> train["trailer2"].min(axis=0).round(3).tolist()
+    [-0.9, -0.06]
     """
-    q = np.asarray(q, dtype=float)
-    if q.shape[-1:] != (4,):
-        raise ValueError(f"q must have shape (..., 4), got {q.shape}")
-    x, y, phi, theta = (q[..., i] for i in range(4))
-    origins = {
-        "tractor": (x, y, phi),
-        "trailer": (x - d * np.cos(theta), y - d * np.sin(theta), theta),
-    }
-    out = {}
-    for name, (body, local) in geometry.local_outlines().items():
-        ox, oy, ang = origins[body]
-        c, s = np.cos(ang)[..., None], np.sin(ang)[..., None]
-        X = ox[..., None] + c * local[:, 0] - s * local[:, 1]
-        Y = oy[..., None] + s * local[:, 0] + c * local[:, 1]
-        out[name] = np.stack([X, Y], axis=-1)
-    return out
+    return VehicleLayout.of(d, geometry).place(q)

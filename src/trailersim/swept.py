@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from trailersim.geometry import vehicle_outlines
+from trailersim.geometry import VehicleLayout
 
 __all__ = ["swept_path", "SweptPath", "Width", "sample_indices", "DEFAULT_STEP",
            "DEFAULT_MAX_TURN", "DEFAULT_TOLERANCE"]
@@ -45,7 +45,6 @@ DEFAULT_TOLERANCE = 0.001
 #: the longest boundary segment kept when the envelope is measured [m].
 STATION = 0.05
 _SEGMENT = 0.005
-_BODIES = ("tractor", "trailer")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,9 +78,10 @@ class SweptPath:
     ----------
     outlines : dict of str to shapely geometry
         The envelope of each outline (``"tractor"``, ``"trailer"``, each wheel, names of
-        :func:`trailersim.geometry.vehicle_outlines`).
+        :func:`trailersim.geometry.vehicle_outlines`; a train's carts are ``"trailer1"`` …,
+        their wheels ``"trailer1_wheel_front_left"`` …).
     body : shapely geometry
-        The union of the tractor's and the trailer's body envelopes.
+        The union of the bodies' envelopes (the tractor's and every cart's).
     envelope : shapely geometry
         The union of every outline's envelope (bodies and wheels).
     clearance_envelope : shapely geometry
@@ -112,6 +112,11 @@ class SweptPath:
         outline's envelope); ``hull_times`` (M, 2) holds each interval's start and end [s].
     reference : tuple of ndarray
         The reference path of P the widths are measured against: points (K, 2) [m], times [s].
+    diameter : float
+        D, the largest diameter of an outline [m].
+    bodies : tuple of str
+        The body outlines (``"tractor"`` and the carts,
+        :attr:`trailersim.geometry.VehicleLayout.bodies`); the others are wheels.
     """
 
     outlines: dict
@@ -133,6 +138,7 @@ class SweptPath:
     reference: tuple = dataclasses.field(repr=False, default=None)
     diameter: float = 0.0
     clearance: object = None
+    bodies: tuple = ("tractor", "trailer")
 
     def envelope_between(self, t0: float = -math.inf, t1: float = math.inf,
                          outlines=None):
@@ -152,12 +158,29 @@ class SweptPath:
 
         keep = self.hull_times[:, 0] >= t0
         per = {n: shapely.union_all(h[keep]) for n, h in self.hulls.items()}
-        body = shapely.union_all([per[b] for b in _BODIES])
-        everything = shapely.union_all([body] + [g for n, g in per.items() if n not in _BODIES])
+        body = shapely.union_all([per[b] for b in self.bodies])
+        everything = shapely.union_all([body] + [g for n, g in per.items()
+                                                 if n not in self.bodies])
         hulls = {n: h[keep] for n, h in self.hulls.items()}
         times = self.hull_times[keep]
         return (_band_width(everything, *self.reference, *_flat(hulls, times)),
-                _band_width(body, *self.reference, *_flat(hulls, times, _BODIES)))
+                _band_width(body, *self.reference, *_flat(hulls, times, self.bodies)))
+
+    def band_width(self, outlines, t0: float = -math.inf) -> Width:
+        """The largest band width around the reference path of the envelope swept by
+        ``outlines`` (names of :attr:`outlines`) from ``t0`` [s] on, e.g. of a train's first i
+        carts and its tractor: ``sp.band_width(sp.bodies[:i + 1])``."""
+        import shapely
+
+        names = tuple(outlines)
+        unknown = [n for n in names if n not in self.hulls]
+        if not names or unknown:
+            raise ValueError(f"band_width: outlines {unknown or names!r} are invalid: give "
+                             f"names of the run's outlines, {tuple(self.hulls)}")
+        keep = self.hull_times[:, 0] >= t0
+        hulls = {n: self.hulls[n][keep] for n in names}
+        geom = shapely.union_all([shapely.union_all(h) for h in hulls.values()])
+        return _band_width(geom, *self.reference, *_flat(hulls, self.hull_times[keep]))
 
     @property
     def outside_error(self) -> float:
@@ -195,28 +218,21 @@ class SweptPath:
         return out
 
 
-def _radii(local: dict) -> dict[str, float]:
+def _radii(layout: VehicleLayout) -> dict[str, float]:
     """Largest distance of an outline corner from its body's origin, per body [m]."""
-    r = dict.fromkeys(_BODIES, 0.0)
-    for body, corners in local.values():
+    r = dict.fromkeys(layout.bodies, 0.0)
+    for body, corners in layout.local_outlines().values():
         r[body] = max(r[body], float(np.max(np.hypot(corners[:, 0], corners[:, 1]))))
     return r
 
 
-def _origins(q: np.ndarray, d: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Origin [m] and heading [rad] of each body: P and φ, K = P − d [cos θ, sin θ] and θ."""
-    p = q[:, :2]
-    k = p - d * np.column_stack([np.cos(q[:, 3]), np.sin(q[:, 3])])
-    return {"tractor": (p, q[:, 2]), "trailer": (k, q[:, 3])}
-
-
-def _initial_samples(q, d, geometry, step, max_turn) -> np.ndarray:
+def _initial_samples(q, layout: VehicleLayout, step, max_turn) -> np.ndarray:
     n = q.shape[0]
     if n <= 2:
         return np.arange(n)
-    rho = _radii(geometry.local_outlines())
+    rho = _radii(layout)
     inc = np.zeros(n - 1)
-    for body, (o, ang) in _origins(q, d).items():
+    for body, (o, ang) in layout.frames(q).items():
         dpos = np.hypot(*np.diff(o, axis=0).T)
         dang = np.abs(np.diff(ang))
         inc = np.maximum(inc, (dpos + rho[body] * dang) / step)
@@ -226,25 +242,36 @@ def _initial_samples(q, d, geometry, step, max_turn) -> np.ndarray:
     return np.unique(np.concatenate([[0], sel, [n - 1]]))
 
 
-def _bounding_corners(geometry) -> dict[str, np.ndarray]:
+def _bounding_corners(layout: VehicleLayout) -> dict[str, np.ndarray]:
     """Corners of the bounding rectangle of each body's outlines, in its frame, (4, 2)."""
     out = {}
-    for body in _BODIES:
-        pts = np.concatenate([c for b, c in geometry.local_outlines().values() if b == body])
+    local = layout.local_outlines().values()
+    for body in layout.bodies:
+        pts = np.concatenate([c for b, c in local if b == body])
         (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
         out[body] = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
     return out
 
 
-def _corner_paths(q, d, corners) -> dict[str, np.ndarray]:
+def _corner_paths(q, layout: VehicleLayout, corners) -> dict[str, np.ndarray]:
     """World positions of each body's bounding corners at every row, (N, 4, 2) [m]."""
     out = {}
-    for body, (o, ang) in _origins(q, d).items():
+    for body, (o, ang) in layout.frames(q).items():
         loc = corners[body]
         c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
         out[body] = np.stack([o[:, :1] + c * loc[:, 0] - s * loc[:, 1],
                               o[:, 1:] + s * loc[:, 0] + c * loc[:, 1]], axis=-1)
     return out
+
+
+def _configurations(q, layout: VehicleLayout) -> np.ndarray:
+    """The columns ``[x1, y1, φ, θ1 … θN]`` of recorded configurations (N, >= 3 + N)."""
+    q = np.asarray(q, dtype=float)
+    n = 3 + layout.n_trailers
+    if q.ndim != 2 or q.shape[1] < n:
+        raise ValueError(f"q must have shape (steps, >= {n}) for {layout.n_trailers} cart(s), "
+                         f"got {q.shape}")
+    return q[:, :n]
 
 
 def _deviation(paths: dict, rows, i0, i1) -> np.ndarray:
@@ -269,11 +296,11 @@ def sample_indices(q, d: float, geometry, step: float = DEFAULT_STEP,
 
     Parameters
     ----------
-    q : ndarray, shape (N, >=4)
-        Configurations ``[x1, y1, φ, θ, ...]`` at the recorded steps.
-    d : float
-        Hitch length [m].
-    geometry : VehicleGeometry
+    q : ndarray, shape (N, >= 3 + n)
+        Configurations ``[x1, y1, φ, θ1 … θn, ...]`` at the recorded steps (n carts).
+    d : float or sequence of float
+        Hitch length [m], or one per cart (``model.hitch_lengths``).
+    geometry : VehicleGeometry, one per cart, or VehicleLayout
     step, max_turn, tolerance : float
         Largest movement [m] and turn [rad] between samples, largest chord deviation [m].
     with_error : bool
@@ -284,11 +311,12 @@ def sample_indices(q, d: float, geometry, step: float = DEFAULT_STEP,
     ndarray of int (and float)
         Sorted indices, the first and the last included.
     """
-    q = np.asarray(q, dtype=float)
-    sel = _initial_samples(q, d, geometry, step, max_turn)
+    layout = VehicleLayout.of(d, geometry)
+    q = _configurations(q, layout)
+    sel = _initial_samples(q, layout, step, max_turn)
     if q.shape[0] <= 2:
         return (sel, 0.0) if with_error else sel
-    paths = _corner_paths(q, d, _bounding_corners(geometry))
+    paths = _corner_paths(q, layout, _bounding_corners(layout))
     rows = np.arange(q.shape[0])
     dev_all = np.zeros(q.shape[0])
     for _ in range(64):  # every pass splits each interval still above the tolerance
@@ -409,8 +437,9 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
     Parameters
     ----------
     result : SimulationResult
-        The run; its scenario gives the hitch length ``params.d``, the outlines
-        (``scenario.vehicle_geometry``) and the site.
+        The run; its scenario gives the hitch lengths (``model.hitch_lengths``), the outlines
+        of every body (:meth:`trailersim.geometry.VehicleLayout.for_scenario`: for one trailer
+        ``scenario.vehicle_geometry``) and the site.
     start : float
         Time from which the envelopes, widths and off-tracking are taken [s] (default: the
         whole run, as the metrics take it; :meth:`SweptPath.widths_from` gives the widths
@@ -447,26 +476,26 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
             or t.size == 1):
         raise ValueError(f"swept_path: start = {start!r} is invalid: give a time before the "
                          f"run's end ({t[-1]:g} s)")
-    q = np.asarray(result.q, dtype=float)[:, :4]
-    d, geometry = float(sc.params.d), sc.vehicle_geometry
-    sel, error = sample_indices(q, d, geometry, step, max_turn, tolerance, with_error=True)
+    layout = VehicleLayout.for_scenario(sc)
+    q = _configurations(result.q, layout)
+    bodies = layout.bodies
+    sel, error = sample_indices(q, None, layout, step, max_turn, tolerance, with_error=True)
     first = int(np.searchsorted(t, start))
     sel = np.unique(np.concatenate([sel, [first]]))
-    corners = vehicle_outlines(q[sel], d, geometry)
+    corners = layout.place(q[sel])
     late = sel >= first
     hulls = {name: interval_hulls(c[late]) for name, c in corners.items()}
     ts_ = t[sel[late]]
     hull_t = (np.column_stack([ts_[:-1], ts_[1:]]) if ts_.size > 1
               else np.array([[ts_[0], ts_[0]]]))
     outlines = {name: shapely.union_all(h) for name, h in hulls.items()}
-    body = shapely.union_all([outlines[b] for b in _BODIES])
-    envelope = shapely.union_all([body] + [g for n, g in outlines.items() if n not in _BODIES])
+    body = shapely.union_all([outlines[b] for b in bodies])
+    envelope = shapely.union_all([body] + [g for n, g in outlines.items() if n not in bodies])
     clearance_env = envelope.buffer(margin) if margin > 0 else envelope
     late_rows = t >= t[first]
     # the whole reference path: the trailer at ``start`` is beside where P was before it
     path_xy, path_t = _reference_polyline(result, np.ones(t.size, dtype=bool))
-    wheels = {n: c for n, c in vehicle_outlines(q[late_rows][::10], d, geometry).items()
-              if n not in _BODIES}
+    wheels = {n: c for n, c in layout.place(q[late_rows][::10]).items() if n not in bodies}
     offtracking = dict.fromkeys(wheels, 0.0)
     if wheels and path_xy.shape[0] > 1:  # beside the path only: not behind its start or past
         centres = np.stack([c.mean(axis=1) for c in wheels.values()])  # its end
@@ -479,7 +508,7 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
         from trailersim.clearance import site_clearance
 
         clearance = site_clearance(result, sc.site, margin=margin, samples=sel,
-                                   corners=corners)
+                                   corners=corners, layout=layout)
     return SweptPath(
         hulls=hulls, hull_times=hull_t, reference=(path_xy, path_t),
         outlines=outlines, body=body, envelope=envelope, clearance_envelope=clearance_env,
@@ -487,8 +516,9 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
         step=float(step), max_turn=float(max_turn),
         sampling_error=error, tolerance=float(tolerance),
         width=_band_width(envelope, path_xy, path_t, *_flat(hulls, hull_t)),
-        body_width=_band_width(body, path_xy, path_t, *_flat(hulls, hull_t, _BODIES)),
+        body_width=_band_width(body, path_xy, path_t, *_flat(hulls, hull_t, bodies)),
         offtracking=offtracking, clearance=clearance,
         diameter=max(float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1)))
-                     for _, c in geometry.local_outlines().values()),
+                     for _, c in layout.local_outlines().values()),
+        bodies=bodies,
     )
