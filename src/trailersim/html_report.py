@@ -191,10 +191,12 @@ def _series_figure(f: RunFolder) -> str:
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
+    train = any("theta1" in s for s in f.series.values())
     panels = (("|P − P_r| [m]", lambda s: np.hypot(s["x1"] - s["xr"], s["y1"] - s["yr"])),
-              ("|K − K_r| [m]", lambda s: np.hypot(s["x2"] - s["x2r"], s["y2"] - s["y2r"])
+              ("|K − K_r| [m]" + (" (last cart)" if train else ""),
+               lambda s: np.hypot(s["x2"] - s["x2r"], s["y2"] - s["y2r"])
                if "x2r" in s else None),
-              ("hitch angle φ − θ [rad]", lambda s: s["phi"] - s["theta"]),
+              ("hitch angle φ − θ [rad]" if not train else "hitch angles [rad]", None),
               ("speed v [m/s]", lambda s: s.get("v")),
               ("torque τr [N m]", lambda s: s.get("tau_r")))
     fig = make_subplots(rows=len(panels), cols=1, shared_xaxes=True, vertical_spacing=0.03,
@@ -202,24 +204,55 @@ def _series_figure(f: RunFolder) -> str:
     colors = {"active": "#d62728", "passive": "#1f77b4"}
     for name, s in f.series.items():
         k = max(1, s["t"].size // 2000)
+        hitches = _hitches(s)
         for row, (_label, make) in enumerate(panels, 1):
-            y = make(s)
-            if y is None:
-                continue
-            fig.add_trace(go.Scatter(x=s["t"][::k], y=np.asarray(y)[::k], mode="lines",
-                                     name=name, legendgroup=name, showlegend=row == 1,
-                                     line={"color": colors.get(name), "width": 1.2}),
-                          row=row, col=1)
-        if "phi" in s and "thetar" in s:
-            fig.add_trace(go.Scatter(x=s["t"][::k], y=(s["phir"] - s["thetar"])[::k],
-                                     mode="lines", name=f"{name}: reference φr − θr",
-                                     line={"dash": "dot", "width": 1,
-                                           "color": colors.get(name)}), row=3, col=1)
+            if make is None:  # the hitch panel: every hitch (one trace per hitch)
+                curves = [(name if len(hitches) == 1 else f"{name}: {label}", hitch)
+                          for label, hitch, _ in hitches]
+            else:
+                y = make(s)
+                curves = [] if y is None else [(name, y)]
+            for trace_name, y in curves:
+                fig.add_trace(go.Scatter(x=s["t"][::k], y=np.asarray(y)[::k], mode="lines",
+                                         name=trace_name, legendgroup=name,
+                                         showlegend=row == 1 or (make is None
+                                                                 and len(hitches) > 1),
+                                         line={"color": colors.get(name), "width": 1.2}),
+                              row=row, col=1)
+        for label, _, ref in hitches:
+            if ref is not None:
+                fig.add_trace(go.Scatter(x=s["t"][::k], y=ref[::k], mode="lines",
+                                         name=f"{name}: reference "
+                                              f"{label.replace(' − ', 'r − ')}r",
+                                         line={"dash": "dot", "width": 1,
+                                               "color": colors.get(name)}), row=3, col=1)
     fig.update_xaxes(title_text="t [s]", row=len(panels), col=1)
     fig.update_layout(height=260 * len(panels), margin={"l": 60, "r": 20, "t": 40, "b": 40},
                       hovermode="x unified", template="plotly_white")
     return fig.to_html(full_html=False, include_plotlyjs=True, div_id="timeseries",
                        config={"displaylogo": False})
+
+
+def _headings(s: dict) -> list[str]:
+    """The heading columns of a time series: phi, then theta (one trailer) or theta1 … thetaN."""
+    if "theta" in s:
+        return ["phi", "theta"]
+    n = 1
+    while f"theta{n + 1}" in s:
+        n += 1
+    return ["phi", *(f"theta{i}" for i in range(1, n + 1))]
+
+
+def _hitches(s: dict) -> list[tuple[str, np.ndarray, np.ndarray | None]]:
+    """Every hitch angle of a time series: (label, angle, reference or None) [rad]."""
+    heads = _headings(s)
+    sym = {"phi": "φ", "theta": "θ"}
+    out = []
+    for a, b in zip(heads[:-1], heads[1:]):
+        label = f"{sym.get(a, 'θ' + a[5:])} − {sym.get(b, 'θ' + b[5:])}"
+        ref = s[a + "r"] - s[b + "r"] if a + "r" in s and b + "r" in s else None
+        out.append((label, s[a] - s[b], ref))
+    return out
 
 
 def _trajectory_figure(f: RunFolder) -> str:
@@ -235,7 +268,14 @@ def _trajectory_figure(f: RunFolder) -> str:
         k = max(1, s["t"].size // 3000)
         fig.add_trace(go.Scatter(x=s["x1"][::k], y=s["y1"][::k], mode="lines",
                                  name=f"{name}: tractor P", line={"width": 1.2}))
-        if "x2" in s:
+        if "xK1" in s:  # a train: every cart's K_i
+            i = 1
+            while f"xK{i}" in s:
+                fig.add_trace(go.Scatter(x=s[f"xK{i}"][::k], y=s[f"yK{i}"][::k],
+                                         mode="lines", name=f"{name}: cart {i} K{i}",
+                                         line={"width": 1.2, "dash": "dot"}))
+                i += 1
+        elif "x2" in s:
             fig.add_trace(go.Scatter(x=s["x2"][::k], y=s["y2"][::k], mode="lines",
                                      name=f"{name}: trailer K", line={"width": 1.2,
                                                                       "dash": "dot"}))

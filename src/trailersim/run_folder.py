@@ -65,7 +65,8 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     Raises
     ------
     FolderError
-        When the file cannot be read or has no ``t``, ``x1``, ``y1``, ``phi``, ``theta`` columns.
+        When the file cannot be read or has no ``t``, ``x1``, ``y1``, ``phi``, ``theta`` (a
+        train's ``theta1``), ``xr``, ``yr`` columns.
     """
     path = Path(path)
     try:
@@ -80,7 +81,9 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         name, _, unit = h.partition(" [")
         names.append(name)
         units[name] = unit.rstrip("]")
-    missing = [c for c in ("t", "x1", "y1", "phi", "theta", "xr", "yr") if c not in names]
+    missing = [c for c in ("t", "x1", "y1", "phi", "xr", "yr") if c not in names]
+    if "theta" not in names and "theta1" not in names:  # a train: theta1 … thetaN
+        missing.append("theta")
     if missing or data.shape[1] != len(names) or data.shape[0] < 1:
         raise FolderError(f"{path}: not a trailersim time series (columns {missing} missing or "
                           f"{data.shape[0]} rows); rerun the command that wrote it")

@@ -3,7 +3,8 @@
 One panel per vehicle (the paper's experiment: passive and active side by side), each with the
 reference path of P, the envelope swept so far by the tractor and the trailer bodies, the trails
 of P and K, the bodies and wheels (:func:`trailersim.geometry.vehicle_outlines`), the time and
-the hitch angle φ − θ, and below it the hitch angle against time with a cursor.
+the hitch angle φ − θ, and below it the hitch angle against time with a cursor. A train draws
+every cart, the trail of every K_i and every hitch angle (the stamp: the largest).
 
 Written as an MP4 (H.264 through the ffmpeg that the ``imageio-ffmpeg`` package ships) and a GIF
 made from it by the same ffmpeg. Speed: one figure, the static parts drawn once; every frame
@@ -50,13 +51,15 @@ class Track:
         The panel's title (the vehicle, e.g. "active").
     t : ndarray, shape (N,)
         Time [s].
-    q : ndarray, shape (N, 4)
-        ``[x1, y1, φ, θ]`` [m, m, rad, rad], headings continuous.
+    q : ndarray, shape (N, 3 + n)
+        ``[x1, y1, φ, θ1 … θn]`` [m, m, rad, rad…] (n carts; ``[x1, y1, φ, θ]`` for one),
+        headings continuous.
     ref : ndarray, shape (N, 2)
         The reference point of P ``[xr, yr]`` [m].
-    d : float
-        Hitch length P → K [m].
-    geometry : VehicleGeometry
+    d : float or tuple of float
+        Hitch length P → K [m], or one per cart (``model.hitch_lengths``).
+    geometry : VehicleGeometry or tuple of VehicleGeometry
+        The outlines, for every cart or one per cart (:class:`~trailersim.geometry.VehicleLayout`).
     steered_trailer : bool
         The vehicle's hitch is driven (``model.steered_trailer``); unsteered ones are drawn
         first (on the left: the comparison reads passive → active).
@@ -73,10 +76,26 @@ class Track:
     steered_trailer: bool = True
     site: object = None
 
+    @property
+    def layout(self):
+        """The bodies and their outlines (:class:`~trailersim.geometry.VehicleLayout`)."""
+        from trailersim.geometry import VehicleLayout
 
-def _geometry(scenario):
-    """The outlines in force: the scenario's ``geometry``, or the defaults of its parameters."""
-    return scenario.vehicle_geometry
+        return VehicleLayout.of(self.d, self.geometry)
+
+    @property
+    def n_trailers(self) -> int:
+        """The number of carts."""
+        return self.q.shape[1] - 3
+
+
+def _track(name, scenario, t, q, ref) -> Track:
+    """A track of ``scenario``'s vehicle: its hitch lengths and every cart's outlines."""
+    from trailersim.geometry import VehicleLayout
+
+    layout = VehicleLayout.for_scenario(scenario)
+    return Track(name, t, q[:, :3 + layout.n_trailers], ref, layout.hitch_lengths,
+                 layout.geometries, bool(scenario.model.steered_trailer), scenario.site)
 
 
 def tracks_from_results(results, every: int = 10) -> list[Track]:
@@ -84,9 +103,7 @@ def tracks_from_results(results, every: int = 10) -> list[Track]:
     (every ``every``-th plant step, as the CSV files hold)."""
     if not isinstance(results, dict):
         results = {results.vehicle: results}
-    tracks = [Track(name, r.t[::every], r.q[::every, :4], r.q_ref[::every, :2],
-                    float(r.scenario.params.d), _geometry(r.scenario),
-                    bool(r.model.steered_trailer), r.scenario.site)
+    tracks = [_track(name, r.scenario, r.t[::every], r.q[::every], r.q_ref[::every, :2])
               for name, r in results.items()]
     return sorted(tracks, key=lambda tr: tr.steered_trailer)  # stable: given order otherwise
 
@@ -103,10 +120,8 @@ def tracks_from_folder(folder) -> list[Track]:
     tracks = []
     for name, s in f.series.items():
         sc = f.scenarios[name]
-        tracks.append(Track(name, s["t"], np.column_stack([s["x1"], s["y1"], s["phi"],
-                                                           s["theta"]]),
-                            np.column_stack([s["xr"], s["yr"]]), float(sc.params.d),
-                            _geometry(sc), bool(sc.model.steered_trailer), sc.site))
+        q = np.column_stack([s[c] for c in sc.model.q_names])
+        tracks.append(_track(name, sc, s["t"], q, np.column_stack([s["xr"], s["yr"]])))
     return sorted(tracks, key=lambda tr: tr.steered_trailer)
 
 
@@ -116,12 +131,10 @@ def _frame_times(tracks, fps: float) -> np.ndarray:
 
 
 def _limits(tracks):
-    from trailersim.geometry import vehicle_outlines
-
     pts = []
     for tr in tracks:
         k = max(1, tr.t.size // 400)
-        for corners in vehicle_outlines(tr.q[::k], tr.d, tr.geometry).values():
+        for corners in tr.layout.place(tr.q[::k]).values():
             pts.append(corners.reshape(-1, 2))
         pts.append(tr.ref)
         bounds = tr.site.bounds() if tr.site is not None else None
@@ -177,13 +190,17 @@ class _Scene:
                 if i == 0:
                     ax.set_ylabel("y [m]", labelpad=1)
                 hx = fig.add_subplot(grid[1, i])
-                hitch = np.degrees(tr.q[:, 2] - tr.q[:, 3])
-                hx.plot(tr.t, hitch, color="0.55", lw=0.8)
+                layout = tr.layout
+                n_carts = layout.n_trailers
+                hitch = np.degrees(tr.q[:, 2:2 + n_carts] - tr.q[:, 3:3 + n_carts])
+                greys = np.linspace(0.55, 0.8, n_carts) if n_carts > 1 else [0.55]
+                for j in range(n_carts):
+                    hx.plot(tr.t, hitch[:, j], color=str(greys[j]), lw=0.8)
                 hx.set_xlim(0, max(float(tr.t[-1]), 1e-3))
                 span = np.nanmax(np.abs(hitch)) if hitch.size else 1.0
                 hx.set_ylim(-1.15 * span - 1, 1.15 * span + 1)
                 hx.set_xlabel("t [s]", labelpad=1)
-                hx.set_ylabel("φ − θ [°]", labelpad=1)
+                hx.set_ylabel("φ − θ [°]" if n_carts == 1 else "hitches [°]", labelpad=1)
                 hx.grid(True, alpha=0.25)
                 if tr.site is not None:
                     from trailersim.plotting.figures import plot_site
@@ -197,9 +214,12 @@ class _Scene:
                                lw=0.9, label="reference path of P")  # in the background
                 trail_p, = ax.plot([], [], color="tab:red", lw=0.9, animated=True,
                                    label="tractor P")
-                trail_k, = ax.plot([], [], color="k", lw=0.9, animated=True, label="trailer K")
+                trails_k = [ax.plot([], [], color="k", lw=0.9, animated=True,
+                                    label=("trailer K" if n_carts == 1 else
+                                           f"carts K1 … K{n_carts}") if j == 0 else None)[0]
+                            for j in range(n_carts)]
                 link, = ax.plot([], [], color="0.3", lw=1.2, animated=True)
-                names = list(tr.geometry.local_outlines())
+                names = list(layout.local_outlines())
                 colors = [to_rgba("0.15") if "wheel" in n else
                           to_rgba("tab:red" if n == "tractor" else "tab:blue", 0.75)
                           for n in names]
@@ -210,26 +230,27 @@ class _Scene:
                 ax.text(0.0, 1.075, f"{tr.name} articulation" if tr.name in (
                     "active", "passive") else tr.name, transform=ax.transAxes, ha="left",
                     va="bottom", fontsize=9, fontweight="bold")
-                for x, label in ((0.07, "t ="), (0.50, "φ − θ =")):
+                for x, label in ((0.07, "t ="), (0.50, "φ − θ =" if n_carts == 1 else
+                                                 "largest hitch =")):
                     ax.text(x, 1.015, label, transform=ax.transAxes, ha="right", va="bottom")
                 stamp = [ax.text(x, 1.015, "", transform=ax.transAxes, ha="left",
                                  va="bottom", animated=True) for x in (0.085, 0.515)]
                 cursor, = hx.plot([], [], "o", color="tab:red", ms=4, animated=True)
-                ax.legend(handles=[ref, trail_p, trail_k], loc="lower right", fontsize=7,
+                ax.legend(handles=[ref, trail_p, trails_k[0]], loc="lower right", fontsize=7,
                           framealpha=0.85)
+                frames = layout.frames(tr.q)
                 self.panels.append({"ax": ax, "hx": hx, "env": env, "ref": ref,
-                                    "trail_p": trail_p, "trail_k": trail_k, "link": link,
+                                    "trail_p": trail_p, "trails_k": trails_k, "link": link,
                                     "bodies": bodies, "names": names, "stamp": stamp,
-                                    "cursor": cursor, "hitch": hitch,
-                                    "k": tr.q[:, :2] - tr.d * np.column_stack(
-                                        [np.cos(tr.q[:, 3]), np.sin(tr.q[:, 3])])})
+                                    "cursor": cursor, "hitch": hitch, "layout": layout,
+                                    "k": [frames[b][0] for b in layout.bodies[1:]]})
         self.fig = fig
         self.canvas.draw()
         self.background = self.canvas.copy_from_bbox(fig.bbox)
         self.last_t = None
 
     def _state(self, tr: Track, t: float):
-        q = np.array([np.interp(t, tr.t, tr.q[:, j]) for j in range(4)])
+        q = np.array([np.interp(t, tr.t, tr.q[:, j]) for j in range(tr.q.shape[1])])
         return q, t <= tr.t[-1] + 1e-9
 
     def frame(self, t: float) -> memoryview:
@@ -240,32 +261,32 @@ class _Scene:
         that they stay on top of the envelope. Only the bodies, the link and the texts are
         drawn afresh on every frame.
         """
-        from trailersim.geometry import vehicle_outlines
-
         canvas = self.canvas
         canvas.restore_region(self.background)
         prev = self.last_t if self.last_t is not None else t
         states = []
         for tr, pan in zip(self.tracks, self.panels):
-            ax = pan["ax"]
+            ax, layout = pan["ax"], pan["layout"]
             sel = (tr.t > prev) & (tr.t <= t) if self.last_t is not None else tr.t <= t
             times = np.concatenate([tr.t[sel], [min(t, tr.t[-1])]])
-            qs = np.column_stack([np.interp(times, tr.t, tr.q[:, j]) for j in range(4)])
-            outl = vehicle_outlines(qs, tr.d, tr.geometry)
+            qs = np.column_stack([np.interp(times, tr.t, tr.q[:, j])
+                                  for j in range(tr.q.shape[1])])
+            outl = layout.place(qs, layout.bodies)
             env = pan["env"]
-            env.set_verts(list(outl["tractor"]) + list(outl["trailer"]))
-            env.set_facecolor([_ENVELOPE["tractor"]] * len(times)
-                              + [_ENVELOPE["trailer"]] * len(times))
+            env.set_verts([c for b in layout.bodies for c in outl[b]])
+            env.set_facecolor([_ENVELOPE["tractor" if b == "tractor" else "trailer"]
+                               for b in layout.bodies for _ in times])
             ax.draw_artist(env)
-            corners = np.concatenate([outl["tractor"].reshape(-1, 2),
-                                      outl["trailer"].reshape(-1, 2)])
+            corners = np.concatenate([outl[b].reshape(-1, 2) for b in layout.bodies])
             lo, hi = corners.min(axis=0) - _REDRAW_MARGIN, corners.max(axis=0) + _REDRAW_MARGIN
             q, running = self._state(tr, t)
-            k_now = q[:2] - tr.d * np.array([np.cos(q[3]), np.sin(q[3])])
+            frames = layout.frames(q)
+            k_now = [frames[b][0] for b in layout.bodies[1:]]
             upto = int(np.searchsorted(tr.t, t, side="right"))
-            for line, xy in ((pan["ref"], tr.ref),
-                             (pan["trail_p"], np.vstack([tr.q[:upto, :2], q[:2]])),
-                             (pan["trail_k"], np.vstack([pan["k"][:upto], k_now]))):
+            lines = [(pan["ref"], tr.ref), (pan["trail_p"], np.vstack([tr.q[:upto, :2], q[:2]]))]
+            lines += [(line, np.vstack([k[:upto], kn]))
+                      for line, k, kn in zip(pan["trails_k"], pan["k"], k_now)]
+            for line, xy in lines:
                 inside = np.all((xy >= lo) & (xy <= hi), axis=1)
                 idx = np.flatnonzero(inside)
                 if idx.size:
@@ -277,18 +298,22 @@ class _Scene:
         self.background = canvas.copy_from_bbox(self.fig.bbox)
         self.last_t = t
         for tr, pan, (q, running, k_now) in zip(self.tracks, self.panels, states):
-            ax = pan["ax"]
-            pan["link"].set_data([q[0], k_now[0]], [q[1], k_now[1]])
+            ax, layout = pan["ax"], pan["layout"]
+            chain = np.vstack([q[:2], *k_now])
+            pan["link"].set_data(chain[:, 0], chain[:, 1])
             ax.draw_artist(pan["link"])
-            outl = vehicle_outlines(q, tr.d, tr.geometry)
+            outl = layout.place(q)
             pan["bodies"].set_verts([outl[n] for n in pan["names"]])
             ax.draw_artist(pan["bodies"])
-            hitch = np.degrees(q[2] - q[3])
+            n = layout.n_trailers
+            hitch = np.degrees(q[2:2 + n] - q[3:3 + n])
+            worst = int(np.argmax(np.abs(hitch)))
             pan["stamp"][0].set_text(f"{t:.1f} s" + ("" if running else " (ended)"))
-            pan["stamp"][1].set_text(f"{hitch:+.1f}°")
+            pan["stamp"][1].set_text(f"{hitch[0]:+.1f}°" if n == 1 else
+                                     f"{hitch[worst]:+.1f}° (hitch {worst + 1})")
             for text in pan["stamp"]:
                 ax.draw_artist(text)
-            pan["cursor"].set_data([min(t, tr.t[-1])], [hitch])
+            pan["cursor"].set_data([min(t, tr.t[-1])] * n, hitch)
             pan["hx"].draw_artist(pan["cursor"])
         return canvas.buffer_rgba()
 

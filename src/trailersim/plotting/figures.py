@@ -23,6 +23,7 @@ __all__ = [
     "plot_swept",
     "plot_errors",
     "plot_velocity_errors",
+    "velocity_errors",
     "plot_hitch_angle",
     "plot_torques",
     "plot_result",
@@ -71,8 +72,32 @@ def _thin(result, max_points: int = 8000):
     changes = {f: getattr(result, f)[::k] for f in _THIN_FIELDS}
     changes["info"] = {name: (a[::k] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == n
                               else a) for name, a in result.info.items()}
-    natural = result.natural_theta[::k] if not result.model.steered_trailer else None
+    natural = result.natural_theta[::k] if _has_natural(result) else None
     return dataclasses.replace(result, **changes, _natural=natural)
+
+
+def _has_natural(result) -> bool:
+    """The run has a natural (dragged) trailer reference: one passive trailer (docs/model.md
+    §10.5)."""
+    return not result.model.steered_trailer and result.model.n_trailers == 1
+
+
+def _cart_colors(n: int) -> list:
+    """One colour per cart of a train, front to back (black for the single trailer)."""
+    if n == 1:
+        return ["k"]
+    from matplotlib import colormaps
+
+    return [colormaps["viridis"](x) for x in np.linspace(0.0, 0.8, n)]
+
+
+def _hitch_labels(n: int, ref: bool = False) -> list[str]:
+    """φ − θ for one trailer; φ − θ1, θ1 − θ2, … for a train (``ref``: with the r)."""
+    r = "r" if ref else ""
+    if n == 1:
+        return [f"φ{r} − θ{r}"]
+    heads = ["φ", *(f"θ{i}" for i in range(1, n + 1))]
+    return [f"{a}{r} − {b}{r}" for a, b in zip(heads[:-1], heads[1:])]
 
 
 def _new(ax, nrows=1, figsize=(7, 4.5), sharex=True):
@@ -151,7 +176,8 @@ def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
     """Paths of P and K against the reference path (Figs. 5, 6), over the scenario's site
     (:func:`plot_site`) and a swept-path analysis (:func:`plot_swept`): ``swept`` a
     :class:`~trailersim.swept.SweptPath`, None for none, or ``"auto"``: the run's own when the
-    scenario has a site (its envelope and conflicts), none otherwise."""
+    scenario has a site (its envelope and conflicts), none otherwise. A train draws every
+    cart's K_i and, thin, its reference K_r,i (``result.trailer_ref_points()``)."""
     site = result.scenario.site
     if isinstance(swept, str) and swept == "auto":
         swept = result.swept_path() if site is not None and result.t.size > 1 else None
@@ -164,10 +190,21 @@ def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
     ax.plot(result.q_ref[:, 0], result.q_ref[:, 1], color="tab:blue", ls="-.", lw=1.2,
             label="reference path of P")
     ax.plot(result.q[:, 0], result.q[:, 1], color="tab:red", lw=1.2, label="tractor P")
-    ax.plot(result.trailer[:, 0], result.trailer[:, 1], color="k", ls=":", lw=1.4,
-            label="trailer K")
-    ax.plot(result.q[0, 0], result.q[0, 1], "o", color="tab:red", ms=5)
-    ax.plot(result.trailer[0, 0], result.trailer[0, 1], "s", color="k", ms=5)
+    n = result.model.n_trailers
+    if n == 1:
+        ax.plot(result.trailer[:, 0], result.trailer[:, 1], color="k", ls=":", lw=1.4,
+                label="trailer K")
+        ax.plot(result.q[0, 0], result.q[0, 1], "o", color="tab:red", ms=5)
+        ax.plot(result.trailer[0, 0], result.trailer[0, 1], "s", color="k", ms=5)
+    else:
+        K, K_ref = result.trailer_points(), result.trailer_ref_points()
+        ax.plot(result.q[0, 0], result.q[0, 1], "o", color="tab:red", ms=5)
+        for i, color in enumerate(_cart_colors(n)):
+            ax.plot(K_ref[:, i, 0], K_ref[:, i, 1], color=color, ls="-", lw=0.6, alpha=0.6,
+                    label="references K_r,i" if i == 0 else None)
+            ax.plot(K[:, i, 0], K[:, i, 1], color=color, ls=":", lw=1.4,
+                    label=f"cart {i + 1} K{i + 1}")
+            ax.plot(K[0, i, 0], K[0, i, 1], "s", color=color, ms=5)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -177,14 +214,18 @@ def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
     return fig
 
 
-def _compare(results, keys, labels, ylabels, title, ax=None):
+def _compare(results, keys, labels, ylabels, title, ax=None, signals=None):
     from trailersim.metrics import error_signals
 
+    signals = error_signals if signals is None else signals
     results = [_thin(r) for r in results]
+    per_run = [signals(r) for r in results]
     fig, axes = _new(ax, len(keys), figsize=(7.5, 2.3 * len(keys) + 0.6))
     for axi, key, label, ylab in zip(axes, keys, labels, ylabels):
-        for res in results:
-            e = error_signals(res)[key]
+        for res, sig in zip(results, per_run):
+            if key not in sig:  # a run with fewer carts
+                continue
+            e = sig[key]
             style = _ACTIVE if res.model.steered_trailer else _PASSIVE
             axi.plot(res.t, e, label=f"{res.vehicle}: {label}", **style)
         _mark_disturbance(axi, results[0])
@@ -201,7 +242,8 @@ def plot_errors(results, which: str = "tractor", ax=None):
     """Posture errors of one or more runs against time (Figs. 7–9).
 
     ``which``: "tractor" (x1 − xr, y1 − yr), "trailer" (x2 − x2r, y2 − y2r) or "heading"
-    (φ − φr, θ − θr). World-frame errors, as in eq. 48.
+    (φ − φr, θ − θr). World-frame errors, as in eq. 48; a train's trailer is its last cart
+    (:func:`trailersim.metrics.error_signals`).
     """
     results = list(np.atleast_1d(results))
     spec = {
@@ -215,28 +257,55 @@ def plot_errors(results, which: str = "tractor", ax=None):
     return _compare(results, *spec, ax=ax)
 
 
+def velocity_errors(result) -> dict[str, np.ndarray]:
+    """The velocity errors ``u_r − u`` of a run: ``v``, ``w1`` and, for every cart i, the
+    error of its yaw rate ``w{i+1}`` (θ̇_i, ``model.trailer_yaw_rates``: an input of an
+    actively articulated cart, the dragged cart's rate of a passive one)."""
+    from trailersim.metrics import error_signals
+
+    e = error_signals(result)
+    out = {"v": e["v"], "w1": e["w1"]}
+    if result.model.n_trailers == 1:
+        out["w2"] = e["w2"]
+        return out
+    yaw = result.model.trailer_yaw_rates(result.q, result.u)
+    for i in range(yaw.shape[1]):
+        out[f"w{i + 2}"] = result.u_ref[:, 2 + i] - yaw[:, i]
+    return out
+
+
 def plot_velocity_errors(results, ax=None):
-    """Velocity errors ``u_r − u`` of one or more runs (Fig. 10)."""
+    """Velocity errors ``u_r − u`` of one or more runs (Fig. 10): v, w1 and every cart's yaw
+    rate (:func:`velocity_errors`)."""
     results = list(np.atleast_1d(results))
+    n = max(r.model.n_trailers for r in results)
+    keys = ("v", *(f"w{i}" for i in range(1, n + 2)))
     return _compare(
         results,
-        ("v", "w1", "w2"),
-        ("vr − v", "w1r − w1", "w2r − w2"),
-        ("e_v [m/s]", "e_w1 [rad/s]", "e_w2 [rad/s]"),
-        "Velocity tracking error (passive w2 = its trailer's yaw rate)",
-        ax=ax,
+        keys,
+        tuple(f"{k}r − {k}" for k in keys),
+        ("e_v [m/s]", *(f"e_{k} [rad/s]" for k in keys[1:])),
+        "Velocity tracking error (passive w2 = its trailer's yaw rate)" if n == 1 else
+        "Velocity tracking error (w2 … = the carts' yaw rates θ̇1 …)",
+        ax=ax, signals=velocity_errors,
     )
 
 
 def plot_hitch_angle(result, ax=None):
-    """Hitch angle φ − θ against the reference φr − θr (Fig. 11)."""
+    """Hitch angle φ − θ against the reference φr − θr (Fig. 11); a train's every hitch
+    (φ − θ1, θ1 − θ2, …, ``result.hitch_angles()``) against its reference."""
     result = _thin(result)
     fig, (ax,) = _new(ax, 1)
-    ax.plot(result.t, result.q_ref[:, 2] - result.q_ref[:, 3], color="tab:blue", ls=":", lw=1.6,
-            label="reference φr − θr")
-    ax.plot(result.t, result.q[:, 2] - result.q[:, 3], color="tab:red", lw=1.1,
-            label=f"{result.vehicle}: φ − θ")
-    if not result.model.steered_trailer:
+    n = result.model.n_trailers
+    hitch, qr = result.hitch_angles(), result.q_ref
+    ref = qr[:, 2:2 + n] - qr[:, 3:3 + n]
+    colors = [("tab:blue", "tab:red")] if n == 1 else [(c, c) for c in _cart_colors(n)]
+    for i, (label, ref_label, (c_ref, c)) in enumerate(zip(
+            _hitch_labels(n), _hitch_labels(n, ref=True), colors)):
+        ax.plot(result.t, ref[:, i], color=c_ref, ls=":", lw=1.6,
+                label=f"reference {ref_label}")
+        ax.plot(result.t, hitch[:, i], color=c, lw=1.1, label=f"{result.vehicle}: {label}")
+    if _has_natural(result):
         ax.plot(result.t, result.q_ref[:, 2] - result.natural_theta, color="tab:green", lw=1.0,
                 ls="--", label="natural (dragged) reference")
     _mark_disturbance(ax, result)
@@ -254,12 +323,14 @@ def plot_torques(result, ax=None, clip_percentile: float | None = 99.5):
     The first instants carry large transients (the initial error); the y-range is set to the
     ``clip_percentile`` of |τ| so that the rest stays readable (None: full range).
     """
+    from matplotlib import colormaps
+
     result = _thin(result, max_points=20000)
     fig, (ax,) = _new(ax, 1)
-    names = ["τr", "τl", "τm"][: result.tau.shape[1]]
-    colors = ["tab:red", "tab:blue", "tab:green"]
+    names = [n.replace("tau_", "τ") for n in result.model.torque_names][: result.tau.shape[1]]
+    colors = ["tab:red", "tab:blue", "tab:green", *colormaps["tab10"].colors[3:]]
     for i, name in enumerate(names):
-        ax.plot(result.t, result.tau[:, i], color=colors[i], lw=0.9, label=name)
+        ax.plot(result.t, result.tau[:, i], color=colors[i % len(colors)], lw=0.9, label=name)
     _mark_disturbance(ax, result)
     if clip_percentile is not None:
         lim = np.nanpercentile(np.abs(result.tau), clip_percentile) * 1.2
