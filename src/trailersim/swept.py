@@ -288,7 +288,7 @@ def _deviation(paths: dict, rows, i0, i1) -> np.ndarray:
     return dev
 
 
-def sample_indices(q, d: float, geometry, step: float = DEFAULT_STEP,
+def sample_indices(q, d, geometry, step: float = DEFAULT_STEP,
                    max_turn: float = DEFAULT_MAX_TURN, tolerance: float = DEFAULT_TOLERANCE,
                    *, with_error: bool = False):
     """Indices of the configurations the envelope is built from (the rule of the module
@@ -299,7 +299,8 @@ def sample_indices(q, d: float, geometry, step: float = DEFAULT_STEP,
     q : ndarray, shape (N, >= 3 + n)
         Configurations ``[x1, y1, φ, θ1 … θn, ...]`` at the recorded steps (n carts).
     d : float or sequence of float
-        Hitch length [m], or one per cart (``model.hitch_lengths``).
+        Hitch length [m], or one per cart (``model.hitch_lengths``); ignored when ``geometry``
+        is a :class:`~trailersim.geometry.VehicleLayout`.
     geometry : VehicleGeometry, one per cart, or VehicleLayout
     step, max_turn, tolerance : float
         Largest movement [m] and turn [rad] between samples, largest chord deviation [m].
