@@ -69,8 +69,8 @@ def swept(runs: dict) -> Path:
         path = sp.reference[0]
         ax.plot(path[:, 0], path[:, 1], color="k", ls="-.", lw=0.8, label="reference path of P")
         widths = [sp.band_width(sp.bodies[:i + 1]).value for i in range(len(sp.bodies))]
-        ax.set_title(f"{vehicle} train\nband width of the tractor and its first 1…{TRAILERS} "
-                     "carts: " + ", ".join(f"{100 * w:.1f}" for w in widths[1:]) + " cm")
+        ax.set_title(f"{vehicle} train\nband width with its first 1…{TRAILERS} carts: "
+                     + ", ".join(f"{100 * w:.1f}" for w in widths[1:]) + " cm")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
