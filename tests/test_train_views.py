@@ -13,7 +13,6 @@ import shapely
 from click.testing import CliRunner
 
 import trailersim as ts
-from trailersim.batch.study import METRIC_NAMES
 from trailersim.errors import ParameterError
 from trailersim.geometry import OUTLINE_NAMES, VehicleGeometry, VehicleLayout, vehicle_outlines
 from trailersim.model.train import TrailerParams
@@ -124,8 +123,6 @@ def test_the_envelope_holds_every_cart_at_every_step(train_runs):
         m = sp.metrics()
         assert {"trailer3_area_m2", "offtracking_trailer3_wheel_rear_left_m"} <= set(m)
         assert "trailer_area_m2" not in m
-        # a study may report every one of them (its [report] metrics are checked names)
-        assert {f"swept.{k}" for k in m} <= METRIC_NAMES
         # the last cart lags: its envelope lies off the tractor's
         assert sp.outlines["trailer3"].difference(sp.outlines["tractor"]).area > 0.05
 

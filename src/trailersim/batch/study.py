@@ -72,14 +72,10 @@ def _metric_names() -> frozenset[str]:
 
 def _swept_names() -> set[str]:
     """The ``swept.*`` and ``site.*`` columns (docs/swept_path.md §4), for both layouts of the
-    trailer's wheels (two pairs, or one pair on the axle), and a train's carts ``trailer1`` …
-    (docs/swept_path.md §6)."""
-    from trailersim.geometry import OUTLINE_NAMES, cart_names
-    from trailersim.model.train import MAX_TRAILERS
+    trailer's wheels (two pairs, or one pair on the axle)."""
+    from trailersim.geometry import OUTLINE_NAMES
 
-    one = (*OUTLINE_NAMES, "trailer_wheel_left", "trailer_wheel_right")
-    outlines = one + tuple(cart + n[len("trailer"):] for cart in cart_names(MAX_TRAILERS)
-                           for n in one if n.startswith("trailer"))
+    outlines = (*OUTLINE_NAMES, "trailer_wheel_left", "trailer_wheel_right")
     names = {f"swept.{k}" for k in (
         "from_s", "samples", "sampling_step_m", "sampling_error_m", "sampling_error_outside_m",
         "margin_m", "area_m2", "body_area_m2", "clearance_area_m2")}
