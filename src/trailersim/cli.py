@@ -235,6 +235,7 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> 
 
 
 def _register_study_commands() -> None:
+    from trailersim.cli_compare import compare
     from trailersim.cli_study import run, sweep
     from trailersim.cli_view import animate, report
 
@@ -242,6 +243,7 @@ def _register_study_commands() -> None:
     main.add_command(sweep)
     main.add_command(animate)
     main.add_command(report)
+    main.add_command(compare)
 
 
 _register_study_commands()

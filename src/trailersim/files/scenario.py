@@ -66,6 +66,7 @@ from trailersim.files.schema import (
     _scenario_model,
     _show,
     _strip_optional,
+    _value_type,
 )
 from trailersim.geometry import VehicleGeometry
 from trailersim.params import VehicleParams
@@ -256,9 +257,56 @@ def _build_value(tp, value, source: str, key: str):
         return _build_path(value, source, key)
     if role == "disturbance":
         return _build_disturbance(value, source, key)
+    if role == "controller":
+        return _build_controller(value, source, key)
     if role == "section":
         return _build(_strip_optional(tp)[0], value, source, key)
     return value
+
+
+def _build_controller(value: dict, source: str, key: str):
+    """``[controller]``: ``kind`` (default "paper") and the kind's settings, each key checked
+    against the settings dataclass (type first, then the dataclass's own range checks)."""
+    import difflib
+
+    from pydantic_core import PydanticCustomError
+
+    from trailersim.control.registry import CONTROLLERS, ControllerSpec
+
+    kind = value.get("kind", "paper")
+    if not isinstance(kind, str) or kind not in CONTROLLERS:
+        raise ScenarioFileError(
+            f"{source}: {key}.kind: unknown kind (got {_show(kind)}; expected one of "
+            + ", ".join(repr(k) for k in CONTROLLERS) + ")")
+    cls = CONTROLLERS[kind].settings
+    fields = [f.name for f in _init_fields(cls)] if cls is not None else []
+    problems, args = [], {}
+    for name, v in value.items():
+        if name == "kind":
+            continue
+        if name not in fields:
+            if not fields:
+                expected = (f"no other key: the controller {kind!r} takes no settings (its MPC "
+                            "and SMC are the [mpc] and [smc] tables)")
+            else:
+                expected = "one of kind, " + ", ".join(fields)
+                close = difflib.get_close_matches(name, fields, n=1, cutoff=0.6)
+                if close:
+                    expected += f"; did you mean {close[0]!r}?"
+            problems.append(f"{source}: {key}.{name}: unknown key (got {_show(v)}; expected "
+                            f"{expected})")
+            continue
+        try:
+            args[name] = _value_type(_hints(cls)[name]).check(v)
+        except PydanticCustomError as exc:
+            problems.append(f"{source}: {key}.{name}: {exc.context['problem']} (got {_show(v)}; "
+                            f"expected {exc.context['expected']})")
+    if problems:
+        raise ScenarioFileError(problems)
+    try:
+        return ControllerSpec(kind, cls(**args) if cls is not None else None)
+    except SettingsError as exc:
+        raise ScenarioFileError(_object_error(exc, source, key, set(fields))) from None
 
 
 @functools.lru_cache(maxsize=64)
@@ -374,6 +422,9 @@ def _to_plain(tp, value, key: str):
         return {"margin": float(value.margin), "obstacles": [
             {"name": o.name, "kind": o.kind, "polygon": _plain(o.polygon),
              **({"holes": _plain(o.holes)} if o.holes else {})} for o in value.obstacles]}
+    if role == "controller":
+        settings = {} if value.settings is None else _dataclass_to_dict(value.settings, key + ".")
+        return {"kind": value.kind, **settings}
     if role == "path":
         return _path_to_dict(value, key)
     if role == "disturbance":
@@ -451,7 +502,7 @@ def canonical_json(obj) -> str:
 #: Scenario fields added after trailersim 0.1, left out of :func:`scenario_id` while they hold
 #: their defaults, so that the ids of earlier scenarios (and the resume stores of studies keyed
 #: by them) stay valid.
-_ID_NEW_FIELDS = ("jackknife_angle",)
+_ID_NEW_FIELDS = ("jackknife_angle", "controller")
 
 
 def scenario_id(scenario: Scenario) -> str:
@@ -464,7 +515,7 @@ def scenario_id(scenario: Scenario) -> str:
     defaults = {f.name: _default_of(f) for f in dataclasses.fields(Scenario)
                 if f.name in _ID_NEW_FIELDS}
     for name, default in defaults.items():
-        if data.get(name) == _plain(default):
+        if data.get(name) == _to_plain(_hints(Scenario)[name], default, name):
             data.pop(name, None)
     return hashlib.sha256(canonical_json(data).encode()).hexdigest()[:16]
 

@@ -39,6 +39,7 @@ from pydantic_core import PydanticCustomError
 from trailersim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.control.mpc import MPCSettings
+from trailersim.control.registry import CONTROLLERS, ControllerSpec
 from trailersim.errors import ScenarioFileError
 from trailersim.geometry import VehicleGeometry
 from trailersim.params import VehicleParams
@@ -259,8 +260,8 @@ def _is_dist_type(tp) -> bool:
 
 
 def _role(tp) -> str:
-    """What a field of type ``tp`` is in the file: params, geometry, site, path, disturbance,
-    section or value."""
+    """What a field of type ``tp`` is in the file: params, geometry, site, controller, path,
+    disturbance, section or value."""
     tp, _ = _strip_optional(tp)
     if tp is VehicleParams:
         return "params"
@@ -268,6 +269,8 @@ def _role(tp) -> str:
         return "geometry"
     if tp is Site:
         return "site"
+    if tp is ControllerSpec:
+        return "controller"
     if _is_path_type(tp):
         return "path"
     if _is_dist_type(tp):
@@ -321,6 +324,8 @@ def _field_annotation(cls, f: dataclasses.Field):
         ann = _geometry_model()
     elif role == "site":
         ann = _site_model()
+    elif role == "controller":  # its keys depend on the kind: checked in files.scenario
+        ann = _annotated(_CONTROLLER_TABLE)
     elif role == "path":
         ann = _path_union()
     elif role == "disturbance":
@@ -356,6 +361,15 @@ def _geometry_model() -> type[BaseModel]:
     spec = {f.name: (_annotated(_SIMPLE[float]), None) for f in dataclasses.fields(VehicleGeometry)}
     return create_model("VehicleGeometrySection", __config__=_CONFIG, **spec)
 
+
+def _controller_table(v):
+    if isinstance(v, Mapping):
+        return dict(v)
+    _fail("not a table", "a table: kind = one of " + ", ".join(json.dumps(k) for k in CONTROLLERS)
+          + ", and the kind's settings")
+
+
+_CONTROLLER_TABLE = _ValueType(_controller_table, "a table with a kind and its settings")
 
 _POINTS = _list_of(_list_of(_SIMPLE[float], 2), None)
 

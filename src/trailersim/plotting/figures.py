@@ -30,6 +30,7 @@ __all__ = [
     "run_figures",
     "plot_study",
     "plot_summary",
+    "plot_comparison",
     "PAPER_FIGURES",
 ]
 
@@ -462,4 +463,41 @@ def plot_summary(rows: list[dict]):
     ax.set_title("Robustness grid, active articulation (lighter: lotus, darker: figure eight)")
     ax.grid(True, axis="x", alpha=0.3, which="both")
     ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def plot_comparison(rows: list[dict], results: list | None = None):
+    """``trailersim compare``: the distances of P and K from their references against time, one
+    line per controller (log scale), and the indices ef, er, em side by side."""
+    plt = _plt()
+    fig = plt.figure(figsize=(11, 6.5))
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.6, 1.0))
+    axP, axK = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0])
+    axB = fig.add_subplot(grid[:, 1])
+    names = [r["controller"] for r in rows]
+    for name, res in zip(names, results or []):
+        res = _thin(res)
+        eP = np.hypot(*(res.q[:, :2] - res.q_ref[:, :2]).T)
+        eK = np.hypot(*(res.trailer - res.trailer_ref).T)
+        axP.semilogy(res.t, np.maximum(eP, 1e-6), lw=1.0, label=name)
+        axK.semilogy(res.t, np.maximum(eK, 1e-6), lw=1.0, label=name)
+    for ax, lab in ((axP, "|P − Pr| [m]"), (axK, "|K − Kr| [m]")):
+        ax.set_ylabel(lab)
+        ax.grid(True, which="both", alpha=0.3)
+        if results:
+            ax.legend(fontsize=8, loc="upper right")
+            _mark_disturbance(ax, results[0])
+    axK.set_xlabel("t [s]")
+    axP.set_title("Distance from the reference")
+    keys = ("ef", "er", "em")
+    width = 0.8 / max(len(rows), 1)
+    x = np.arange(len(keys))
+    for i, r in enumerate(rows):
+        vals = [float(r.get(k, math.nan)) for k in keys]
+        axB.bar(x + (i - (len(rows) - 1) / 2) * width, vals, width, label=r["controller"])
+    axB.set_xticks(x, ["ef (IAE)", "er (IAE)", "em (IAE)"])
+    axB.set_title("Error indices (eqs. 48-49), lower is better")
+    axB.grid(True, axis="y", alpha=0.3)
+    axB.legend(fontsize=8)
+    fig.tight_layout()
     return fig

@@ -40,7 +40,8 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
         ``output``, ``reset(scenario)``, ``step(obs)``). A ``"velocity"`` controller is tracked
         by the scenario's torque layer (the paper's SMC with ``scenario.smc``); a ``"torque"``
         controller is applied directly. Default: the paper's controller,
-        ``Cascade(MPCPosture(scenario.mpc), SlidingModeTorque(scenario.smc))``.
+        ``Cascade(MPCPosture(scenario.mpc), SlidingModeTorque(scenario.smc))``, or the kind
+        ``scenario.controller`` names (:mod:`trailersim.control.registry`).
     engine : {"auto", "fast", "reference"}
         "auto": "fast" when the default controller runs on a built-in vehicle, else
         "reference". "fast" refuses what it cannot run.
@@ -104,8 +105,14 @@ class _Throttled:
 
 def _run(scenario, controller, engine, fail_mpc_at, progress):
     from trailersim.control.cascade import Cascade, SlidingModeTorque
+    from trailersim.control.registry import controller_from_spec
     from trailersim.sim import fast, loop
 
+    if controller is None:  # the scenario's own kind (None again for the paper's)
+        controller = controller_from_spec(scenario.controller, scenario)
+        if controller is not None and fail_mpc_at:
+            raise SettingsError("fail_mpc_at applies to the paper's controller only: the "
+                                f"scenario's controller is {scenario.controller.kind!r}")
     can_fast = fast.eligible(scenario, controller)
     if engine == "fast" and not can_fast:
         why = ("a custom controller" if controller is not None

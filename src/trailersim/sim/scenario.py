@@ -9,6 +9,7 @@ import numpy as np
 
 from trailersim._validate import as_real, checked_replace
 from trailersim.control.mpc import MPCSettings
+from trailersim.control.registry import ControllerSpec
 from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import Disturbance, PaperDisturbance
 from trailersim.errors import SettingsError
@@ -112,6 +113,10 @@ class Scenario:
         Walls, racks and keep-out zones around the run (:class:`~trailersim.site.Site`),
         checked for clearance by the metrics and drawn in the trajectory figures; none by
         default.
+    controller : ControllerSpec
+        The controller a run takes when :func:`~trailersim.simulate` is given none: a registered
+        kind and its settings (:mod:`trailersim.control.registry`; ``[controller]`` in scenario
+        files). Default ``"paper"``: the paper's cascade with ``mpc`` and ``smc``.
     """
 
     vehicle: str | VehicleModel = "active"
@@ -132,8 +137,13 @@ class Scenario:
     faults: Faults = field(default_factory=Faults)
     geometry: VehicleGeometry | None = None
     site: Site | None = None
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.controller, ControllerSpec):
+            raise SettingsError(
+                f"Scenario.controller = {self.controller!r} is invalid: must be a "
+                "trailersim.control.registry.ControllerSpec")
         if not isinstance(self.faults, Faults):
             raise SettingsError(f"Scenario.faults = {self.faults!r} is invalid: must be Faults")
         if self.geometry is not None and not isinstance(self.geometry, VehicleGeometry):
