@@ -10,13 +10,14 @@ observer on the reduced dynamics ``M̄(q) u̇ + C̄(q, u) u + τd = N̄ τ`` (eq
 
 a first-order lag of bandwidth ``L`` [1/s] between the true and the estimated disturbance.
 In discrete time (step h, the torque held over the step) the implied disturbance of a step
-``τ̃_k = N̄ τ_{k−1} − C̄ u_{k−1} − M̄ (u_k − u_{k−1}) / h`` (M̄, C̄ at step k − 1) is filtered by
-the exact discretisation of that lag,
+``τ̃_k = N̄ τ_{k−1} − C̄ ū − M̄ (u_k − u_{k−1}) / h`` (M̄, C̄ at the step's midpoint
+``(q_{k−1} + q_k)/2``, ``ū = (u_{k−1} + u_k)/2``, so τ̃ is the step's mean disturbance to O(h²))
+is filtered by the exact discretisation of that lag,
 
     τ̂d,k = τ̂d,k−1 + (1 − e^{−L h}) (τ̃_k − τ̂d,k−1),
 
-so that a constant τd is estimated as ``τd (1 − e^{−L t})`` (to the O(h) difference between the
-plant's RK4 step and the finite difference; tested). :class:`DOBTorque` is the torque layer that
+so that a constant τd is estimated as ``τd (1 − e^{−L t})`` (to the O(h²) difference between the
+plant's RK4 step and the midpoint rule; tested). :class:`DOBTorque` is the torque layer that
 puts ``τ̂d`` into eq. 33 in place of the unknown τd; with the scenario's actuator limits known it
 clips its own command (rate, then magnitude), freezes the PI integral while saturated
 (conditional-integration anti-windup) and feeds the observer the clipped torque, so saturation is
@@ -72,13 +73,14 @@ class DOBSettings:
         (``faults.measurement_delay``) and predicts the state over it (docs/model.md §14.2).
     move_margin : float
         Fraction of the acceleration the torque limits allow that the MPC may plan with, in
-        (0, 1] (the rest is left to the sliding-mode layer and the disturbance). Default 0.5.
+        (0, 1] (the rest is left to the sliding-mode layer and the disturbance; the channels share
+        the actuators). Default 0.2.
     """
 
     bandwidth: float = 20.0
     know_limits: bool = True
     know_delay: bool = True
-    move_margin: float = 0.5
+    move_margin: float = 0.2
 
     def __post_init__(self) -> None:
         L = as_real(self.bandwidth)
@@ -147,8 +149,9 @@ class DisturbanceObserver:
         u = np.asarray(u, dtype=float)
         if self._prev is not None:
             q0, u0 = self._prev
-            Mbar, Cbar, Nbar = self.model.reduced_matrices(q0, u0)
-            implied = Nbar @ np.asarray(tau_applied, float) - Cbar @ u0 - Mbar @ (u - u0) / self.h
+            um = 0.5 * (u0 + u)  # the step's midpoint: the implied disturbance to O(h²)
+            Mbar, Cbar, Nbar = self.model.reduced_matrices(0.5 * (q0 + q), um)
+            implied = Nbar @ np.asarray(tau_applied, float) - Cbar @ um - Mbar @ (u - u0) / self.h
             self.estimate = self.estimate + self.alpha * (implied - self.estimate)
         self._prev = (q, u)
         return self.estimate
