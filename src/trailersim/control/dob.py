@@ -123,6 +123,7 @@ class DisturbanceObserver:
     >>> model = ts.Scenario.paper().model
     >>> dob = DisturbanceObserver(model, bandwidth=20.0, h=1e-3)
     >>> q, u, tau_d = np.zeros(4), np.zeros(3), np.array([0.2, 0.05, 0.05])
+    >>> dob.reset(q, u)  # the first measurement
     >>> for _ in range(100):
     ...     q, u_next = ts.model.rk4_step(model, q, u, np.zeros(3), tau_d, 1e-3)
     ...     est = dob.update(q, u_next, np.zeros(3)); u = u_next

@@ -1,0 +1,185 @@
+"""Controllers by name (control.registry, ``[controller]`` in scenario files) and
+``trailersim compare``: the registry, the file-level errors, the CSV's columns."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+import trailersim as ts
+from trailersim.cli import main
+from trailersim.comparison import COLUMNS, parse_kinds
+from trailersim.control.cascade import Cascade
+from trailersim.control.dob import DOBSettings
+from trailersim.control.registry import (
+    CONTROLLERS,
+    ControllerSpec,
+    controller_from_spec,
+    register_controller,
+)
+from trailersim.errors import ScenarioFileError, SettingsError
+from trailersim.files import (
+    dumps_scenario,
+    load_scenario,
+    scenario_from_dict,
+    scenario_id,
+    scenario_to_dict,
+)
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _load(tmp_path, text: str):
+    f = tmp_path / "s.toml"
+    f.write_text("duration = 1.0\n" + text)
+    return load_scenario(f)
+
+
+def test_builtin_kinds_and_the_default():
+    assert list(CONTROLLERS)[:2] == ["paper", "dob"]
+    sc = ts.Scenario.paper()
+    assert sc.controller == ControllerSpec("paper") and sc.controller.settings is None
+    assert controller_from_spec(sc.controller, sc) is None  # the fast engine's default
+    dob = ControllerSpec("dob")
+    assert dob.settings == DOBSettings()
+    assert ts.simulate(sc.replace(duration=0.5, controller=dob)).engine == "reference"
+
+
+def test_spec_is_validated():
+    with pytest.raises(SettingsError, match=r"ControllerSpec.kind = 'nope' is invalid: choose"):
+        ControllerSpec("nope")
+    with pytest.raises(SettingsError, match="takes no settings"):
+        ControllerSpec("paper", DOBSettings())
+    with pytest.raises(SettingsError, match="takes DOBSettings"):
+        ControllerSpec("dob", ts.SMCSettings())
+    with pytest.raises(SettingsError, match="Scenario.controller"):
+        ts.Scenario.paper(controller="dob")
+
+
+def test_file_reads_the_kind_and_its_settings_and_round_trips(tmp_path):
+    sc = _load(tmp_path, '[controller]\nkind = "dob"\nbandwidth = 35\nknow_delay = false\n')
+    assert sc.controller == ControllerSpec("dob", DOBSettings(bandwidth=35.0, know_delay=False))
+    assert scenario_from_dict(scenario_to_dict(sc)) == sc
+    assert 'kind = "dob"' in dumps_scenario(sc)
+    # the paper's scenario keeps its id (the field is new, and default)
+    assert scenario_id(ts.Scenario.paper()) == "1fe52be28f3b04d4"
+    assert scenario_id(sc) != scenario_id(sc.replace(controller=ControllerSpec("paper")))
+
+
+@pytest.mark.parametrize("table,line", [
+    ('kind = "dob"\nbandwith = 3', "s.toml: controller.bandwith: unknown key (got 3; expected "
+     "one of kind, bandwidth, know_limits, know_delay, move_margin; did you mean 'bandwidth'?)"),
+    ('kind = "dob"\nknow_limits = 2', "s.toml: controller.know_limits: not true or false (got "
+     "2; expected true or false)"),
+    ('kind = "dob"\nbandwidth = "fast"', "s.toml: controller.bandwidth: not a number (got "
+     "\"fast\"; expected a number)"),
+    ('kind = "dob"\nbandwidth = -3', "s.toml: controller.bandwidth: DOBSettings.bandwidth = "
+     "-3.0 is invalid: must be a number of 1/s in (0, 1000] (e.g. 20)"),
+    ('kind = "dobb"', "s.toml: controller.kind: unknown kind (got \"dobb\"; expected one of "
+     "'paper', 'dob'"),
+    ('kind = "paper"\nbandwidth = 3', "s.toml: controller.bandwidth: unknown key (got 3; "
+     "expected no other key: the controller 'paper' takes no settings"),
+])
+def test_file_errors_are_one_line_naming_field_value_and_fix(tmp_path, table, line):
+    with pytest.raises(ScenarioFileError) as exc:
+        _load(tmp_path, "[controller]\n" + table + "\n")
+    text = str(exc.value)
+    assert len(text.splitlines()) == 1
+    assert text.endswith(line.split("s.toml: ", 1)[1]) or line.split("s.toml: ", 1)[1] in text
+
+
+def test_controller_not_a_table(tmp_path):
+    with pytest.raises(ScenarioFileError, match=r"controller: not a table \(got \"dob\"; "
+                                                r"expected a table: kind = one of"):
+        _load(tmp_path, 'controller = "dob"\n')
+
+
+@dataclasses.dataclass(frozen=True)
+class _HoldSettings:
+    gain: float = 1.0
+
+    def __post_init__(self):
+        if not self.gain > 0:
+            raise SettingsError(f"_HoldSettings.gain = {self.gain!r} is invalid: must be > 0")
+
+
+def test_one_registration_adds_a_kind_to_files_compare_and_simulate(tmp_path):
+    built = []
+
+    def build(scenario, settings):
+        built.append(settings.gain)
+        return Cascade.paper(scenario.mpc, scenario.smc)  # the paper's, on the generic loop
+
+    register_controller("probe", build, _HoldSettings, "a test kind")
+    try:
+        sc = _load(tmp_path, '[controller]\nkind = "probe"\ngain = 2.5\n')
+        assert sc.controller.settings == _HoldSettings(2.5)
+        with pytest.raises(ScenarioFileError, match=r"controller.gain: _HoldSettings.gain"):
+            _load(tmp_path, '[controller]\nkind = "probe"\ngain = -1\n')
+        assert parse_kinds("probe,paper") == ["probe", "paper"]
+        res = ts.simulate(sc)
+        assert built == [2.5] and res.engine == "reference"
+        fast = ts.simulate(sc.replace(controller=ControllerSpec("paper")))
+        assert abs(res.q - fast.q).max() < 1e-9
+    finally:
+        CONTROLLERS.pop("probe")
+
+
+@pytest.mark.parametrize("text,why", [("nmpc9", "unknown: nmpc9"), ("", "comma-separated"),
+                                      ("paper,paper", "named twice")])
+def test_parse_kinds_refuses(text, why):
+    with pytest.raises(SettingsError, match=why):
+        parse_kinds(text)
+
+
+def test_compare_writes_the_csv_columns_and_the_figure(tmp_path):
+    out = tmp_path / "cmp"
+    r = CliRunner().invoke(main, ["compare", str(EXAMPLES / "paper.toml"), "--duration", "1.5",
+                                  "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    with open(out / "comparison.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0].keys()) == COLUMNS
+    assert [row["controller"] for row in rows] == list(CONTROLLERS)
+    paper, dob = rows[0], rows[1]
+    assert paper["engine"] == "fast" and dob["engine"] == "reference"
+    assert all(row["status"] == "ok" for row in rows)
+    for row in rows:
+        assert float(row["ef"]) > 0 and float(row["peak_torque_Nm"]) > 0
+        assert 0 < float(row["solve_time_median_ms"]) <= float(row["solve_time_p99_ms"])
+    assert (out / "comparison.png").stat().st_size > 10_000
+    assert load_scenario(out / "scenario.toml") == load_scenario(EXAMPLES / "paper.toml") \
+        .replace(duration=1.5)
+
+
+def test_compare_file_settings_go_to_their_kind_only(tmp_path):
+    from trailersim.comparison import compare_controllers
+
+    sc = _load(tmp_path, '[controller]\nkind = "dob"\nbandwidth = 5\n').replace(duration=0.3)
+    pairs = compare_controllers(sc, ["dob", "paper"])
+    assert pairs[0][1].scenario.controller.settings.bandwidth == 5.0
+    assert pairs[1][1].scenario.controller == ControllerSpec("paper")
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--controllers", "paper,xyz"], "--controllers 'paper,xyz' is invalid"),
+    (["--duration", "-1"], "--duration"),
+])
+def test_compare_bad_input_is_one_line(tmp_path, args, msg):
+    r = CliRunner().invoke(main, ["compare", str(EXAMPLES / "paper.toml"), "--out",
+                                  str(tmp_path / "o"), *args])
+    assert r.exit_code == 2
+    assert msg in r.output and not (tmp_path / "o" / "comparison.csv").exists()
+
+
+def test_compare_bad_file_one_line_per_problem(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('[controller]\nkind = "dob"\nbandwith = 3\nmove_margin = "x"\n')
+    r = CliRunner().invoke(main, ["compare", str(f), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    lines = [ln for ln in r.output.splitlines() if ln.startswith("trailersim: error:")]
+    assert len(lines) == 2 and "controller.bandwith" in lines[0] and "move_margin" in lines[1]
