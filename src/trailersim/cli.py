@@ -128,13 +128,17 @@ def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_fig
               show_default=True, help="Simulated time of every case [s].")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Processes (default: all cores).")
+@click.option("--controllers", default="paper", show_default=True, metavar="a,b,c",
+              help="Controller kinds to run every case with (a column of the table).")
 @click.option("--force", is_flag=True, help="Overwrite a different run in --out.")
-def robustness(out: Path, duration: float, workers: int | None, force: bool) -> None:
+def robustness(out: Path, duration: float, workers: int | None, controllers: str,
+               force: bool) -> None:
     """Run the documented grid of faults (model mismatch, sensor noise and delay, torque limits,
     larger disturbances, QP failures) on the paper's experiment and on a figure eight."""
     import csv
     import io
 
+    from trailersim.comparison import parse_kinds
     from trailersim.io import atomic_write_bytes, atomic_write_json, atomic_write_text
     from trailersim.report import check_out_dir, release_out_dir, run_record, writing
     from trailersim.robustness import (
@@ -146,10 +150,15 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
         run_robustness,
     )
 
-    run_id = run_record("robustness", duration=duration)
+    try:
+        kinds = parse_kinds(controllers)
+    except TrailersimError as exc:
+        fail(str(exc))
+    extra = {} if kinds == ["paper"] else {"controllers": kinds}  # the paper's id unchanged
+    run_id = run_record("robustness", duration=duration, **extra)
     try:
         _check_duration(duration)
-        cases = default_cases(duration=duration)
+        cases = default_cases(duration=duration, controllers=kinds)
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
         fail(str(exc))
@@ -182,7 +191,8 @@ def robustness(out: Path, duration: float, workers: int | None, force: bool) -> 
         paths = [atomic_write_text(out / "robustness.csv", buf.getvalue())]
         from trailersim.plotting import plot_summary
 
-        fig = plot_summary(rows)
+        fig = plot_summary(rows if len(kinds) == 1 else [  # one bar per path and controller
+            {**r, "path": f"{r['path']} · {r['controller']}"} for r in rows])
         fig.savefig(png := io.BytesIO(), format="png", dpi=110)
         paths.append(atomic_write_bytes(out / "robustness_summary.png", png.getvalue()))
         clean = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}

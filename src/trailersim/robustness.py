@@ -18,6 +18,12 @@ paper's lotus and a figure eight (Gerono, half-width 2 m, 80 s; tightest turn 0.
 - ``qp fail p``: each QP fails with probability p (0.1, 0.3, 0.6), bridged by the fallback;
 - ``combined``: mass×1.2, noise×1, delay 20 ms, τmax 0.5 N m (told), dist×3.
 
+Every case can be run by several controllers (``default_cases(controllers=("paper", "dob"))``,
+the kinds of :data:`trailersim.control.registry.CONTROLLERS`): the controller is then a column of
+the table. The ``"dob"`` controller is designed with the scenario's actuator limits and
+measurement delay (docs/controllers.md), so "untold" in a case's name refers to the paper's
+controller.
+
 Per case: the run's status; **converged** — the run completed and, over its last 10 s, the RMS
 distance of P from its reference is below 1 cm and that of K below 2 cm
 (:data:`CONVERGED_P_M`, :data:`CONVERGED_K_M`); the final-window RMS and the peak (after 20 s)
@@ -34,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim.control.registry import ControllerSpec
 from trailersim.disturbance import PaperDisturbance, Scaled, Sinusoid, Step
 from trailersim.faults import Faults
 from trailersim.paths import FigureEight, Lotus
@@ -50,11 +57,13 @@ TRANSIENT_S = 20.0
 
 @dataclass(frozen=True)
 class Case:
-    """One case of the grid: a name, the path's name, and the scenario."""
+    """One case of the grid: a name, the path's name, the scenario (whose ``controller`` runs
+    it), and the controller's kind."""
 
     name: str
     path: str
     scenario: Scenario
+    controller: str = "paper"
 
 
 def _fault_grid() -> list[tuple[str, dict]]:
@@ -86,21 +95,24 @@ def _fault_grid() -> list[tuple[str, dict]]:
     return grid
 
 
-def default_cases(duration: float = 80.0) -> list[Case]:
-    """The documented grid on the lotus and on a figure eight (see the module docstring)."""
+def default_cases(duration: float = 80.0, controllers=("paper",)) -> list[Case]:
+    """The documented grid on the lotus and on a figure eight (see the module docstring), run by
+    each of ``controllers`` (registered kinds, with their default settings)."""
     paths = {"lotus": Lotus(), "figure-eight": FigureEight(size=2.0, period=80.0)}
+    specs = [ControllerSpec(k) for k in controllers]
     cases = []
-    for pname, path in paths.items():
-        base = Scenario.paper(path=path, duration=duration)
-        for name, changes in _fault_grid():
-            cases.append(Case(name, pname, base.replace(**changes)))
+    for spec in specs:
+        for pname, path in paths.items():
+            base = Scenario.paper(path=path, duration=duration, controller=spec)
+            for name, changes in _fault_grid():
+                cases.append(Case(name, pname, base.replace(**changes), spec.kind))
     return cases
 
 
 def run_case(case: Case) -> dict:
     """Simulate one case and measure it; never raises for a failed run (it is a row)."""
     sc = case.scenario
-    row: dict = {"case": case.name, "path": case.path}
+    row: dict = {"case": case.name, "path": case.path, "controller": case.controller}
     try:
         res = simulate(sc)
     except Exception as exc:  # a refused scenario is a finding too
@@ -181,15 +193,18 @@ def _run_numbered(item: tuple[int, Case]) -> tuple[int, dict]:
 def _numbered_failure(item: tuple[int, Case], status: str, message: str) -> tuple[int, dict]:
     """The row of a case whose worker process died or raised."""
     i, case = item
-    return i, {"case": case.name, "path": case.path, "status": status, "message": message,
-               "converged": False}
+    return i, {"case": case.name, "path": case.path, "controller": case.controller,
+               "status": status, "message": message, "converged": False}
 
 
 def format_table(rows: list[dict]) -> str:
     """The robustness table for the terminal."""
-    head = (f"  {'path':12s} {'case':20s} {'status':13s} {'conv':4s} {'P rms':>8s} "
-            f"{'K rms':>8s} {'P peak':>8s} {'K peak':>8s} {'sat':>5s} {'fb':>4s} {'er':>8s}")
-    lines = ["Robustness of the MPC+SMC controller (active articulation, disturbance unknown)",
+    head = (f"  {'controller':10s} {'path':12s} {'case':20s} {'status':13s} {'conv':4s} "
+            f"{'P rms':>8s} {'K rms':>8s} {'P peak':>8s} {'K peak':>8s} {'sat':>5s} {'fb':>4s} "
+            f"{'er':>8s}")
+    kinds = sorted({r.get("controller", "paper") for r in rows})
+    lines = [f"Robustness of the controllers {', '.join(kinds)} (active articulation, "
+             "disturbance unknown)",
              f"converged: completed, and the last {FINAL_WINDOW_S:g} s RMS distance of P < "
              f"{100 * CONVERGED_P_M:g} cm and of K < {100 * CONVERGED_K_M:g} cm; peaks after "
              f"{TRANSIENT_S:g} s; errors in m", "", head]
@@ -199,8 +214,9 @@ def format_table(rows: list[dict]) -> str:
 
     for r in rows:
         lines.append(
-            f"  {r['path']:12s} {r['case']:20s} {r['status']:13s} "
-            f"{'yes' if r.get('converged') else 'NO':4s} {f(r.get('final_rms_P_m'))} "
+            f"  {r.get('controller', 'paper'):10s} {r['path']:12s} {r['case']:20s} "
+            f"{r['status']:13s} {'yes' if r.get('converged') else 'NO':4s} "
+            f"{f(r.get('final_rms_P_m'))} "
             f"{f(r.get('final_rms_K_m'))} {f(r.get('peak_P_m'))} {f(r.get('peak_K_m'))} "
             f"{f(r.get('saturated_fraction'), 5, 2)} {r.get('fallbacks', 0):4d} "
             f"{f(r.get('er_iae'), 8, 1)}"
@@ -210,6 +226,7 @@ def format_table(rows: list[dict]) -> str:
     lines.append(f"{n_ok} of {len(rows)} cases converged.")
     for r in rows:
         if not r.get("converged"):
-            lines.append(f"  not converged: {r['path']} / {r['case']}: {r['status']} — "
+            lines.append(f"  not converged: {r.get('controller', 'paper')} / {r['path']} / "
+                         f"{r['case']}: {r['status']} — "
                          f"{r.get('message', '')}")
     return "\n".join(lines)

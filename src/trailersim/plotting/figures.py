@@ -448,8 +448,9 @@ def plot_summary(rows: list[dict]):
         vals = [sub[c].get("final_rms_K_m", np.nan) if sub[c].get("status") == "ok" else np.nan
                 for c in cases]
         colors = ["tab:green" if sub[c].get("converged") else "tab:red" for c in cases]
-        ax.barh(y + i * hgt, vals, height=hgt, color=colors, alpha=0.55 + 0.4 * i,
-                edgecolor="k", lw=0.3, label=p)
+        shade = 0.55 + 0.4 * i / max(len(paths) - 1, 1)
+        ax.barh(y + i * hgt, vals, height=hgt, color=colors, alpha=shade, edgecolor="k", lw=0.3,
+                label=p)
         for yy, c in zip(y, cases):
             if sub[c].get("status") != "ok":
                 ax.text(CONVERGED_K_M * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
@@ -460,7 +461,8 @@ def plot_summary(rows: list[dict]):
     ax.invert_yaxis()
     ax.set_xlabel(f"trailer point K: RMS distance from its reference over the last "
                   f"{FINAL_WINDOW_S:g} s [m]  (green: converged, red: not)")
-    ax.set_title("Robustness grid, active articulation (lighter: lotus, darker: figure eight)")
+    ax.set_title("Robustness grid, active articulation (lighter to darker: "
+                 + ", ".join(paths) + ")")
     ax.grid(True, axis="x", alpha=0.3, which="both")
     ax.legend(loc="lower right", fontsize=8)
     return fig
