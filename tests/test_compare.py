@@ -183,3 +183,26 @@ def test_compare_bad_file_one_line_per_problem(tmp_path):
     assert r.exit_code == 2
     lines = [ln for ln in r.output.splitlines() if ln.startswith("trailersim: error:")]
     assert len(lines) == 2 and "controller.bandwith" in lines[0] and "move_margin" in lines[1]
+
+
+def test_robustness_grid_takes_the_controller_as_a_column():
+    from trailersim.robustness import default_cases, format_table, run_case
+
+    one = default_cases(duration=0.5)
+    two = default_cases(duration=0.5, controllers=("paper", "dob"))
+    assert len(two) == 2 * len(one)
+    assert {c.controller for c in two} == {"paper", "dob"}
+    assert all(c.scenario.controller.kind == c.controller for c in two)
+    picked = [c for c in two if c.name == "nominal" and c.path == "lotus"]
+    rows = [run_case(c) for c in picked]
+    assert [r["controller"] for r in rows] == ["paper", "dob"]
+    assert all(r["status"] == "ok" for r in rows)
+    table = format_table(rows)
+    assert "dob" in table.splitlines()[0] and "\n  dob " in table
+
+
+def test_robustness_cli_refuses_an_unknown_controller(tmp_path):
+    r = CliRunner().invoke(main, ["robustness", "--controllers", "paper,none", "--out",
+                                  str(tmp_path / "o")])
+    assert r.exit_code == 2 and "--controllers 'paper,none' is invalid" in r.output
+    assert not (tmp_path / "o").exists()

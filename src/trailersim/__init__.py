@@ -17,7 +17,9 @@ __version__ = "0.1.0"
 from trailersim import paths
 from trailersim.control.base import Controller, ControllerFailure, Observation
 from trailersim.control.cascade import Cascade, MPCPosture, SlidingModeTorque
+from trailersim.control.dob import DOBSettings, DOBTorque
 from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.registry import CONTROLLERS, ControllerSpec, register_controller
 from trailersim.control.reversing import HitchCascade, HitchCascadeSettings
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import (
@@ -78,6 +80,11 @@ __all__ = [
     "SMCController",
     "Controller",
     "ControllerFailure",
+    "ControllerSpec",
+    "CONTROLLERS",
+    "register_controller",
+    "DOBSettings",
+    "DOBTorque",
     "Observation",
     "Cascade",
     "MPCPosture",
