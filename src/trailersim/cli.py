@@ -158,7 +158,7 @@ def robustness(out: Path, duration: float, workers: int | None, controllers: str
     run_id = run_record("robustness", duration=duration, **extra)
     try:
         _check_duration(duration)
-        cases = default_cases(duration=duration, controllers=kinds)
+        cases = default_cases(duration=duration, **extra)
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
         fail(str(exc))
