@@ -118,6 +118,11 @@ def test_implied_accelerations_are_the_torque_map_at_rest():
     assert s.dubar_max[0] == pytest.approx(0.5 * acc[0] * 0.1, rel=0.05)
     assert s.dubar_max[1] == 1.0  # the tractor's yaw is agile: the paper's bound stays
     assert s.dubar_min == tuple(-x for x in s.dubar_max)
+    # a rate limit: a torque ramp from zero over the sample, ½ ȧ T² (ȧ from the same map)
+    r = implied_move_bounds(ts.MPCSettings(), veh, None, 0.5, rate_limit=(5.0,) * 3)
+    jerk = implied_accelerations(veh, (5.0,) * 3)
+    assert r.dubar_max[2] == pytest.approx(0.5 * 0.5 * jerk[2] * 0.01)
+    assert r.dubar_max[1] == 1.0
 
 
 def test_limit_aware_mpc_leaves_an_unlimited_scenario_alone():
@@ -196,3 +201,11 @@ def test_three_times_eq47_dob_final_offset_below_2cm():
     dob = ts.simulate(sc.replace(controller=ControllerSpec("dob")))
     assert dob.ok and max(_final_rms(dob)) <= 0.02
     assert not paper.ok or max(_final_rms(paper)) > 0.1
+
+
+def test_torque_rate_limit_paper_fails_dob_recovers():
+    sc = ts.Scenario.paper(duration=5.0, faults=Faults(torque_rate_limit=5.0))
+    paper = ts.simulate(sc)
+    assert not paper.ok and paper.t[-1] < 1.0
+    dob = ts.simulate(sc.replace(controller=ControllerSpec("dob")))
+    assert dob.ok and np.max(np.abs(np.diff(dob.tau, axis=0))) <= 5.0 * 1e-3 + 1e-12

@@ -12,7 +12,8 @@
   re-anchors on the newest measurement. The observation also carries the delayed measurement
   (:class:`Measurement`), which a disturbance observer uses with the torques applied then.
 - :class:`LimitAwareMPC`: the paper's MPC posture controller with its move bounds Δū (eq. 26)
-  tightened to the accelerations the torque limits allow (:func:`implied_move_bounds`).
+  tightened to what the torque limits and rate limits allow in a sample
+  (:func:`implied_move_bounds`).
 """
 
 from __future__ import annotations
@@ -152,12 +153,21 @@ def implied_accelerations(model, tau_limit, hitch_angles=HITCH_GRID):
     return best
 
 
-def implied_move_bounds(settings: MPCSettings, model, tau_limit, margin: float) -> MPCSettings:
-    """``settings`` with the move bounds Δū of eq. 26 at most ``margin`` × the implied
-    acceleration × T per sample (ū1 = v cos eφ − vr moves with v, ū2, ū3 with w1, w2)."""
-    acc = implied_accelerations(model, tau_limit)
-    m = acc.size
-    cap = margin * acc * settings.T
+def implied_move_bounds(settings: MPCSettings, model, tau_limit, margin: float,
+                        rate_limit=None) -> MPCSettings:
+    """``settings`` with the move bounds Δū of eq. 26 at most ``margin`` × what the torque limits
+    allow in one sample T (ū1 = v cos eφ − vr moves with v, ū2, ū3 with w1, w2): the implied
+    acceleration a × T for the magnitude limits ``tau_limit`` [N m] (None: none), and, for the
+    rate limits ``rate_limit`` [N m/s], ½ ȧ T² with ȧ the jerk they imply (the same map, eq. 9:
+    a torque ramp from zero over the sample)."""
+    T = settings.T
+    m = model.n_u
+    cap = np.full(m, np.inf)
+    if tau_limit is not None:
+        cap = np.minimum(cap, implied_accelerations(model, tau_limit) * T)
+    if rate_limit is not None:
+        cap = np.minimum(cap, 0.5 * implied_accelerations(model, rate_limit) * T * T)
+    cap = margin * cap
     hi = tuple(min(b, c) for b, c in zip(settings.dubar_max[:m], cap)) + settings.dubar_max[m:]
     lo = tuple(max(b, -c) for b, c in zip(settings.dubar_min[:m], cap)) + settings.dubar_min[m:]
     return settings.replace(dubar_min=lo, dubar_max=hi)
@@ -165,8 +175,8 @@ def implied_move_bounds(settings: MPCSettings, model, tau_limit, margin: float) 
 
 class LimitAwareMPC(MPCPosture):
     """:class:`~trailersim.control.cascade.MPCPosture` told the torque limits: at ``reset`` its
-    move bounds become :func:`implied_move_bounds` of the scenario's ``faults.torque_limit``
-    (unchanged without a limit).
+    move bounds become :func:`implied_move_bounds` of the scenario's ``faults.torque_limit`` and
+    ``faults.torque_rate_limit`` (unchanged without limits).
 
     Parameters
     ----------
@@ -186,9 +196,10 @@ class LimitAwareMPC(MPCPosture):
         self.margin = float(margin)
 
     def reset(self, scenario) -> None:
-        lim = scenario.faults.torque_limit
+        lim, rate = scenario.faults.torque_limit, scenario.faults.torque_rate_limit
         self.settings = self.base_settings
-        if lim is not None:
+        if lim is not None or rate is not None:
             model = scenario.make_vehicle(scenario.controller_params())
-            self.settings = implied_move_bounds(self.base_settings, model, lim, self.margin)
+            self.settings = implied_move_bounds(self.base_settings, model, lim, self.margin,
+                                                rate)
         super().reset(scenario)

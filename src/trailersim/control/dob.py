@@ -67,7 +67,7 @@ class DOBSettings:
         The controller is designed with the scenario's actuator limits (``faults.torque_limit``,
         ``faults.torque_rate_limit``, whatever ``faults.limits_known`` says about the paper's
         controller): the torque layer clips its command to them with anti-windup, and the posture
-        MPC's moves are bounded by the accelerations they allow (docs/model.md §14.3).
+        MPC's moves are bounded by what they allow in a sample (docs/model.md §14.3).
     know_delay : bool
         The controller is designed with the scenario's measurement delay
         (``faults.measurement_delay``) and predicts the state over it (docs/model.md §14.2).
