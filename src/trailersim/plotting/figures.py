@@ -31,6 +31,7 @@ __all__ = [
     "run_figures",
     "plot_study",
     "plot_summary",
+    "plot_comparison",
     "PAPER_FIGURES",
 ]
 
@@ -518,8 +519,9 @@ def plot_summary(rows: list[dict]):
         vals = [sub[c].get("final_rms_K_m", np.nan) if sub[c].get("status") == "ok" else np.nan
                 for c in cases]
         colors = ["tab:green" if sub[c].get("converged") else "tab:red" for c in cases]
-        ax.barh(y + i * hgt, vals, height=hgt, color=colors, alpha=0.55 + 0.4 * i,
-                edgecolor="k", lw=0.3, label=p)
+        shade = 0.55 + 0.4 * i / max(len(paths) - 1, 1)
+        ax.barh(y + i * hgt, vals, height=hgt, color=colors, alpha=shade, edgecolor="k", lw=0.3,
+                label=p)
         for yy, c in zip(y, cases):
             if sub[c].get("status") != "ok":
                 ax.text(CONVERGED_K_M * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
@@ -530,7 +532,45 @@ def plot_summary(rows: list[dict]):
     ax.invert_yaxis()
     ax.set_xlabel(f"trailer point K: RMS distance from its reference over the last "
                   f"{FINAL_WINDOW_S:g} s [m]  (green: converged, red: not)")
-    ax.set_title("Robustness grid, active articulation (lighter: lotus, darker: figure eight)")
+    ax.set_title("Robustness grid, active articulation (lighter to darker: "
+                 + ", ".join(paths) + ")")
     ax.grid(True, axis="x", alpha=0.3, which="both")
     ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def plot_comparison(rows: list[dict], results: list | None = None):
+    """``trailersim compare``: the distances of P and K from their references against time, one
+    line per controller (log scale), and the indices ef, er, em side by side."""
+    plt = _plt()
+    fig = plt.figure(figsize=(11, 6.5))
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.6, 1.0))
+    axP, axK = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0])
+    axB = fig.add_subplot(grid[:, 1])
+    names = [r["controller"] for r in rows]
+    for name, res in zip(names, results or []):
+        res = _thin(res)
+        eP = np.hypot(*(res.q[:, :2] - res.q_ref[:, :2]).T)
+        eK = np.hypot(*(res.trailer - res.trailer_ref).T)
+        axP.semilogy(res.t, np.maximum(eP, 1e-6), lw=1.0, label=name)
+        axK.semilogy(res.t, np.maximum(eK, 1e-6), lw=1.0, label=name)
+    for ax, lab in ((axP, "|P − Pr| [m]"), (axK, "|K − Kr| [m]")):
+        ax.set_ylabel(lab)
+        ax.grid(True, which="both", alpha=0.3)
+        if results:
+            ax.legend(fontsize=8, loc="upper right")
+            _mark_disturbance(ax, results[0])
+    axK.set_xlabel("t [s]")
+    axP.set_title("Distance from the reference")
+    keys = ("ef", "er", "em")
+    width = 0.8 / max(len(rows), 1)
+    x = np.arange(len(keys))
+    for i, r in enumerate(rows):
+        vals = [float(r.get(k, math.nan)) for k in keys]
+        axB.bar(x + (i - (len(rows) - 1) / 2) * width, vals, width, label=r["controller"])
+    axB.set_xticks(x, ["ef (IAE)", "er (IAE)", "em (IAE)"])
+    axB.set_title("Error indices (eqs. 48-49), lower is better")
+    axB.grid(True, axis="y", alpha=0.3)
+    axB.legend(fontsize=8)
+    fig.tight_layout()
     return fig
