@@ -245,8 +245,8 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> 
 
 
 def _register_study_commands() -> None:
-    from trailersim.cli_export import export
     from trailersim.cli_compare import compare
+    from trailersim.cli_export import export
     from trailersim.cli_study import run, sweep
     from trailersim.cli_view import animate, report
 

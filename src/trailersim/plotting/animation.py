@@ -346,18 +346,16 @@ def render_array(scenario, t, q, ref, t_now: float, name: str = "") -> np.ndarra
         Gives the hitch length, the outlines and the site.
     t : ndarray, shape (N,)
         Times recorded so far [s].
-    q : ndarray, shape (N, 4)
-        Configurations ``[x1, y1, φ, θ]`` at ``t``.
+    q : ndarray, shape (N, n_q)
+        Configurations ``[x1, y1, φ, θ1 …]`` at ``t``.
     ref : ndarray, shape (M, 2)
         The whole reference path of P [m] (it sets the view, so the frames of an episode share
         their axes).
     t_now : float
         The time shown [s].
     """
-    tr = Track(name or scenario.vehicle_name, np.asarray(t, dtype=float),
-               np.asarray(q, dtype=float)[:, :4], np.asarray(ref, dtype=float),
-               float(scenario.params.d), _geometry(scenario),
-               bool(scenario.model.steered_trailer), scenario.site)
+    tr = _track(name or scenario.vehicle_name, scenario, np.asarray(t, dtype=float),
+                np.asarray(q, dtype=float), np.asarray(ref, dtype=float))
     scene = _Scene([tr])
     return np.asarray(scene.frame(min(float(t_now), float(tr.t[-1]))))[..., :3].copy()
 
