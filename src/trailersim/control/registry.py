@@ -134,14 +134,35 @@ def _build_dob(scenario, settings):
     return Predicted(cascade, delay=None if settings.know_delay else 0.0)
 
 
+def _build_nmpc(scenario, settings):
+    from trailersim.control.cascade import Cascade, SlidingModeTorque
+    from trailersim.control.nmpc import NonlinearMPC
+
+    return Cascade(NonlinearMPC(settings), SlidingModeTorque(scenario.smc))
+
+
+def _build_hitch_cascade(scenario, settings):
+    from trailersim.control.reversing import HitchCascade
+
+    return HitchCascade(settings)
+
+
 def _register_builtins() -> None:
     from trailersim.control.dob import DOBSettings
+    from trailersim.control.nmpc import NMPCSettings
+    from trailersim.control.reversing import HitchCascadeSettings
 
     register_controller("paper", _build_paper, None,
                         "the paper's MPC over SMC (eqs. 17-45), disturbance unknown")
     register_controller("dob", _build_dob, DOBSettings,
                         "MPC over SMC with a disturbance observer, anti-windup, the torque "
                         "limits' accelerations in the MPC and a delay predictor")
+    register_controller("nmpc", _build_nmpc, NMPCSettings,
+                        "nonlinear MPC on the exact kinematics (CasADi; docs/nmpc.md) over the "
+                        "paper's SMC")
+    register_controller("hitch_cascade", _build_hitch_cascade, HitchCascadeSettings,
+                        "the passive trailer's reversing cascade (Evestedt et al. 2016; "
+                        "docs/reversing.md)")
 
 
 _register_builtins()
