@@ -144,7 +144,10 @@ def test_compare_writes_the_csv_columns_and_the_figure(tmp_path):
     with open(out / "comparison.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert tuple(rows[0].keys()) == COLUMNS
-    assert [row["controller"] for row in rows] == list(CONTROLLERS)
+    # every kind made for the active vehicle (hitch_cascade is the passive trailer's)
+    assert [row["controller"] for row in rows] == [
+        k for k, e in CONTROLLERS.items() if e.applies_to(load_scenario(
+            EXAMPLES / "paper.toml").model)] == ["paper", "dob", "nmpc"]
     paper, dob = rows[0], rows[1]
     assert paper["engine"] == "fast" and dob["engine"] == "reference"
     assert all(row["status"] == "ok" for row in rows)

@@ -84,13 +84,16 @@ def compare_controllers(scenario, kinds=None, progress=None) -> list[tuple[dict,
     scenario : Scenario
         Its ``controller`` names the kind whose settings are used; the others take defaults.
     kinds : list of str, optional
-        Registered kinds (default: all).
+        Registered kinds (default: every kind made for the scenario's vehicle,
+        ``ControllerKind.applies_to``).
     progress : callable, optional
         ``progress(kind)`` before each run.
     """
     from trailersim.sim import simulate
 
-    kinds = list(CONTROLLERS) if kinds is None else list(kinds)
+    if kinds is None:  # every kind made for this vehicle
+        kinds = [k for k, e in CONTROLLERS.items() if e.applies_to(scenario.model)]
+    kinds = list(kinds)
     out = []
     for kind in kinds:
         spec = scenario.controller if scenario.controller.kind == kind else ControllerSpec(kind)

@@ -38,6 +38,13 @@ class ControllerKind:
     build: Callable[[Any, Any], Any]
     settings: type | None = None
     description: str = ""
+    #: ``applies(model) -> bool``: the vehicles the kind is made for (None: any); what
+    #: ``trailersim compare`` runs by default.
+    applies: Callable[[Any], bool] | None = None
+
+    def applies_to(self, model) -> bool:
+        """The kind is made for ``model`` (a :class:`~trailersim.model.VehicleModel`)."""
+        return self.applies is None or bool(self.applies(model))
 
 
 #: kind -> :class:`ControllerKind`, in registration order.
@@ -45,7 +52,8 @@ CONTROLLERS: dict[str, ControllerKind] = {}
 
 
 def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: type | None = None,
-                        description: str = "") -> ControllerKind:
+                        description: str = "", applies: Callable[[Any], bool] | None = None
+                        ) -> ControllerKind:
     """Register (or replace) a controller kind.
 
     Parameters
@@ -60,6 +68,9 @@ def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: t
         are the keys of the ``[controller]`` table). None: the kind takes no settings.
     description : str
         One line, shown by ``trailersim compare --help`` and in docs.
+    applies : callable, optional
+        ``applies(model) -> bool``: the vehicles the kind is made for (default: any); the
+        others are left out of ``trailersim compare`` unless named.
     """
     if not (isinstance(kind, str) and kind and kind.replace("_", "").replace("-", "").isalnum()):
         raise SettingsError(f"controller kind = {kind!r} is invalid: give a name of letters, "
@@ -70,7 +81,10 @@ def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: t
     if settings is not None and not dataclasses.is_dataclass(settings):
         raise SettingsError(f"controller kind {kind!r}: settings = {settings!r} is invalid: give "
                             "a dataclass type or None")
-    entry = ControllerKind(kind, build, settings, description)
+    if applies is not None and not callable(applies):
+        raise SettingsError(f"controller kind {kind!r}: applies = {applies!r} is invalid: give a "
+                            "callable applies(model) -> bool or None")
+    entry = ControllerKind(kind, build, settings, description, applies)
     CONTROLLERS[kind] = entry
     return entry
 
@@ -159,10 +173,11 @@ def _register_builtins() -> None:
                         "limits' accelerations in the MPC and a delay predictor")
     register_controller("nmpc", _build_nmpc, NMPCSettings,
                         "nonlinear MPC on the exact kinematics (CasADi; docs/nmpc.md) over the "
-                        "paper's SMC")
+                        "paper's SMC", applies=lambda m: m.n_trailers == 1)
     register_controller("hitch_cascade", _build_hitch_cascade, HitchCascadeSettings,
                         "the passive trailer's reversing cascade (Evestedt et al. 2016; "
-                        "docs/reversing.md)")
+                        "docs/reversing.md)",
+                        applies=lambda m: not m.steered_trailer and m.n_trailers == 1)
 
 
 _register_builtins()
