@@ -399,10 +399,11 @@ class MPCController:
             # looked up once: an import statement per step costs as much as the build itself
             import daqp
 
-            from trailersim._kernels import mpc_build
+            from trailersim import _kernels, _train_kernels
 
             self._daqp_solve = daqp.solve
-            self._mpc_build = mpc_build
+            # the paper's vehicles' build covers n <= 4; a train's every further heading
+            self._mpc_build = _kernels.mpc_build if n <= 4 else _train_kernels.mpc_build
         self.reset()
 
     def reset(self) -> None:

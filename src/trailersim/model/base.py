@@ -106,8 +106,10 @@ class VehicleModel:
         trailer is towed passively (its heading then has a natural reference, see
         docs/model.md §10.5).
     kernel : int or None
-        Id of a compiled kernel of the fast engine (:mod:`trailersim._kernels`) with the same
-        dynamics, or None (the generic, readable loop then runs the model).
+        Id of a compiled kernel of the fast engine with the same dynamics — 0, 1: the paper's
+        active and passive vehicles (:mod:`trailersim._kernels`); 2, 3: the active and passive
+        trains (:mod:`trailersim._train_kernels`) — or None (the generic, readable loop then
+        runs the model).
 
     The reference planners plan one configuration ``[x, y, φ, θ]`` and the velocities
     ``[v, w1, w2]``; a model's inputs are the first ``n_u`` of them (:meth:`reference_inputs`).

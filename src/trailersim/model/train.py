@@ -211,6 +211,14 @@ class _Train(VehicleModel):
         return tuple(float(c.d) for c in self.carts)
 
     @property
+    def body_constants(self) -> tuple[_Vec, _Vec, _Vec, _Vec, _Vec]:
+        """The constants the dynamics are built from, read-only (for the compiled kernels,
+        :func:`trailersim._train_kernels.pack`): ``(m, cx, cy, I, d)`` — every body's mass (B,)
+        [kg], its offsets along and across the frame of each angle φ, θ1 … θN (B, N + 1) [m], the
+        yaw inertia summed per angle (N + 1,) [kg m²] and the hitch lengths (N,) [m]."""
+        return self._m, self._cx, self._cy, self._I, self._d
+
+    @property
     def n_q(self) -> int:  # type: ignore[override]
         """N + 3 entries of q = [x1, y1, φ, θ1, …, θN]."""
         return len(self.carts) + 3
@@ -448,7 +456,7 @@ class TrainVehicle(_Train):
 
     name: ClassVar[str] = "train"
     steered_trailer: ClassVar[bool] = True
-    kernel: ClassVar[int | None] = None
+    kernel: ClassVar[int | None] = 2  # trailersim._train_kernels: active train
 
     @property
     def n_u(self) -> int:  # type: ignore[override]
@@ -522,7 +530,7 @@ class PassiveTrainVehicle(_Train):
     input_names: ClassVar[tuple[str, ...]] = ("v", "w1")
     torque_names: ClassVar[tuple[str, ...]] = ("tau_r", "tau_l")
     steered_trailer: ClassVar[bool] = False
-    kernel: ClassVar[int | None] = None
+    kernel: ClassVar[int | None] = 3  # trailersim._train_kernels: passive train
 
     def _rates(self, q: _Vec, v: float, w1: float) -> tuple[_Vec, _Vec]:
         """(g, ġ): θ̇_i = v g_i(q), and ġ_i along q̇ = S u, by the recursion over the carts."""

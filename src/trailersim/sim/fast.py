@@ -4,7 +4,9 @@ The plant (RK4), the measurement, eq. 29 and the SMC (eq. 33) run as one compile
 MPC sample (``_kernels.run_segment``); for the paper's QP formulation the measurement, eq. 17 and
 the QP build are one compiled call per MPC step (``_kernels.mpc_prepare``) and DAQP is called
 directly. It computes what the generic loop (:mod:`trailersim.sim.loop`) computes with
-``Cascade(MPCPosture, SlidingModeTorque)`` — tested to 1e-9 in tests/test_fast.py.
+``Cascade(MPCPosture, SlidingModeTorque)`` — tested to 1e-9 in tests/test_fast.py. Trains
+(``model.kernel`` 2 and 3, docs/model.md §13) run the same loop on the kernels of
+:mod:`trailersim._train_kernels`, generic in N (tests/test_fast_train.py).
 
 The jackknife limit (``Scenario.jackknife_angle``) is checked here in Python, not in the kernels:
 on the last sample of every segment, and once over the whole record at the end (for an excursion
@@ -19,7 +21,8 @@ import time
 
 import numpy as np
 
-from trailersim import _kernels
+from trailersim import _kernels, _train_kernels
+from trailersim._validate import per_entry
 from trailersim.control.cascade import COS_MIN, mpc_failure_steps
 from trailersim.control.mpc import MPCController
 from trailersim.sim.result import SimulationResult, Status
@@ -37,11 +40,18 @@ def eligible(scenario, controller) -> bool:
     return controller is None and scenario.model.kernel is not None
 
 
+def _beyond(q, limit: float) -> bool:
+    """Some hitch angle of the train's configuration ``q`` is beyond ``limit`` (wrapped)."""
+    return max(abs(math.remainder(q[i] - q[i + 1], TWO_PI)) for i in range(2, q.size - 1)) > limit
+
+
 def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
     """Run ``sc`` with the paper's controller in the compiled kernels."""
     rs = prepare(sc)
     plant, model = rs.plant, rs.model
     active = plant.kernel == 0
+    train = plant.kernel in (2, 3)
+    passive_train = plant.kernel == 3
     m, nq = plant.n_u, plant.n_q
     h, K, n_mpc, N, t = rs.h, rs.K, rs.n_mpc, rs.N, rs.t
     q_ref, u_ref, udot_ref, tau_d_all = rs.q_ref, rs.u_ref, rs.udot_ref, rs.tau_d_all
@@ -52,7 +62,8 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
     if hitch_limit:
         tf = (np.arange(n_mpc)[:, None] + np.arange(1, sc.mpc.Np + 1)[None, :]) * T
         rf = rs.reference.at(tf.ravel())
-        hitch_future = (rf.phi - rf.theta).reshape(tf.shape)
+        hitch_future = (rf.hitches.reshape(*tf.shape, -1) if train
+                        else (rf.phi - rf.theta).reshape(tf.shape))
     fails = mpc_failure_steps(sc, n_mpc, fail_mpc_at)
     mpc = MPCController(sc.mpc, kind=plant, fast=True)
 
@@ -70,13 +81,20 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
     qp_slack = np.full(n_mpc, np.nan)
     qp_fb = np.full(n_mpc, "", dtype=object)
 
-    kp = np.asarray(plant._k, dtype=float)
-    km = np.asarray(model._k, dtype=float)
     s_ = sc.smc
-    gains = np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain])
     ucdot_mode = _UCDOT_MODES[s_.ucdot]
-    tau_lim3 = np.concatenate([rs.tau_lim, np.full(3 - m, np.inf)])
-    rate_lim3 = np.concatenate([rs.rate_lim, np.full(3 - m, np.inf)])
+    if train:  # packed bodies, N̄ (constant, eq. 8) of the plant and N̄⁻¹ of the controller
+        kp, km = _train_kernels.pack(plant), _train_kernels.pack(model)
+        Nbar_p = np.ascontiguousarray(plant.reduced_matrices(np.zeros(nq), np.zeros(m))[2])
+        Nbar_inv = np.linalg.inv(model.reduced_matrices(np.zeros(nq), np.zeros(m))[2])
+        gains_t = [per_entry(g, m) for g in (s_.surface_gain, s_.switching_gain,
+                                             s_.reaching_gain)]
+    else:
+        kp = np.asarray(plant._k, dtype=float)
+        km = np.asarray(model._k, dtype=float)
+        gains = np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain])
+        tau_lim3 = np.concatenate([rs.tau_lim, np.full(3 - m, np.inf)])
+        rate_lim3 = np.concatenate([rs.rate_lim, np.full(3 - m, np.inf)])
     cs_ref = np.column_stack([np.cos(q_ref[:, 2]), np.sin(q_ref[:, 2])])
 
     def measured_error(j: int):
@@ -101,10 +119,11 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
             if k < n_mpc:
                 if fused:  # measurement, eq. 17 and the QP build in one compiled call
                     t_step = time.perf_counter()
-                    _kernels.mpc_prepare(active, j0, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar,
-                                         sc.mpc.Np, sc.mpc.Nc, T, ws["Qd"], ws["Rd"],
-                                         sc.mpc.rho, ws["umin"], ws["umax"], ws["H"], ws["f"],
-                                         ws["bl"], ws["bu"], ws["G"], ws["E"])
+                    (_train_kernels.mpc_prepare if train else _kernels.mpc_prepare)(
+                        passive_train if train else active, j0, x, Q, U, NQ, NU, delay, q_ref,
+                        u_ref, ubar, sc.mpc.Np, sc.mpc.Nc, T, ws["Qd"], ws["Rd"], sc.mpc.rho,
+                        ws["umin"], ws["umax"], ws["H"], ws["f"], ws["bl"], ws["bu"], ws["G"],
+                        ws["E"])
                     step = mpc.step_prepared(ubar, t_step, force_failure=k in fails)
                 else:
                     step = mpc.step(measured_error(j0), ubar, float(u_ref[j0, 0]),
@@ -131,17 +150,27 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
                 j1 = j0 + 1  # the final sample
             if progress is not None:
                 progress(t[j0])
-            code, last = _kernels.run_segment(
-                active, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, km, gains, ucdot_mode,
-                s_.known_disturbance, COS_MIN, fl.torque_limit is not None, tau_lim3,
-                fl.torque_rate_limit is not None, rate_lim3, fl.limits_known, delay, NQ, NU,
-                q_ref, cs_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB, TAU, SURF, QE,
-                sc.divergence_bound)
+            if train:
+                code, last = _train_kernels.run_segment(
+                    passive_train, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, Nbar_p, km,
+                    Nbar_inv, *gains_t, ucdot_mode, s_.known_disturbance, COS_MIN,
+                    fl.torque_limit is not None, rs.tau_lim, fl.torque_rate_limit is not None,
+                    rs.rate_lim, fl.limits_known, delay, NQ, NU, q_ref, cs_ref, u_ref, udot_ref,
+                    tau_d_all, Q, U, UC, UB, TAU, SURF, QE, sc.divergence_bound)
+            else:
+                code, last = _kernels.run_segment(
+                    active, j0, j1, N - 1, h, x, ubar, integ, tau_prev, kp, km, gains,
+                    ucdot_mode, s_.known_disturbance, COS_MIN, fl.torque_limit is not None,
+                    tau_lim3, fl.torque_rate_limit is not None, rate_lim3, fl.limits_known,
+                    delay, NQ, NU, q_ref, cs_ref, u_ref, udot_ref, tau_d_all, Q, U, UC, UB,
+                    TAU, SURF, QE, sc.divergence_bound)
             if code != _kernels.OK:
                 status, message = {_kernels.NAN: Status.NAN,
                                    _kernels.DIVERGED: Status.DIVERGED}[code], None
                 break
-            if jk_lim is not None and abs(math.remainder(Q[last, 2] - Q[last, 3], TWO_PI)) > jk_lim:
+            if jk_lim is not None and (
+                    abs(math.remainder(Q[last, 2] - Q[last, 3], TWO_PI)) > jk_lim if not train
+                    else _beyond(Q[last], jk_lim)):
                 break  # jackknifed: the record is cut at the first sample beyond it below
     except KeyboardInterrupt:  # ``last`` ends the last completed segment: all of it is recorded
         status, message = Status.INTERRUPTED, None
@@ -151,7 +180,7 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
 
     n = last + 1
     # (|wrap(a)| <= |a|: the wrapped check only when the raw hitch angle comes near the limit)
-    jk = -1 if jk_lim is None or not np.max(np.abs(Q[:n, 2] - Q[:n, 3])) > jk_lim else (
+    jk = -1 if jk_lim is None or not np.max(np.abs(Q[:n, 2:-1] - Q[:n, 3:])) > jk_lim else (
         rs.jackknife_index(sc, Q, 0, n))
     if jk >= 0:
         status, message, n = Status.JACKKNIFED, None, jk + 1
