@@ -39,57 +39,78 @@ from trailersim._kernels import DIVERGED, NAN, OK, _wrap
 
 __all__ = ["pack", "run_segment", "mpc_build", "mpc_prepare", "reduced_terms"]
 
-# rows of the workspace W (shape (_ROWS, N + 2)) of reduced_terms: cos α_j, sin α_j, a body's
-# Jacobian columns (jx, jy), the angle rates α̇ = (S u)[2:], (Ṡ u)[2:], and g_i, ġ_i (passive)
-_CA, _SA, _JX, _JY, _AD, _SDA, _G, _GD = range(8)
-_ROWS = 8
+# rows of the workspace W, shape (_ROWS, N + 2), of reduced_terms (per angle j): cos α_j, sin α_j,
+# α̇_j = (S u)[2 + j], (Ṡ u)[2 + j], g_j and ġ_j (passive), the hitch column h_j, the first moment
+# O_j, the shared acceleration α_j and the group sums β_j (module docstring)
+_CA, _SA, _AD, _SDA, _G, _GD, _HX, _HY, _OX, _OY, _AX, _AY, _BX, _BY = range(14)
+_ROWS = 14
 
 
 def pack(model) -> np.ndarray:
-    """The train ``model``'s constants as the kernels' array ``k`` (module docstring)."""
+    """The train ``model``'s constants as the kernels' array ``k`` (module docstring).
+
+    The bodies are grouped by the last angle their offsets use (the tractor's: φ, a cart's: its
+    own θ_i); every body of group i must sit at ``−d_j`` along the frame of each angle j < i
+    ahead of it (the on-axle hitch chain), which :class:`~trailersim.model.TrainVehicle` builds.
+    """
     m, cx, cy, inertia, d = model.body_constants
     p = model.params
-    B, n1 = cx.shape
-    lo, hi = np.zeros(B), np.full(B, -1.0)
-    for b in range(B):
-        used = np.flatnonzero((cx[b] != 0.0) | (cy[b] != 0.0))
-        if used.size:
-            lo[b], hi[b] = used[0], used[-1]
+    n1 = cx.shape[1]
+    mu, sx, sy, kappa = np.zeros(n1), np.zeros(n1), np.zeros(n1), np.zeros(n1)
+    for body in range(m.size):
+        used = np.flatnonzero((cx[body] != 0.0) | (cy[body] != 0.0))
+        i = int(used[-1]) if used.size else 0
+        ahead = np.arange(1, i)
+        if not (np.all(cx[body, ahead] == -d[ahead - 1]) and np.all(cy[body, ahead] == 0.0)
+                and not np.any(cx[body, i + 1:]) and not np.any(cy[body, i + 1:])
+                and (i == 0 or not (cx[body, 0] or cy[body, 0]))):
+            raise ValueError(f"pack: body {body} of {type(model).__name__} is not on the "
+                             "on-axle hitch chain the train kernels assume")
+        mu[i] += m[body]
+        sx[i] += m[body] * cx[body, i]
+        sy[i] += m[body] * cy[body, i]
+        kappa[i] += m[body] * (cx[body, i] ** 2 + cy[body, i] ** 2)
     return np.ascontiguousarray(np.concatenate(
-        [[p.b, p.r, n1 - 1, B], m, cx.ravel(), cy.ravel(), inertia, d, lo, hi]), dtype=float)
+        [[p.b, p.r, n1 - 1], mu, sx, sy, kappa, inertia, d]), dtype=float)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def reduced_terms(passive, k, q, u, Mb, cu, W):
     """M̄(q) (n_u × n_u) and C̄(q, q̇) u with q̇ = S(q) u (eq. 8), into ``Mb`` and ``cu``.
 
     ``passive``: the towed train (u = [v, w1], θ̇_i = v g_i(q)); else every heading is an input
-    (u = [v, w1, …, w_{N+1}]). ``W`` is workspace of shape (8, N + 2); on return its rows hold
+    (u = [v, w1, …, w_{N+1}]). ``W`` is workspace of shape (14, N + 2); on return its rows hold
     cos α_j, sin α_j and the angle rates α̇_j (read by the plant's right-hand side).
     """
     n = int(k[2])
-    B = int(k[3])
     n1 = n + 1
-    om = 4
-    ocx = om + B
-    ocy = ocx + B * n1
-    oI = ocy + B * n1
+    omu = 3
+    osx = omu + n1
+    osy = osx + n1
+    oka = osy + n1
+    oI = oka + n1
     od = oI + n1
-    olo = od + n
-    ohi = olo + B
     nu = 2 if passive else n + 2
-    ca, sa, jx, jy = W[_CA], W[_SA], W[_JX], W[_JY]
-    ad, sda, g, gd = W[_AD], W[_SDA], W[_G], W[_GD]
     v = u[0]
     w1 = u[1]
     for j in range(n1):
-        ca[j] = math.cos(q[2 + j])
-        sa[j] = math.sin(q[2 + j])
-    cp = ca[0]
-    sp = sa[0]
+        ca = math.cos(q[2 + j])
+        sa = math.sin(q[2 + j])
+        W[_CA, j] = ca
+        W[_SA, j] = sa
+        sxj = k[osx + j]
+        syj = k[osy + j]
+        W[_OX, j] = -sxj * sa - syj * ca  # O_j = Σ m J[:, α_j] over group j (_jacobians)
+        W[_OY, j] = sxj * ca - syj * sa
+        if j >= 1:  # h_j: the column of α_j of every body behind cart j's axle (−d_j along)
+            dj = k[od + j - 1]
+            W[_HX, j] = dj * sa
+            W[_HY, j] = -dj * ca
+    cp = W[_CA, 0]
+    sp = W[_SA, 0]
     # angle rates α̇ = (S u)[2:] and (Ṡ u)[2:] (the active train: S[2:, 1:] = I, Ṡ[2:] = 0)
-    ad[0] = w1
-    sda[0] = 0.0
+    W[_AD, 0] = w1
+    W[_SDA, 0] = 0.0
     if passive:  # g, ġ by the recursion over the carts (PassiveTrainVehicle._rates)
         nuv = 1.0
         nuv_dot = 0.0
@@ -99,72 +120,92 @@ def reduced_terms(passive, k, q, u, Mb, cu, W):
             s = math.sin(psi)
             c = math.cos(psi)
             di = k[od + i]
-            g[i] = nuv * s / di
-            rate = v * g[i]
+            gi = nuv * s / di
+            rate = v * gi
             psi_dot = heading_rate - rate
-            gd[i] = (nuv_dot * s + nuv * c * psi_dot) / di
+            gdi = (nuv_dot * s + nuv * c * psi_dot) / di
             nuv_dot = nuv_dot * c - nuv * s * psi_dot
             nuv = nuv * c
             heading_rate = rate
-            ad[1 + i] = rate
-            sda[1 + i] = gd[i] * v
+            W[_G, 1 + i] = gi
+            W[_GD, 1 + i] = gdi
+            W[_AD, 1 + i] = rate
+            W[_SDA, 1 + i] = gdi * v
     else:
         for j in range(1, n1):
-            ad[j] = u[1 + j]
-            sda[j] = 0.0
-    sdu0 = -sp * w1 * v  # (Ṡ u)[0:2]
-    sdu1 = cp * w1 * v
+            W[_AD, j] = u[1 + j]
+            W[_SDA, j] = 0.0
+    # shared acceleration of group i, α_i = (Ṡ u)[0:2] + Σ_{1≤j<i} (ṡ_j h_j + α̇_j² R90 h_j), and
+    # β_i = μ_i α_i + ṡ_i O_i + α̇_i² R90 O_i (R90 (x, y) = (−y, x)): Σ m a_k over the group
+    axs = -sp * w1 * v
+    ays = cp * w1 * v
+    for i in range(n1):
+        W[_AX, i] = axs
+        W[_AY, i] = ays
+        mu = k[omu + i]
+        ad2 = W[_AD, i] * W[_AD, i]
+        W[_BX, i] = mu * axs + W[_SDA, i] * W[_OX, i] - ad2 * W[_OY, i]
+        W[_BY, i] = mu * ays + W[_SDA, i] * W[_OY, i] + ad2 * W[_OX, i]
+        if i >= 1:
+            axs += W[_SDA, i] * W[_HX, i] - ad2 * W[_HY, i]
+            ays += W[_SDA, i] * W[_HY, i] + ad2 * W[_HX, i]
     for i in range(nu):
         cu[i] = 0.0
         for j in range(nu):
             Mb[i, j] = 0.0
-    for b in range(B):
-        mb = k[om + b]
-        lo = int(k[olo + b])
-        hi = int(k[ohi + b])
-        ax = sdu0  # a_k = J Ṡ u + J̇ S u
-        ay = sdu1
-        for j in range(lo, hi + 1):
-            cxj = k[ocx + b * n1 + j]
-            cyj = k[ocy + b * n1 + j]
-            jx[j] = -cxj * sa[j] - cyj * ca[j]  # column j of J (_jacobians)
-            jy[j] = cxj * ca[j] - cyj * sa[j]
-            ax += jx[j] * sda[j] - jy[j] * ad[j] * ad[j]
-            ay += jy[j] * sda[j] + jx[j] * ad[j] * ad[j]
-        if passive:  # J S: column 0 = (cos φ, sin φ) + Σ g_i J[:, θ_i], column 1 = J[:, φ]
-            r0x = cp
-            r0y = sp
-            for j in range(max(lo, 1), hi + 1):
-                r0x += g[j - 1] * jx[j]
-                r0y += g[j - 1] * jy[j]
-            r1x = 0.0
-            r1y = 0.0
-            if lo <= 0 <= hi:
-                r1x = jx[0]
-                r1y = jy[0]
-            Mb[0, 0] += mb * (r0x * r0x + r0y * r0y)
-            Mb[0, 1] += mb * (r0x * r1x + r0y * r1y)
-            Mb[1, 1] += mb * (r1x * r1x + r1y * r1y)
-            cu[0] += mb * (r0x * ax + r0y * ay)
-            cu[1] += mb * (r1x * ax + r1y * ay)
-        else:  # J S: column 0 = (cos φ, sin φ), column 1 + j = J[:, α_j]
-            Mb[0, 0] += mb * (cp * cp + sp * sp)
-            cu[0] += mb * (cp * ax + sp * ay)
-            for j in range(lo, hi + 1):
-                cj = 1 + j
-                Mb[0, cj] += mb * (cp * jx[j] + sp * jy[j])
-                cu[cj] += mb * (jx[j] * ax + jy[j] * ay)
-                for i in range(j, hi + 1):
-                    Mb[cj, 1 + i] += mb * (jx[j] * jx[i] + jy[j] * jy[i])
-    # Sᵀ Ī S and Sᵀ Ī Ṡ u
     if passive:
-        Mb[1, 1] += k[oI]
-        for j in range(1, n1):
-            Mb[0, 0] += k[oI + j] * g[j - 1] * g[j - 1]
-            cu[0] += k[oI + j] * g[j - 1] * sda[j]
-    else:
-        for j in range(n1):
-            Mb[1 + j, 1 + j] += k[oI + j]
+        # J S of a body of group i: column 0 = p_i + g_i o, p_i = e + Σ_{1≤j<i} g_j h_j;
+        # column 1 = o for the tractor's bodies (φ̇ = w1), 0 for the carts'
+        px = cp
+        py = sp
+        Mb[0, 0] = k[omu] * (cp * cp + sp * sp)
+        Mb[0, 1] = cp * W[_OX, 0] + sp * W[_OY, 0]
+        Mb[1, 1] = k[oka] + k[oI]
+        cu[0] = cp * W[_BX, 0] + sp * W[_BY, 0]
+        cu[1] = W[_OX, 0] * W[_AX, 0] + W[_OY, 0] * W[_AY, 0]
+        for i in range(1, n1):
+            gi = W[_G, i]
+            po = px * W[_OX, i] + py * W[_OY, i]
+            Mb[0, 0] += (k[omu + i] * (px * px + py * py) + 2.0 * gi * po
+                         + (k[oka + i] + k[oI + i]) * gi * gi)
+            cu[0] += (px * W[_BX, i] + py * W[_BY, i]
+                      + gi * (W[_OX, i] * W[_AX, i] + W[_OY, i] * W[_AY, i]
+                              + W[_SDA, i] * k[oka + i])
+                      + k[oI + i] * gi * W[_SDA, i])
+            px += gi * W[_HX, i]
+            py += gi * W[_HY, i]
+        Mb[1, 0] = Mb[0, 1]
+        return
+    # the active train: J S of a body of group i has column 0 = e, 1 + j = h_j (1 ≤ j < i) and
+    # 1 + i = its own o; μ̄_j = Σ_{i>j} μ_i, the mass behind cart j's axle
+    mu_tot = 0.0
+    for i in range(n1):
+        mu_tot += k[omu + i]
+    Mb[0, 0] = mu_tot * (cp * cp + sp * sp)
+    Mb[0, 1] = cp * W[_OX, 0] + sp * W[_OY, 0]
+    Mb[1, 1] = k[oka] + k[oI]
+    bx = 0.0  # Σ_{i>j} β_i, j from the last cart forwards
+    by = 0.0
+    mu_behind = 0.0
+    for j in range(n, 0, -1):
+        hx = W[_HX, j]
+        hy = W[_HY, j]
+        cj = 1 + j
+        Mb[0, cj] = mu_behind * (cp * hx + sp * hy) + cp * W[_OX, j] + sp * W[_OY, j]
+        Mb[cj, cj] = mu_behind * (hx * hx + hy * hy) + k[oka + j] + k[oI + j]
+        cu[cj] = hx * bx + hy * by + W[_OX, j] * W[_AX, j] + W[_OY, j] * W[_AY, j]
+        bx += W[_BX, j]
+        by += W[_BY, j]
+        mu_behind += k[omu + j]
+    cu[0] = cp * (bx + W[_BX, 0]) + sp * (by + W[_BY, 0])
+    cu[1] = W[_OX, 0] * W[_AX, 0] + W[_OY, 0] * W[_AY, 0]
+    for l in range(2, n1):  # columns l > j ≥ 1: μ̄_l h_j·h_l + h_j·O_l
+        mu_l = 0.0
+        for i in range(l + 1, n1):
+            mu_l += k[omu + i]
+        for j in range(1, l):
+            Mb[1 + j, 1 + l] = (mu_l * (W[_HX, j] * W[_HX, l] + W[_HY, j] * W[_HY, l])
+                                + W[_HX, j] * W[_OX, l] + W[_HY, j] * W[_OY, l])
     for i in range(nu):
         for j in range(i + 1, nu):
             Mb[j, i] = Mb[i, j]
@@ -196,7 +237,7 @@ def _solve_spd(A, b, x, n):
         x[i] = s / A[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rhs(passive, k, Nbar, x, nq, tau, td, out, Mb, cu, rhs, W):
     """Plant right-hand side (eqs. 3 and 9): [q̇; u̇] of x = [q; u] into ``out``."""
     q = x[:nq]

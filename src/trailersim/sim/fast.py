@@ -42,7 +42,8 @@ def eligible(scenario, controller) -> bool:
 
 def _beyond(q, limit: float) -> bool:
     """Some hitch angle of the train's configuration ``q`` is beyond ``limit`` (wrapped)."""
-    return max(abs(math.remainder(q[i] - q[i + 1], TWO_PI)) for i in range(2, q.size - 1)) > limit
+    q = q.tolist()
+    return max(abs(math.remainder(a - b, TWO_PI)) for a, b in zip(q[2:-1], q[3:])) > limit
 
 
 def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
