@@ -312,7 +312,7 @@ def run_segment(
     nq = n + 3
     m = 2 if passive else n + 2
     nx = nq + m
-    dplant = kp[4 + int(kp[3]) * (1 + 2 * (n + 1)) + n + 1]  # d_1 of the plant
+    dplant = kp[3 + 5 * (n + 1)]  # d_1 of the plant (pack)
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
