@@ -75,7 +75,8 @@ def test_one_trailer_is_the_papers_model(kind, params):
     assert tr.input_names == ref.input_names  # names numbered by cart: theta1, tau_m1
     assert tr.q_names == ("x1", "y1", "phi", "theta1")
     assert tr.torque_names == ref.torque_names[:2] + (("tau_m1",) if kind == "active" else ())
-    assert tr.steered_trailer == ref.steered_trailer and tr.kernel is None
+    assert tr.steered_trailer == ref.steered_trailer
+    assert tr.kernel == {"active": 2, "passive": 3}[kind]  # trailersim._train_kernels
     for q, u, tau, td in random_states(1, 4, ref.n_u):
         for a, b in zip(tr.reduced_matrices(q, u), ref.reduced_matrices(q, u)):
             close(a, b)
@@ -99,7 +100,7 @@ def test_one_trailer_is_the_papers_model(kind, params):
 def test_one_trailer_closed_loop_is_the_papers_run(kind):
     # The generic loop runs the train; with one trailer it is the paper's experiment.
     sc = ts.Scenario.paper(vehicle=KINDS[kind]()).replace(duration=1.0)
-    res = ts.simulate(sc)
+    res = ts.simulate(sc, engine="reference")
     ref = ts.simulate(ts.Scenario.paper(vehicle=kind).replace(duration=1.0))
     assert res.ok and res.engine == "reference"
     close(res.q, ref.q, rtol=1e-9)
