@@ -10,6 +10,9 @@ Measured on the machine it runs on, in one run:
 - the CLI's wall time, ``trailersim paper`` in a fresh process with figures: cold (an empty
   compilation cache: import, numba compilation, figures) and warm (cache filled);
 - batch throughput: closed-loop paper runs per second over a Monte Carlo batch on all cores;
+- trains (issue 13): the 80-s lotus of the active train for N = 1 … 5 (``TrainVehicle``, N = 1
+  too, on the train kernels) and of the paper's ``ActiveVehicle`` beside them — the time per N
+  and its ratio to N = 1 — and one MPC step of the N = 5 train, replayed over its 800 steps;
 - the peers (``pip install '.[bench]'``): the same MPC in cvxpy and in do-mpc on the same 800 QPs,
   checked to give the same moves; the ratio peer ÷ ours is reported twice: ``ratio_isolated``,
   each controller timed alone over the 800 steps (ours included), and ``ratio_interleaved``,
@@ -38,7 +41,9 @@ __all__ = ["run_benchmarks", "format_table", "TARGETS"]
 TARGETS = {
     "mpc_step_us_median": 20.0,
     "mpc_step_us_p99": 80.0,
+    "mpc_step_train5_us_median": 60.0,
     "paper_compute_ms": 120.0,
+    "train5_ratio_to_train1": 5.0,  # at most linear in N
     "cli_warm_s": 5.0,
     "ratio_isolated_cvxpy": 100.0,
     "ratio_isolated_do_mpc": 250.0,
@@ -80,17 +85,49 @@ def _paper_compute(engine: str, repeats: int) -> list[float]:
     return times
 
 
-def _mpc_steps(inputs, repeats: int = 3) -> np.ndarray:
+def _mpc_steps(inputs, repeats: int = 3, kind="active") -> np.ndarray:
     from trailersim.control.mpc import MPCController, MPCSettings
 
     per_step = np.empty((repeats, len(inputs)))
     for r in range(repeats):
-        mpc = MPCController(MPCSettings(), kind="active", fast=True)
+        mpc = MPCController(MPCSettings(), kind=kind, fast=True)
         for i, (qe, up, vr, w1r) in enumerate(inputs):
             t0 = time.perf_counter()
             mpc.step(qe, up, vr, w1r)
             per_step[r, i] = time.perf_counter() - t0
     return np.median(per_step, axis=0)
+
+
+def _train_runs(counts, repeats: int) -> dict:
+    """The paper's 80-s lotus of the active train ``TrainVehicle(trailers=N)`` for each N, and of
+    the paper's ``ActiveVehicle``: the median ``simulate`` wall time [ms] (the reference planned
+    afresh, as for the paper's experiment) and the median loop time ``compute_time`` [ms]."""
+    from trailersim.model import TrainVehicle
+    from trailersim.sim import Scenario, simulate
+    from trailersim.sim import setup as _sim_setup
+
+    def timed(vehicle) -> dict:
+        sc = Scenario.paper(vehicle=vehicle)
+        wall, loop = [], []
+        for _ in range(repeats):
+            _sim_setup._REF_CACHE.clear()
+            t0 = time.perf_counter()
+            res = simulate(sc)
+            wall.append(time.perf_counter() - t0)
+            loop.append(res.compute_time)
+            if not res.ok:
+                raise RuntimeError(f"benchmark run failed: {res.status}: {res.message}")
+        return {"wall_ms": float(np.median(wall) * 1e3), "loop_ms": float(np.median(loop) * 1e3),
+                "engine": res.engine}
+
+    simulate(Scenario.paper(vehicle=TrainVehicle(trailers=2), duration=1.0))  # compile
+    out = {"N": {int(n): timed(TrainVehicle(trailers=n)) for n in counts}}
+    out["active_vehicle"] = timed("active")
+    one = out["N"][min(counts)]
+    for r in out["N"].values():
+        r["wall_ratio_to_n1"] = r["wall_ms"] / one["wall_ms"]
+        r["loop_ratio_to_n1"] = r["loop_ms"] / one["loop_ms"]
+    return out
 
 
 def _cli_time(out_dir: str, cache_dir: str) -> float:
@@ -156,6 +193,19 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
     out["mpc_step_us"] = {"median": float(np.median(steps) * 1e6),
                           "p99": float(np.percentile(steps, 99) * 1e6),
                           "n_steps": len(inputs)}
+
+    progress("trains: the 80-s lotus for N = 1 … 5, and the MPC step of N = 5 …")
+    counts = (1, 2, 3, 4, 5)
+    out["train_runs"] = _train_runs(counts, repeats=3 if quick else 5)
+    from trailersim.model import TrainVehicle
+
+    train5 = TrainVehicle(trailers=5)
+    result5 = simulate(Scenario.paper(vehicle=train5))
+    steps5 = _mpc_steps(mpc_inputs_from_result(result5, check=True, tol=1e-9),
+                        repeats=2 if quick else 5, kind=train5)
+    out["mpc_step_train5_us"] = {"median": float(np.median(steps5) * 1e6),
+                                 "p99": float(np.percentile(steps5, 99) * 1e6),
+                                 "n_steps": len(steps5), "qp_variables": 5 * 7 + 1}
 
     progress("paper experiment, compute time (fast engine, then reference engine) …")
     fast = _paper_compute("fast", repeats=3 if quick else 7)
@@ -230,8 +280,18 @@ def format_table(r: dict) -> str:
         TARGETS["mpc_step_us_median"])
     row("MPC step (build + solve), p99 [µs]", r["mpc_step_us"]["p99"], "",
         TARGETS["mpc_step_us_p99"])
+    if "mpc_step_train5_us" in r:
+        row("MPC step, train N = 5 (36 variables), median [µs]",
+            r["mpc_step_train5_us"]["median"], "", TARGETS["mpc_step_train5_us_median"])
     row("paper experiment, both vehicles [ms]", r["paper_compute_ms"], "",
         TARGETS["paper_compute_ms"])
+    tr = r.get("train_runs")
+    if tr:
+        row("80-s lotus, paper's ActiveVehicle [ms]", tr["active_vehicle"]["wall_ms"], "")
+        for n, t in sorted(tr["N"].items(), key=lambda kv: int(kv[0])):
+            row(f"80-s lotus, active train N = {n} [ms]", t["wall_ms"], "")
+            row(f"  ÷ N = 1 (loop only: {t['loop_ratio_to_n1']:.2f}) [×]", t["wall_ratio_to_n1"],
+                "", TARGETS["train5_ratio_to_train1"] * int(n) / 5)
     row("  same, reference engine [ms]", r["paper_compute_reference_engine_ms"], "")
     row("  fast ÷ reference engine speed-up [×]", r["engine_ratio"], "")
     if "cli_warm_s" in r:
