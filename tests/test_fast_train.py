@@ -108,7 +108,8 @@ def test_kernel_reduced_terms_equal_the_model(cls):
         W = np.empty((_train_kernels._ROWS, n + 2))
         for _ in range(20):
             q, u = rng.normal(size=veh.n_q), rng.normal(size=m)
-            _train_kernels.reduced_terms(cls is PassiveTrainVehicle, k, q, u, Mb, cu, W)
+            _train_kernels.reduced_terms(cls is PassiveTrainVehicle, k, np.concatenate([q, u]),
+                                         veh.n_q, Mb, cu, W)
             M, C, _ = veh.reduced_matrices(q, u)
             np.testing.assert_allclose(Mb, M, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(cu, C @ u, rtol=1e-12, atol=1e-12)

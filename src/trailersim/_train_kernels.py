@@ -75,8 +75,9 @@ def pack(model) -> np.ndarray:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def reduced_terms(passive, k, q, u, Mb, cu, W):
-    """M̄(q) (n_u × n_u) and C̄(q, q̇) u with q̇ = S(q) u (eq. 8), into ``Mb`` and ``cu``.
+def reduced_terms(passive, k, x, uo, Mb, cu, W):
+    """M̄(q) (n_u × n_u) and C̄(q, q̇) u with q̇ = S(q) u (eq. 8), into ``Mb`` and ``cu``; q is
+    ``x[:uo]``, u ``x[uo:]`` (no views: a view costs a reference count in the hot loop).
 
     ``passive``: the towed train (u = [v, w1], θ̇_i = v g_i(q)); else every heading is an input
     (u = [v, w1, …, w_{N+1}]). ``W`` is workspace of shape (14, N + 2); on return its rows hold
@@ -91,11 +92,11 @@ def reduced_terms(passive, k, q, u, Mb, cu, W):
     oI = oka + n1
     od = oI + n1
     nu = 2 if passive else n + 2
-    v = u[0]
-    w1 = u[1]
+    v = x[uo]
+    w1 = x[uo + 1]
     for j in range(n1):
-        ca = math.cos(q[2 + j])
-        sa = math.sin(q[2 + j])
+        ca = math.cos(x[2 + j])
+        sa = math.sin(x[2 + j])
         W[_CA, j] = ca
         W[_SA, j] = sa
         sxj = k[osx + j]
@@ -116,7 +117,7 @@ def reduced_terms(passive, k, q, u, Mb, cu, W):
         nuv_dot = 0.0
         heading_rate = w1
         for i in range(n):
-            psi = q[2 + i] - q[3 + i]
+            psi = x[2 + i] - x[3 + i]
             s = math.sin(psi)
             c = math.cos(psi)
             di = k[od + i]
@@ -133,7 +134,7 @@ def reduced_terms(passive, k, q, u, Mb, cu, W):
             W[_SDA, 1 + i] = gdi * v
     else:
         for j in range(1, n1):
-            W[_AD, j] = u[1 + j]
+            W[_AD, j] = x[uo + 1 + j]
             W[_SDA, j] = 0.0
     # shared acceleration of group i, α_i = (Ṡ u)[0:2] + Σ_{1≤j<i} (ṡ_j h_j + α̇_j² R90 h_j), and
     # β_i = μ_i α_i + ṡ_i O_i + α̇_i² R90 O_i (R90 (x, y) = (−y, x)): Σ m a_k over the group
@@ -212,8 +213,9 @@ def reduced_terms(passive, k, q, u, Mb, cu, W):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _solve_spd(A, b, x, n):
-    """x = A⁻¹ b for symmetric positive definite A (n × n), by Cholesky; A is overwritten."""
+def _solve_spd(A, b, x, xo, n):
+    """x[xo:xo + n] = A⁻¹ b for symmetric positive definite A (n × n), by Cholesky; A is
+    overwritten."""
     for j in range(n):
         s = A[j, j]
         for p in range(j):
@@ -228,23 +230,21 @@ def _solve_spd(A, b, x, n):
     for i in range(n):
         s = b[i]
         for p in range(i):
-            s -= A[i, p] * x[p]
-        x[i] = s / A[i, i]
+            s -= A[i, p] * x[xo + p]
+        x[xo + i] = s / A[i, i]
     for i in range(n - 1, -1, -1):
-        s = x[i]
+        s = x[xo + i]
         for p in range(i + 1, n):
-            s -= A[p, i] * x[p]
-        x[i] = s / A[i, i]
+            s -= A[p, i] * x[xo + p]
+        x[xo + i] = s / A[i, i]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _rhs(passive, k, Nbar, x, nq, tau, td, out, Mb, cu, rhs, W):
     """Plant right-hand side (eqs. 3 and 9): [q̇; u̇] of x = [q; u] into ``out``."""
-    q = x[:nq]
-    u = x[nq:]
-    nu = u.size
-    reduced_terms(passive, k, q, u, Mb, cu, W)
-    v = u[0]
+    nu = x.size - nq
+    reduced_terms(passive, k, x, nq, Mb, cu, W)
+    v = x[nq]
     out[0] = v * W[_CA, 0]
     out[1] = v * W[_SA, 0]
     for j in range(nq - 2):  # q̇[2:] = α̇, filled by reduced_terms
@@ -254,7 +254,7 @@ def _rhs(passive, k, Nbar, x, nq, tau, td, out, Mb, cu, rhs, W):
         for c in range(tau.size):
             s += Nbar[i, c] * tau[c]
         rhs[i] = s
-    _solve_spd(Mb, rhs, out[nq:], nu)
+    _solve_spd(Mb, rhs, out, nq, nu)
 
 
 @njit(cache=True, error_model="numpy")
@@ -276,16 +276,17 @@ def _rk4(passive, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _measure(j, x, Q, U, NQ, NU, delay, nq, nu, qm, um):
-    """What the controllers see at sample j: the state ``delay`` steps ago plus noise (the
-    current state when there is no delay, the initial one before the first recorded sample)."""
+def _measure(j, x, Q, U, NQ, NU, delay, nq, nu, xm):
+    """What the controllers see at sample j, ``xm = [q; u]``: the state ``delay`` steps ago plus
+    noise (the current state when there is no delay, the initial one before the first recorded
+    sample)."""
     jd = j - delay
     current = jd >= j or (jd < 0 and j == 0)
     jj = max(jd, 0)
     for i in range(nq):
-        qm[i] = (x[i] if current else Q[jj, i]) + NQ[j, i]
+        xm[i] = (x[i] if current else Q[jj, i]) + NQ[j, i]
     for i in range(nu):
-        um[i] = (x[nq + i] if current else U[jj, i]) + NU[j, i]
+        xm[nq + i] = (x[nq + i] if current else U[jj, i]) + NU[j, i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -322,8 +323,7 @@ def run_segment(
     cu = np.empty(m)
     rhs = np.empty(m)
     W = np.zeros((_ROWS, n + 2))
-    qm = np.empty(nq)
-    um = np.empty(m)
+    xm = np.empty(nx)
     uc = np.zeros(m)
     ucd = np.zeros(m)
     eps = np.zeros(m)
@@ -334,7 +334,7 @@ def run_segment(
     td = np.zeros(m)
     for j in range(j0, j1):
         # --- measurement: delayed, noisy (the true state is recorded in Q, U) -------------
-        _measure(j, x, Q, U, NQ, NU, delay, nq, m, qm, um)
+        _measure(j, x, Q, U, NQ, NU, delay, nq, m, xm)
         # --- posture error (eq. 17), true for the record, measured for the controller ----
         cr = cs_ref[j, 0]
         sr = cs_ref[j, 1]
@@ -344,7 +344,7 @@ def run_segment(
         QE[j, 1] = -sr * dx + cr * dy
         for i in range(2, nq):
             QE[j, i] = _wrap(x[i] - q_ref[j, i])
-        ephi = _wrap(qm[2] - q_ref[j, 2])
+        ephi = _wrap(xm[2] - q_ref[j, 2])
         # --- desired velocities (eq. 29) and their derivative ----------------------------
         ce = math.cos(ephi)
         c = ce
@@ -363,7 +363,7 @@ def run_segment(
                 ucd[0] = udot_ref[j, 0] / (1.0 if ucdot_mode == 1 else c)
             else:
                 ucd[0] = (udot_ref[j, 0] * ce + (ubar[0] + u_ref[j, 0]) * math.sin(ephi)
-                          * (um[1] - u_ref[j, 1])) / (ce * ce)
+                          * (xm[nq + 1] - u_ref[j, 1])) / (ce * ce)
         # --- the disturbance on the plant: Sᵀ F, F = [τd1 cos φ, τd1 sin φ, τd2, τd3, 0…] --
         cp = math.cos(x[2])
         sp = math.sin(x[2])
@@ -377,10 +377,10 @@ def run_segment(
                 td[i] = 0.0
         # --- SMC (eq. 33) on the measured state with the controller's model ---------------
         for i in range(m):
-            eps[i] = uc[i] - um[i]
+            eps[i] = uc[i] - xm[nq + i]
             s[i] = eps[i] + gphi[i] * integ[i]
             a[i] = ucd[i] + gphi[i] * eps[i] + gsig[i] * math.tanh(s[i]) + gk[i] * s[i]
-        reduced_terms(passive, km, qm, um, Mb, cu, W)
+        reduced_terms(passive, km, xm, nq, Mb, cu, W)
         for i in range(m):  # M̄ u̇_des + C̄ u (+ τd when known)
             acc = 0.0
             for c2 in range(m):
@@ -556,17 +556,16 @@ def mpc_prepare(passive, j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, 
     nq = Q.shape[1]
     m = U.shape[1]
     n = m + 1
-    qm = np.empty(nq)
-    um = np.empty(m)
-    _measure(j, x, Q, U, NQ, NU, delay, nq, m, qm, um)
+    xm = np.empty(nq + m)
+    _measure(j, x, Q, U, NQ, NU, delay, nq, m, xm)
     cr = math.cos(q_ref[j, 2])
     sr = math.sin(q_ref[j, 2])
-    dx = qm[0] - q_ref[j, 0]
-    dy = qm[1] - q_ref[j, 1]
+    dx = xm[0] - q_ref[j, 0]
+    dy = xm[1] - q_ref[j, 1]
     qe = np.empty(n)
     qe[0] = cr * dx + sr * dy
     qe[1] = -sr * dx + cr * dy
     for i in range(2, n):
-        qe[i] = _wrap(qm[i] - q_ref[j, i])
+        qe[i] = _wrap(xm[i] - q_ref[j, i])
     mpc_build(u_ref[j, 0], u_ref[j, 1], qe, ubar, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax,
               H, f, bl, bu, G, E)

@@ -58,6 +58,8 @@ def _machine() -> dict:
         "processor": platform.processor() or platform.machine(),
         "cpus": os.cpu_count(),
     }
+    if hasattr(os, "getloadavg"):  # the machine's load when the run began (a shared machine)
+        info["load_average_1_5_15_min"] = [round(x, 2) for x in os.getloadavg()]
     try:
         import numba
         import numpy
@@ -281,19 +283,19 @@ def format_table(r: dict) -> str:
     row("MPC step (build + solve), p99 [µs]", r["mpc_step_us"]["p99"], "",
         TARGETS["mpc_step_us_p99"])
     if "mpc_step_train5_us" in r:
-        row("MPC step, train N = 5 (36 variables), median [µs]",
-            r["mpc_step_train5_us"]["median"], "", TARGETS["mpc_step_train5_us_median"])
+        row("MPC step, train N = 5, median [µs]", r["mpc_step_train5_us"]["median"], "",
+            TARGETS["mpc_step_train5_us_median"])
     row("paper experiment, both vehicles [ms]", r["paper_compute_ms"], "",
         TARGETS["paper_compute_ms"])
-    tr = r.get("train_runs")
-    if tr:
-        row("80-s lotus, paper's ActiveVehicle [ms]", tr["active_vehicle"]["wall_ms"], "")
-        for n, t in sorted(tr["N"].items(), key=lambda kv: int(kv[0])):
-            row(f"80-s lotus, active train N = {n} [ms]", t["wall_ms"], "")
-            row(f"  ÷ N = 1 (loop only: {t['loop_ratio_to_n1']:.2f}) [×]", t["wall_ratio_to_n1"],
-                "", TARGETS["train5_ratio_to_train1"] * int(n) / 5)
     row("  same, reference engine [ms]", r["paper_compute_reference_engine_ms"], "")
     row("  fast ÷ reference engine speed-up [×]", r["engine_ratio"], "")
+    tr = r.get("train_runs")
+    if tr:
+        row("80-s lotus, the paper's ActiveVehicle [ms]", tr["active_vehicle"]["wall_ms"], "")
+        for n, t in sorted(tr["N"].items(), key=lambda kv: int(kv[0])):
+            row(f"80-s lotus, active train N = {n} [ms]", t["wall_ms"], "")
+            row(f"  ÷ N = 1 (loop alone: {t['loop_ratio_to_n1']:.2f}) [×]", t["wall_ratio_to_n1"],
+                "", TARGETS["train5_ratio_to_train1"] * int(n) / 5)
     if "cli_warm_s" in r:
         row("trailersim paper, warm, with figures [s]", r["cli_warm_s"], "", TARGETS["cli_warm_s"])
         row("trailersim paper, cold (compilation) [s]", r["cli_cold_s"], "")
