@@ -95,8 +95,9 @@ def reduced_terms(passive, k, x, uo, Mb, cu, W):
     v = x[uo]
     w1 = x[uo + 1]
     for j in range(n1):
-        ca = math.cos(x[2 + j])
-        sa = math.sin(x[2 + j])
+        alpha = x[2 + j]  # one load: cos and sin of one value become one sincos call
+        ca = math.cos(alpha)
+        sa = math.sin(alpha)
         W[_CA, j] = ca
         W[_SA, j] = sa
         sxj = k[osx + j]
