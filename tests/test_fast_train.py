@@ -68,6 +68,16 @@ def test_fast_train_matches_the_generic_loop(vehicle, n, variant):
     _assert_same(fast, ref, f"{vehicle} N={n} {variant}", rtol=1e-9 if variant == "faults" else 0)
 
 
+def test_fast_train_with_the_hitch_angle_limit_matches_the_generic_loop():
+    """The MPC bounding every predicted hitch angle (the QP built in NumPy, not fused)."""
+    sc = _scenario("active", 2, duration=2.0, mpc=MPCSettings(hitch_angle_limit=0.3))
+    fast, ref = simulate(sc), simulate(sc, engine="reference")
+    assert fast.status == "ok"
+    plain = simulate(sc.replace(mpc=MPCSettings()))
+    assert np.max(np.abs(plain.dubar - fast.dubar)) > 1e-3  # the limit binds
+    _assert_same(fast, ref, "hitch-angle limit")
+
+
 @pytest.mark.parametrize("vehicle, n, status", sorted(ENDS))
 def test_fast_train_ends_runs_as_the_generic_loop(vehicle, n, status):
     """A jackknifed (any hitch past 90°) or diverged train ends at the same sample, with the same

@@ -8,8 +8,9 @@ directly. It computes what the generic loop (:mod:`trailersim.sim.loop`) compute
 (``model.kernel`` 2 and 3, docs/model.md §13) run the same loop on the kernels of
 :mod:`trailersim._train_kernels`, generic in N (tests/test_fast_train.py).
 
-The jackknife limit (``Scenario.jackknife_angle``) is checked here in Python, not in the kernels:
-on the last sample of every segment, and once over the whole record at the end (for an excursion
+The jackknife limit (``Scenario.jackknife_angle``; a train: every hitch) is checked here in
+Python, not in the kernels: on the last sample of every segment, and once over the whole record
+at the end (for an excursion
 beyond the limit that came back within a segment); the record is cut at the first sample beyond
 it, as the generic loop cuts it.
 """
