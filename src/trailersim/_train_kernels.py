@@ -17,15 +17,21 @@ bias a_k = J_k Ṡ u + J̇_k S u (p̈_k = J_k S u̇ + a_k),
     M̄ = Sᵀ M S = Σ m_k (J_k S)ᵀ (J_k S) + Sᵀ Ī S,
     C̄ u = Sᵀ (M Ṡ + C S) u = Σ m_k (J_k S)ᵀ a_k + Sᵀ Ī Ṡ u,
 
-(Ī = the yaw inertias on the angles, C = Σ m Jᵀ J̇): the products of ``_reduced`` taken body by
-body, over the columns a body has (a cart hangs on the angles of the carts ahead of it, not on
-those behind), and only the product C̄ u, which is all the plant (eq. 9) and the SMC (eq. 33) use.
+(Ī = the yaw inertias on the angles, C = Σ m Jᵀ J̇): the products of ``_reduced``, and only
+the product C̄ u, which is all the plant (eq. 9) and the SMC (eq. 33) use. The sums over the
+bodies are taken per group: group i holds the bodies whose last angle is α_i (the tractor's
+bodies, i = 0; cart i's body and wheels). Every body of group i has the same columns h_j =
+dR(θ_j)/dθ_j (−d_j, 0) for the carts ahead (1 ≤ j < i: the hitch chain K_{j−1} → K_j), and its own
+column o = dR(α_i)/dα_i c, linear in its offset c. So a group enters through its mass μ_i, the
+first moment O_i = dR(α_i)/dα_i Σ m c and the second moment κ_i = Σ m |c|² (|o| = |c|, and
+o · R90 o = 0 for the J̇ term, R90 (x, y) = (−y, x)); the shared columns are summed over the mass
+behind each hitch. M̄ costs O(N²) and C̄ u O(N) per call, the same sums in another order (tested
+against ``reduced_matrices`` to 1e-12).
 
-Constants are packed by :func:`pack` into one array
-``k = [b, r, N, B, m (B), cx (B (N+1)), cy (B (N+1)), I (N+1), d (N), lo (B), hi (B)]``: the track
-and wheel radius, the bodies' masses, their offsets along and across the frame of each angle
-(α_0 = φ, α_j = θ_j), the yaw inertia summed per angle, the hitch lengths, and the range
-[lo, hi] of the angles each body's offsets use.
+Constants are packed by :func:`pack` into one array ``k = [b, r, N, μ (N+1), Σ m c_x (N+1),
+Σ m c_y (N+1), κ (N+1), I (N+1), d (N)]``: the track and wheel radius [m], and per angle
+(α_0 = φ, α_j = θ_j) the group's mass [kg], first moments along and across the angle's frame
+[kg m], second moment and the yaw inertia summed [kg m²]; the hitch lengths d_j [m].
 """
 
 from __future__ import annotations
