@@ -556,10 +556,11 @@ def mpc_build(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, 
 
 
 @njit(cache=True, error_model="numpy")
-def mpc_prepare(passive, j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T, Qd, Rd, rho,
+def mpc_prepare(j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T, Qd, Rd, rho,
                 umin, umax, H, f, bl, bu, G, E):
     """Measure at sample j, form the posture error (eq. 17) and build the MPC's QP (eq. 27) for a
-    train (error state [ex, ey, eφ, eθ1 … eθN], or [ex, ey, eφ] for the passive train)."""
+    train: the error state [ex, ey, eφ, eθ1 … eθN] of the active train, [ex, ey, eφ] of the
+    passive one (n = n_u + 1, the sizes read from the records ``Q``, ``U``)."""
     nq = Q.shape[1]
     m = U.shape[1]
     n = m + 1

@@ -121,11 +121,16 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
             if k < n_mpc:
                 if fused:  # measurement, eq. 17 and the QP build in one compiled call
                     t_step = time.perf_counter()
-                    (_train_kernels.mpc_prepare if train else _kernels.mpc_prepare)(
-                        passive_train if train else active, j0, x, Q, U, NQ, NU, delay, q_ref,
-                        u_ref, ubar, sc.mpc.Np, sc.mpc.Nc, T, ws["Qd"], ws["Rd"], sc.mpc.rho,
-                        ws["umin"], ws["umax"], ws["H"], ws["f"], ws["bl"], ws["bu"], ws["G"],
-                        ws["E"])
+                    if train:
+                        _train_kernels.mpc_prepare(
+                            j0, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, sc.mpc.Np, sc.mpc.Nc,
+                            T, ws["Qd"], ws["Rd"], sc.mpc.rho, ws["umin"], ws["umax"], ws["H"],
+                            ws["f"], ws["bl"], ws["bu"], ws["G"], ws["E"])
+                    else:
+                        _kernels.mpc_prepare(active, j0, x, Q, U, NQ, NU, delay, q_ref, u_ref,
+                                             ubar, sc.mpc.Np, sc.mpc.Nc, T, ws["Qd"], ws["Rd"],
+                                             sc.mpc.rho, ws["umin"], ws["umax"], ws["H"],
+                                             ws["f"], ws["bl"], ws["bu"], ws["G"], ws["E"])
                     step = mpc.step_prepared(ubar, t_step, force_failure=k in fails)
                 else:
                     step = mpc.step(measured_error(j0), ubar, float(u_ref[j0, 0]),
