@@ -33,6 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 from trailersim import _kernels
+from trailersim._validate import per_entry
 from trailersim.control.cascade import COS_MIN, Cascade, SlidingModeTorque
 from trailersim.control.policy import PolicyController, command_from_action
 from trailersim.errors import SettingsError
@@ -153,10 +154,12 @@ class TrailerEnv(gym.Env):
         self.action_period, self.Ka = float(action_period), int(round(ratio))
         self.initial_noise, self.randomize_seed = noise.copy(), bool(randomize_seed)
         self.failure_penalty = float(failure_penalty)
-        fast_ok = model.kernel is not None and action == "velocity"
+        # the held-command segments are those of the one-trailer kernels (ids 0, 1); a train's
+        # kernel (2, 3) has no held mode, so a train steps in the generic stepper
+        fast_ok = model.kernel in (0, 1) and action == "velocity"
         if engine == "fast" and not fast_ok:
-            raise SettingsError("engine = 'fast' needs velocity actions on a vehicle with a "
-                                "compiled kernel: use engine='auto' or 'reference'")
+            raise SettingsError("engine = 'fast' needs velocity actions on a one-trailer vehicle "
+                                "with a compiled kernel: use engine='auto' or 'reference'")
         self.engine = "fast" if fast_ok and engine != "reference" else "reference"
         rs = prepare(base)
         self.velocity_bounds = self._bounds("velocity_bounds", velocity_bounds, model.n_u,
@@ -225,7 +228,8 @@ class TrailerEnv(gym.Env):
         super().reset(seed=seed)
         base = self.base_scenario
         rng = self.np_random
-        e0 = np.asarray(base.initial_error) + rng.uniform(-1.0, 1.0, base.model.n_q) * (
+        n_q = base.model.n_q  # a train's initial error sized to it (docs/model.md §13.6)
+        e0 = per_entry(base.initial_error, n_q) + rng.uniform(-1.0, 1.0, n_q) * (
             self.initial_noise)
         changes = {"initial_error": tuple(float(v) for v in e0)}
         if self.randomize_seed:
