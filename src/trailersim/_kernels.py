@@ -32,6 +32,33 @@ def _wrap(a):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def actuate(tau, tau_prev, m, h, has_rate, rate_lim, has_lim, tau_lim):
+    """The actuator's limits on the commanded torque, in place: its rate (``±rate_lim`` from the
+    last applied ``tau_prev`` over one step h), then its magnitude (``±tau_lim``); ``tau_prev``
+    becomes the applied torque. Returns whether any limit bound (the SMC's anti-windup)."""
+    saturated = False
+    for i in range(m):
+        if has_rate:
+            lo = tau_prev[i] - rate_lim[i] * h
+            hi = tau_prev[i] + rate_lim[i] * h
+            if tau[i] < lo:
+                tau[i] = lo
+                saturated = True
+            elif tau[i] > hi:
+                tau[i] = hi
+                saturated = True
+        if has_lim:
+            if tau[i] < -tau_lim[i]:
+                tau[i] = -tau_lim[i]
+                saturated = True
+            elif tau[i] > tau_lim[i]:
+                tau[i] = tau_lim[i]
+                saturated = True
+        tau_prev[i] = tau[i]
+    return saturated
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _rhs(active, k, q0, q1, q2, q3, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
     """Plant right-hand side (eqs. 3 and 9); writes [ẋ1, ẏ1, φ̇, θ̇, v̇, ẇ1, (ẇ2)] into out."""
     m0, A, Iphi, Ith, m1l, b, r, d = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7]
@@ -217,25 +244,7 @@ def run_segment(
             tau[1] = 0.5 * (r * F0 - r * F1 / b)
             tau[2] = 0.0
         # --- actuator limits -----------------------------------------------------------
-        saturated = False
-        for i in range(m):
-            if has_rate:
-                lo = tau_prev[i] - rate_lim[i] * h
-                hi = tau_prev[i] + rate_lim[i] * h
-                if tau[i] < lo:
-                    tau[i] = lo
-                    saturated = True
-                elif tau[i] > hi:
-                    tau[i] = hi
-                    saturated = True
-            if has_lim:
-                if tau[i] < -tau_lim[i]:
-                    tau[i] = -tau_lim[i]
-                    saturated = True
-                elif tau[i] > tau_lim[i]:
-                    tau[i] = tau_lim[i]
-                    saturated = True
-            tau_prev[i] = tau[i]
+        saturated = actuate(tau, tau_prev, m, h, has_rate, rate_lim, has_lim, tau_lim)
         if not (limits_known and saturated):
             for i in range(m):
                 integ[i] += eps[i] * h

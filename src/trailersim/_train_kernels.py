@@ -41,7 +41,7 @@ import math
 import numpy as np
 from numba import njit
 
-from trailersim._kernels import DIVERGED, NAN, OK, _wrap
+from trailersim._kernels import DIVERGED, NAN, OK, _wrap, actuate
 
 __all__ = ["pack", "run_segment", "mpc_build", "mpc_prepare", "reduced_terms"]
 
@@ -399,25 +399,7 @@ def run_segment(
                 acc += Nbar_inv[i, c2] * F[c2]
             tau[i] = acc
         # --- actuator limits -----------------------------------------------------------
-        saturated = False
-        for i in range(m):
-            if has_rate:
-                lo = tau_prev[i] - rate_lim[i] * h
-                hi = tau_prev[i] + rate_lim[i] * h
-                if tau[i] < lo:
-                    tau[i] = lo
-                    saturated = True
-                elif tau[i] > hi:
-                    tau[i] = hi
-                    saturated = True
-            if has_lim:
-                if tau[i] < -tau_lim[i]:
-                    tau[i] = -tau_lim[i]
-                    saturated = True
-                elif tau[i] > tau_lim[i]:
-                    tau[i] = tau_lim[i]
-                    saturated = True
-            tau_prev[i] = tau[i]
+        saturated = actuate(tau, tau_prev, m, h, has_rate, rate_lim, has_lim, tau_lim)
         if not (limits_known and saturated):
             for i in range(m):
                 integ[i] += eps[i] * h
