@@ -248,6 +248,7 @@ def _register_study_commands() -> None:
     from trailersim.cli_compare import compare
     from trailersim.cli_export import export
     from trailersim.cli_study import run, sweep
+    from trailersim.cli_tune import tune
     from trailersim.cli_view import animate, report
 
     main.add_command(run)
@@ -256,6 +257,7 @@ def _register_study_commands() -> None:
     main.add_command(report)
     main.add_command(export)
     main.add_command(compare)
+    main.add_command(tune)
 
 
 _register_study_commands()
