@@ -414,7 +414,7 @@ def open_study(storage: str, study_name: str, target: TuningTarget, seed: int = 
     """
     import optuna
 
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # the callers report trials
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -1,0 +1,242 @@
+"""Gain tuning (trailersim.tuning, ``trailersim tune``): the search space, resuming, best.toml,
+bad input, determinism. Short: a few trials of a few simulated seconds (the 200-trial result on
+the full paper experiment is measured in docs/tuning.md)."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+import trailersim as ts
+from trailersim import tuning
+from trailersim.cli import main
+from trailersim.cli_tune import load_target
+from trailersim.errors import SettingsError
+from trailersim.files import load_scenario
+from trailersim.metrics import paper_indices
+from trailersim.tuning import (
+    SEARCH_SPACES,
+    Evaluation,
+    TuningTarget,
+    best_trial,
+    evaluate,
+    parse_index,
+    run_tuning,
+)
+
+optuna = pytest.importorskip("optuna")
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+DURATION = 3.0
+
+
+def _target(kind="paper", duration=DURATION, **kw):
+    sc = ts.Scenario.paper(duration=duration)
+    if kind != "paper":
+        sc = sc.replace(controller=ts.control.registry.ControllerSpec(kind))
+    return TuningTarget((sc,), sc, kind, **kw)
+
+
+def _storage(tmp_path, name="s.db"):
+    return f"sqlite:///{tmp_path / name}"
+
+
+def _params(study):
+    return [(t.state.name, t.params) for t in study.trials
+            if t.state.name in ("COMPLETE", "PRUNED")]
+
+
+def test_search_spaces_hold_the_defaults_and_trials_stay_within_bounds(tmp_path):
+    paper = SEARCH_SPACES["paper"]
+    sc = ts.Scenario.paper()
+    assert paper.current(sc) == {"Q_ex": 100.0, "Q_ey": 100.0, "Q_ephi": 100.0,
+                                 "Q_etheta": 100.0, "R_dv": 1.0, "R_dw1": 1.0, "R_dw2": 1.0,
+                                 "smc_surface": 15.0, "smc_switching": 10.0,
+                                 "smc_reaching": 1.0}
+    assert paper.within(paper.current(sc))
+    assert SEARCH_SPACES["dob"].names == [*paper.names, "dob_bandwidth"]
+    # apply puts every gain where the controller reads it
+    values = {g.name: g.high for g in paper.gains}
+    tuned = paper.apply(sc, values)
+    assert tuned.mpc.Q == (1e4,) * 4 and tuned.mpc.R == (1e2,) * 3
+    assert tuned.smc.surface_gain == (100.0,) * 3 and tuned.smc.reaching_gain == (100.0,) * 3
+    assert tuned.mpc.Np == sc.mpc.Np and tuned.smc.known_disturbance is False
+    res = run_tuning(_target(), 12, _storage(tmp_path), seed=3)
+    trials = res.study.trials
+    assert len(trials) == 12
+    assert trials[0].params == paper.current(sc)  # the first trial: the scenario's own gains
+    for t in trials:
+        for g in paper.gains:
+            assert g.low <= t.params[g.name] <= g.high
+    assert len({t.params["Q_ey"] for t in trials}) == 12  # it searches
+
+
+def test_dob_space_reaches_the_observer_bandwidth():
+    dob = SEARCH_SPACES["dob"]
+    sc = _target("dob").base
+    assert dob.current(sc)["dob_bandwidth"] == 20.0
+    values = {**dob.current(sc), "dob_bandwidth": 55.0, "smc_switching": 3.0}
+    tuned = dob.apply(sc, values)
+    assert tuned.controller.settings.bandwidth == 55.0 and tuned.smc.switching_gain == (3.0,) * 3
+
+
+def test_interrupted_study_resumes_to_the_requested_total_with_the_same_trials(tmp_path,
+                                                                               monkeypatch):
+    full = run_tuning(_target(), 7, _storage(tmp_path, "full.db"), seed=1)
+    calls = [0]
+    real = tuning.evaluate
+
+    def interrupting(target, values=None):
+        calls[0] += 1
+        if calls[0] == 5:  # the baseline, trials 0-2, then Ctrl-C inside trial 3
+            raise KeyboardInterrupt
+        return real(target, values)
+
+    monkeypatch.setattr(tuning, "evaluate", interrupting)
+    storage = _storage(tmp_path, "intr.db")
+    with pytest.raises(KeyboardInterrupt):
+        run_tuning(_target(), 7, storage, seed=1)
+    monkeypatch.setattr(tuning, "evaluate", real)
+    kept = optuna.load_study(study_name="tune", storage=storage)
+    assert [t.state.name != "FAIL" for t in kept.trials] == [True] * 3 + [False]
+    resumed = run_tuning(_target(), 7, storage, seed=1)
+    assert resumed.ran == 4 and resumed.study._study_id == kept._study_id
+    assert len(tuning._finished(resumed.study)) == 7
+    assert _params(resumed.study) == _params(full.study)  # as if never interrupted
+    again = run_tuning(_target(), 7, storage, seed=1)  # already complete: nothing to run
+    assert again.ran == 0
+
+
+def test_same_seed_same_trials_other_seed_other_trials(tmp_path):
+    a = run_tuning(_target(), 6, _storage(tmp_path, "a.db"), seed=5)
+    b = run_tuning(_target(), 6, _storage(tmp_path, "b.db"), seed=5)
+    c = run_tuning(_target(), 6, _storage(tmp_path, "c.db"), seed=6)
+    assert _params(a.study) == _params(b.study)
+    assert [t.value for t in a.study.trials] == [t.value for t in b.study.trials]
+    assert _params(a.study)[1:] != _params(c.study)[1:]
+
+
+def test_a_failed_run_is_a_pruned_trial_and_the_torque_limit_is_a_constraint(tmp_path,
+                                                                            monkeypatch):
+    # gains that jackknife the paper experiment within a second (found by a search)
+    bad = {"Q_ex": 1.31, "Q_ey": 3663.5, "Q_ephi": 1.93, "Q_etheta": 24.9, "R_dv": 15.0,
+           "R_dw1": 24.9, "R_dw2": 3.43, "smc_surface": 45.9, "smc_switching": 18.2,
+           "smc_reaching": 51.7}
+    ev = evaluate(_target(duration=2.0), bad)
+    assert ev.status == "jackknifed" and math.isnan(ev.value) and ev.peak_torque > 0
+    real = tuning.evaluate
+    fail_odd = [0]
+
+    def flaky(target, values=None):
+        fail_odd[0] += 1
+        if values is not None and fail_odd[0] % 2:
+            return Evaluation(math.nan, {}, math.nan, "diverged", "made up")
+        return real(target, values)
+
+    monkeypatch.setattr(tuning, "evaluate", flaky)
+    res = run_tuning(_target(), 6, _storage(tmp_path), seed=0, )
+    states = [t.state.name for t in res.study.trials]
+    assert "PRUNED" in states and "COMPLETE" in states and len(states) == 6
+    assert all(t.user_attrs["status"] == "diverged" for t in res.study.trials
+               if t.state.name == "PRUNED")
+    best = best_trial(res.study)
+    assert best.user_attrs["peak_torque_Nm"] <= res.max_torque
+    assert res.max_torque == res.baseline.peak_torque  # the default limit: the scenario's own
+    for t in res.study.trials:  # infeasible trials are never the best
+        if t.state.name == "COMPLETE" and t.user_attrs["peak_torque_Nm"] > res.max_torque:
+            assert t.user_attrs["constraint"] > 0 and t.number != best.number
+
+
+def test_objective_is_the_index_mean_over_a_studys_runs(tmp_path):
+    study = tmp_path / "seeds.toml"
+    study.write_text(f'name = "s"\n[base]\nfile = "{EXAMPLES / "paper.toml"}"\n'
+                     f'duration = {DURATION}\n[[base.disturbance]]\nkind = "uniform_noise"\n'
+                     'low = -0.05\nhigh = 0.05\nhold = 0.1\n[sweep]\nmode = "grid"\n'
+                     '[[sweep.axis]]\nfield = "seed"\nlow = 0\nhigh = 1\ninteger = true\n')
+    target = load_target(study, index="er")
+    assert len(target.scenarios) == 2 and [s.seed for s in target.scenarios] == [0, 1]
+    ev = evaluate(target)
+    each = [paper_indices(ts.simulate(s))["iae"]["er"] for s in target.scenarios]
+    assert each[0] != each[1]
+    assert ev.value == pytest.approx(sum(each) / 2, rel=1e-12)
+
+
+def test_cli_writes_best_toml_that_reproduces_the_best_trial(tmp_path):
+    out = tmp_path / "t"
+    args = ["tune", str(EXAMPLES / "paper.toml"), "--trials", "6", "--duration", str(DURATION),
+            "--index", "er", "--out", str(out), "--seed", "2"]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    assert r.output.count("trial ") >= 6 and "best" in r.output
+    with open(out / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 6 and rows[0]["state"] == "complete"
+    assert set(SEARCH_SPACES["paper"].names) <= set(rows[0])
+    feasible = [row for row in rows if row["state"] == "complete" and row["feasible"] == "True"]
+    best = min(feasible, key=lambda row: float(row["value"]))
+    sc = load_scenario(out / "best.toml")  # what trailersim run reads
+    assert sc.mpc.Q[1] == float(best["Q_ey"]) and sc.smc.switching_gain[0] == float(
+        best["smc_switching"])
+    res = ts.simulate(sc)
+    assert paper_indices(res)["iae"]["er"] == pytest.approx(float(best["value"]), rel=1e-12)
+    # the rest of the file is the input's
+    assert sc.replace(mpc=ts.Scenario.paper().mpc, smc=ts.Scenario.paper().smc) == \
+        ts.Scenario.paper(duration=DURATION)
+    # the same command again: the study is complete, nothing runs, the files stay
+    r2 = CliRunner().invoke(main, args)
+    assert r2.exit_code == 0 and "ran 0 trials" in r2.output
+    # more trials: the same study continues
+    r3 = CliRunner().invoke(main, [*args[:3], "8", *args[4:], "-q"])
+    assert r3.exit_code == 0 and "ran 2 trials" in r3.output and "trial  " not in r3.output
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--trials", "10001"], "--trials"),
+    (["--trials", "3", "--index", "ef+xx"], "--index 'ef+xx' is invalid"),
+    (["--trials", "3", "--controller", "nmpc"], "--controller 'nmpc' is invalid"),
+    (["--trials", "3", "--max-torque", "nan"], "--max-torque"),
+    (["--trials", "3", "--storage", "study.db"], "--storage 'study.db' is invalid"),
+    (["--trials", "3", "--seed", "-1"], "--seed"),
+    (["--trials", "3", "--duration", "0"], "--duration"),
+])
+def test_cli_bad_input_is_one_line_before_any_run(tmp_path, args, msg):
+    out = tmp_path / "o"
+    r = CliRunner().invoke(main, ["tune", str(EXAMPLES / "paper.toml"), "--out", str(out),
+                                  *args])
+    assert r.exit_code == 2, r.output
+    errors = [ln for ln in r.output.splitlines() if ln.startswith("trailersim: error:")]
+    assert len(errors) == 1 and msg in errors[0]
+    assert not (out / "study.db").exists()
+
+
+def test_resuming_another_target_in_the_same_study_is_refused(tmp_path):
+    out = tmp_path / "o"
+    base = ["tune", str(EXAMPLES / "paper.toml"), "--trials", "2", "--duration", "1",
+            "--out", str(out), "-q"]
+    assert CliRunner().invoke(main, base).exit_code == 0
+    r = CliRunner().invoke(main, [*base, "--index", "em"])
+    assert r.exit_code == 2 and "another --study-name" in r.output
+    r = CliRunner().invoke(main, [*base, "--max-torque", "3"])
+    assert r.exit_code == 2 and "was started with a limit" in r.output
+    r = CliRunner().invoke(main, [*base, "--study-name", "other", "--index", "em"])
+    assert r.exit_code == 0, r.output
+
+
+def test_engine_refuses_bad_arguments(tmp_path):
+    with pytest.raises(SettingsError, match="--trials"):
+        run_tuning(_target(), 0, _storage(tmp_path))
+    with pytest.raises(SettingsError, match="--seed"):
+        run_tuning(_target(), 2, _storage(tmp_path), seed=-2)
+    with pytest.raises(SettingsError, match="--max-torque"):
+        _target(max_torque=-1.0)
+    with pytest.raises(SettingsError, match="cannot be opened"):
+        run_tuning(_target(), 2, "sqlite:///" + str(tmp_path / "no" / "such" / "dir.db"))
+    assert parse_index("ef+er") == ("ef", "er")
+    with pytest.raises(SettingsError, match="distinct"):
+        parse_index("ef+ef")
+    with pytest.raises(SettingsError, match="no search space"):
+        tuning.search_space("hitch_cascade")
