@@ -204,6 +204,11 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
     from trailersim.report import prepare_out_dir
     from trailersim.tuning import run_tuning
 
+    try:
+        import optuna  # noqa: F401
+    except ImportError:
+        _fail("trailersim tune needs Optuna: pip install 'trailersim[tune]' (or pip install "
+              "optuna)")
     out = out if out is not None else Path("results") / f"tune_{path.stem}"
     study_name = study_name if study_name is not None else path.stem
     try:
