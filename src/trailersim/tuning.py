@@ -511,16 +511,19 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
             raise optuna.TrialPruned(ev.message)
         return ev.value
 
+    mine = []  # this process's trial (another machine's may be the study's last)
+
     ran = 0
     while (done := len(_finished(study))) < trials:
         study.sampler = _sampler(seed, done)
+        mine.clear()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            study.optimize(objective, n_trials=1, catch=())
+            study.optimize(objective, n_trials=1, catch=(),
+                           callbacks=[lambda _study, trial: mine.append(trial)])
         ran += 1
-        if progress is not None:
-            last = study.trials[-1]
-            progress(last, len(_finished(study)), trials, best_trial(study))
+        if progress is not None and mine:
+            progress(mine[-1], len(_finished(study)), trials, best_trial(study))
     return TuningResult(study, baseline, limit, ran)
 
 
