@@ -9,7 +9,9 @@ directly. It computes what the generic loop (:mod:`trailersim.sim.loop`) compute
 The jackknife limit (``Scenario.jackknife_angle``) is checked here in Python, not in the kernels:
 on the last sample of every segment, and once over the whole record at the end (for an excursion
 beyond the limit that came back within a segment); the record is cut at the first sample beyond
-it, as the generic loop cuts it.
+it, as the generic loop cuts it. With a site, the samples of every segment are checked for a body
+overlapping an obstacle in Python too (:mod:`trailersim.sim.collision`): status ``"collision"``,
+the record cut at the first overlapping sample.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from trailersim import _kernels
 from trailersim.control.cascade import COS_MIN, mpc_failure_steps
 from trailersim.control.mpc import MPCController
+from trailersim.sim.collision import CollisionCheck
 from trailersim.sim.result import SimulationResult, Status
 from trailersim.sim.setup import prepare
 
@@ -88,6 +91,7 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
         return np.array(plant.posture_error(base_q + NQ[j], q_ref[j]))[: m + 1]
 
     jk_lim = sc.jackknife_angle if sc.jackknife_angle < math.pi else None
+    collide = CollisionCheck.for_scenario(sc)  # None without a site: the paper's run unchanged
     fused = mpc._compiled and sc.mpc.solver == "daqp"
     ws = mpc.workspace() if fused else None
     status, message = Status.OK, "completed"
@@ -141,6 +145,11 @@ def run_fast(sc, fail_mpc_at=(), progress=None) -> SimulationResult:
                 status, message = {_kernels.NAN: Status.NAN,
                                    _kernels.DIVERGED: Status.DIVERGED}[code], None
                 break
+            if collide is not None:
+                jc = collide.first(Q, j0, last + 1)
+                if jc >= 0:
+                    status, message, last = Status.COLLISION, None, jc
+                    break
             if jk_lim is not None and abs(math.remainder(Q[last, 2] - Q[last, 3], TWO_PI)) > jk_lim:
                 break  # jackknifed: the record is cut at the first sample beyond it below
     except KeyboardInterrupt:  # ``last`` ends the last completed segment: all of it is recorded

@@ -20,7 +20,9 @@ class Status:
     CONTROLLER_FAILED = "controller_failed"  # the controller raised or returned a bad command
     INTERRUPTED = "interrupted"  # Ctrl-C
     JACKKNIFED = "jackknifed"  # the hitch angle |φ − θ| passed Scenario.jackknife_angle
-    ALL = (OK, DIVERGED, NAN, SOLVER_FAILED, CONTROLLER_FAILED, INTERRUPTED, JACKKNIFED)
+    COLLISION = "collision"  # a body overlapped an obstacle of Scenario.site (sim/collision.py)
+    ALL = (OK, DIVERGED, NAN, SOLVER_FAILED, CONTROLLER_FAILED, INTERRUPTED, JACKKNIFED,
+           COLLISION)
 
     @staticmethod
     def explain(status: str, t: float, divergence_bound: float = 0.0) -> str:
@@ -34,6 +36,8 @@ class Status:
             return f"interrupted by the user; the result holds the run up to t = {t:.3f} s"
         if status == Status.JACKKNIFED:
             return f"jackknifed: the hitch angle |φ − θ| passed jackknife_angle at t = {t:.3f} s"
+        if status == Status.COLLISION:
+            return f"collision at t = {t:.3f} s: a body overlapped an obstacle of the site"
         return "completed"
 
 
@@ -55,7 +59,9 @@ class SimulationResult:
     status : str
         ``"ok"``, or why the run ended early (:class:`Status`): ``"diverged"``, ``"nan"``,
         ``"solver_failed"``, ``"controller_failed"``, ``"interrupted"``, ``"jackknifed"`` (the
-        hitch angle passed ``scenario.jackknife_angle``; the last sample is the first beyond it).
+        hitch angle passed ``scenario.jackknife_angle``; the last sample is the first beyond it),
+        ``"collision"`` (a body overlapped an obstacle of ``scenario.site``; the last sample is
+        the first overlapping one, the message names time, outline, obstacle and place).
     message : str
         Human-readable explanation of the status.
     t : ndarray, shape (N,)

@@ -109,6 +109,12 @@ class RunSetup:
             message = (f"jackknifed: the hitch angle {which} = {math.degrees(hitch):.1f}° passed "
                        f"jackknife_angle = {math.degrees(sc.jackknife_angle):.1f}° at "
                        f"t = {self.t[n - 1]:.3f} s")
+        if message is None and status == Status.COLLISION:
+            from trailersim.sim.collision import CollisionCheck
+
+            check = CollisionCheck.for_scenario(sc)
+            if check is not None:
+                message = check.message(Q[n - 1], float(self.t[n - 1]))
         if message is None:
             at = self.t[min(n, self.N - 1)] if status in (Status.NAN, Status.DIVERGED) else (
                 self.t[max(n - 1, 0)])

@@ -9,7 +9,9 @@ plant's state ``x = [q; u]``, the torque in force and the records. Every plant s
 2. when the controller is called, :meth:`~PlantStepper.observation` gives what it sees (the
    scenario's sensor noise and delay applied) and :meth:`~PlantStepper.actuate` applies its
    torque within the actuator's limits (rate, then magnitude);
-3. :meth:`~PlantStepper.advance` records sample ``j``, checks the jackknife limit and, unless
+3. :meth:`~PlantStepper.advance` records sample ``j``, checks the jackknife limit (and, with a
+   site, every block of :attr:`PlantStepper.COLLISION_BLOCK` samples and the last, whether a body
+   overlaps an obstacle: :mod:`~trailersim.sim.collision`) and, unless
    ``j`` is the run's last sample, advances the plant one RK4 step
    (:func:`~trailersim.model.rk4_step`, torque and disturbance held), checking for a NaN state
    and for divergence.
@@ -26,6 +28,7 @@ import numpy as np
 
 from trailersim.control.base import Observation, ReferenceSample
 from trailersim.model import rk4_step
+from trailersim.sim.collision import CollisionCheck
 from trailersim.sim.result import SimulationResult, Status
 from trailersim.sim.setup import RunSetup, prepare
 
@@ -67,6 +70,8 @@ class PlantStepper:
         self.tau_prev = np.zeros(self.ntau)
         self.records = self.rs.records()
         self.last = -1
+        self.collision = CollisionCheck.for_scenario(sc)  # None without a site
+        self._unchecked = 0  # the first recorded sample not yet checked for a collision
 
     def disturbance(self, j: int) -> np.ndarray:
         """The disturbance of sample ``j`` in the model's coordinates, at the current state."""
@@ -101,6 +106,21 @@ class PlantStepper:
         lo, hi = self.tau_prev - rs.rate_lim * h, self.tau_prev + rs.rate_lim * h
         self.tau = np.clip(np.clip(cmd, lo, hi), -rs.tau_lim, rs.tau_lim)
 
+    #: Samples checked for a collision at once (vectorised): 100 ms at the default plant step.
+    COLLISION_BLOCK = 100
+
+    def check_collision(self, j: int) -> bool:
+        """Check the recorded samples up to ``j`` not yet checked; on an overlap, cut the record
+        at its first sample (:attr:`last`) and return True."""
+        if self.collision is None or j < self._unchecked:
+            return False
+        jc = self.collision.first(self.records[0], self._unchecked, j + 1)
+        self._unchecked = j + 1
+        if jc < 0:
+            return False
+        self.last = jc
+        return True
+
     def advance(self, j: int, tau_d: np.ndarray) -> str | None:
         """Record sample ``j`` and step the plant to ``j + 1`` (none after the last sample).
 
@@ -108,8 +128,9 @@ class PlantStepper:
         -------
         str or None
             A :class:`~trailersim.sim.result.Status` that ends the run (``"jackknifed"``, with
-            sample ``j`` recorded; ``"nan"``; ``"diverged"``), ``Status.OK`` after the run's last
-            sample, or None to go on.
+            sample ``j`` recorded; ``"collision"``, the record cut at the first overlapping
+            sample; ``"nan"``; ``"diverged"``), ``Status.OK`` after the run's last sample, or None
+            to go on.
         """
         rs, sc, x, nq = self.rs, self.sc, self.x, self.nq
         Q, U, QE, TAU = self.records
@@ -118,7 +139,11 @@ class PlantStepper:
         QE[j] = self.plant.posture_error(x[:nq], rs.q_ref[j])
         Q[j], U[j], TAU[j] = x[:nq], x[nq:], tau
         self.last = j
-        if rs.jackknife_index(sc, Q, j, j + 1) == j:
+        jackknifed = rs.jackknife_index(sc, Q, j, j + 1) == j
+        due = jackknifed or j == rs.N - 1 or j + 1 - self._unchecked >= self.COLLISION_BLOCK
+        if self.collision is not None and due and self.check_collision(j):
+            return Status.COLLISION
+        if jackknifed:
             return Status.JACKKNIFED
         if j == rs.N - 1:
             return Status.OK
