@@ -10,7 +10,9 @@ validated like every other section) and a builder ``build(scenario, settings) ->
   (:class:`~trailersim.control.dob.DOBTorque`), designed with the scenario's actuator limits
   (anti-windup; the MPC's moves bounded by the implied accelerations,
   :class:`~trailersim.control.aware.LimitAwareMPC`) and its measurement delay (a predictor,
-  :class:`~trailersim.control.aware.Predicted`), each switchable in :class:`DOBSettings`.
+  :class:`~trailersim.control.aware.Predicted`), each switchable in :class:`DOBSettings`;
+- ``"corridor"``: the MPC with the site's obstacles as softened constraints on the predicted
+  bodies (:class:`~trailersim.control.corridor.CorridorMPC`, docs/corridors.md) over the SMC.
 
 Another module adds a kind with one call::
 
@@ -141,6 +143,13 @@ def _build_nmpc(scenario, settings):
     return Cascade(NonlinearMPC(settings), SlidingModeTorque(scenario.smc))
 
 
+def _build_corridor(scenario, settings):
+    from trailersim.control.cascade import Cascade, SlidingModeTorque
+    from trailersim.control.corridor import CorridorMPC
+
+    return Cascade(CorridorMPC(scenario.mpc, settings), SlidingModeTorque(scenario.smc))
+
+
 def _build_hitch_cascade(scenario, settings):
     from trailersim.control.reversing import HitchCascade
 
@@ -148,6 +157,7 @@ def _build_hitch_cascade(scenario, settings):
 
 
 def _register_builtins() -> None:
+    from trailersim.control.corridor import CorridorSettings
     from trailersim.control.dob import DOBSettings
     from trailersim.control.nmpc import NMPCSettings
     from trailersim.control.reversing import HitchCascadeSettings
@@ -160,6 +170,9 @@ def _register_builtins() -> None:
     register_controller("nmpc", _build_nmpc, NMPCSettings,
                         "nonlinear MPC on the exact kinematics (CasADi; docs/nmpc.md) over the "
                         "paper's SMC")
+    register_controller("corridor", _build_corridor, CorridorSettings,
+                        "the paper's MPC with the site's obstacles as softened half-planes on the "
+                        "predicted bodies (docs/corridors.md) over the paper's SMC")
     register_controller("hitch_cascade", _build_hitch_cascade, HitchCascadeSettings,
                         "the passive trailer's reversing cascade (Evestedt et al. 2016; "
                         "docs/reversing.md)")
