@@ -1,0 +1,87 @@
+"""The corridor-aware MPC and the collision status (docs/corridors.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import trailersim as ts
+from trailersim.clearance import site_clearance
+from trailersim.control.cascade import Cascade, SlidingModeTorque
+from trailersim.control.corridor import CorridorMPC, CorridorQP, CorridorSettings
+from trailersim.errors import SettingsError
+from trailersim.files import load_scenario
+from trailersim.geometry import VehicleLayout
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.fixture(scope="module")
+def aisle():
+    return load_scenario(EXAMPLES / "aisle_90.toml")
+
+
+def test_without_a_site_the_corridor_mpc_is_the_papers():
+    sc = ts.Scenario.paper(duration=3.0)
+    paper = ts.simulate(sc, controller=Cascade.paper(sc.mpc, sc.smc))
+    corr = ts.simulate(sc, controller=Cascade(CorridorMPC(sc.mpc), SlidingModeTorque(sc.smc)))
+    assert corr.status == paper.status == "ok"
+    np.testing.assert_array_equal(corr.q, paper.q)
+    np.testing.assert_array_equal(corr.info["dubar"], paper.info["dubar"])
+    assert np.all(corr.info["corridor_rows"] == 0) and np.all(corr.info["corridor_slack"] == 0)
+
+
+def test_disc_jacobian_matches_finite_differences(aisle):
+    model = aisle.make_vehicle()
+    qp = CorridorQP(aisle.mpc, kind=model)
+    qp.configure(VehicleLayout.for_scenario(aisle), aisle.site, CorridorSettings())
+    qr = np.array([[1.0, 0.2, 0.7, 0.4], [1.1, 0.3, 0.8, 0.5]])
+    qe = np.array([[0.01, -0.02, 0.05, -0.1], [0.0, 0.03, -0.02, 0.2]])
+    p, J, r, _ = qp._discs(qe, qr)
+    for k in range(4):
+        dq = np.zeros(4)
+        dq[k] = 1e-6
+        p2 = qp._discs(qe + dq, qr)[0]
+        np.testing.assert_allclose((p2 - p) / 1e-6, J[:, :, k], atol=1e-5)
+    assert np.all(r > 0.0725)  # a disc covers the 0.145 m wide body (wheels included)
+
+
+def test_passive_vehicle_collides_and_the_run_keeps_what_ran(aisle):
+    sc = aisle.replace(vehicle="passive", controller=ts.ControllerSpec("paper"))
+    fast = ts.simulate(sc)
+    ref = ts.simulate(sc, engine="reference")
+    for res in (fast, ref):
+        assert res.status == ts.Status.COLLISION == "collision"
+        assert "inner rack" in res.message and f"t = {res.t[-1]:.3f} s" in res.message
+        assert res.t[-1] < sc.duration - 1.0  # cut at the first overlapping sample
+        assert site_clearance(res, sc.site).min_clearance == 0.0
+    assert fast.t.size == ref.t.size  # both engines stop at the same sample
+
+
+def test_corridor_mpc_passes_where_the_papers_collides(aisle):
+    paper = ts.simulate(aisle.replace(controller=ts.ControllerSpec("paper")))
+    assert paper.status == "collision"
+    res = ts.simulate(aisle)  # [controller] kind = "corridor"
+    assert res.status == "ok"
+    assert site_clearance(res, aisle.site).min_clearance >= 0.02
+    assert np.nanmax(res.info["corridor_rows"]) > 0
+    assert res.info["corridor_slack"].shape == res.info["qp_ok"].shape
+
+
+def test_no_site_no_collision_check():
+    res = ts.simulate(ts.Scenario.paper(duration=1.0))
+    assert res.status == "ok"
+
+
+@pytest.mark.parametrize("field, value", [("margin", -0.1), ("circles", 0), ("circles", 2.5),
+                                          ("activation", 0.0), ("slack_weight", float("nan"))])
+def test_bad_corridor_settings_name_the_field(field, value):
+    with pytest.raises(SettingsError, match=f"CorridorSettings.{field} = "):
+        CorridorSettings(**{field: value})
+
+
+def test_corridor_refuses_the_passive_vehicle_with_a_site(aisle):
+    with pytest.raises(SettingsError, match="active vehicle"):
+        ts.simulate(aisle.replace(vehicle="passive"))
