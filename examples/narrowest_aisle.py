@@ -11,43 +11,19 @@ every recorded step (``site.min_clearance_m``, the conflict margin). Run::
 
 from __future__ import annotations
 
-import math
 import sys
 
 import trailersim as ts
+from trailersim.aisles import REQUIRED_CLEARANCE, aisle_90
 from trailersim.clearance import site_clearance
-from trailersim.files.scenario import scenario_from_dict
 
-R, L1, L2, WALL = 0.5, 1.5, 1.5, 0.1  # turn radius of the route, leg lengths, wall thickness [m]
-REQUIRED = 0.02  # clearance a pass needs at every instant [m]
+REQUIRED = REQUIRED_CLEARANCE
 CASES = (("passive", "paper"), ("active", "paper"), ("active", "corridor"))
-
-
-def aisle(width: float, vehicle: str, controller: str) -> ts.Scenario:
-    """The 90° aisle of ``width`` [m] as a scenario (the layout of examples/aisle_90.toml)."""
-    xc, h = L1 + R, width / 2
-    arc = [[L1 + R * math.cos(math.radians(a)), R + R * math.sin(math.radians(a))]
-           for a in (-75, -60, -45, -30, -15)]
-    points = [[0.0, 0.0], [0.75, 0.0], [L1, 0.0], *arc, [xc, R], [xc, R + 0.75], [xc, R + L2]]
-    top = R + L2 + 1.0
-    outer = [[-1.0, -h - WALL], [xc + h + WALL, -h - WALL], [xc + h + WALL, top], [xc + h, top],
-             [xc + h, -h], [-1.0, -h]]
-    inner = [[-1.0, h], [xc - h, h], [xc - h, top], [-1.0, top]]
-    return scenario_from_dict({
-        "vehicle": vehicle, "planner": "exact", "duration": "path",
-        "initial_error": [0.0, 0.0, 0.0, 0.0],
-        "path": {"kind": "waypoints", "points": points, "speed": 0.2},
-        "disturbance": [{"kind": "none"}],
-        "controller": {"kind": controller},
-        "site": {"margin": REQUIRED, "obstacles": [
-            {"name": "outer wall", "kind": "wall", "polygon": outer},
-            {"name": "inner rack", "kind": "rack", "polygon": inner}]},
-    })
 
 
 def run(width: float, vehicle: str, controller: str) -> tuple[bool, str, float]:
     """(passed, status, minimum clearance [m]) of one width."""
-    sc = aisle(width, vehicle, controller)
+    sc = aisle_90(width, vehicle, controller)
     res = ts.simulate(sc)  # the controller scenario.controller names
     clear = site_clearance(res, sc.site).min_clearance
     return res.status == "ok" and clear >= REQUIRED, res.status, clear

@@ -45,6 +45,7 @@ __all__ = ["run_benchmarks", "format_table", "TARGETS"]
 TARGETS = {
     "mpc_step_us_median": 20.0,
     "mpc_step_us_p99": 80.0,
+    "corridor_step_us_median": 60.0,
     "nmpc_step_us_median": 1000.0,
     "nmpc_step_us_p99": 2000.0,
     "paper_compute_ms": 120.0,
@@ -102,6 +103,24 @@ def _mpc_steps(inputs, repeats: int = 3) -> np.ndarray:
             mpc.step(qe, up, vr, w1r)
             per_step[r, i] = time.perf_counter() - t0
     return np.median(per_step, axis=0)
+
+
+def _corridor_steps(repeats: int = 3) -> dict:
+    """The corridor-aware MPC step (build with the corridor rows + DAQP solve, docs/corridors.md)
+    as recorded in closed loop in the 0.36 m aisle of examples/aisle_90.toml (``qp_solve_time``
+    of every MPC step: the paper's QP build, the disc prediction, the edge search, the rows and
+    the solve); the median per step over ``repeats`` runs."""
+    from trailersim.aisles import aisle_90
+    from trailersim.sim import simulate
+
+    sc = aisle_90(0.36, "active", "corridor")
+    runs = [simulate(sc) for _ in range(repeats)]
+    times = np.median(np.array([r.info["qp_solve_time"] for r in runs]), axis=0)
+    rows = runs[0].info["corridor_rows"]
+    return {"median": float(np.median(times) * 1e6), "p99": float(np.percentile(times, 99) * 1e6),
+            "median_with_rows": float(np.median(times[rows > 0]) * 1e6),
+            "rows_median": float(np.median(rows[rows > 0])), "n_steps": int(times.size),
+            "status": runs[0].status}
 
 
 def _nmpc_steps(result, repeats: int = 3) -> dict:
@@ -252,6 +271,9 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
                           "p99": float(np.percentile(steps, 99) * 1e6),
                           "n_steps": len(inputs)}
 
+    progress("corridor MPC step: the 0.36 m aisle of examples/aisle_90.toml …")
+    out["corridor_step_us"] = _corridor_steps(repeats=1 if quick else 3)
+
     progress("NMPC step (N = 15): the same 800 states through the nonlinear MPC's NLP …")
     nm = _nmpc_steps(result, repeats=2 if quick else 5)
     if nm.get("available"):
@@ -339,6 +361,12 @@ def format_table(r: dict) -> str:
         TARGETS["mpc_step_us_median"])
     row("MPC step (build + solve), p99 [µs]", r["mpc_step_us"]["p99"], "",
         TARGETS["mpc_step_us_p99"])
+    cs = r.get("corridor_step_us")
+    if cs:
+        row("corridor MPC step (aisle_90), median [µs]", cs["median"], "",
+            TARGETS["corridor_step_us_median"])
+        row("  steps with corridor rows, median [µs]", cs["median_with_rows"], "")
+        row("  corridor rows per such step, median", cs["rows_median"], "")
     nm = r.get("nmpc_step_us", {})
     if nm.get("available"):
         row(f"NMPC step N={nm['N']} ({nm['solver']}), median [µs]", nm["median"], "",
