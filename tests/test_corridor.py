@@ -39,13 +39,20 @@ def test_disc_jacobian_matches_finite_differences(aisle):
     qp.configure(VehicleLayout.for_scenario(aisle), aisle.site, CorridorSettings())
     qr = np.array([[1.0, 0.2, 0.7, 0.4], [1.1, 0.3, 0.8, 0.5]])
     qe = np.array([[0.01, -0.02, 0.05, -0.1], [0.0, 0.03, -0.02, 0.2]])
-    p, J, r, _ = qp._discs(qe, qr)
+    p, J = qp._discs(qe, qr)
+    assert p.shape == (2, 6, 2) and J.shape == (2, 6, 2, 4)
     for k in range(4):
         dq = np.zeros(4)
         dq[k] = 1e-6
         p2 = qp._discs(qe + dq, qr)[0]
-        np.testing.assert_allclose((p2 - p) / 1e-6, J[:, :, k], atol=1e-5)
-    assert np.all(r > 0.0725)  # a disc covers the 0.145 m wide body (wheels included)
+        np.testing.assert_allclose((p2 - p) / 1e-6, J[..., k], atol=1e-5)
+    # the trailer's discs lie on its axis, d behind P: K = P − d [cos θ, sin θ] (eq. 12)
+    P = qr[:, :2] + np.column_stack([np.cos(qr[:, 2]) * qe[:, 0] - np.sin(qr[:, 2]) * qe[:, 1],
+                                     np.sin(qr[:, 2]) * qe[:, 0] + np.cos(qr[:, 2]) * qe[:, 1]])
+    th = qr[:, 3] + qe[:, 3]
+    K = P - 0.4 * np.column_stack([np.cos(th), np.sin(th)])
+    np.testing.assert_allclose(p[:, 3:].mean(axis=1), K, atol=1e-12)
+    assert np.all(qp._radii > 0.0725)  # a disc covers the 0.145 m wide body (wheels included)
 
 
 def test_passive_vehicle_collides_and_the_run_keeps_what_ran(aisle):
@@ -85,3 +92,32 @@ def test_bad_corridor_settings_name_the_field(field, value):
 def test_corridor_refuses_the_passive_vehicle_with_a_site(aisle):
     with pytest.raises(SettingsError, match="active vehicle"):
         ts.simulate(aisle.replace(vehicle="passive"))
+
+
+def test_compiled_rows_equal_the_numpy_rows(aisle):
+    model = aisle.make_vehicle()
+    qe, up = np.array([0.01, 0.03, 0.02, -0.05]), np.zeros(3)
+    future = aisle.make_reference().at(np.arange(1, aisle.mpc.Np + 1) * aisle.mpc.T + 8.5).q
+    rows = []
+    for fast in (False, True):
+        qp = CorridorQP(aisle.mpc, kind=model, fast=fast)
+        qp.configure(VehicleLayout.for_scenario(aisle), aisle.site, CorridorSettings())
+        qp.future = future
+        st = qp.step(qe, up, 0.2, 0.4)
+        rows.append((st, qp.last_rows, qp.last_clearance))
+    (a, ra, ca), (b, rb, cb) = rows
+    assert ra == rb > 0 and abs(ca - cb) < 1e-12
+    np.testing.assert_allclose(a.dubar, b.dubar, atol=1e-9)
+
+
+def test_on_collision_continue_runs_through_and_round_trips(aisle):
+    from trailersim.files.scenario import scenario_from_dict, scenario_to_dict
+
+    site = ts.Site(aisle.site.obstacles, margin=0.02, on_collision="continue")
+    sc = aisle.replace(vehicle="passive", controller=ts.ControllerSpec("paper"), site=site)
+    res = ts.simulate(sc)
+    assert res.status == "ok" and site_clearance(res, site).conflicts
+    assert scenario_from_dict(scenario_to_dict(sc)).site.on_collision == "continue"
+    assert "on_collision" not in scenario_to_dict(aisle)["site"]  # the default is not written
+    with pytest.raises(SettingsError, match="Site.on_collision = 'halt' is invalid"):
+        ts.Site(aisle.site.obstacles, on_collision="halt")

@@ -15,10 +15,13 @@ import math
 from trailersim._validate import as_real
 from trailersim.errors import SettingsError
 
-__all__ = ["Site", "Obstacle", "OBSTACLE_KINDS", "MAX_OBSTACLES", "MAX_SITE_VERTICES"]
+__all__ = ["Site", "Obstacle", "OBSTACLE_KINDS", "ON_COLLISION", "MAX_OBSTACLES",
+           "MAX_SITE_VERTICES"]
 
 #: What an obstacle is (drawn and reported by kind).
 OBSTACLE_KINDS = ("wall", "rack", "keep_out")
+#: What a run does when a body overlaps an obstacle (:attr:`Site.on_collision`).
+ON_COLLISION = ("stop", "continue")
 #: Most obstacles of a site, and most vertices of all its polygons together.
 MAX_OBSTACLES = 10_000
 MAX_SITE_VERTICES = 1_000_000
@@ -124,10 +127,15 @@ class Site:
     margin : float
         Clearance margin [m] (>= 0): a body closer than this to an obstacle is a conflict, and
         the swept-path analysis reports the envelope grown by it (the clearance envelope).
+    on_collision : {"stop", "continue"}
+        ``"stop"`` (default): a run whose body overlaps an obstacle ends there with status
+        ``"collision"`` (docs/corridors.md §3); ``"continue"``: the run goes on through the
+        obstacles, for a swept-path analysis of the whole manoeuvre (docs/swept_path.md).
     """
 
     obstacles: tuple = ()
     margin: float = 0.0
+    on_collision: str = "stop"
 
     def __post_init__(self) -> None:
         obs = self.obstacles
@@ -165,6 +173,9 @@ class Site:
             raise SettingsError(f"Site.margin = {_short(self.margin)} is invalid: give a "
                                 "clearance in metres, 0 <= margin <= 100")
         object.__setattr__(self, "margin", m)
+        if self.on_collision not in ON_COLLISION:
+            raise SettingsError(f"Site.on_collision = {_short(self.on_collision)} is invalid: "
+                                f"choose one of {ON_COLLISION}")
 
     def geometries(self) -> list:
         """The obstacles' shapely polygons, in order."""

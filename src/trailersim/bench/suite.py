@@ -106,21 +106,42 @@ def _mpc_steps(inputs, repeats: int = 3) -> np.ndarray:
 
 
 def _corridor_steps(repeats: int = 3) -> dict:
-    """The corridor-aware MPC step (build with the corridor rows + DAQP solve, docs/corridors.md)
-    as recorded in closed loop in the 0.36 m aisle of examples/aisle_90.toml (``qp_solve_time``
-    of every MPC step: the paper's QP build, the disc prediction, the edge search, the rows and
-    the solve); the median per step over ``repeats`` runs."""
+    """The corridor-aware MPC step (the paper's QP build, the corridor rows, DAQP;
+    docs/corridors.md) on the 189 steps of the closed-loop run in the 0.36 m aisle of
+    examples/aisle_90.toml, replayed in order through a fresh controller as the paper's MPC step
+    is (``_mpc_steps``; the moves are checked equal to the run's), ``median``/``p99`` of the
+    per-step medians over ``repeats`` replays; and, for reference, the same steps as timed inside
+    the closed loop (``in_loop_median``: the caches shared with the plant's simulation)."""
     from trailersim.aisles import aisle_90
+    from trailersim.bench.peers import mpc_inputs_from_result
+    from trailersim.control.corridor import CorridorQP
+    from trailersim.geometry import VehicleLayout
     from trailersim.sim import simulate
 
     sc = aisle_90(0.36, "active", "corridor")
-    runs = [simulate(sc) for _ in range(repeats)]
-    times = np.median(np.array([r.info["qp_solve_time"] for r in runs]), axis=0)
-    rows = runs[0].info["corridor_rows"]
+    res = simulate(sc)
+    inputs = mpc_inputs_from_result(res, check=False)
+    s = sc.mpc
+    ref_q = np.asarray(res.scenario.make_reference().at(
+        np.arange(len(inputs) + s.Np + 1) * s.T).q, dtype=float)
+    per_step = np.empty((repeats, len(inputs)))
+    rows = np.zeros(len(inputs), dtype=np.int64)
+    for r in range(repeats):
+        qp = CorridorQP(s, kind=sc.make_vehicle(), fast=True)
+        qp.configure(VehicleLayout.for_scenario(sc), sc.site, sc.controller.settings)
+        for k, (qe, up, vr, w1r) in enumerate(inputs):
+            qp.future = ref_q[k + 1: k + s.Np + 1]
+            t0 = time.perf_counter()
+            st = qp.step(qe, up, vr, w1r)
+            per_step[r, k] = time.perf_counter() - t0
+            rows[k] = qp.last_rows
+            if r == 0 and not np.allclose(st.dubar, res.info["dubar"][k], atol=1e-9):
+                raise RuntimeError(f"corridor bench: replayed step {k} differs from the run's")
+    times = np.median(per_step, axis=0)
     return {"median": float(np.median(times) * 1e6), "p99": float(np.percentile(times, 99) * 1e6),
-            "median_with_rows": float(np.median(times[rows > 0]) * 1e6),
-            "rows_median": float(np.median(rows[rows > 0])), "n_steps": int(times.size),
-            "status": runs[0].status}
+            "in_loop_median": float(np.median(res.info["qp_solve_time"]) * 1e6),
+            "rows_median": float(np.median(rows)), "n_steps": len(inputs),
+            "status": res.status}
 
 
 def _nmpc_steps(result, repeats: int = 3) -> dict:
@@ -365,7 +386,7 @@ def format_table(r: dict) -> str:
     if cs:
         row("corridor MPC step (aisle_90), median [µs]", cs["median"], "",
             TARGETS["corridor_step_us_median"])
-        row("  steps with corridor rows, median [µs]", cs["median_with_rows"], "")
+        row("  the same steps timed inside the closed loop [µs]", cs["in_loop_median"], "")
         row("  corridor rows per such step, median", cs["rows_median"], "")
     nm = r.get("nmpc_step_us", {})
     if nm.get("available"):

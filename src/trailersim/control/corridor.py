@@ -39,12 +39,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from trailersim._validate import as_real, checked_replace
+from trailersim.control._corridor_kernel import corridor_rows_kernel
 from trailersim.control.cascade import MPCPosture
 from trailersim.control.mpc import MPCController, MPCSettings, MPCStep
 from trailersim.control.qp import INF, solve_qp
 from trailersim.errors import SettingsError
 
-__all__ = ["CorridorSettings", "CorridorMPC", "CorridorQP", "body_discs", "site_edges"]
+__all__ = ["CorridorSettings", "CorridorMPC", "CorridorQP", "body_discs", "site_edges",
+           "MAX_ROWS"]
+
+#: Most corridor rows of one QP (the nearest first are not sorted: a site this dense near the
+#: vehicle needs a smaller ``activation``).
+MAX_ROWS = 4000
 
 
 def _positive(name: str, value, top: float, zero_ok: bool = False) -> float:
@@ -121,21 +127,22 @@ def body_discs(layout, circles: int) -> dict[str, tuple[np.ndarray, float]]:
     return out
 
 
-def site_edges(site) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def site_edges(site) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Every edge of the obstacles' exterior rings, each ring counter-clockwise:
-    ``(a (E, 2), b (E, 2), outward unit normals (E, 2))`` [m]."""
-    A, B = [], []
-    for o in site.obstacles:
+    ``(a (E, 2), b (E, 2), outward unit normals (E, 2), obstacle index (E,))`` [m]."""
+    A, B, O = [], [], []
+    for k, o in enumerate(site.obstacles):
         ring = np.asarray(o.polygon, dtype=float)
         x, y = ring[:, 0], ring[:, 1]
         if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:  # clockwise: reverse
             ring = ring[::-1]
         A.append(ring)
         B.append(np.roll(ring, -1, axis=0))
+        O.append(np.full(len(ring), k, dtype=np.int64))
     a, b = np.concatenate(A), np.concatenate(B)
     e = b - a
     n = np.column_stack([e[:, 1], -e[:, 0]]) / np.hypot(e[:, 0], e[:, 1])[:, None]
-    return a, b, n
+    return a, b, n, np.concatenate(O)
 
 
 class CorridorQP(MPCController):
@@ -157,87 +164,125 @@ class CorridorQP(MPCController):
             shapely.prepare(self._union)
         discs = body_discs(layout, corridor.circles)
         self._d = float(layout.hitch_lengths[0])
-        self._tc, self._tr = discs["tractor"]
-        self._kc, self._kr = discs["trailer"]
+        (tc, tr), (kc, kr) = discs["tractor"], discs["trailer"]
+        self._lc = np.concatenate([tc, kc])  # every disc's centre in its body's frame
+        self._is_trailer = np.repeat([False, True], [len(tc), len(kc)])
+        self._radii = np.repeat([tr, kr], [len(tc), len(kc)])
         self.future: np.ndarray | None = None
+        s = self.settings
+        i, j = np.arange(s.Np)[:, None], np.arange(s.Nc)[None, :]
+        self._toeplitz = (np.maximum(i - j, 0), (j <= i)[:, :, None, None])  # Θ from G_i
+        if self.edges is not None:
+            a, b, _, _ = self.edges
+            self._e = np.ascontiguousarray(b - a)
+            self._ee = np.einsum("ij,ij->i", self._e, self._e)
+            self._n_obstacles = len(site.obstacles)
+            # row buffers of the compiled build: one row per (disc, step, edge) at most
+            ncm = s.Nc * self.m
+            self._rmax = min(s.Np * len(self._lc) * len(a), MAX_ROWS)
+            if self._compiled:  # the QP of the compiled step, rows filled in place
+                nz = self._nz
+                self._H2 = np.zeros((nz + 1, nz + 1))
+                self._H2[nz, nz] = 2.0 * corridor.slack_weight
+                self._f2 = np.zeros(nz + 1)
+                self._f2[nz] = corridor.slack_linear
+                self._A2 = np.zeros((ncm + self._rmax, nz + 1))
+                self._A2[:ncm, :ncm] = self._Acum
+                self._A2[ncm:, nz] = 1.0  # + εc
+                self._Grows = self._A2[ncm:, :ncm]  # a view: the kernel writes the rows here
+                self._bl2 = np.concatenate([self._lb, [0.0], np.zeros(ncm + self._rmax)])
+                self._bu2 = np.concatenate([self._ub, [INF], np.zeros(ncm),
+                                            np.full(self._rmax, INF)])
+                self._lorows = self._bl2[nz + 1 + ncm:]
         self.last_rows = 0
         self.last_clearance = math.nan
 
     def _discs(self, qe0: np.ndarray, qr: np.ndarray):
-        """World centres (M, 2), Jacobians (M, 2, 4), radii (M,), step index (M,) of every disc
-        at the nominal errors ``qe0`` (Np, 4) about the reference ``qr`` (Np, 4)."""
-        Np = qe0.shape[0]
+        """World centres (Np, D, 2), Jacobians (Np, D, 2, 4) of every disc (the tractor's, then
+        the trailer's) at the nominal errors ``qe0`` (Np, 4) about the reference ``qr`` (Np, 4).
+        """
+        D = self._lc.shape[0]
         cr, sr = np.cos(qr[:, 2]), np.sin(qr[:, 2])
-        P = qr[:, :2] + np.column_stack([cr * qe0[:, 0] - sr * qe0[:, 1],
-                                         sr * qe0[:, 0] + cr * qe0[:, 1]])
-        phi, th = qr[:, 2] + qe0[:, 2], qr[:, 3] + qe0[:, 3]
-        out_p, out_j, out_r, out_i = [], [], [], []
-        for centres, r, ang, trailer in ((self._tc, self._tr, phi, False),
-                                         (self._kc, self._kr, th, True)):
-            c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]  # (Np, 1)
-            lx, ly = centres[:, 0][None, :], centres[:, 1][None, :]  # (1, k)
-            px = P[:, 0, None] + c * lx - s * ly
-            py = P[:, 1, None] + s * lx + c * ly
-            dx, dy = -s * lx - c * ly, c * lx - s * ly  # ∂/∂(heading) of R(ang) c
-            k = centres.shape[0]
-            J = np.zeros((Np, k, 2, 4))
-            J[:, :, 0, 0], J[:, :, 1, 0] = cr[:, None], sr[:, None]  # ∂/∂ex
-            J[:, :, 0, 1], J[:, :, 1, 1] = -sr[:, None], cr[:, None]  # ∂/∂ey
-            if trailer:  # K = P − d [cos θ, sin θ]
-                px, py = px - self._d * c, py - self._d * s
-                J[:, :, 0, 3], J[:, :, 1, 3] = dx + self._d * s, dy - self._d * c
-            else:
-                J[:, :, 0, 2], J[:, :, 1, 2] = dx, dy
-            out_p.append(np.stack([px, py], axis=-1).reshape(-1, 2))
-            out_j.append(J.reshape(-1, 2, 4))
-            out_r.append(np.full(Np * k, r))
-            out_i.append(np.repeat(np.arange(Np), k))
-        return (np.concatenate(out_p), np.concatenate(out_j), np.concatenate(out_r),
-                np.concatenate(out_i))
+        px = qr[:, 0] + cr * qe0[:, 0] - sr * qe0[:, 1]
+        py = qr[:, 1] + sr * qe0[:, 0] + cr * qe0[:, 1]
+        ang = np.where(self._is_trailer[None, :], (qr[:, 3] + qe0[:, 3])[:, None],
+                       (qr[:, 2] + qe0[:, 2])[:, None])  # (Np, D): each disc's heading
+        c, s = np.cos(ang), np.sin(ang)
+        lx, ly = self._lc[:, 0], self._lc[:, 1]
+        dx, dy = -s * lx - c * ly, c * lx - s * ly  # ∂/∂(heading) of R(ang) c
+        p = np.empty((qr.shape[0], D, 2))
+        p[..., 0] = px[:, None] + c * lx - s * ly
+        p[..., 1] = py[:, None] + s * lx + c * ly
+        J = np.zeros((qr.shape[0], D, 2, 4))
+        J[:, :, 0, 0], J[:, :, 1, 0] = cr[:, None], sr[:, None]  # ∂/∂ex
+        J[:, :, 0, 1], J[:, :, 1, 1] = -sr[:, None], cr[:, None]  # ∂/∂ey
+        t = self._is_trailer
+        kd = self._d
+        p[:, t, 0] -= kd * c[:, t]  # K = P − d [cos θ, sin θ] (eq. 12)
+        p[:, t, 1] -= kd * s[:, t]
+        J[:, ~t, 0, 2], J[:, ~t, 1, 2] = dx[:, ~t], dy[:, ~t]
+        J[:, t, 0, 3], J[:, t, 1, 3] = dx[:, t] + kd * s[:, t], dy[:, t] - kd * c[:, t]
+        return p, J
 
-    def corridor_rows(self, qe, ubar_prev, vr, w1r):
-        """The corridor rows ``(G (R, Nc m), lo (R,))`` of ``G ΔU + εc ≥ lo`` for this step."""
+    def _theta(self) -> np.ndarray:
+        """Θ (Np n, Nc m) of eq. 24 from the Markov blocks ``G_i`` of the compiled build."""
+        s, n, m = self.settings, self.n, self.m
+        idx, mask = self._toeplitz
+        return (self._G[idx] * mask).transpose(0, 2, 1, 3).reshape(s.Np * n, s.Nc * m)
+
+    def corridor_rows(self, qe, ubar_prev, vr, w1r, free=None, Theta=None):
+        """The corridor rows ``(G (R, Nc m), lo (R,))`` of ``G ΔU + εc ≥ lo`` for this step
+        (``free`` = Ψ ξ and ``Theta`` = Θ of eq. 24 when the caller has them)."""
         s, cs = self.settings, self.corridor
         n, m, Np, Nc = self.n, self.m, s.Np, s.Nc
-        Psi, Theta = self.prediction_matrices(vr, w1r)
-        xi = np.concatenate([qe, ubar_prev])
+        if Theta is None:
+            Psi, Theta = self.prediction_matrices(vr, w1r)
+            free = Psi @ np.concatenate([qe, ubar_prev])
         du0 = np.zeros(Nc * m)
         if self._plan is not None and self._plan.shape[0] > 1:
             du0[: (self._plan.shape[0] - 1) * m] = self._plan[1:].reshape(-1)
-        qe0 = (Psi @ xi + Theta @ du0).reshape(Np, n)
-        p0, J, r, step = self._discs(qe0, self.future)
-        a, b, nrm = self.edges
-        e = b - a  # (E, 2)
-        rel = p0[:, None, :] - a[None, :, :]  # (M, E, 2)
-        ee = np.einsum("ij,ij->i", e, e)
-        tpar = np.clip(np.einsum("mej,ej->me", rel, e) / ee, 0.0, 1.0)
-        c = a[None] + tpar[..., None] * e[None]
-        diff = p0[:, None, :] - c
-        dist = np.hypot(diff[..., 0], diff[..., 1])
-        facing = np.einsum("mej,ej->me", rel, nrm) >= 0.0  # on the edge's outer side
-        near = dist < (r + cs.margin + cs.activation)[:, None]
+        qe0 = (free + Theta @ du0).reshape(Np, n)
         import shapely
 
+        P, J = self._discs(qe0, self.future)
+        D = P.shape[1]
+        p0 = P.reshape(-1, 2)
+        r = self._radii  # (D,)
+        a, _, nrm, _ = self.edges
+        ex, ey, ee = self._e[:, 0], self._e[:, 1], self._ee
+        rx = p0[:, 0, None] - a[:, 0]  # (M, E)
+        ry = p0[:, 1, None] - a[:, 1]
+        tpar = np.clip((rx * ex + ry * ey) / ee, 0.0, 1.0)
+        dxm, dym = rx - tpar * ex, ry - tpar * ey  # p0 − c
+        dist = np.sqrt(dxm * dxm + dym * dym)
+        reach = np.tile(r, Np)  # radius of each of the M = Np D discs
+        pick = ((dist < (reach + cs.margin + cs.activation)[:, None])
+                & (rx * nrm[:, 0] + ry * nrm[:, 1] >= 0.0))  # near, on the edge's outer side
         inside = shapely.contains_xy(self._union, p0[:, 0], p0[:, 1])
-        pick = near & facing & ~inside[:, None]
+        if inside.any():
+            pick[inside] = False
         mi, ei = np.nonzero(pick)
-        normals = diff[mi, ei] / np.maximum(dist[mi, ei], 1e-12)[:, None]
-        points = c[mi, ei]
-        if inside.any():  # a centre inside an obstacle: out through its nearest edge
-            for i in np.flatnonzero(inside):
-                k = int(np.argmin(dist[i]))
-                mi, ei = np.append(mi, i), np.append(ei, k)
-                normals = np.vstack([normals, nrm[k]])
-                points = np.vstack([points, c[i, k]])
-        self.last_clearance = (float(np.min(dist[pick] - r[mi[: pick.sum()]])) if pick.any()
-                               else math.nan)
+        dsel = dist[mi, ei]
+        nx = dxm[mi, ei] / np.maximum(dsel, 1e-12)
+        ny = dym[mi, ei] / np.maximum(dsel, 1e-12)
+        gap = dsel - reach[mi]  # nᵀ(p0 − c) − r: the disc's clearance from the edge
+        self.last_clearance = float(gap.min()) if mi.size else math.nan
+        if inside.any():  # a centre inside: out through its nearest edge
+            ii = np.flatnonzero(inside)
+            kk = np.argmin(dist[ii], axis=1)
+            mi, ei = np.concatenate([mi, ii]), np.concatenate([ei, kk])
+            nx = np.concatenate([nx, nrm[kk, 0]])
+            ny = np.concatenate([ny, nrm[kk, 1]])
+            gap = np.concatenate([gap, -dist[ii, kk] - reach[ii]])
+            self.last_clearance = float(np.min(gap))
         if mi.size == 0:
             return np.zeros((0, Nc * m)), np.zeros(0)
-        nJ = np.einsum("rj,rjk->rk", normals, J[mi])  # (R, n)
-        Th = Theta.reshape(Np, n, Nc * m)[step[mi]]  # (R, n, Nc m)
-        G = np.einsum("rk,rkz->rz", nJ, Th)
-        lo = (np.einsum("rj,rj->r", normals, points) + r[mi] + cs.margin
-              - np.einsum("rj,rj->r", normals, p0[mi]) + G @ du0)
+        Jr = J.reshape(-1, 2, n)[mi]  # (R, 2, n)
+        nJ = nx[:, None] * Jr[:, 0] + ny[:, None] * Jr[:, 1]  # (R, n)
+        step = mi // D
+        G = (nJ[:, None, :] @ Theta.reshape(Np, n, Nc * m)[step])[:, 0]  # (R, Nc m)
+        # nᵀ c + r + margin − nᵀ p0 = margin − gap
+        lo = cs.margin - gap + G @ du0
         return G, lo
 
     def step(self, qe, ubar_prev, vr, w1r, hitch_ref=None, *, force_failure=False) -> MPCStep:
@@ -249,6 +294,8 @@ class CorridorQP(MPCController):
         qe = np.asarray(qe, dtype=float)
         ubar_prev = np.asarray(ubar_prev, dtype=float)
         s, cs, m = self.settings, self.corridor, self.m
+        if self._compiled and s.solver == "daqp":
+            return self._step_compiled(qe, ubar_prev, vr, w1r, force_failure, t0)
         Hz, fz, lb, ub, A, bl, bu = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
         G, lo = self.corridor_rows(qe, ubar_prev, vr, w1r)
         nz = Hz.shape[0]
@@ -277,6 +324,48 @@ class CorridorQP(MPCController):
             slack, self.last_slack = 0.0, math.nan
         return MPCStep(ubar_prev + dubar, dubar, ok, res.flag if not force_failure else -100,
                        res.iterations, time.perf_counter() - t0, slack, fallback)
+
+
+    def _step_compiled(self, qe, ubar_prev, vr, w1r, force_failure, t0) -> MPCStep:
+        """The step with the paper's QP built by the compiled kernel (same equations as
+        :meth:`build_qp`), the corridor rows built by a second one
+        (:func:`~trailersim.control._corridor_kernel.corridor_rows_kernel`) straight into the
+        preallocated QP, and DAQP called directly."""
+        s, cs, m = self.settings, self.corridor, self.m
+        self._build_compiled(qe, ubar_prev, vr, w1r)
+        ncm, nz = s.Nc * m, self._nz
+        du0 = np.zeros(ncm)
+        if self._plan is not None and self._plan.shape[0] > 1:
+            du0[: (self._plan.shape[0] - 1) * m] = self._plan[1:].reshape(-1)
+        a, _, nrm, oid = self.edges
+        H2, A2, bl2, bu2 = self._H2, self._A2, self._bl2, self._bu2
+        R, gap = corridor_rows_kernel(
+            self._G, self._E, du0, self.future, self._lc, self._is_trailer, self._radii,
+            self._d, a, self._e, self._ee, nrm, oid, self._n_obstacles, cs.margin,
+            cs.activation, self._Grows, self._lorows)
+        self.last_clearance, self.last_rows = gap, int(R)
+        H2[:nz, :nz] = self._H
+        self._f2[:nz] = self._f
+        bl2[nz + 1: nz + 1 + ncm] = self._bl_ws
+        bu2[nz + 1: nz + 1 + ncm] = self._bu_ws
+        end = ncm + R
+        if force_failure:
+            flag, iterations = -100, 0
+        else:
+            z, _fval, flag, info = self._daqp_solve(H2, self._f2, A2[:end], bu2[: nz + 1 + end],
+                                                    bl2[: nz + 1 + end],
+                                                    iter_limit=s.max_iterations)
+            iterations = info["iterations"]
+            if flag == 1:
+                self._plan = z[:ncm].reshape(s.Nc, m)
+                dubar = self._plan[0].copy()
+                self.last_slack = float(z[nz])
+                return MPCStep(ubar_prev + dubar, dubar, True, flag, iterations,
+                               time.perf_counter() - t0, float(z[nz - 1]), "")
+        dubar, fallback = self.fallback_move(ubar_prev)
+        self.last_slack = math.nan
+        return MPCStep(ubar_prev + dubar, dubar, False, flag, iterations,
+                       time.perf_counter() - t0, 0.0, fallback)
 
 
 class CorridorMPC(MPCPosture):
@@ -317,7 +406,10 @@ class CorridorMPC(MPCPosture):
                 f"controller 'corridor' on vehicle {scenario.vehicle!r} is invalid: the corridor "
                 "MPC constrains the steered trailer of the active vehicle (one trailer); use "
                 "vehicle = \"active\" or another controller")
-        self.mpc = CorridorQP(self.settings, kind=model)
+        # with a site, the paper's part of the QP is built by the compiled kernel (when the MPC's
+        # formulation is the paper's); without one, exactly MPCPosture's (pure) controller
+        self.mpc = CorridorQP(self.settings, kind=model,
+                              fast=site is not None and bool(site.obstacles))
         self.mpc.configure(VehicleLayout.for_scenario(scenario), site, self.corridor)
         self.mpc.last_slack = 0.0
         self._ref_q = None

@@ -271,7 +271,8 @@ def _build_value(tp, value, source: str, key: str):
     if role == "geometry":  # completed from the parameters in _build
         return _GeometryOverrides(value)
     if role == "site":
-        return Site(obstacles=value.get("obstacles") or (), margin=value.get("margin", 0.0))
+        return Site(obstacles=value.get("obstacles") or (), margin=value.get("margin", 0.0),
+                    on_collision=value.get("on_collision") or "stop")
     if role == "path":
         return _build_path(value, source, key)
     if role == "disturbance":
@@ -445,7 +446,8 @@ def _to_plain(tp, value, key: str):
     if role == "geometry":  # every field: the file does not depend on the defaults
         return {f.name: float(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if role == "site":
-        return {"margin": float(value.margin), "obstacles": [
+        stop = {} if value.on_collision == "stop" else {"on_collision": value.on_collision}
+        return {"margin": float(value.margin), **stop, "obstacles": [
             {"name": o.name, "kind": o.kind, "polygon": _plain(o.polygon),
              **({"holes": _plain(o.holes)} if o.holes else {})} for o in value.obstacles]}
     if role == "controller":

@@ -44,7 +44,7 @@ from trailersim.errors import ScenarioFileError
 from trailersim.geometry import VehicleGeometry
 from trailersim.params import VehicleParams
 from trailersim.sim import Scenario
-from trailersim.site import OBSTACLE_KINDS, Site
+from trailersim.site import OBSTACLE_KINDS, ON_COLLISION, Site
 
 __all__ = ["PATH_KINDS", "PATH_DIRECTIONS", "DISTURBANCE_KINDS"]
 
@@ -441,6 +441,7 @@ def _site_model() -> type[BaseModel]:
     return create_model(
         "SiteSection", __config__=_CONFIG,
         margin=(_annotated(_SIMPLE[float]), None),
+        on_collision=(_annotated(_choice(ON_COLLISION)), None),
         obstacles=(list[obstacle], None),
         csv=(_annotated(_SIMPLE[str]), None),
         geojson=(_annotated(_SIMPLE[str]), None),

@@ -1,9 +1,11 @@
 """Collision check of a run against its site: the first recorded sample at which a body overlaps an
 obstacle ends the run with status ``"collision"`` (docs/corridors.md §3).
 
-Opt-in by having a site: a scenario without one (the paper's experiment) is never checked. Both
-engines call :meth:`CollisionCheck.first` on blocks of recorded samples (the generic loop after
-every controller sample, the fast engine after every segment), vectorised over the block: every
+Opt-in by having a site: a scenario without one (the paper's experiment) is never checked, nor
+one whose site says ``on_collision = "continue"`` (a swept-path analysis of the whole
+manoeuvre). Both engines call :meth:`CollisionCheck.first` on blocks of recorded samples (the
+generic loop after every block of samples, the fast engine after every segment), vectorised over
+the block: every
 outline of :meth:`~trailersim.geometry.VehicleLayout.place` (bodies and wheels, every cart of a
 train) against the union of the obstacles. An overlap is an intersection of interiors (touching
 is not a collision), as for the conflicts of :mod:`trailersim.clearance`; the site's clearance
@@ -42,9 +44,10 @@ class CollisionCheck:
 
     @classmethod
     def for_scenario(cls, sc) -> CollisionCheck | None:
-        """The check of ``sc``, or None when it has no site (or an empty one)."""
+        """The check of ``sc``, or None when it has no site (or an empty one, or one whose
+        ``on_collision`` is ``"continue"``)."""
         site = getattr(sc, "site", None)
-        if site is None or not site.obstacles:
+        if site is None or not site.obstacles or site.on_collision != "stop":
             return None
         return cls(VehicleLayout.for_scenario(sc), site)
 
