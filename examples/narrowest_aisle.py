@@ -5,8 +5,8 @@ straight leg; an outer wall and an inner rack with a square corner) is rebuilt f
 of a sweep; a width is *passed* when the run completes (no collision) with clearance >= 2 cm at
 every recorded step (``site.min_clearance_m``, the conflict margin). Run::
 
-    PYTHONPATH=src python examples/narrowest_aisle.py            # widths 0.30 ... 0.60 m
-    PYTHONPATH=src python examples/narrowest_aisle.py 0.30 0.60 0.02
+    PYTHONPATH=src python examples/narrowest_aisle.py            # widths 0.30 ... 0.64 m
+    PYTHONPATH=src python examples/narrowest_aisle.py 0.30 0.64 0.02
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def run(width: float, vehicle: str, controller: str) -> tuple[bool, str, float]:
     return res.status == "ok" and clear >= REQUIRED, res.status, clear
 
 
-def main(lo: float = 0.30, hi: float = 0.60, step: float = 0.02) -> None:
+def main(lo: float = 0.30, hi: float = 0.64, step: float = 0.02) -> None:
     widths = [round(lo + i * step, 4) for i in range(int(round((hi - lo) / step)) + 1)]
     print(f"{'vehicle':8} {'controller':10} {'narrowest [m]':>13}   width: status, clearance")
     for vehicle, controller in CASES:

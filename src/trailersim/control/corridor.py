@@ -21,6 +21,10 @@ corners. At every MPC step:
    slack is used while the constraints can be met).
 
 The QP stays dense in ``z = [ΔU; ε; εc]`` and is solved by the MPC's solver (DAQP by default).
+With a site, the paper's formulation and DAQP, the step is compiled: the paper's QP by the fast
+engine's kernel, the rows by :func:`~trailersim.control._corridor_kernel.corridor_rows_kernel`
+into a preallocated QP, DAQP called directly (48 µs median, docs/corridors.md §6);
+:meth:`CorridorQP.corridor_rows` is the same in NumPy, the readable reference (tested equal).
 Without a site (or with an empty one) the controller is :class:`~trailersim.control.cascade.
 MPCPosture` exactly (tested). The slack, the number of rows and the nearest linearised clearance
 are recorded every step (:meth:`CorridorMPC.info`: ``corridor_slack``, ``corridor_rows``,
@@ -170,8 +174,6 @@ class CorridorQP(MPCController):
         self._radii = np.repeat([tr, kr], [len(tc), len(kc)])
         self.future: np.ndarray | None = None
         s = self.settings
-        i, j = np.arange(s.Np)[:, None], np.arange(s.Nc)[None, :]
-        self._toeplitz = (np.maximum(i - j, 0), (j <= i)[:, :, None, None])  # Θ from G_i
         if self.edges is not None:
             a, b, _, _ = self.edges
             self._e = np.ascontiguousarray(b - a)
@@ -223,12 +225,6 @@ class CorridorQP(MPCController):
         J[:, ~t, 0, 2], J[:, ~t, 1, 2] = dx[:, ~t], dy[:, ~t]
         J[:, t, 0, 3], J[:, t, 1, 3] = dx[:, t] + kd * s[:, t], dy[:, t] - kd * c[:, t]
         return p, J
-
-    def _theta(self) -> np.ndarray:
-        """Θ (Np n, Nc m) of eq. 24 from the Markov blocks ``G_i`` of the compiled build."""
-        s, n, m = self.settings, self.n, self.m
-        idx, mask = self._toeplitz
-        return (self._G[idx] * mask).transpose(0, 2, 1, 3).reshape(s.Np * n, s.Nc * m)
 
     def corridor_rows(self, qe, ubar_prev, vr, w1r, free=None, Theta=None):
         """The corridor rows ``(G (R, Nc m), lo (R,))`` of ``G ΔU + εc ≥ lo`` for this step

@@ -96,4 +96,4 @@ class CollisionCheck:
             return f"collision at t = {t:.3f} s: the vehicle overlaps the site"
         area, name, obs, (x, y) = best
         return (f"collision at t = {t:.3f} s: the {name} outline overlaps {obs.kind} "
-                f"{obs.name!r} at (x, y) = ({x:.3f}, {y:.3f}) m (overlap {area * 1e6:.1f} mm²)")
+                f"{obs.name!r} at (x, y) = ({x:.3f}, {y:.3f}) m (overlap {area * 1e6:.3g} mm²)")
