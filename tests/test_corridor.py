@@ -121,3 +121,12 @@ def test_on_collision_continue_runs_through_and_round_trips(aisle):
     assert "on_collision" not in scenario_to_dict(aisle)["site"]  # the default is not written
     with pytest.raises(SettingsError, match="Site.on_collision = 'halt' is invalid"):
         ts.Site(aisle.site.obstacles, on_collision="halt")
+
+
+def test_slalom_corridor_keeps_two_centimetres_where_the_papers_keeps_two_millimetres():
+    sc = load_scenario(EXAMPLES / "aisle_slalom.toml")
+    paper = ts.simulate(sc.replace(controller=ts.ControllerSpec("paper")))
+    res = ts.simulate(sc)
+    assert paper.status == res.status == "ok"
+    assert site_clearance(paper, sc.site).min_clearance < 0.01
+    assert site_clearance(res, sc.site).min_clearance >= 0.02
