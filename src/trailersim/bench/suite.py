@@ -386,7 +386,7 @@ def format_table(r: dict) -> str:
     if cs:
         row("corridor MPC step (aisle_90), median [µs]", cs["median"], "",
             TARGETS["corridor_step_us_median"])
-        row("  the same steps timed inside the closed loop [µs]", cs["in_loop_median"], "")
+        row("  same steps, timed in the closed loop [µs]", cs["in_loop_median"], "")
         row("  corridor rows per such step, median", cs["rows_median"], "")
     nm = r.get("nmpc_step_us", {})
     if nm.get("available"):
