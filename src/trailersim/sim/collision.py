@@ -58,7 +58,12 @@ class CollisionCheck:
         hit = np.zeros(q.shape[0], dtype=bool)
         per = []
         for name in self._names:
-            polys = shapely.polygons(placed[name])
+            corners = placed[name]
+            if q.shape[0] > 1:  # the hull of the outline over the block clear: every step clear
+                hull = shapely.convex_hull(shapely.multipoints(corners.reshape(-1, 2)))
+                if not shapely.intersects(hull, self._union):
+                    continue
+            polys = shapely.polygons(corners)
             h = shapely.intersects(polys, self._union)
             if h.any():  # touching only is not an overlap
                 h[h] = ~shapely.touches(polys[h], self._union)
