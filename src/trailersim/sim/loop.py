@@ -8,7 +8,9 @@ Every plant step ``h`` (1 ms by default):
 2. the actuator applies the torque within the scenario's limits (rate, then magnitude);
 3. the disturbance is sampled and projected onto the model's coordinates;
 4. the sample is recorded; a hitch angle |φ − θ| beyond ``scenario.jackknife_angle`` ends the
-   run (status ``"jackknifed"``, the sample kept);
+   run (status ``"jackknifed"``, the sample kept), and with a site a body overlapping an
+   obstacle (status ``"collision"``, checked in blocks, the record cut at the first overlapping
+   sample; :mod:`~trailersim.sim.collision`);
 5. the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step
    (:func:`~trailersim.model.rk4_step`), torque and disturbance held over the step.
 
