@@ -65,9 +65,8 @@ def run_one(spec: RunSpec) -> dict:
     dict
         One table row: ``run``, ``run_id``, the inputs, ``status`` (simulate's — "ok",
         "diverged", "nan", "solver_failed", "jackknifed", "collision", "interrupted" — or
-        "invalid" for a
-        scenario that cannot be built, "refused" for a path the reference planner refuses,
-        "error" for anything else),
+        "invalid" for a scenario that cannot be built, "refused" for a path the reference
+        planner refuses, "error" for anything else),
         ``message``, every metric flattened (``iae.er``, ``qp.failures``, ``peak_torque_Nm.2``),
         and ``compute_time_s`` (wall time of the whole run).
     """
