@@ -1,0 +1,431 @@
+"""Corridor-aware posture MPC: the paper's LTV-MPC (eqs. 21–28) with the site's obstacles as
+softened linear constraints on the predicted bodies (docs/corridors.md §2, docs/model.md §12).
+
+Each body (tractor, trailer) is covered by ``circles`` discs along its length: the bounding box
+of its outlines (body and wheels, :meth:`~trailersim.geometry.VehicleLayout.local_outlines`), cut
+into ``circles`` equal pieces along the body's x axis, each covered by the disc through its
+corners. At every MPC step:
+
+1. the nominal prediction ``qe⁰(t+i) = [Ψ ξ + Θ ΔU⁰]_i`` (eq. 24; ``ΔU⁰`` the previous plan
+   shifted by one sample, zero-padded) gives, with the reference ``q_r(t + iT)``, the world
+   position ``p⁰`` of every disc centre (eq. 17 inverted; K = P − d [cos θ, sin θ], eq. 12) and
+   its Jacobian ``J = ∂p/∂qe`` (2 × 4);
+2. every obstacle edge (a segment of an obstacle's exterior ring) within ``activation`` of a disc
+   and facing it gives the half-plane ``nᵀ p ≥ nᵀ c + r + margin`` (``c`` the edge's point
+   nearest ``p⁰``, ``n = (p⁰ − c)/|p⁰ − c|``, ``r`` the disc's radius); a centre inside an
+   obstacle takes its nearest edge's outward normal. The distance to a segment is convex, so the
+   half-plane is a sufficient condition for the disc's clearance from that edge;
+3. with ``p ≈ p⁰ + J Θ_i (ΔU − ΔU⁰)`` each half-plane is one row linear in ΔU, softened by one
+   extra slack ``εc ≥ 0`` shared by all rows: ``nᵀ J Θ_i ΔU + εc ≥ nᵀ c + r + margin − nᵀ p⁰ +
+   nᵀ J Θ_i ΔU⁰``, weighted ``slack_weight · εc² + slack_linear · εc`` (an exact penalty: no
+   slack is used while the constraints can be met).
+
+The QP stays dense in ``z = [ΔU; ε; εc]`` and is solved by the MPC's solver (DAQP by default).
+With a site, the paper's formulation and DAQP, the step is compiled: the paper's QP by the fast
+engine's kernel, the rows by :func:`~trailersim.control._corridor_kernel.corridor_rows_kernel`
+into a preallocated QP, DAQP called directly (48 µs median, docs/corridors.md §6);
+:meth:`CorridorQP.corridor_rows` is the same in NumPy, the readable reference (tested equal).
+Without a site (or with an empty one) the controller is :class:`~trailersim.control.cascade.
+MPCPosture` exactly (tested). The slack, the number of rows and the nearest linearised clearance
+are recorded every step (:meth:`CorridorMPC.info`: ``corridor_slack``, ``corridor_rows``,
+``corridor_clearance``).
+
+Only the paper's active vehicle (one steered trailer, error state ``[ex, ey, eφ, eθ]``) is
+supported: the passive trailer's heading is not a state of the MPC's error model (§10.5).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from trailersim._validate import as_real, checked_replace
+from trailersim.control._corridor_kernel import corridor_rows_kernel
+from trailersim.control.cascade import MPCPosture
+from trailersim.control.mpc import MPCController, MPCSettings, MPCStep
+from trailersim.control.qp import INF, solve_qp
+from trailersim.errors import SettingsError
+
+__all__ = ["CorridorSettings", "CorridorMPC", "CorridorQP", "body_discs", "site_edges",
+           "MAX_ROWS"]
+
+#: Most corridor rows of one QP (the nearest first are not sorted: a site this dense near the
+#: vehicle needs a smaller ``activation``).
+MAX_ROWS = 4000
+
+
+def _positive(name: str, value, top: float, zero_ok: bool = False) -> float:
+    v = as_real(value)
+    if v is None or not math.isfinite(v) or v < 0 or (v == 0 and not zero_ok) or v > top:
+        cond = ">= 0" if zero_ok else "> 0"
+        raise SettingsError(f"CorridorSettings.{name} = {value!r} is invalid: must be a finite "
+                            f"number {cond} and at most {top:g}")
+    return v
+
+
+@dataclass(frozen=True)
+class CorridorSettings:
+    """Settings of the corridor constraints (the ``[controller]`` table of kind ``"corridor"``).
+
+    Attributes
+    ----------
+    margin : float
+        Clearance the constraints ask of every disc beyond its radius [m] (default 0.03; the
+        discs already cover the bodies, so this is the clearance planned for).
+    circles : int
+        Discs per body, 1 … 10 (default 3).
+    activation : float
+        An obstacle edge is constrained when its distance from a predicted disc is below
+        ``radius + margin + activation`` [m] (default 0.25).
+    slack_weight : float
+        Quadratic weight of the corridor slack εc (default 1e5).
+    slack_linear : float
+        Linear weight of εc (default 1e4): an exact penalty, so the constraints hold whenever
+        they can.
+    """
+
+    margin: float = 0.03
+    circles: int = 3
+    activation: float = 0.25
+    slack_weight: float = 1e5
+    slack_linear: float = 1e4
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "margin", _positive("margin", self.margin, 1.0, zero_ok=True))
+        c = self.circles
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 1 <= c <= 10:
+            raise SettingsError(f"CorridorSettings.circles = {c!r} is invalid: must be an "
+                                "integer in [1, 10] (discs per body)")
+        object.__setattr__(self, "circles", int(c))
+        object.__setattr__(self, "activation", _positive("activation", self.activation, 10.0))
+        object.__setattr__(self, "slack_weight",
+                           _positive("slack_weight", self.slack_weight, 1e12))
+        object.__setattr__(self, "slack_linear",
+                           _positive("slack_linear", self.slack_linear, 1e12, zero_ok=True))
+
+    def replace(self, **changes) -> CorridorSettings:
+        """A modified copy (validated); unknown fields are refused."""
+        return checked_replace(self, changes)
+
+
+def body_discs(layout, circles: int) -> dict[str, tuple[np.ndarray, float]]:
+    """The covering discs of each body in its own frame: ``{body: (centres (circles, 2), r)}``.
+
+    Each body's bounding box (all its outlines, wheels included) is cut into ``circles`` equal
+    pieces along x; each piece is covered by the disc through its corners [m].
+    """
+    boxes: dict[str, list[np.ndarray]] = {}
+    for body, corners in layout.local_outlines().values():
+        boxes.setdefault(body, []).append(corners)
+    out = {}
+    for body, parts in boxes.items():
+        pts = np.concatenate(parts)
+        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+        step = (x1 - x0) / circles
+        cx = x0 + step * (np.arange(circles) + 0.5)
+        centres = np.column_stack([cx, np.full(circles, (y0 + y1) / 2)])
+        out[body] = (centres, float(math.hypot(step / 2, (y1 - y0) / 2)))
+    return out
+
+
+def site_edges(site) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every edge of the obstacles' exterior rings, each ring counter-clockwise:
+    ``(a (E, 2), b (E, 2), outward unit normals (E, 2), obstacle index (E,))`` [m]."""
+    A, B, O = [], [], []
+    for k, o in enumerate(site.obstacles):
+        ring = np.asarray(o.polygon, dtype=float)
+        x, y = ring[:, 0], ring[:, 1]
+        if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:  # clockwise: reverse
+            ring = ring[::-1]
+        A.append(ring)
+        B.append(np.roll(ring, -1, axis=0))
+        O.append(np.full(len(ring), k, dtype=np.int64))
+    a, b = np.concatenate(A), np.concatenate(B)
+    e = b - a
+    n = np.column_stack([e[:, 1], -e[:, 0]]) / np.hypot(e[:, 0], e[:, 1])[:, None]
+    return a, b, n, np.concatenate(O)
+
+
+class CorridorQP(MPCController):
+    """The MPC of eqs. 21–28 with the corridor rows of the module docstring.
+
+    Before each :meth:`step` the caller sets :attr:`future` (the reference ``[xr, yr, φr, θr]``
+    at the Np predicted samples); without :attr:`edges` it is :class:`MPCController`.
+    """
+
+    def configure(self, layout, site, corridor: CorridorSettings) -> None:
+        """Take the site's edges and the bodies' discs; ``site`` None: no corridor."""
+        self.corridor = corridor
+        self.edges = site_edges(site) if site is not None and site.obstacles else None
+        self._union = None
+        if self.edges is not None:
+            import shapely
+
+            self._union = shapely.union_all(site.geometries())
+            shapely.prepare(self._union)
+        discs = body_discs(layout, corridor.circles)
+        self._d = float(layout.hitch_lengths[0])
+        (tc, tr), (kc, kr) = discs["tractor"], discs["trailer"]
+        self._lc = np.concatenate([tc, kc])  # every disc's centre in its body's frame
+        self._is_trailer = np.repeat([False, True], [len(tc), len(kc)])
+        self._radii = np.repeat([tr, kr], [len(tc), len(kc)])
+        self.future: np.ndarray | None = None
+        s = self.settings
+        if self.edges is not None:
+            a, b, _, _ = self.edges
+            self._e = np.ascontiguousarray(b - a)
+            self._ee = np.einsum("ij,ij->i", self._e, self._e)
+            self._n_obstacles = len(site.obstacles)
+            # row buffers of the compiled build: one row per (disc, step, edge) at most
+            ncm = s.Nc * self.m
+            self._rmax = min(s.Np * len(self._lc) * len(a), MAX_ROWS)
+            if self._compiled:  # the QP of the compiled step, rows filled in place
+                nz = self._nz
+                self._H2 = np.zeros((nz + 1, nz + 1))
+                self._H2[nz, nz] = 2.0 * corridor.slack_weight
+                self._f2 = np.zeros(nz + 1)
+                self._f2[nz] = corridor.slack_linear
+                self._A2 = np.zeros((ncm + self._rmax, nz + 1))
+                self._A2[:ncm, :ncm] = self._Acum
+                self._A2[ncm:, nz] = 1.0  # + εc
+                self._Grows = self._A2[ncm:, :ncm]  # a view: the kernel writes the rows here
+                self._bl2 = np.concatenate([self._lb, [0.0], np.zeros(ncm + self._rmax)])
+                self._bu2 = np.concatenate([self._ub, [INF], np.zeros(ncm),
+                                            np.full(self._rmax, INF)])
+                self._lorows = self._bl2[nz + 1 + ncm:]
+        self.last_rows = 0
+        self.last_clearance = math.nan
+
+    def _discs(self, qe0: np.ndarray, qr: np.ndarray):
+        """World centres (Np, D, 2), Jacobians (Np, D, 2, 4) of every disc (the tractor's, then
+        the trailer's) at the nominal errors ``qe0`` (Np, 4) about the reference ``qr`` (Np, 4).
+        """
+        D = self._lc.shape[0]
+        cr, sr = np.cos(qr[:, 2]), np.sin(qr[:, 2])
+        px = qr[:, 0] + cr * qe0[:, 0] - sr * qe0[:, 1]
+        py = qr[:, 1] + sr * qe0[:, 0] + cr * qe0[:, 1]
+        ang = np.where(self._is_trailer[None, :], (qr[:, 3] + qe0[:, 3])[:, None],
+                       (qr[:, 2] + qe0[:, 2])[:, None])  # (Np, D): each disc's heading
+        c, s = np.cos(ang), np.sin(ang)
+        lx, ly = self._lc[:, 0], self._lc[:, 1]
+        dx, dy = -s * lx - c * ly, c * lx - s * ly  # ∂/∂(heading) of R(ang) c
+        p = np.empty((qr.shape[0], D, 2))
+        p[..., 0] = px[:, None] + c * lx - s * ly
+        p[..., 1] = py[:, None] + s * lx + c * ly
+        J = np.zeros((qr.shape[0], D, 2, 4))
+        J[:, :, 0, 0], J[:, :, 1, 0] = cr[:, None], sr[:, None]  # ∂/∂ex
+        J[:, :, 0, 1], J[:, :, 1, 1] = -sr[:, None], cr[:, None]  # ∂/∂ey
+        t = self._is_trailer
+        kd = self._d
+        p[:, t, 0] -= kd * c[:, t]  # K = P − d [cos θ, sin θ] (eq. 12)
+        p[:, t, 1] -= kd * s[:, t]
+        J[:, ~t, 0, 2], J[:, ~t, 1, 2] = dx[:, ~t], dy[:, ~t]
+        J[:, t, 0, 3], J[:, t, 1, 3] = dx[:, t] + kd * s[:, t], dy[:, t] - kd * c[:, t]
+        return p, J
+
+    def corridor_rows(self, qe, ubar_prev, vr, w1r, free=None, Theta=None):
+        """The corridor rows ``(G (R, Nc m), lo (R,))`` of ``G ΔU + εc ≥ lo`` for this step
+        (``free`` = Ψ ξ and ``Theta`` = Θ of eq. 24 when the caller has them)."""
+        s, cs = self.settings, self.corridor
+        n, m, Np, Nc = self.n, self.m, s.Np, s.Nc
+        if Theta is None:
+            Psi, Theta = self.prediction_matrices(vr, w1r)
+            free = Psi @ np.concatenate([qe, ubar_prev])
+        du0 = np.zeros(Nc * m)
+        if self._plan is not None and self._plan.shape[0] > 1:
+            du0[: (self._plan.shape[0] - 1) * m] = self._plan[1:].reshape(-1)
+        qe0 = (free + Theta @ du0).reshape(Np, n)
+        import shapely
+
+        P, J = self._discs(qe0, self.future)
+        D = P.shape[1]
+        p0 = P.reshape(-1, 2)
+        r = self._radii  # (D,)
+        a, _, nrm, _ = self.edges
+        ex, ey, ee = self._e[:, 0], self._e[:, 1], self._ee
+        rx = p0[:, 0, None] - a[:, 0]  # (M, E)
+        ry = p0[:, 1, None] - a[:, 1]
+        tpar = np.clip((rx * ex + ry * ey) / ee, 0.0, 1.0)
+        dxm, dym = rx - tpar * ex, ry - tpar * ey  # p0 − c
+        dist = np.sqrt(dxm * dxm + dym * dym)
+        reach = np.tile(r, Np)  # radius of each of the M = Np D discs
+        pick = ((dist < (reach + cs.margin + cs.activation)[:, None])
+                & (rx * nrm[:, 0] + ry * nrm[:, 1] >= 0.0))  # near, on the edge's outer side
+        inside = shapely.contains_xy(self._union, p0[:, 0], p0[:, 1])
+        if inside.any():
+            pick[inside] = False
+        mi, ei = np.nonzero(pick)
+        dsel = dist[mi, ei]
+        nx = dxm[mi, ei] / np.maximum(dsel, 1e-12)
+        ny = dym[mi, ei] / np.maximum(dsel, 1e-12)
+        gap = dsel - reach[mi]  # nᵀ(p0 − c) − r: the disc's clearance from the edge
+        self.last_clearance = float(gap.min()) if mi.size else math.nan
+        if inside.any():  # a centre inside: out through its nearest edge
+            ii = np.flatnonzero(inside)
+            kk = np.argmin(dist[ii], axis=1)
+            mi, ei = np.concatenate([mi, ii]), np.concatenate([ei, kk])
+            nx = np.concatenate([nx, nrm[kk, 0]])
+            ny = np.concatenate([ny, nrm[kk, 1]])
+            gap = np.concatenate([gap, -dist[ii, kk] - reach[ii]])
+            self.last_clearance = float(np.min(gap))
+        if mi.size == 0:
+            return np.zeros((0, Nc * m)), np.zeros(0)
+        Jr = J.reshape(-1, 2, n)[mi]  # (R, 2, n)
+        nJ = nx[:, None] * Jr[:, 0] + ny[:, None] * Jr[:, 1]  # (R, n)
+        step = mi // D
+        G = (nJ[:, None, :] @ Theta.reshape(Np, n, Nc * m)[step])[:, 0]  # (R, Nc m)
+        # nᵀ c + r + margin − nᵀ p0 = margin − gap
+        lo = cs.margin - gap + G @ du0
+        return G, lo
+
+    def step(self, qe, ubar_prev, vr, w1r, hitch_ref=None, *, force_failure=False) -> MPCStep:
+        """One MPC step with the corridor rows (the paper's step without a site)."""
+        if self.edges is None:
+            self.last_rows, self.last_clearance = 0, math.nan
+            return super().step(qe, ubar_prev, vr, w1r, hitch_ref, force_failure=force_failure)
+        t0 = time.perf_counter()
+        qe = np.asarray(qe, dtype=float)
+        ubar_prev = np.asarray(ubar_prev, dtype=float)
+        s, cs, m = self.settings, self.corridor, self.m
+        if self._compiled and s.solver == "daqp":
+            return self._step_compiled(qe, ubar_prev, vr, w1r, force_failure, t0)
+        Hz, fz, lb, ub, A, bl, bu = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
+        G, lo = self.corridor_rows(qe, ubar_prev, vr, w1r)
+        nz = Hz.shape[0]
+        H2 = np.zeros((nz + 1, nz + 1))
+        H2[:nz, :nz] = Hz
+        H2[nz, nz] = 2.0 * cs.slack_weight
+        f2 = np.append(fz, cs.slack_linear)
+        lb2, ub2 = np.append(lb, 0.0), np.append(ub, INF)
+        A2 = np.zeros((A.shape[0] + G.shape[0], nz + 1))
+        A2[: A.shape[0], :nz] = A
+        A2[A.shape[0]:, : G.shape[1]] = G
+        A2[A.shape[0]:, nz] = 1.0
+        bl2 = np.concatenate([bl, lo])
+        bu2 = np.concatenate([bu, np.full(lo.size, INF)])
+        self.last_rows = int(lo.size)
+        res = solve_qp(H2, f2, lb2, ub2, A2, bl2, bu2, solver=s.solver,
+                       max_iterations=s.max_iterations)
+        ok = res.ok and not force_failure and bool(np.all(np.isfinite(res.x)))
+        if ok:
+            z = res.x
+            self._plan = z[: s.Nc * m].reshape(s.Nc, m)
+            dubar, slack, fallback = self._plan[0].copy(), float(z[nz - 1]), ""
+            self.last_slack = float(z[nz])
+        else:
+            dubar, fallback = self.fallback_move(ubar_prev)
+            slack, self.last_slack = 0.0, math.nan
+        return MPCStep(ubar_prev + dubar, dubar, ok, res.flag if not force_failure else -100,
+                       res.iterations, time.perf_counter() - t0, slack, fallback)
+
+
+    def _step_compiled(self, qe, ubar_prev, vr, w1r, force_failure, t0) -> MPCStep:
+        """The step with the paper's QP built by the compiled kernel (same equations as
+        :meth:`build_qp`), the corridor rows built by a second one
+        (:func:`~trailersim.control._corridor_kernel.corridor_rows_kernel`) straight into the
+        preallocated QP, and DAQP called directly."""
+        s, cs, m = self.settings, self.corridor, self.m
+        self._build_compiled(qe, ubar_prev, vr, w1r)
+        ncm, nz = s.Nc * m, self._nz
+        du0 = np.zeros(ncm)
+        if self._plan is not None and self._plan.shape[0] > 1:
+            du0[: (self._plan.shape[0] - 1) * m] = self._plan[1:].reshape(-1)
+        a, _, nrm, oid = self.edges
+        H2, A2, bl2, bu2 = self._H2, self._A2, self._bl2, self._bu2
+        R, gap = corridor_rows_kernel(
+            self._G, self._E, du0, self.future, self._lc, self._is_trailer, self._radii,
+            self._d, a, self._e, self._ee, nrm, oid, self._n_obstacles, cs.margin,
+            cs.activation, self._Grows, self._lorows)
+        self.last_clearance, self.last_rows = gap, int(R)
+        H2[:nz, :nz] = self._H
+        self._f2[:nz] = self._f
+        bl2[nz + 1: nz + 1 + ncm] = self._bl_ws
+        bu2[nz + 1: nz + 1 + ncm] = self._bu_ws
+        end = ncm + R
+        if force_failure:
+            flag, iterations = -100, 0
+        else:
+            z, _fval, flag, info = self._daqp_solve(H2, self._f2, A2[:end], bu2[: nz + 1 + end],
+                                                    bl2[: nz + 1 + end],
+                                                    iter_limit=s.max_iterations)
+            iterations = info["iterations"]
+            if flag == 1:
+                self._plan = z[:ncm].reshape(s.Nc, m)
+                dubar = self._plan[0].copy()
+                self.last_slack = float(z[nz])
+                return MPCStep(ubar_prev + dubar, dubar, True, flag, iterations,
+                               time.perf_counter() - t0, float(z[nz - 1]), "")
+        dubar, fallback = self.fallback_move(ubar_prev)
+        self.last_slack = math.nan
+        return MPCStep(ubar_prev + dubar, dubar, False, flag, iterations,
+                       time.perf_counter() - t0, 0.0, fallback)
+
+
+class CorridorMPC(MPCPosture):
+    """The posture MPC with corridor constraints from the scenario's site (module docstring).
+
+    Parameters
+    ----------
+    settings : MPCSettings, optional
+        The MPC's (the paper's by default).
+    corridor : CorridorSettings, optional
+        The corridor constraints' (defaults by default).
+
+    Notes
+    -----
+    :meth:`info` adds to :class:`MPCPosture`'s records, per MPC step: ``corridor_slack`` (εc
+    [m], 0 when every corridor row holds, NaN on a failed solve), ``corridor_rows`` (rows in the
+    QP) and ``corridor_clearance`` (the smallest clearance of a constrained disc in the nominal
+    prediction [m], NaN when no edge was near).
+    """
+
+    def __init__(self, settings: MPCSettings | None = None,
+                 corridor: CorridorSettings | None = None, fail_at=()) -> None:
+        super().__init__(settings, fail_at)
+        self.corridor = corridor if corridor is not None else CorridorSettings()
+        if not isinstance(self.corridor, CorridorSettings):
+            raise SettingsError(f"CorridorMPC corridor = {corridor!r} is invalid: give "
+                                "CorridorSettings")
+
+    def reset(self, scenario) -> None:
+        from trailersim.geometry import VehicleLayout
+
+        super().reset(scenario)
+        model = scenario.make_vehicle(scenario.controller_params())
+        site = scenario.site
+        if site is not None and site.obstacles and (not model.steered_trailer
+                                                     or model.n_q != 4):
+            raise SettingsError(
+                f"controller 'corridor' on vehicle {scenario.vehicle!r} is invalid: the corridor "
+                "MPC constrains the steered trailer of the active vehicle (one trailer); use "
+                "vehicle = \"active\" or another controller")
+        # with a site, the paper's part of the QP is built by the compiled kernel (when the MPC's
+        # formulation is the paper's); without one, exactly MPCPosture's (pure) controller
+        self.mpc = CorridorQP(self.settings, kind=model,
+                              fast=site is not None and bool(site.obstacles))
+        self.mpc.configure(VehicleLayout.for_scenario(scenario), site, self.corridor)
+        self.mpc.last_slack = 0.0
+        self._ref_q = None
+        n = self.n_mpc
+        self._rec["corridor_slack"] = np.full(n, np.nan)
+        self._rec["corridor_rows"] = np.zeros(n, dtype=np.int64)
+        self._rec["corridor_clearance"] = np.full(n, np.nan)
+
+    def step(self, obs):
+        """Set the reference over the horizon, then the MPC step of :class:`MPCPosture`."""
+        k, Np, T = self.k, self.settings.Np, self.settings.T
+        if self.mpc.edges is not None:
+            if self._ref_q is None:  # the reference at every MPC sample and a horizon past them
+                self._ref_q = np.asarray(obs.reference.at(
+                    np.arange(self.n_mpc + Np + 1) * T).q, dtype=float)
+            self.mpc.future = self._ref_q[k + 1: k + Np + 1]
+        uc = super().step(obs)
+        if k < self.n_mpc:
+            r = self._rec
+            r["corridor_slack"][k] = self.mpc.last_slack if self.mpc.edges is not None else 0.0
+            r["corridor_rows"][k] = self.mpc.last_rows
+            r["corridor_clearance"][k] = self.mpc.last_clearance
+        return uc
