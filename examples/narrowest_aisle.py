@@ -5,8 +5,8 @@ straight leg; an outer wall and an inner rack with a square corner) is rebuilt f
 of a sweep; a width is *passed* when the run completes (no collision) with clearance >= 2 cm at
 every recorded step (``site.min_clearance_m``, the conflict margin). Run::
 
-    PYTHONPATH=src python examples/narrowest_aisle.py            # widths 0.30 ... 0.64 m
-    PYTHONPATH=src python examples/narrowest_aisle.py 0.30 0.64 0.02
+    python examples/narrowest_aisle.py            # widths 0.30 ... 0.64 m
+    python examples/narrowest_aisle.py 0.30 0.64 0.02
 """
 
 from __future__ import annotations
