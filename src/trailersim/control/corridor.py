@@ -50,7 +50,7 @@ from trailersim.control.qp import INF, solve_qp
 from trailersim.errors import SettingsError
 
 __all__ = ["CorridorSettings", "CorridorMPC", "CorridorQP", "body_discs", "site_edges",
-           "MAX_ROWS"]
+           "disc_positions", "nearby_halfplanes", "MAX_ROWS"]
 
 #: Most corridor rows of one QP (the nearest first are not sorted: a site this dense near the
 #: vehicle needs a smaller ``activation``).
@@ -149,6 +149,117 @@ def site_edges(site) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     return a, b, n, np.concatenate(O)
 
 
+def disc_positions(qe: np.ndarray, qr: np.ndarray, lc: np.ndarray, is_trailer: np.ndarray,
+                   d: float) -> tuple[np.ndarray, np.ndarray]:
+    """World centres and Jacobians of body discs at posture errors about a reference.
+
+    Parameters
+    ----------
+    qe : ndarray, shape (K, 4)
+        Posture errors ``[ex, ey, eφ, eθ]`` (eq. 17) [m, m, rad, rad].
+    qr : ndarray, shape (K, 4)
+        Reference ``[xr, yr, φr, θr]`` at the same instants [m, m, rad, rad].
+    lc : ndarray, shape (D, 2)
+        Disc centres in their body's frame (:func:`body_discs`) [m].
+    is_trailer : ndarray of bool, shape (D,)
+        The disc belongs to the trailer (else the tractor).
+    d : float
+        Hitch length [m]: K = P − d [cos θ, sin θ] (eq. 12).
+
+    Returns
+    -------
+    p : ndarray, shape (K, D, 2)
+        Centres [m]: ``P + R(φ) c`` (tractor), ``P − d [cos θ, sin θ] + R(θ) c`` (trailer), with
+        ``P = P_r + R(φr) [ex, ey]``, ``φ = φr + eφ``, ``θ = θr + eθ`` (eq. 17 inverted).
+    J : ndarray, shape (K, D, 2, 4)
+        ``∂p/∂qe``.
+    """
+    D = lc.shape[0]
+    cr, sr = np.cos(qr[:, 2]), np.sin(qr[:, 2])
+    px = qr[:, 0] + cr * qe[:, 0] - sr * qe[:, 1]
+    py = qr[:, 1] + sr * qe[:, 0] + cr * qe[:, 1]
+    ang = np.where(is_trailer[None, :], (qr[:, 3] + qe[:, 3])[:, None],
+                   (qr[:, 2] + qe[:, 2])[:, None])  # (K, D): each disc's heading
+    c, s = np.cos(ang), np.sin(ang)
+    lx, ly = lc[:, 0], lc[:, 1]
+    dx, dy = -s * lx - c * ly, c * lx - s * ly  # ∂/∂(heading) of R(ang) c
+    p = np.empty((qr.shape[0], D, 2))
+    p[..., 0] = px[:, None] + c * lx - s * ly
+    p[..., 1] = py[:, None] + s * lx + c * ly
+    J = np.zeros((qr.shape[0], D, 2, 4))
+    J[:, :, 0, 0], J[:, :, 1, 0] = cr[:, None], sr[:, None]  # ∂/∂ex
+    J[:, :, 0, 1], J[:, :, 1, 1] = -sr[:, None], cr[:, None]  # ∂/∂ey
+    t = is_trailer
+    p[:, t, 0] -= d * c[:, t]  # K = P − d [cos θ, sin θ] (eq. 12)
+    p[:, t, 1] -= d * s[:, t]
+    J[:, ~t, 0, 2], J[:, ~t, 1, 2] = dx[:, ~t], dy[:, ~t]
+    J[:, t, 0, 3], J[:, t, 1, 3] = dx[:, t] + d * s[:, t], dy[:, t] - d * c[:, t]
+    return p, J
+
+
+def nearby_halfplanes(p0: np.ndarray, reach: np.ndarray, edges, union, margin: float,
+                      activation: float):
+    """The half-planes that keep discs off the obstacle edges near them (docs/corridors.md §2).
+
+    Every edge within ``reach + margin + activation`` of a centre ``p0``, with the centre on its
+    outer side, gives ``nᵀ p ≥ nᵀ c + reach + margin`` (``c`` the edge point nearest ``p0``,
+    ``n = (p0 − c)/|p0 − c|``); a centre inside an obstacle (``union``, a prepared shapely
+    geometry) is pushed out through its nearest edge (its outward normal).
+
+    Parameters
+    ----------
+    p0 : ndarray, shape (M, 2)
+        Disc centres [m].
+    reach : ndarray, shape (M,)
+        Their radii [m].
+    edges : tuple
+        :func:`site_edges` of the site.
+    union : shapely geometry
+        The union of the obstacles (prepared).
+    margin, activation : float
+        :class:`CorridorSettings` [m].
+
+    Returns
+    -------
+    mi, ei : ndarray of int, shape (R,)
+        The disc and the edge of each half-plane.
+    nx, ny : ndarray, shape (R,)
+        Its unit normal ``n``.
+    gap : ndarray, shape (R,)
+        ``nᵀ (p0 − c) − reach``: the disc's clearance from the edge (negative inside) [m]; the
+        half-plane is ``nᵀ p ≥ nᵀ p0 − gap + margin``.
+    """
+    import shapely
+
+    a, b, nrm, _ = edges
+    e = b - a
+    ex, ey = e[:, 0], e[:, 1]
+    ee = ex * ex + ey * ey
+    rx = p0[:, 0, None] - a[:, 0]  # (M, E)
+    ry = p0[:, 1, None] - a[:, 1]
+    tpar = np.clip((rx * ex + ry * ey) / ee, 0.0, 1.0)
+    dxm, dym = rx - tpar * ex, ry - tpar * ey  # p0 − c
+    dist = np.sqrt(dxm * dxm + dym * dym)
+    pick = ((dist < (reach + margin + activation)[:, None])
+            & (rx * nrm[:, 0] + ry * nrm[:, 1] >= 0.0))  # near, on the edge's outer side
+    inside = shapely.contains_xy(union, p0[:, 0], p0[:, 1])
+    if inside.any():
+        pick[inside] = False
+    mi, ei = np.nonzero(pick)
+    dsel = dist[mi, ei]
+    nx = dxm[mi, ei] / np.maximum(dsel, 1e-12)
+    ny = dym[mi, ei] / np.maximum(dsel, 1e-12)
+    gap = dsel - reach[mi]
+    if inside.any():  # a centre inside: out through its nearest edge
+        ii = np.flatnonzero(inside)
+        kk = np.argmin(dist[ii], axis=1)
+        mi, ei = np.concatenate([mi, ii]), np.concatenate([ei, kk])
+        nx = np.concatenate([nx, nrm[kk, 0]])
+        ny = np.concatenate([ny, nrm[kk, 1]])
+        gap = np.concatenate([gap, -dist[ii, kk] - reach[ii]])
+    return mi, ei, nx, ny, gap
+
+
 class CorridorQP(MPCController):
     """The MPC of eqs. 21–28 with the corridor rows of the module docstring.
 
@@ -203,28 +314,7 @@ class CorridorQP(MPCController):
         """World centres (Np, D, 2), Jacobians (Np, D, 2, 4) of every disc (the tractor's, then
         the trailer's) at the nominal errors ``qe0`` (Np, 4) about the reference ``qr`` (Np, 4).
         """
-        D = self._lc.shape[0]
-        cr, sr = np.cos(qr[:, 2]), np.sin(qr[:, 2])
-        px = qr[:, 0] + cr * qe0[:, 0] - sr * qe0[:, 1]
-        py = qr[:, 1] + sr * qe0[:, 0] + cr * qe0[:, 1]
-        ang = np.where(self._is_trailer[None, :], (qr[:, 3] + qe0[:, 3])[:, None],
-                       (qr[:, 2] + qe0[:, 2])[:, None])  # (Np, D): each disc's heading
-        c, s = np.cos(ang), np.sin(ang)
-        lx, ly = self._lc[:, 0], self._lc[:, 1]
-        dx, dy = -s * lx - c * ly, c * lx - s * ly  # ∂/∂(heading) of R(ang) c
-        p = np.empty((qr.shape[0], D, 2))
-        p[..., 0] = px[:, None] + c * lx - s * ly
-        p[..., 1] = py[:, None] + s * lx + c * ly
-        J = np.zeros((qr.shape[0], D, 2, 4))
-        J[:, :, 0, 0], J[:, :, 1, 0] = cr[:, None], sr[:, None]  # ∂/∂ex
-        J[:, :, 0, 1], J[:, :, 1, 1] = -sr[:, None], cr[:, None]  # ∂/∂ey
-        t = self._is_trailer
-        kd = self._d
-        p[:, t, 0] -= kd * c[:, t]  # K = P − d [cos θ, sin θ] (eq. 12)
-        p[:, t, 1] -= kd * s[:, t]
-        J[:, ~t, 0, 2], J[:, ~t, 1, 2] = dx[:, ~t], dy[:, ~t]
-        J[:, t, 0, 3], J[:, t, 1, 3] = dx[:, t] + kd * s[:, t], dy[:, t] - kd * c[:, t]
-        return p, J
+        return disc_positions(qe0, qr, self._lc, self._is_trailer, self._d)
 
     def corridor_rows(self, qe, ubar_prev, vr, w1r, free=None, Theta=None):
         """The corridor rows ``(G (R, Nc m), lo (R,))`` of ``G ΔU + εc ≥ lo`` for this step
@@ -238,39 +328,12 @@ class CorridorQP(MPCController):
         if self._plan is not None and self._plan.shape[0] > 1:
             du0[: (self._plan.shape[0] - 1) * m] = self._plan[1:].reshape(-1)
         qe0 = (free + Theta @ du0).reshape(Np, n)
-        import shapely
-
         P, J = self._discs(qe0, self.future)
         D = P.shape[1]
-        p0 = P.reshape(-1, 2)
-        r = self._radii  # (D,)
-        a, _, nrm, _ = self.edges
-        ex, ey, ee = self._e[:, 0], self._e[:, 1], self._ee
-        rx = p0[:, 0, None] - a[:, 0]  # (M, E)
-        ry = p0[:, 1, None] - a[:, 1]
-        tpar = np.clip((rx * ex + ry * ey) / ee, 0.0, 1.0)
-        dxm, dym = rx - tpar * ex, ry - tpar * ey  # p0 − c
-        dist = np.sqrt(dxm * dxm + dym * dym)
-        reach = np.tile(r, Np)  # radius of each of the M = Np D discs
-        pick = ((dist < (reach + cs.margin + cs.activation)[:, None])
-                & (rx * nrm[:, 0] + ry * nrm[:, 1] >= 0.0))  # near, on the edge's outer side
-        inside = shapely.contains_xy(self._union, p0[:, 0], p0[:, 1])
-        if inside.any():
-            pick[inside] = False
-        mi, ei = np.nonzero(pick)
-        dsel = dist[mi, ei]
-        nx = dxm[mi, ei] / np.maximum(dsel, 1e-12)
-        ny = dym[mi, ei] / np.maximum(dsel, 1e-12)
-        gap = dsel - reach[mi]  # nᵀ(p0 − c) − r: the disc's clearance from the edge
+        reach = np.tile(self._radii, Np)  # radius of each of the M = Np D discs
+        mi, ei, nx, ny, gap = nearby_halfplanes(P.reshape(-1, 2), reach, self.edges, self._union,
+                                                cs.margin, cs.activation)
         self.last_clearance = float(gap.min()) if mi.size else math.nan
-        if inside.any():  # a centre inside: out through its nearest edge
-            ii = np.flatnonzero(inside)
-            kk = np.argmin(dist[ii], axis=1)
-            mi, ei = np.concatenate([mi, ii]), np.concatenate([ei, kk])
-            nx = np.concatenate([nx, nrm[kk, 0]])
-            ny = np.concatenate([ny, nrm[kk, 1]])
-            gap = np.concatenate([gap, -dist[ii, kk] - reach[ii]])
-            self.last_clearance = float(np.min(gap))
         if mi.size == 0:
             return np.zeros((0, Nc * m)), np.zeros(0)
         Jr = J.reshape(-1, 2, n)[mi]  # (R, 2, n)

@@ -283,11 +283,12 @@ class NonlinearMPC:
 
         s = self.settings
         model = scenario.make_vehicle(scenario.controller_params())
-        if model not in self._problems:  # building the NLP takes ~0.1 s: once per model
+        key, obstacles = self._obstacle_rows(scenario, model)
+        if key not in self._problems:  # building the NLP takes ~0.1 s: once per model
             if len(self._problems) >= 4:  # a study may vary the model: keep a few
                 self._problems.clear()
-            self._problems[model] = NMPCProblem(s, model)
-        self.problem = self._problems[model]
+            self._problems[key] = NMPCProblem(s, model, obstacles)
+        self.problem = self._problems[key]
         self.problem.reset()
         self.m = model.n_u
         self.n_steps = int(math.floor(scenario.duration / s.T + 1e-9))
@@ -306,6 +307,15 @@ class NonlinearMPC:
             "t_mpc", "dubar", "qp_ok", "qp_status", "qp_iterations", "qp_solve_time", "qp_slack",
             "qp_fallback")}
         self._ubar_rec: list[np.ndarray] = []
+
+    def _obstacle_rows(self, scenario, model):
+        """``(cache key, ObstacleRows or None)`` of the NLP for ``scenario``: none here (the
+        site-aware subclass, :mod:`trailersim.control.nmpc_corridor`, adds them)."""
+        return model, None
+
+    def _site_rows(self, obs, e0, refs):
+        """The site rows of this sample for :meth:`NMPCProblem.solve` (None: none)."""
+        return None
 
     # ------------------------------------------------------------------ one sample
     def _input_bounds(self, refs: np.ndarray):
@@ -334,7 +344,9 @@ class NonlinearMPC:
         e0 = np.array(obs.model.posture_error(obs.q, obs.ref.q)[:4], dtype=float)
         refs = reference_preview(obs.reference, obs.t, self.settings)
         res = self.problem.solve(e0, self.ubar, refs, u_bounds=self._input_bounds(refs),
-                                 warm=self.settings.warm_start, force_failure=k in self.fails)
+                                 warm=self.settings.warm_start, force_failure=k in self.fails,
+                                 site=self._site_rows(obs, e0, refs))
+        self.last_result = res
         if res.ok:
             self._plan = res.ubar
             new, how = res.ubar[0].copy(), ""

@@ -18,7 +18,13 @@ then its path constraints):
     x_{k+1} − [F(e_k, ū_k); ū_k] = 0,   x_0 = x̂_0 (k = 0 only),
     Δū_min ≤ ū_k − ū_{k−1} ≤ Δū_max,   −L − s_k ≤ φ_{k+1} − θ_{k+1} ≤ L + s_k (hitch limit),
 
-the rate bound stage-local because ū_{k−1} is part of x_k (the augmentation of eqs. 21–22). F is
+the rate bound stage-local because ū_{k−1} is part of x_k (the augmentation of eqs. 21–22).
+With ``obstacles`` (:class:`ObstacleRows`, docs/nmpc.md §7) each stage also has the site rows
+
+    n_jᵀ c_j(x_{k+1}) + σ_k ≥ b_j,   j = 1 … D M,   σ_k ≥ 0 (one more entry of w_k),
+
+c_j the world centre of body disc j at the knot (a function of e_{k+1} and the reference pose
+there), (n_j, b_j) parameters chosen per step by the caller (an inactive row: n = 0, b = −1). F is
 one RK4 step (or one Euler step) of the exact error kinematics (eq. 18 generalised, docs/nmpc.md
 §2) over T with the reference at t_k, t_k + T/2, t_k + T, so the model is never frozen over the
 horizon (unlike eq. 23).
@@ -36,7 +42,7 @@ import numpy as np
 
 from trailersim.errors import SettingsError
 
-__all__ = ["NMPCProblem", "NLPResult", "casadi_module", "kinematics_function",
+__all__ = ["NMPCProblem", "NLPResult", "ObstacleRows", "casadi_module", "kinematics_function",
            "REF_FIELDS"]
 
 #: The reference entries the problem takes at each half sample: speed, yaw rates, and the
@@ -113,6 +119,28 @@ def kinematics_function(model, check: bool = True):
     return fun
 
 
+class ObstacleRows(NamedTuple):
+    """The body discs the site rows of :class:`NMPCProblem` constrain (docs/nmpc.md §7).
+
+    Attributes
+    ----------
+    centres : ndarray, shape (D, 2)
+        Disc centres in their body's frame [m] (:func:`~trailersim.control.corridor.body_discs`).
+    is_trailer : ndarray of bool, shape (D,)
+        The disc rides on the trailer (else the tractor).
+    rows_per_disc : int
+        M, the most half-planes per disc and knot (the NLP has N D M site rows, built once).
+    slack_weight, slack_linear : float
+        The weight ``slack_weight σ² + slack_linear σ`` of each stage's site slack σ_k.
+    """
+
+    centres: np.ndarray
+    is_trailer: np.ndarray
+    rows_per_disc: int
+    slack_weight: float
+    slack_linear: float
+
+
 class NLPResult(NamedTuple):
     """One solve of the NLP.
 
@@ -133,6 +161,8 @@ class NLPResult(NamedTuple):
         The predicted errors e_0 … e_N.
     slack : float
         The largest hitch-angle slack s_k [rad] (0 without the limit).
+    site_slack : float
+        The largest site slack σ_k [m] (0 without ``obstacles``).
     """
 
     ok: bool
@@ -142,6 +172,7 @@ class NLPResult(NamedTuple):
     ubar: np.ndarray
     e: np.ndarray
     slack: float
+    site_slack: float = 0.0
 
 
 class NMPCProblem:
@@ -154,6 +185,8 @@ class NMPCProblem:
     model : VehicleModel
         The controller's model of the vehicle (its kinematics ``S(q)`` and trailer distance
         ``params.d``).
+    obstacles : ObstacleRows, optional
+        Add the site rows (module docstring); None: the NLP without them (unchanged).
 
     Notes
     -----
@@ -162,15 +195,17 @@ class NMPCProblem:
     sample, as the next initial guess (:meth:`reset` forgets it).
     """
 
-    def __init__(self, settings, model) -> None:
+    def __init__(self, settings, model, obstacles: ObstacleRows | None = None) -> None:
         ca = casadi_module()
         self.settings = s = settings
         self.model = model
+        self.obstacles = obstacles
         self.m = m = model.n_u
         self.ne = ne = 4
         self.nx = nx = ne + m
         self.hitch = s.hitch_angle_limit is not None
-        self.nw = nw = m + (1 if self.hitch else 0)
+        self.site = obstacles is not None
+        self.nw = nw = m + (1 if self.hitch else 0) + (1 if self.site else 0)
         N, T = s.N, s.T
         d = float(model.params.d)
         Su = kinematics_function(model)
@@ -210,6 +245,31 @@ class NMPCProblem:
 
         x0p = ca.SX.sym("x0", nx)
         refp = ca.SX.sym("ref", _NR * (2 * N + 1))
+        params = [x0p, refp]
+        if self.site:  # the reference pose at the knots 1 … N and the rows' (n, b)
+            lc = np.asarray(obstacles.centres, dtype=float)
+            trl = np.asarray(obstacles.is_trailer, dtype=bool)
+            self.n_discs = D = lc.shape[0]
+            self.rows_per_disc = M = int(obstacles.rows_per_disc)
+            posep = ca.SX.sym("pose", 4 * N)
+            rowp = ca.SX.sym("rows", 3 * N * D * M)  # per knot, disc, row: nx, ny, b
+            params += [posep, rowp]
+            pe = ca.SX.sym("pe", ne)
+            pr = ca.SX.sym("pr", 4)  # xr, yr, φr, θr
+            cr, sr = ca.cos(pr[2]), ca.sin(pr[2])
+            Px = pr[0] + cr * pe[0] - sr * pe[1]  # eq. 17 inverted
+            Py = pr[1] + sr * pe[0] + cr * pe[1]
+            cen = []
+            for j in range(D):
+                ang = pr[3] + pe[3] if trl[j] else pr[2] + pe[2]
+                ca_, sa = ca.cos(ang), ca.sin(ang)
+                cx = Px + ca_ * lc[j, 0] - sa * lc[j, 1]
+                cy = Py + sa * lc[j, 0] + ca_ * lc[j, 1]
+                if trl[j]:  # K = P − d [cos θ, sin θ] (eq. 12)
+                    cx, cy = cx - d * ca_, cy - d * sa
+                cen += [cx, cy]
+            #: The world disc centres ``(e, [xr, yr, φr, θr]) -> [c1x, c1y, …]`` [m].
+            self.disc_function = ca.Function("discs", [pe, pr], [ca.vertcat(*cen)])
 
         def ref_at(j):
             return refp[_NR * j: _NR * (j + 1)]
@@ -218,7 +278,7 @@ class NMPCProblem:
         W = [ca.SX.sym(f"w{k}", nw) for k in range(N)]
         z, g, self._g_eq = [], [], []
         J = 0
-        self._rows = {"rate": [], "hitch": []}
+        self._rows = {"rate": [], "hitch": [], "site": []}
         for k in range(N):
             xk, wk = X[k], W[k]
             ek, uprev, uk = xk[:ne], xk[ne:], wk[:m]
@@ -244,10 +304,24 @@ class NMPCProblem:
                 self._rows["hitch"].append(len(self._g_eq))
                 g.append(ca.vertcat(h - sk, h + sk))  # h − s ≤ L,  h + s ≥ −L
                 self._g_eq += [False, False]
+            if self.site:
+                sg = wk[nw - 1]
+                J += obstacles.slack_weight * sg * sg + obstacles.slack_linear * sg
+                cen = self.disc_function(e_next, posep[4 * k: 4 * k + 4])
+                base = 3 * k * D * M
+                rows = []
+                for j in range(D):
+                    for i in range(M):
+                        o = base + 3 * (j * M + i)
+                        rows.append(rowp[o] * cen[2 * j] + rowp[o + 1] * cen[2 * j + 1] + sg
+                                    - rowp[o + 2])
+                self._rows["site"].append(len(self._g_eq))
+                g.append(ca.vertcat(*rows))  # nᵀ c + σ − b ≥ 0
+                self._g_eq += [False] * (D * M)
         J += s.terminal_weight * lx(X[N][:ne], ref_at(2 * N)[3])
         z.append(X[N])
         self.nz = nz = N * (nx + nw) + nx
-        nlp = {"x": ca.vertcat(*z), "f": J, "g": ca.vertcat(*g), "p": ca.vertcat(x0p, refp)}
+        nlp = {"x": ca.vertcat(*z), "f": J, "g": ca.vertcat(*g), "p": ca.vertcat(*params)}
         self.solver_name = s.resolved_solver()
         self._nlp = nlp
         self.solver = ca.nlpsol("nmpc", self.solver_name, nlp, self._options())
@@ -260,6 +334,8 @@ class NMPCProblem:
             lbz[o: o + m], ubz[o: o + m] = s.ubar_min[:m], s.ubar_max[:m]
             if self.hitch:
                 lbz[o + m] = 0.0
+            if self.site:
+                lbz[o + nw - 1] = 0.0
         self._lbz0, self._ubz0 = lbz, ubz
         lbg, ubg = np.zeros(ng), np.zeros(ng)
         for i in self._rows["rate"]:
@@ -268,11 +344,15 @@ class NMPCProblem:
             L = s.hitch_angle_limit
             lbg[i], ubg[i] = -np.inf, L
             lbg[i + 1], ubg[i + 1] = -L, np.inf
+        for i in self._rows["site"]:
+            ubg[i: i + D * M] = np.inf
         self._lbg, self._ubg = lbg, ubg
         stride = nx + nw
         self._u_idx = np.array([k * stride + nx + i for k in range(N) for i in range(m)])
         self._e_idx = np.array([k * stride + i for k in range(N + 1) for i in range(ne)])
         self._s_idx = np.array([k * stride + nx + m for k in range(N)]) if self.hitch else None
+        self._sg_idx = (np.array([k * stride + nx + nw - 1 for k in range(N)]) if self.site
+                        else None)
         # the shift of a solution by one sample: stage k takes stage k + 1 (the last repeated)
         perm = np.arange(nz)
         for k in range(N):
@@ -349,8 +429,16 @@ class NMPCProblem:
         if self._z is not None:
             self._z = self.shifted_guess(self._z[self._shift[: self.nx]])
 
+    def guess_errors(self, e0, ubar_prev, refs) -> np.ndarray:
+        """The errors e_0 … e_N of the next solve's initial guess, shape (N + 1, 4): the kept
+        solution shifted by one sample, else the cold roll-out (where the site rows are chosen).
+        """
+        x0 = np.concatenate([e0, ubar_prev]).astype(float)
+        z = self.shifted_guess(x0) if self._z is not None else self.cold_guess(x0, refs)
+        return z[self._e_idx].reshape(self.settings.N + 1, self.ne)
+
     def solve(self, e0, ubar_prev, refs, *, u_bounds=None, warm: bool = True,
-              force_failure: bool = False) -> NLPResult:
+              force_failure: bool = False, site=None) -> NLPResult:
         """Solve the NLP for the error ``e0`` and ``ū_{−1}``.
 
         Parameters
@@ -368,6 +456,10 @@ class NMPCProblem:
             Start from the shifted previous solution when there is one (else cold).
         force_failure : bool
             Do not solve; report a failure (to exercise the caller's fallback).
+        site : tuple of two ndarrays, optional
+            With ``obstacles``: the reference pose ``[xr, yr, φr, θr]`` at the knots 1 … N,
+            shape (N, 4), and the rows ``[nx, ny, b]``, shape (N, D, M, 3) (inactive rows
+            ``[0, 0, −1]``); None: every row inactive.
 
         Returns
         -------
@@ -389,7 +481,13 @@ class NMPCProblem:
             ubz[i] = np.minimum(ubz[i], np.ravel(u_bounds[1]))
             lbz[i] = np.minimum(lbz[i], ubz[i])  # limits that leave no room: the upper one
             lbx, ubx = dm(lbz), dm(ubz)
-        p = dm(np.concatenate([x0, np.ravel(refs)]))
+        parts = [x0, np.ravel(refs)]
+        if self.site:
+            if site is None:
+                N_, D, M = self.settings.N, self.n_discs, self.rows_per_disc
+                site = (np.zeros((N_, 4)), np.tile([0.0, 0.0, -1.0], (N_, D, M, 1)))
+            parts += [np.ravel(site[0]), np.ravel(site[1])]
+        p = dm(np.concatenate(parts))
         ipopt = self.solver_name == "ipopt"
         if warm and self._z is not None:
             guess = self.shifted_guess(x0)
@@ -413,9 +511,10 @@ class NMPCProblem:
         if ipopt:
             self._lam = (out[3], out[4])
         slack = float(z[self._s_idx].max()) if self.hitch else 0.0
+        sg = float(z[self._sg_idx].max()) if self.site else 0.0
         return NLPResult(True, status, iters, time.perf_counter() - t0,
                          z[self._u_idx].reshape(N, m), z[self._e_idx].reshape(N + 1, self.ne),
-                         slack)
+                         slack, sg)
 
     def _failed(self, status: str, iterations: int, t0: float) -> NLPResult:
         N, m = self.settings.N, self.m

@@ -12,7 +12,10 @@ validated like every other section) and a builder ``build(scenario, settings) ->
   :class:`~trailersim.control.aware.LimitAwareMPC`) and its measurement delay (a predictor,
   :class:`~trailersim.control.aware.Predicted`), each switchable in :class:`DOBSettings`;
 - ``"corridor"``: the MPC with the site's obstacles as softened constraints on the predicted
-  bodies (:class:`~trailersim.control.corridor.CorridorMPC`, docs/corridors.md) over the SMC.
+  bodies (:class:`~trailersim.control.corridor.CorridorMPC`, docs/corridors.md) over the SMC;
+- ``"nmpc"``, ``"nmpc_corridor"``: the nonlinear MPC (docs/nmpc.md), without and with the site's
+  obstacles as constraints (:class:`~trailersim.control.nmpc_corridor.NMPCCorridor`);
+- ``"hitch_cascade"``: the passive trailer's reversing cascade.
 
 Another module adds a kind with one call::
 
@@ -164,6 +167,13 @@ def _build_corridor(scenario, settings):
     return Cascade(CorridorMPC(scenario.mpc, settings), SlidingModeTorque(scenario.smc))
 
 
+def _build_nmpc_corridor(scenario, settings):
+    from trailersim.control.cascade import Cascade, SlidingModeTorque
+    from trailersim.control.nmpc_corridor import NMPCCorridor
+
+    return Cascade(NMPCCorridor(settings), SlidingModeTorque(scenario.smc))
+
+
 def _build_hitch_cascade(scenario, settings):
     from trailersim.control.reversing import HitchCascade
 
@@ -174,6 +184,7 @@ def _register_builtins() -> None:
     from trailersim.control.corridor import CorridorSettings
     from trailersim.control.dob import DOBSettings
     from trailersim.control.nmpc import NMPCSettings
+    from trailersim.control.nmpc_corridor import NMPCCorridorSettings
     from trailersim.control.reversing import HitchCascadeSettings
 
     register_controller("paper", _build_paper, None,
@@ -187,6 +198,10 @@ def _register_builtins() -> None:
     register_controller("corridor", _build_corridor, CorridorSettings,
                         "the paper's MPC with the site's obstacles as softened half-planes on the "
                         "predicted bodies (docs/corridors.md) over the paper's SMC",
+                        applies=lambda m: m.steered_trailer and m.n_trailers == 1)
+    register_controller("nmpc_corridor", _build_nmpc_corridor, NMPCCorridorSettings,
+                        "the nonlinear MPC with the site's obstacles as softened half-planes on "
+                        "the predicted body discs (docs/nmpc.md §7) over the paper's SMC",
                         applies=lambda m: m.steered_trailer and m.n_trailers == 1)
     register_controller("hitch_cascade", _build_hitch_cascade, HitchCascadeSettings,
                         "the passive trailer's reversing cascade (Evestedt et al. 2016; "
