@@ -130,3 +130,14 @@ def test_slalom_corridor_keeps_two_centimetres_where_the_papers_keeps_two_millim
     assert paper.status == res.status == "ok"
     assert site_clearance(paper, sc.site).min_clearance < 0.01
     assert site_clearance(res, sc.site).min_clearance >= 0.02
+
+
+def test_bay_corridor_passes_where_the_papers_and_the_passive_strike_rack_a():
+    bay = load_scenario(EXAMPLES / "aisle_bay.toml")
+    for sc in (bay.replace(controller=ts.ControllerSpec("paper")),
+               bay.replace(vehicle="passive", controller=ts.ControllerSpec("paper"))):
+        res = ts.simulate(sc)
+        assert res.status == "collision" and "rack 'rack A'" in res.message
+    res = ts.simulate(bay)  # [controller] kind = "corridor"
+    assert res.status == "ok"
+    assert site_clearance(res, bay.site).min_clearance >= 0.02
