@@ -19,7 +19,7 @@ then its path constraints):
     Δū_min ≤ ū_k − ū_{k−1} ≤ Δū_max,   −L − s_k ≤ φ_{k+1} − θ_{k+1} ≤ L + s_k (hitch limit),
 
 the rate bound stage-local because ū_{k−1} is part of x_k (the augmentation of eqs. 21–22).
-With ``obstacles`` (:class:`ObstacleRows`, docs/nmpc.md §7) each stage also has the site rows
+With ``obstacles`` (:class:`ObstacleRows`, docs/nmpc.md §9) each stage also has the site rows
 
     n_jᵀ c_j(x_{k+1}) + σ_k ≥ b_j,   j = 1 … D M,   σ_k ≥ 0 (one more entry of w_k),
 
@@ -120,7 +120,7 @@ def kinematics_function(model, check: bool = True):
 
 
 class ObstacleRows(NamedTuple):
-    """The body discs the site rows of :class:`NMPCProblem` constrain (docs/nmpc.md §7).
+    """The body discs the site rows of :class:`NMPCProblem` constrain (docs/nmpc.md §9).
 
     Attributes
     ----------

@@ -201,7 +201,7 @@ def _register_builtins() -> None:
                         applies=lambda m: m.steered_trailer and m.n_trailers == 1)
     register_controller("nmpc_corridor", _build_nmpc_corridor, NMPCCorridorSettings,
                         "the nonlinear MPC with the site's obstacles as softened half-planes on "
-                        "the predicted body discs (docs/nmpc.md §7) over the paper's SMC",
+                        "the predicted body discs (docs/nmpc.md §9) over the paper's SMC",
                         applies=lambda m: m.steered_trailer and m.n_trailers == 1)
     register_controller("hitch_cascade", _build_hitch_cascade, HitchCascadeSettings,
                         "the passive trailer's reversing cascade (Evestedt et al. 2016; "
