@@ -147,7 +147,8 @@ def test_compare_writes_the_csv_columns_and_the_figure(tmp_path):
     # every kind made for the active vehicle (hitch_cascade is the passive trailer's)
     assert [row["controller"] for row in rows] == [
         k for k, e in CONTROLLERS.items() if e.applies_to(load_scenario(
-            EXAMPLES / "paper.toml").model)] == ["paper", "dob", "nmpc"]
+            EXAMPLES / "paper.toml").model)] == ["paper", "dob", "nmpc", "corridor",
+                                                  "nmpc_corridor"]
     paper, dob = rows[0], rows[1]
     assert paper["engine"] == "fast" and dob["engine"] == "reference"
     assert all(row["status"] == "ok" for row in rows)
