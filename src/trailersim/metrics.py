@@ -81,12 +81,16 @@ def error_signals(result) -> dict[str, np.ndarray]:
     }
 
 
-def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray) -> list[dict]:
-    """Every cart of a train, measured (docs/trains.md): for cart i, ``off_tracking_m`` (the
-    largest distance of K_i from the tractor's reference path after the transient, the
-    swept-path tools' off-tracking), ``offset_range_m`` (the band its signed offsets span),
-    ``er_iae`` (eq. 48 for K_i and θ_i against the cart's reference), ``hitch_max_rad`` and
-    ``hitch_error_max_rad`` (its hitch angle, and against the reference, after the transient).
+def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray,
+                 off_p: np.ndarray) -> tuple[list[dict], dict]:
+    """Every cart of a train, measured (docs/trains.md), and the train.
+
+    For cart i: ``off_tracking_m`` (the largest distance of K_i from the tractor's reference path
+    after the transient, the swept-path tools' off-tracking), ``offset_range_m`` (the band its
+    signed offsets span), ``er_iae`` (eq. 48 for K_i and θ_i against the cart's reference),
+    ``hitch_max_rad`` and ``hitch_error_max_rad`` (its hitch angle, and against the reference,
+    after the transient). For the train: the largest off-tracking, the band P (its offsets
+    ``off_p``) and every K_i span, Σ er_i.
     """
     t, q, qr = result.t, result.q, result.q_ref
     K = result.trailer_points()
@@ -94,9 +98,10 @@ def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray) -> list[dict]:
     hitch = result.hitch_angles()
     hitch_ref = qr[:, 2:-1] - qr[:, 3:]
     gp, ga = index_weights["position"], index_weights["angle"]
-    out = []
+    out, offsets = [], [off_p]
     for i in range(K.shape[1]):
         off = path_offsets(ref_path, K[late, i][::_OFFSET_STRIDE])
+        offsets.append(off)
         ex, ey = K[:, i, 0] - Kr[:, i, 0], K[:, i, 1] - Kr[:, i, 1]
         eth = wrap_angle(q[:, 3 + i] - qr[:, 3 + i])
         eh = wrap_angle(hitch[:, i] - hitch_ref[:, i])
@@ -108,7 +113,14 @@ def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray) -> list[dict]:
             "hitch_max_rad": float(np.max(np.abs(wrap_angle(hitch[late, i])))),
             "hitch_error_max_rad": float(np.max(np.abs(eh[late]))),
         })
-    return out
+    band = np.concatenate(offsets)
+    train = {
+        "n_trailers": len(out),
+        "max_off_tracking_m": max(c["off_tracking_m"] for c in out),
+        "swept_path_width_m": float(band.max() - band.min()) if band.size else 0.0,
+        "er_iae_sum": float(sum(c["er_iae"] for c in out)),
+    }
+    return out, train
 
 
 def paper_indices(result, e: dict | None = None) -> dict[str, dict[str, float]]:
@@ -218,7 +230,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
     ref_path = np.concatenate([result.q_ref[::k, :2], result.q_ref[-1:, :2]])
     off_p = path_offsets(ref_path, result.q[late, :2][::k])
     off_k = path_offsets(ref_path, result.trailer[late][::k])
-    carts = cart_metrics(result, late, ref_path) if result.model.n_trailers > 1 else None
+    train = cart_metrics(result, late, ref_path, off_p) if result.model.n_trailers > 1 else None
     both = np.concatenate([off_p, off_k])
     out = {
         "status": result.status,
@@ -236,17 +248,8 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         "max_tractor_offset_m": float(np.max(np.abs(off_p))) if off_p.size else 0.0,
         "peak_torque_Nm": [float(x) for x in np.nanmax(np.abs(result.tau), axis=0)],
     }
-    if carts is not None:  # a train: every cart, and the train's band (P and every K_i)
-        out["carts"] = carts
-        bands = [path_offsets(ref_path, K[late][::k]) for K in
-                 np.moveaxis(result.trailer_points(), 1, 0)]
-        allo = np.concatenate([off_p, *bands])
-        out["train"] = {
-            "n_trailers": len(carts),
-            "max_off_tracking_m": max(c["off_tracking_m"] for c in carts),
-            "swept_path_width_m": float(allo.max() - allo.min()) if allo.size else 0.0,
-            "er_iae_sum": float(sum(c["er_iae"] for c in carts)),
-        }
+    if train is not None:  # a train: every cart, and the train's band (P and every K_i)
+        out["carts"], out["train"] = train
     if "uc" in info and info["uc"].shape == result.u.shape:  # a velocity-level controller
         eps = info["uc"] - result.u
         out["em_smc"] = {

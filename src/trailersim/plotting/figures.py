@@ -74,7 +74,8 @@ def _thin(result, max_points: int = 8000):
     changes["info"] = {name: (a[::k] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == n
                               else a) for name, a in result.info.items()}
     natural = result.natural_theta[::k] if _has_natural(result) else None
-    return dataclasses.replace(result, **changes, _natural=natural)
+    refs = result._trailer_refs[::k] if result._trailer_refs is not None else None
+    return dataclasses.replace(result, **changes, _natural=natural, _trailer_refs=refs)
 
 
 def _has_natural(result) -> bool:

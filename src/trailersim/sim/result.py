@@ -118,6 +118,9 @@ class SimulationResult:
     controller: str = ""
     compute_time: float = 0.0
     _natural: np.ndarray | None = field(default=None, repr=False, compare=False)
+    # a train's every K_r,i (samples, N, 2), kept from the run's reference (None: one trailer,
+    # or planned again on first use)
+    _trailer_refs: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __getattr__(self, name: str):
         # the paper controller's records, kept in ``info``; only called when normal lookup fails
@@ -188,7 +191,9 @@ class SimulationResult:
         K_r,i: :class:`~trailersim.reference.train.TrainReference`)."""
         if self.model.n_trailers == 1:
             return self.trailer_ref[:, None]
-        return self.scenario.make_reference().at(self.t).points
+        if self._trailer_refs is None:
+            self._trailer_refs = self.scenario.make_reference().at(self.t).points
+        return self._trailer_refs
 
     def hitch_angles(self) -> np.ndarray:
         """Every hitch angle φ − θ1, θ1 − θ2, … at every sample, shape (samples, N) [rad]."""

@@ -123,7 +123,8 @@ class RunSetup:
             scenario=sc, status=status, message=message, t=self.t[:n], q=Q[:n], u=U[:n],
             q_ref=self.q_ref[:n], u_ref=self.u_ref[:n], trailer=self.plant.trailer_point(Q[:n]),
             trailer_ref=self.trailer_refs[:n, -1], qe=QE[:n], tau=TAU[:n], tau_d=self.tau_d_all[:n],
-            info=info, engine=engine, controller=controller, compute_time=compute_time)
+            info=info, engine=engine, controller=controller, compute_time=compute_time,
+            _trailer_refs=self.trailer_refs[:n] if self.trailer_refs.shape[1] > 1 else None)
 
 
 def prepare(sc) -> RunSetup:
