@@ -101,3 +101,14 @@ def test_matplotlib_is_imported_by_the_drawing_modules_only_and_inside_functions
             if parts[0] != "plotting" or id(node) in top:
                 bad.append(f"{where}.py:{node.lineno}")
     assert not bad, bad
+
+
+def test_importing_trailersim_loads_no_heavy_or_optional_package():
+    """``import trailersim`` stays cheap: the compiler, the plotting library and the optional
+    bridges load where they are used (the controller registry names modules with kernels)."""
+    import subprocess
+    import sys
+
+    heavy = {"numba", "matplotlib", "casadi", "gymnasium", "optuna", "commonroad"}
+    code = f"import sys, trailersim; bad = {heavy!r} & set(sys.modules); assert not bad, bad"
+    subprocess.run([sys.executable, "-c", code], check=True)

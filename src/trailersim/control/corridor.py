@@ -43,7 +43,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from trailersim._validate import as_real, checked_replace
-from trailersim.control._corridor_kernel import corridor_rows_kernel
 from trailersim.control.cascade import MPCPosture
 from trailersim.control.mpc import MPCController, MPCSettings, MPCStep
 from trailersim.control.qp import INF, solve_qp
@@ -294,6 +293,11 @@ class CorridorQP(MPCController):
             ncm = s.Nc * self.m
             self._rmax = min(s.Np * len(self._lc) * len(a), MAX_ROWS)
             if self._compiled:  # the QP of the compiled step, rows filled in place
+                # looked up once, here: importing trailersim (the registry names this module)
+                # must not import numba; a per-step import costs as much as the build
+                from trailersim.control._corridor_kernel import corridor_rows_kernel
+
+                self._rows_kernel = corridor_rows_kernel
                 nz = self._nz
                 self._H2 = np.zeros((nz + 1, nz + 1))
                 self._H2[nz, nz] = 2.0 * corridor.slack_weight
@@ -398,7 +402,7 @@ class CorridorQP(MPCController):
             du0[: (self._plan.shape[0] - 1) * m] = self._plan[1:].reshape(-1)
         a, _, nrm, oid = self.edges
         H2, A2, bl2, bu2 = self._H2, self._A2, self._bl2, self._bu2
-        R, gap = corridor_rows_kernel(
+        R, gap = self._rows_kernel(
             self._G, self._E, du0, self.future, self._lc, self._is_trailer, self._radii,
             self._d, a, self._e, self._ee, nrm, oid, self._n_obstacles, cs.margin,
             cs.activation, self._Grows, self._lorows)
