@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from trailersim.control.mpc import MPCController, MPCSettings
+from _helpers import check_compiled_qp_build
+from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
 from trailersim.disturbance import PaperDisturbance, Sinusoid
 from trailersim.faults import Faults
@@ -96,18 +97,4 @@ def test_fast_engine_matches_reference_over_the_whole_paper_run():
 
 @pytest.mark.parametrize("kind", ["active", "passive"])
 def test_compiled_qp_build_equals_numpy_build(kind):
-    rng = np.random.default_rng(11)
-    fast = MPCController(MPCSettings(), kind=kind, fast=True)
-    ref = MPCController(MPCSettings(), kind=kind)
-    for _ in range(100):
-        qe = rng.normal(size=fast.n) * 0.3
-        up = rng.uniform(-0.5, 0.5, fast.m)
-        vr, w1r = rng.uniform(0.02, 0.5), rng.uniform(-1, 1)
-        a, b = fast.step(qe, up, vr, w1r), ref.step(qe, up, vr, w1r)
-        Hz, fz, lb, ub, A, bl, bu = ref.build_qp(qe, up, vr, w1r)
-        np.testing.assert_allclose(fast._H, Hz, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(fast._f, fz, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(fast._A, A)
-        np.testing.assert_allclose(fast._bl_all, np.concatenate([lb, bl]))
-        np.testing.assert_allclose(fast._bu_all, np.concatenate([ub, bu]))
-        np.testing.assert_allclose(a.dubar, b.dubar, atol=1e-10)
+    check_compiled_qp_build(kind, seed=11, draws=100)

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from _helpers import check_compiled_qp_build
 from trailersim import _kernels, _train_kernels
-from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.mpc import MPCSettings
 from trailersim.disturbance import PaperDisturbance
 from trailersim.faults import Faults
 from trailersim.model import PassiveTrainVehicle, TrailerParams, TrainVehicle
@@ -127,21 +128,7 @@ def test_kernel_reduced_terms_equal_the_model(cls):
 
 @pytest.mark.parametrize("n", [1, 2, 5])
 def test_compiled_train_qp_build_equals_numpy_build(n):
-    rng = np.random.default_rng(n)
-    veh = TrainVehicle(trailers=n)
-    fast = MPCController(MPCSettings(), kind=veh, fast=True)
-    ref = MPCController(MPCSettings(), kind=veh)
-    for _ in range(30):
-        qe = rng.normal(size=fast.n) * 0.3
-        up = rng.uniform(-0.5, 0.5, fast.m)
-        vr, w1r = rng.uniform(0.02, 0.5), rng.uniform(-1, 1)
-        a, b = fast.step(qe, up, vr, w1r), ref.step(qe, up, vr, w1r)
-        Hz, fz, lb, ub, A, bl, bu = ref.build_qp(qe, up, vr, w1r)
-        np.testing.assert_allclose(fast._H, Hz, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(fast._f, fz, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(fast._bl_all, np.concatenate([lb, bl]))
-        np.testing.assert_allclose(fast._bu_all, np.concatenate([ub, bu]))
-        np.testing.assert_allclose(a.dubar, b.dubar, atol=1e-10)
+    check_compiled_qp_build(TrainVehicle(trailers=n), seed=n, draws=30)
 
 
 @pytest.mark.parametrize("n", [3, 4])
