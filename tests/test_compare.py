@@ -46,7 +46,7 @@ def test_builtin_kinds_and_the_default():
     assert controller_from_spec(sc.controller, sc) is None  # the fast engine's default
     dob = ControllerSpec("dob")
     assert dob.settings == DOBSettings()
-    assert ts.simulate(sc.replace(duration=0.5, controller=dob)).engine == "reference"
+    assert ts.simulate(sc.replace(duration=0.5, controller=dob)).engine == "fast"
 
 
 def test_spec_is_validated():
@@ -122,7 +122,7 @@ def test_one_registration_adds_a_kind_to_files_compare_and_simulate(tmp_path):
             _load(tmp_path, '[controller]\nkind = "probe"\ngain = -1\n')
         assert parse_kinds("probe,paper") == ["probe", "paper"]
         res = ts.simulate(sc)
-        assert built == [2.5] and res.engine == "reference"
+        assert built == [2.5] and res.engine == "fast"
         fast = ts.simulate(sc.replace(controller=ControllerSpec("paper")))
         assert abs(res.q - fast.q).max() < 1e-9
     finally:
@@ -150,7 +150,7 @@ def test_compare_writes_the_csv_columns_and_the_figure(tmp_path):
             EXAMPLES / "paper.toml").model)] == ["paper", "dob", "nmpc", "corridor",
                                                   "nmpc_corridor"]
     paper, dob = rows[0], rows[1]
-    assert paper["engine"] == "fast" and dob["engine"] == "reference"
+    assert paper["engine"] == "fast" and dob["engine"] == "fast"
     assert all(row["status"] == "ok" for row in rows)
     for row in rows:
         assert float(row["ef"]) > 0 and float(row["peak_torque_Nm"]) > 0

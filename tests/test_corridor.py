@@ -25,8 +25,10 @@ def aisle():
 
 def test_without_a_site_the_corridor_mpc_is_the_papers():
     sc = ts.Scenario.paper(duration=3.0)
-    paper = ts.simulate(sc, controller=Cascade.paper(sc.mpc, sc.smc))
-    corr = ts.simulate(sc, controller=Cascade(CorridorMPC(sc.mpc), SlidingModeTorque(sc.smc)))
+    # the same law on the same engine, to the last bit (the readable one: no fused MPC step)
+    paper = ts.simulate(sc, controller=Cascade.paper(sc.mpc, sc.smc), engine="reference")
+    corr = ts.simulate(sc, controller=Cascade(CorridorMPC(sc.mpc), SlidingModeTorque(sc.smc)),
+                       engine="reference")
     assert corr.status == paper.status == "ok"
     np.testing.assert_array_equal(corr.q, paper.q)
     np.testing.assert_array_equal(corr.info["dubar"], paper.info["dubar"])

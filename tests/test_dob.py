@@ -96,7 +96,11 @@ def test_settings_are_validated_in_one_line(field, value):
 def test_anti_windup_keeps_the_command_within_the_limits_and_freezes_the_integral():
     sc = ts.Scenario.paper(duration=1.0, faults=Faults(torque_limit=0.5, torque_rate_limit=50.0))
     layer = DOBTorque(sc.smc, DOBSettings())
-    res = ts.simulate(sc, controller=Cascade(MPCPosture(sc.mpc), layer))
+    res = ts.simulate(sc, controller=Cascade(MPCPosture(sc.mpc), layer), engine="reference")
+    fast = ts.simulate(sc, controller=Cascade(MPCPosture(sc.mpc), DOBTorque(sc.smc)))
+    assert fast.engine == "fast"
+    np.testing.assert_allclose(fast.tau, res.tau, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(fast.info["saturated"], res.info["saturated"])
     assert np.max(np.abs(res.tau)) <= 0.5 + 1e-12
     assert np.max(np.abs(np.diff(res.tau, axis=0))) <= 50.0 * 1e-3 + 1e-12
     sat = res.info["saturated"]

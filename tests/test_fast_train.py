@@ -1,4 +1,5 @@
-"""The fast engine on trains (trailersim._train_kernels) against the generic loop: same runs."""
+"""The compiled engine on trains (trailersim.model._train_kernels) against the readable loop:
+same runs."""
 
 from __future__ import annotations
 
@@ -8,11 +9,11 @@ import numpy as np
 import pytest
 
 from _helpers import check_compiled_qp_build
-from trailersim import _kernels, _train_kernels
+from trailersim.control import _mpc_kernels
 from trailersim.control.mpc import MPCSettings
 from trailersim.disturbance import PaperDisturbance
 from trailersim.faults import Faults
-from trailersim.model import PassiveTrainVehicle, TrailerParams, TrainVehicle
+from trailersim.model import PassiveTrainVehicle, TrailerParams, TrainVehicle, _train_kernels
 from trailersim.paths import StraightLine
 from trailersim.sim import Scenario, simulate
 
@@ -116,7 +117,7 @@ def test_kernel_reduced_terms_equal_the_model(cls):
         k = _train_kernels.pack(veh)
         m = veh.n_u
         Mb, cu = np.empty((m, m)), np.empty(m)
-        W = np.empty((_train_kernels._ROWS, n + 2))
+        W = np.empty((_train_kernels.ROWS, n + 2))
         for _ in range(20):
             q, u = rng.normal(size=veh.n_q), rng.normal(size=m)
             _train_kernels.reduced_terms(cls is PassiveTrainVehicle, k, np.concatenate([q, u]),
@@ -140,7 +141,7 @@ def test_train_qp_build_equals_the_paper_vehicles_build(n):
     umin, umax = -np.ones(m), np.ones(m)
     qe, up = rng.normal(size=n), rng.normal(size=m)
     outs = []
-    for build in (_kernels.mpc_build, _train_kernels.mpc_build):
+    for build in (_mpc_kernels.mpc_build, _mpc_kernels.mpc_build_train):
         nz = S.Nc * m
         H, f = np.full((nz + 1, nz + 1), np.nan), np.empty(nz + 1)
         bl, bu = np.empty(nz), np.empty(nz)

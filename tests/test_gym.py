@@ -65,7 +65,9 @@ def test_check_env_passes_with_torque_actions_and_a_model_without_a_kernel():
     @dataclasses.dataclass(frozen=True)
     class HeavyCart(ts.ActiveVehicle):
         name: ClassVar[str] = "heavy_cart_gym"
-        kernel: ClassVar[int | None] = None
+
+        def compiled_plant(self):  # no compiled form: the readable stepper runs it
+            return None
 
     sc = ts.Scenario.paper(vehicle=HeavyCart(ts.VehicleParams.paper().replace(m2=5.0)),
                            duration=0.5)
@@ -99,7 +101,7 @@ def test_the_episode_indices_equal_those_of_simulate_with_the_policy_as_controll
     u = env.unwrapped
     assert u.engine == engine and rewards.size == 80
     res = ts.simulate(u.scenario, controller=u.policy_controller(policy))
-    assert res.status == "ok" and res.engine == "reference"
+    assert res.status == "ok" and res.engine == "fast"
     ours = u.result()
     np.testing.assert_allclose(ours.q, res.q, rtol=0, atol=1e-9)
     expected = paper_indices(res)["iae"]
@@ -153,8 +155,7 @@ def test_an_environment_from_a_scenario_file_and_bad_options():
         env.step(np.zeros(2))
     with pytest.raises(ts.SettingsError, match=r"action = .* is invalid"):
         env.step(np.array([0.0, np.nan, 0.0]))
-    with pytest.raises(ts.SettingsError, match="engine = 'fast' needs"):
-        trailersim.gym.TrackingEnv(action="torque", engine="fast")
+    assert trailersim.gym.TrackingEnv(action="torque").engine == "fast"  # both action kinds
 
 
 def test_docking_goal_reward_is_the_vectorised_compute_reward():

@@ -85,7 +85,7 @@ def _final_position_error(res):
 def test_a_velocity_controller_runs_under_the_torque_layer(vehicle):
     ctrl = Kinematic()
     res = simulate(Scenario.paper(vehicle=vehicle, **SHORT), controller=ctrl)
-    assert res.status == "ok" and res.engine == "reference"
+    assert res.status == "ok" and res.engine == "fast"  # its outer part in Python
     assert "Kinematic" in res.controller
     assert ctrl.calls == 600  # every 10 ms over 6 s; no new command at the final instant
     # the torque layer tracked the held commands: uc is the command, constant over 10 steps
@@ -102,7 +102,7 @@ def test_a_velocity_controller_runs_under_the_torque_layer(vehicle):
 def test_a_torque_controller_is_applied_directly():
     ctrl = ComputedTorque()
     res = simulate(Scenario.paper(**SHORT), controller=ctrl)
-    assert res.status == "ok" and res.engine == "reference"
+    assert res.status == "ok" and res.engine == "fast"  # its outer part in Python
     np.testing.assert_array_equal(res.tau, np.array(ctrl.commands))  # no limits: as commanded
     assert _final_position_error(res) < 0.01
     assert "uc" not in res.info and "em_smc" not in res.metrics()
@@ -122,9 +122,11 @@ def test_the_default_controller_is_the_paper_cascade_on_either_engine():
     sc = Scenario.paper(duration=2.0)
     fast = simulate(sc)
     explicit = simulate(sc, controller=ts.Cascade.paper(sc.mpc, sc.smc))
-    assert fast.engine == "fast" and explicit.engine == "reference"
+    readable = simulate(sc, controller=ts.Cascade.paper(sc.mpc, sc.smc), engine="reference")
+    assert fast.engine == explicit.engine == "fast" and readable.engine == "reference"
     for f in ("q", "u", "tau", "uc", "ubar", "dubar"):
-        np.testing.assert_allclose(getattr(explicit, f), getattr(fast, f), rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(getattr(explicit, f), getattr(fast, f))
+        np.testing.assert_allclose(getattr(readable, f), getattr(fast, f), rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("cls", [ActiveVehicle, PassiveVehicle])
@@ -141,10 +143,12 @@ def test_a_model_instance_gives_the_same_run_as_its_name(cls):
 
 @dataclasses.dataclass(frozen=True)
 class SlowCart(ActiveVehicle):
-    """The active vehicle without a compiled kernel: only the generic loop can run it."""
+    """The active vehicle without a compiled form: only the readable loop can run it."""
 
     name: ClassVar[str] = "slow_cart"
-    kernel: ClassVar[int | None] = None
+
+    def compiled_plant(self):
+        return None
 
 
 def test_a_model_without_a_kernel_runs_in_the_generic_loop():
@@ -153,7 +157,7 @@ def test_a_model_without_a_kernel_runs_in_the_generic_loop():
     assert res.engine == "reference" and res.vehicle == "slow_cart"
     ref = simulate(Scenario.paper(duration=2.0), engine="fast")
     np.testing.assert_allclose(res.q, ref.q, rtol=0, atol=1e-9)  # same dynamics, other loop
-    with pytest.raises(SettingsError, match="no compiled kernel"):
+    with pytest.raises(SettingsError, match="no compiled dynamics"):
         simulate(sc, engine="fast")
 
 
@@ -238,9 +242,9 @@ def test_a_malformed_controller_is_refused_before_the_run(mutate, words):
         simulate(Scenario.paper(duration=1.0), controller=ctrl)
 
 
-def test_the_fast_engine_refuses_a_custom_controller():
-    with pytest.raises(SettingsError, match="cannot run a custom controller"):
-        simulate(Scenario.paper(duration=1.0), controller=Kinematic(), engine="fast")
+def test_the_compiled_engine_runs_a_custom_controller_and_refuses_a_bad_engine():
+    res = simulate(Scenario.paper(duration=1.0), controller=Kinematic(), engine="fast")
+    assert res.engine == "fast" and res.status == "ok"
     with pytest.raises(SettingsError, match="engine = 'quick' is invalid"):
         simulate(Scenario.paper(duration=1.0), engine="quick")
 

@@ -394,7 +394,7 @@ def test_hitch_cascade_reverses_the_passive_trailer_without_jackknifing():
                            duration=30.0)
     assert ts.simulate(sc).status == "jackknifed"
     res = ts.simulate(sc, controller=ts.HitchCascade())
-    assert res.status == "ok" and res.engine == "reference"
+    assert res.status == "ok" and res.engine == "fast"
     hitch = np.abs(res.model.hitch_angle(res.q))
     assert hitch.max() < math.radians(35)
     late = res.t >= 20.0

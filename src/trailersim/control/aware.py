@@ -122,6 +122,17 @@ class Predicted:
             self._sum = self._sum - self._steps.popleft()
         return tau
 
+    def compiled_for(self, model):
+        """The inner controller's compiled plan on the predicted state (after ``reset``), or
+        None (the inner controller has none, or its predictor is not this class's own)."""
+        if type(self).step is not Predicted.step:
+            return None
+        inner = getattr(self.controller, "compiled_for", None)
+        plan = inner(model) if callable(inner) else None
+        if plan is None or (self.D > 0 and plan.layer is None):
+            return None
+        return plan.with_predictor(self.D)
+
     def info(self) -> dict:
         inner = getattr(self.controller, "info", None)
         return dict(inner()) if callable(inner) else {}
@@ -196,10 +207,12 @@ class LimitAwareMPC(MPCPosture):
         self.margin = float(margin)
 
     def reset(self, scenario) -> None:
-        lim, rate = scenario.faults.torque_limit, scenario.faults.torque_rate_limit
+        fl = scenario.faults
         self.settings = self.base_settings
-        if lim is not None or rate is not None:
+        if fl.torque_limit is not None or fl.torque_rate_limit is not None:
             model = scenario.make_vehicle(scenario.controller_params())
-            self.settings = implied_move_bounds(self.base_settings, model, lim, self.margin,
-                                                rate)
+            lim, rate = fl.torque_limits(model.n_tau)  # one per torque (a train's too)
+            self.settings = implied_move_bounds(
+                self.base_settings, model, lim if fl.torque_limit is not None else None,
+                self.margin, rate if fl.torque_rate_limit is not None else None)
         super().reset(scenario)

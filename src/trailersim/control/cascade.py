@@ -19,6 +19,15 @@ import math
 import numpy as np
 
 from trailersim.control.base import ControllerFailure, Observation
+from trailersim.control.compiled import (
+    EQ29,
+    HELD,
+    SMC,
+    CompiledPlan,
+    DesiredLaw,
+    TorqueLayer,
+    runs_own,
+)
 from trailersim.control.mpc import MPCController, MPCSettings, desired_velocities
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import SettingsError
@@ -97,13 +106,30 @@ class MPCPosture:
 
     def step(self, obs: Observation) -> np.ndarray:
         """Solve the QP (eq. 27) for the measured error, hold ``ū`` (eq. 28), return ``uc``."""
-        if self.k >= self.n_mpc:
-            raise ControllerFailure("controller_failed", "MPCPosture: called past the run's "
-                                    f"{self.n_mpc} MPC steps (reset it for a new run)")
-        s, m = self.settings, self.m
+        self._check_k()
+        m = self.m
         qe = np.array(obs.model.posture_error(obs.q, obs.ref.q)[: m + 1])
         st = self.mpc.step(qe, self.ubar, float(obs.ref.u[0]), float(obs.ref.u[1]),
                            self._hitch_future(obs), force_failure=self.k in self.fails)
+        self._record(st, obs.t)
+        ephi = wrap_angle(float(obs.q[2] - obs.ref.q[2]))
+        return desired_velocities(self.ubar, obs.ref.u, ephi, COS_MIN)
+
+    def step_prepared(self, t: float, t0: float) -> None:
+        """The step of :meth:`step` on the QP already built in ``self.mpc``'s workspace (the
+        compiled engine measures and builds it in one compiled call); ``t0`` is the
+        ``time.perf_counter()`` at which the build began."""
+        self._check_k()
+        self._record(self.mpc.step_prepared(self.ubar, t0, force_failure=self.k in self.fails),
+                     t)
+
+    def _check_k(self) -> None:
+        if self.k >= self.n_mpc:
+            raise ControllerFailure("controller_failed", "MPCPosture: called past the run's "
+                                    f"{self.n_mpc} MPC steps (reset it for a new run)")
+
+    def _record(self, st, t: float) -> None:
+        """Hold the step's ū, record it; too many failed solves in a row end the run."""
         r, k = self._rec, self.k
         self.ubar = st.ubar
         r["dubar"][k] = st.dubar
@@ -112,14 +138,32 @@ class MPCPosture:
         r["qp_slack"][k], r["qp_fallback"][k] = st.slack, st.fallback
         self.k += 1
         self.consecutive = 0 if st.ok else self.consecutive + 1
-        if self.consecutive > s.Nc + 5:  # the shifted plan lasts Nc − 1 steps, then hold
+        if self.consecutive > self.settings.Nc + 5:  # the shifted plan lasts Nc − 1, then hold
             raise ControllerFailure(
                 "solver_failed",
                 f"the QP solver failed {self.consecutive} times in a row (last flag {st.status}) "
-                f"at t = {obs.t:.2f} s; the fallback (shifted plan, then hold) cannot bridge "
+                f"at t = {t:.2f} s; the fallback (shifted plan, then hold) cannot bridge "
                 "longer")
-        ephi = wrap_angle(float(obs.q[2] - obs.ref.q[2]))
-        return desired_velocities(self.ubar, obs.ref.u, ephi, COS_MIN)
+
+    # ------------------------------------------------------------------ compiled forms
+    def compiled_desired(self) -> DesiredLaw | None:
+        """The compiled form of :meth:`desired` (eq. 29 with the held ū), while it is this
+        class's own."""
+        if not runs_own(self, MPCPosture, "desired"):
+            return None
+        return DesiredLaw(EQ29, held=lambda: self.ubar)
+
+    def compiled_step(self, model):
+        """This posture controller, its step fused into one compiled call per sample, or None:
+        the step must be this class's own and the QP the paper's formulation on DAQP
+        (:meth:`MPCController.workspace`). Switches ``self.mpc`` to the compiled build."""
+        s = self.settings
+        if not runs_own(self, MPCPosture, "step", "_hitch_future") or s.solver != "daqp" or (
+                s.soft_ubar_bounds or s.hitch_angle_limit is not None):
+            return None
+        if not self.mpc.fast:
+            self.mpc = MPCController(s, kind=model, fast=True)
+        return self if self.mpc.compiled else None
 
     def desired(self, obs: Observation, ucdot_mode: str = "exact"):
         """``uc`` (eq. 29, guarded) and ``u̇c`` (by ``ucdot_mode``, docs/model.md §10.2) from the
@@ -186,6 +230,19 @@ class SlidingModeTorque:
             self.smc.integrate(eps, self.h)
         self._surface.append(s)
         return tau
+
+    def compiled_layer(self) -> TorqueLayer | None:
+        """This layer's compiled form (after ``reset``), while it runs this class's own law."""
+        if not runs_own(self, SlidingModeTorque, "track") or type(self.smc) is not SMCController:
+            return None
+        g = self.smc.gains
+        return TorqueLayer(SMC, g, self.settings.ucdot, known=self.settings.known_disturbance,
+                           antiwindup=self.limits_known)
+
+    @staticmethod
+    def compiled_records(records: dict) -> dict:
+        """What :meth:`info` holds, from the compiled engine's records."""
+        return {"surface": records["surface"]}
 
     def info(self) -> dict:
         return {"surface": np.array(self._surface) if self._surface else np.empty((0, 0))}
@@ -261,6 +318,38 @@ class Cascade:
         self._uc.append(np.asarray(uc, dtype=float))
         self._j = j + 1
         return self.torque.track(obs, uc, ucdot)
+
+    def compiled_for(self, model) -> CompiledPlan | None:
+        """How the compiled engine runs this cascade (after ``reset``): the posture controller
+        in Python at its rate (or its fused compiled step), the torque layer compiled; None when
+        the torque layer has no compiled form, or the posture's ``desired`` has none."""
+        layer_of = getattr(self.torque, "compiled_layer", None)
+        layer = layer_of() if callable(layer_of) else None
+        if layer is None:
+            return None
+        if self._desired is None:
+            law = DesiredLaw(HELD, records_ubar=False)
+        else:
+            law_of = getattr(self.posture, "compiled_desired", None)
+            law = law_of() if callable(law_of) else None
+            if law is None:
+                return None
+        fused_of = getattr(self.posture, "compiled_step", None)
+        fused = fused_of(model) if callable(fused_of) else None
+        posture, torque = self.posture, self.torque
+
+        def info(records: dict) -> dict:
+            out = {}
+            if callable(getattr(posture, "info", None)):
+                out.update(posture.info())
+            if law.records_ubar:
+                out["ubar"] = records["ubar"]
+            out.update(torque.compiled_records(records))
+            out["uc"] = records["uc"]
+            return out
+
+        return CompiledPlan(outer=posture, rate_steps=self._K, law=law, layer=layer,
+                            fused=fused, skip_final=True, name=repr(self), info=info)
 
     def info(self) -> dict:
         out = {}

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trailersim._validate import as_real, checked_replace
+from trailersim.control.compiled import DOB, TorqueLayer, runs_own
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import SettingsError
 
@@ -202,10 +203,9 @@ class DOBTorque:
         m = self.m = model.n_u
         fl = scenario.faults
         know = self.settings.know_limits
-        self.tau_lim = np.asarray(fl.torque_limit[:m]) if know and fl.torque_limit \
-            else np.full(m, np.inf)
-        self.rate_lim = np.asarray(fl.torque_rate_limit[:m]) if know and fl.torque_rate_limit \
-            else np.full(m, np.inf)
+        lim, rate = fl.torque_limits(model.n_tau)  # one per torque (a train's too)
+        self.tau_lim = lim if know else np.full(m, np.inf)
+        self.rate_lim = rate if know else np.full(m, np.inf)
         self.tau_prev = np.zeros(m)
         self._applied: list[np.ndarray] = []  # every torque this layer returned, for the observer
         self._surface: list[np.ndarray] = []
@@ -242,6 +242,23 @@ class DOBTorque:
         self._est.append(est.copy())
         self._sat.append(saturated)
         return clipped
+
+    def compiled_layer(self) -> TorqueLayer | None:
+        """This layer's compiled form (after ``reset``), while it runs this class's own law and
+        observer."""
+        if not (runs_own(self, DOBTorque, "track", "_observe", "disturbance_estimate")
+                and type(self.smc) is SMCController
+                and runs_own(self.observer, DisturbanceObserver, "update", "reset")):
+            return None
+        return TorqueLayer(DOB, self.smc.gains, self.smc_settings.ucdot, alpha=self.observer.alpha,
+                           own_limit=np.asarray(self.tau_lim, float),
+                           own_rate=np.asarray(self.rate_lim, float))
+
+    @staticmethod
+    def compiled_records(records: dict) -> dict:
+        """What :meth:`info` holds, from the compiled engine's records."""
+        return {"surface": records["surface"], "tau_d_hat": records["tau_d_hat"],
+                "saturated": records["saturated"]}
 
     def disturbance_estimate(self) -> np.ndarray:
         """The current τ̂d (reduced coordinates; N, N m)."""

@@ -399,16 +399,21 @@ class MPCController:
             # looked up once: an import statement per step costs as much as the build itself
             import daqp
 
-            from trailersim import _kernels, _train_kernels
+            from trailersim.control import _mpc_kernels
 
             self._daqp_solve = daqp.solve
             # the paper's vehicles' build covers n <= 4; a train's every further heading
-            self._mpc_build = _kernels.mpc_build if n <= 4 else _train_kernels.mpc_build
+            self._mpc_build = _mpc_kernels.mpc_build if n <= 4 else _mpc_kernels.mpc_build_train
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan (start of a new run)."""
         self._plan = None
+
+    @property
+    def compiled(self) -> bool:
+        """The QP is built by the compiled kernel (``fast`` and the paper's formulation)."""
+        return self._compiled
 
     # -- prediction matrices (eqs. 21–24) -------------------------------------------------
     def prediction_matrices(self, vr: float, w1r: float) -> tuple[np.ndarray, np.ndarray]:

@@ -307,6 +307,31 @@ class NonlinearMPC:
             "t_mpc", "dubar", "qp_ok", "qp_status", "qp_iterations", "qp_solve_time", "qp_slack",
             "qp_fallback")}
         self._ubar_rec: list[np.ndarray] = []
+        self._previews = None  # at the first sample (the run's reference is the observation's)
+
+    def _all_previews(self, reference, h: float):
+        """The reference previews of every sample of the run at once (one vectorised evaluation
+        instead of one per sample): ``(times of the samples, previews)``, or None where the
+        horizon runs past the reference's span (each sample then evaluates its own)."""
+        s = self.settings
+        K = int(round(s.T / h))
+        ts = (np.arange(self.n_steps + 1) * K) * h  # the samples' times, as the plant grid's
+        times = ts[:, None] + np.arange(2 * s.N + 1) * (0.5 * s.T)
+        try:
+            rs = reference.at(times.ravel())
+        except PathError:
+            return None
+        rows = np.column_stack([rs.v, rs.w1, rs.w2, np.asarray(rs.theta) - np.asarray(rs.phi)])
+        return ts, rows.reshape(times.shape[0], times.shape[1], 4)
+
+    def _preview(self, obs) -> np.ndarray:
+        """The reference preview at ``obs`` (precomputed when the sample is the run's own)."""
+        if self._previews is None:
+            self._previews = self._all_previews(obs.reference, obs.dt) or ()
+        pre, k = self._previews, self.k
+        if pre and k < pre[0].size and pre[0][k] == obs.t:
+            return pre[1][k]
+        return reference_preview(obs.reference, obs.t, self.settings)
 
     def _obstacle_rows(self, scenario, model):
         """``(cache key, ObstacleRows or None)`` of the NLP for ``scenario``: none here (the
@@ -342,7 +367,7 @@ class NonlinearMPC:
                                     "called before step()")
         k = self.k
         e0 = np.array(obs.model.posture_error(obs.q, obs.ref.q)[:4], dtype=float)
-        refs = reference_preview(obs.reference, obs.t, self.settings)
+        refs = self._preview(obs)
         res = self.problem.solve(e0, self.ubar, refs, u_bounds=self._input_bounds(refs),
                                  warm=self.settings.warm_start, force_failure=k in self.fails,
                                  site=self._site_rows(obs, e0, refs))
@@ -377,6 +402,18 @@ class NonlinearMPC:
         if self._umin is not None:
             uc = np.clip(uc, self._umin, self._umax)
         return uc
+
+    def compiled_desired(self):
+        """The compiled form of :meth:`desired` (``u_r + ū`` within the input bounds), while it
+        is this class's own."""
+        from trailersim.control.compiled import OFFSET, DesiredLaw, runs_own
+
+        if not runs_own(self, NonlinearMPC, "desired", "_command"):
+            return None
+        inf = np.full(self.m, np.inf)
+        return DesiredLaw(OFFSET, held=lambda: self.ubar,
+                          umin=-inf if self._umin is None else np.asarray(self._umin, float),
+                          umax=inf if self._umax is None else np.asarray(self._umax, float))
 
     def desired(self, obs: Observation, ucdot_mode: str = "exact"):
         """``uc = u_r(t) + ū`` and ``u̇c = u̇_r(t)`` (zero for ``ucdot_mode = "none"``), with the

@@ -134,6 +134,11 @@ class SMCController:
         self._Nbar_inv = np.linalg.inv(Nbar)
         self.reset()
 
+    @property
+    def gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(φ, σ, k) per input, sized to the model."""
+        return self._phi, self._sigma, self._k
+
     def reset(self) -> None:
         """Zero the integral of the PI surfaces (start of a new run)."""
         self.integral = np.zeros(self.m)

@@ -13,11 +13,12 @@ at 1 ms that is 100 plant steps. The action is
 - ``action="torque"``: the torques (``[τr, τl, τm]`` / ``[τr, τl]``), normalised by
   :attr:`TrailerEnv.torque_bounds`, applied through the actuator's limits (``scenario.faults``).
 
-The plant is stepped by a :class:`~trailersim.sim.stepper.PlantStepper` (the generic loop's own
-plant step) and, for velocity actions on a vehicle with a compiled kernel, by the fast engine's
-kernel (``_kernels.run_segment`` in its held-command mode), which the tests hold to the generic
-loop. An episode is one run of the scenario: it ends at ``scenario.duration`` (``truncated``) or
-when the run fails — jackknifed, diverged, NaN (``terminated``). At its end
+The plant is advanced by the steppers of :func:`trailersim.simulate`
+(:mod:`trailersim.sim.stepper`): the compiled one on every vehicle with compiled dynamics, both
+action kinds, or the readable one (``engine="reference"``) — the same end checks (jackknife,
+collision, NaN, divergence), so an environment ends at the sample :func:`trailersim.simulate`
+ends at for the same commands. An episode is one run of the scenario: it ends at
+``scenario.duration`` (``truncated``) or when the run fails — jackknifed, diverged, NaN (``terminated``). At its end
 ``info["statistics"]`` (beside gymnasium's ``RecordEpisodeStatistics`` key ``"episode"``) holds
 the paper's indices (eqs. 48–49, :func:`trailersim.metrics.paper_indices`) of the run, the same
 numbers :func:`trailersim.simulate` gives for the same scenario and command sequence.
@@ -32,15 +33,15 @@ import os
 import gymnasium as gym
 import numpy as np
 
-from trailersim import _kernels
 from trailersim._validate import per_entry
-from trailersim.control.cascade import COS_MIN, Cascade, SlidingModeTorque
+from trailersim.control.cascade import SlidingModeTorque
+from trailersim.control.compiled import HELD, DesiredLaw
 from trailersim.control.policy import PolicyController, command_from_action
 from trailersim.errors import SettingsError
 from trailersim.sim.result import Status
 from trailersim.sim.scenario import Scenario
 from trailersim.sim.setup import prepare
-from trailersim.sim.stepper import PlantStepper
+from trailersim.sim.stepper import ReadableStepper
 
 __all__ = ["TrailerEnv", "ACTIONS", "ENGINES"]
 
@@ -49,8 +50,6 @@ ENGINES = ("auto", "fast", "reference")
 
 #: Default torque bounds [N m] per actuator when the scenario has no torque limit.
 DEFAULT_TORQUE_BOUND = 5.0
-
-_UCDOT_MODES = {"exact": 0, "reference": 1, "none": 2}
 
 
 def load(scenario) -> Scenario:
@@ -66,23 +65,6 @@ def load(scenario) -> Scenario:
         return load_scenario(scenario)
     raise SettingsError(f"scenario = {scenario!r} is invalid: give a trailersim.Scenario or the "
                         "path of a scenario file")
-
-
-class _HeldCommand:
-    """The agent's desired velocities, held: the posture controller of the environment's
-    cascade (no ``desired``: ``u̇c = 0``, as for any posture controller without it)."""
-
-    output = "velocity"
-
-    def __init__(self, rate: float) -> None:
-        self.rate = rate
-        self.command = None
-
-    def reset(self, scenario) -> None:
-        pass
-
-    def step(self, obs) -> np.ndarray:
-        return self.command
 
 
 class TrailerEnv(gym.Env):
@@ -105,7 +87,7 @@ class TrailerEnv(gym.Env):
         Draw the scenario's seed (disturbance noise, sensor noise) at reset from the
         environment's generator; False keeps ``scenario.seed``.
     engine : {"auto", "fast", "reference"}
-        "auto": the compiled kernel for velocity actions on a vehicle that has one.
+        "auto": the compiled stepper on a vehicle with compiled dynamics, else the readable one.
     velocity_bounds, torque_bounds : sequence of floats, optional
         The command of action ±1 per channel; defaults: :meth:`default_velocity_bounds`, the
         scenario's torque limit or 5 N m.
@@ -154,14 +136,12 @@ class TrailerEnv(gym.Env):
         self.action_period, self.Ka = float(action_period), int(round(ratio))
         self.initial_noise, self.randomize_seed = noise.copy(), bool(randomize_seed)
         self.failure_penalty = float(failure_penalty)
-        # the held-command segments are those of the one-trailer kernels (ids 0, 1); a train's
-        # kernel (2, 3) has no held mode, so a train steps in the generic stepper
-        fast_ok = model.kernel in (0, 1) and action == "velocity"
-        if engine == "fast" and not fast_ok:
-            raise SettingsError("engine = 'fast' needs velocity actions on a one-trailer vehicle "
-                                "with a compiled kernel: use engine='auto' or 'reference'")
-        self.engine = "fast" if fast_ok and engine != "reference" else "reference"
         rs = prepare(base)
+        fast_ok = rs.plant.compiled_plant() is not None and rs.model.compiled_plant() is not None
+        if engine == "fast" and not fast_ok:
+            raise SettingsError(f"engine = 'fast' cannot run the vehicle {base.vehicle_name!r}: it "
+                                "has no compiled dynamics (use engine='auto' or 'reference')")
+        self.engine = "fast" if fast_ok and engine != "reference" else "reference"
         self.velocity_bounds = self._bounds("velocity_bounds", velocity_bounds, model.n_u,
                                             self.default_velocity_bounds(base, rs))
         tl = base.faults.torque_limit
@@ -235,51 +215,31 @@ class TrailerEnv(gym.Env):
         if self.randomize_seed:
             changes["seed"] = int(rng.integers(2**31 - 1))
         sc = self.scenario = base.replace(**changes)
-        st = self._st = PlantStepper(sc)
-        rs = st.rs
+        self._smt = None
+        layer = None
+        if self.action_kind == "velocity":  # the agent's uc held, tracked by eq. 33 (u̇c = 0)
+            self._smt = SlidingModeTorque(sc.smc)
+            self._smt.reset(sc)
+            zero = np.zeros(sc.model.n_u)
+            layer = lambda obs, cmd: self._smt.track(obs, cmd, zero)  # noqa: E731
+        if self.engine == "fast":
+            from trailersim.sim.compiled import CompiledStepper
+
+            self._st = (CompiledStepper(sc, law=DesiredLaw(HELD), layer=self._smt.compiled_layer())
+                        if self._smt is not None else CompiledStepper(sc))
+        else:
+            self._st = ReadableStepper(sc, layer=layer)
         self.j, self.status, self.done, self.status_failed = 0, Status.OK, False, False
         self.remaining_steps = 0
         self.episode_return, self.steps = 0.0, 0
         self.actions: list[np.ndarray] = []
-        if self.engine == "fast":
-            plant, model, s_, fl = rs.plant, rs.model, sc.smc, sc.faults
-            m = plant.n_u
-            self._held = np.zeros(m)
-            self._UC, self._SURF = np.empty((rs.N, m)), np.empty((rs.N, m))
-            Q, U, QE, TAU = st.records
-            # run_segment's arguments after (active, j0, j1): fixed over the episode
-            self._tail = (
-                rs.N - 1, rs.h, st.x, self._held, True, np.zeros(m), np.zeros(m),
-                np.asarray(plant._k, dtype=float), np.asarray(model._k, dtype=float),
-                np.array([*s_.surface_gain, *s_.switching_gain, *s_.reaching_gain]),
-                _UCDOT_MODES[s_.ucdot], s_.known_disturbance, COS_MIN,
-                fl.torque_limit is not None, np.concatenate([rs.tau_lim, np.full(3 - m, np.inf)]),
-                fl.torque_rate_limit is not None,
-                np.concatenate([rs.rate_lim, np.full(3 - m, np.inf)]), fl.limits_known,
-                rs.delay, rs.NQ, rs.NU, rs.q_ref, self._cos_sin(rs.q_ref), rs.u_ref,
-                rs.udot_ref, rs.tau_d_all, Q, U, self._UC, np.empty((rs.N, m)), TAU,
-                self._SURF, QE, sc.divergence_bound)
-            self._active = plant.kernel == 0
-        elif self.action_kind == "velocity":
-            self._posture = _HeldCommand(self.action_period)
-            self._cascade = Cascade(self._posture, SlidingModeTorque(sc.smc))
-            self._cascade.reset(sc)
         return self._observation(0), {}
-
-    def _cos_sin(self, q_ref: np.ndarray) -> np.ndarray:
-        """``[cos φr, sin φr]`` of the reference (the kernel's input), kept while the reference
-        is the same array (the setup caches it across episodes)."""
-        cached = getattr(self, "_cs_cache", None)
-        if cached is None or cached[0] is not q_ref:
-            cached = self._cs_cache = (q_ref, np.column_stack([np.cos(q_ref[:, 2]),
-                                                               np.sin(q_ref[:, 2])]))
-        return cached[1]
 
     def _observation(self, j: int, recorded: np.ndarray | None = None):
         """The agent's observation at sample ``j`` (of the recorded state ``recorded`` after a
         failure, its non-finite entries zeroed)."""
         st = self._st
-        obs = st.observation(j, st.disturbance(j))
+        obs = st.observation(j)
         if recorded is None:
             return self.observe(obs)
         nq = st.nq
@@ -307,8 +267,7 @@ class TrailerEnv(gym.Env):
         j1 = min(j0 + self.Ka, rs.N - 1)
         final = j1 == rs.N - 1
         self.actions.append(a.copy())
-        end = self._advance_fast(j0, j1, final, cmd) if self.engine == "fast" else (
-            self._advance_loop(j0, j1, final, cmd))
+        end = st.advance(j0, j1 + (1 if final else 0), cmd)
         self.j = j1
         failed = end is not None and end != Status.OK
         if failed:  # the last recorded sample: the state after it may be NaN or far away
@@ -335,42 +294,6 @@ class TrailerEnv(gym.Env):
             info["statistics"] = self.episode_statistics()
         return obs, float(reward), bool(terminated), bool(truncated), info
 
-    def _advance_loop(self, j0: int, j1: int, final: bool, cmd: np.ndarray):
-        """Plant steps j0 … j1 − 1 (and the final sample) in the generic stepper."""
-        st = self._st
-        if self.action_kind == "velocity":
-            self._posture.command = cmd
-        for j in range(j0, j1 + (1 if final else 0)):
-            tau_d = st.disturbance(j)
-            if self.action_kind == "velocity":
-                st.actuate(self._cascade.step(st.observation(j, tau_d)))
-            elif j == j0:
-                st.actuate(cmd)
-            end = st.advance(j, tau_d)
-            if end is not None:
-                return end
-        return None
-
-    def _advance_fast(self, j0: int, j1: int, final: bool, cmd: np.ndarray):
-        """The same plant steps in the fast engine's kernel (held command, ``u̇c = 0``)."""
-        st, rs, sc = self._st, self._st.rs, self.scenario
-        Q, TAU = st.records[0], st.records[3]
-        self._held[:] = cmd
-        code, last = _kernels.run_segment(self._active, j0, j1 + (1 if final else 0),
-                                          *self._tail)
-        st.last = last
-        st.tau = TAU[last].copy()
-        if sc.jackknife_angle < math.pi:
-            seg = Q[j0: last + 1]
-            if np.max(np.abs(seg[:, 2] - seg[:, 3])) > sc.jackknife_angle:
-                jk = rs.jackknife_index(sc, Q, j0, last + 1)
-                if jk >= 0:
-                    st.last = jk
-                    return Status.JACKKNIFED
-        if code != _kernels.OK:
-            return {_kernels.NAN: Status.NAN, _kernels.DIVERGED: Status.DIVERGED}[code]
-        return Status.OK if final else None
-
     def result(self):
         """The episode so far as a :class:`~trailersim.SimulationResult` (the samples
         recorded)."""
@@ -378,11 +301,14 @@ class TrailerEnv(gym.Env):
             raise RuntimeError("result() called before reset()")
         st = self._st
         info = {}
-        if self.engine == "fast" and self.action_kind == "velocity":
-            n = st.last + 1
-            info = {"uc": self._UC[:n], "surface": self._SURF[:n]}
+        n = st.last + 1
+        if self._smt is not None:
+            if self.engine == "fast":
+                info = {"uc": st.UC[:n], "surface": st.SURF[:n]}
+            else:
+                info = {k: np.asarray(v)[:n] for k, v in self._smt.info().items()}
         message = "completed" if self.status == Status.OK else None
-        return st.result(self.status, message, info, self.engine,
+        return st.result(self.status, message, info,
                          f"{type(self).__name__} policy ({self.action_kind})", 0.0)
 
     def episode_statistics(self) -> dict:

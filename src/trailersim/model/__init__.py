@@ -102,7 +102,7 @@ def with_trailers(vehicle: str | VehicleModel, trailers, params: VehicleParams |
 
     ``trailers`` is a count (the trailer of ``params`` repeated) or a sequence of
     :class:`TrailerParams`. A count of 1 returns the one-trailer model itself (the paper's
-    vehicle, with its compiled kernel).
+    vehicle, with its closed-form compiled dynamics).
 
     >>> with_trailers("active", 3).n_q
     6

@@ -54,7 +54,6 @@ class ActiveVehicle(TractorTrailer):
     torque_names: ClassVar[tuple[str, ...]] = ("tau_r", "tau_l", "tau_m")
 
     steered_trailer: ClassVar[bool] = True
-    kernel: ClassVar[int | None] = 0  # trailersim._kernels: active
 
     def trailer_yaw_rate(self, q: ArrayLike, u: ArrayLike) -> _Vec:
         """θ̇ = w2, an input of the active vehicle (eq. 3), shape (...)."""
@@ -150,6 +149,10 @@ class ActiveVehicle(TractorTrailer):
         """
         _vector(q, 4, "q")
         return _vector(tau_d, 3, "tau_d").copy()
+
+    def _compiled_constants(self):
+        """The compiled form of these dynamics (:mod:`trailersim.model.compiled`)."""
+        return 0, np.asarray(self._k, dtype=float)
 
     def rhs(
         self,

@@ -105,11 +105,8 @@ class VehicleModel:
         True when the trailer's heading is driven by an input (a hitch motor); False when the
         trailer is towed passively (its heading then has a natural reference, see
         docs/model.md §10.5).
-    kernel : int or None
-        Id of a compiled kernel of the fast engine with the same dynamics — 0, 1: the paper's
-        active and passive vehicles (:mod:`trailersim._kernels`); 2, 3: the active and passive
-        trains (:mod:`trailersim._train_kernels`) — or None (the generic, readable loop then
-        runs the model).
+    The compiled engine runs a model whose :meth:`compiled_plant` gives its dynamics in compiled
+    form (the built-ins do); any other model runs in the readable loop.
 
     The reference planners plan one configuration ``[x, y, φ, θ]`` and the velocities
     ``[v, w1, w2]``; a model's inputs are the first ``n_u`` of them (:meth:`reference_inputs`).
@@ -130,7 +127,6 @@ class VehicleModel:
     input_names: ClassVar[tuple[str, ...]]
     torque_names: ClassVar[tuple[str, ...]]
     steered_trailer: ClassVar[bool]
-    kernel: ClassVar[int | None] = None
     #: The train of this kind of vehicle (:func:`trailersim.model.with_trailers`), or None.
     train_class: ClassVar[type | None] = None
 
@@ -192,6 +188,40 @@ class VehicleModel:
     def hitch_angles(self, q: ArrayLike) -> _Vec:
         """Every hitch angle φ − θ1, θ1 − θ2, … [rad], shape (..., N)."""
         return np.asarray(self.hitch_angle(q))[..., None]
+
+    # ------------------------------------------------------------------ compiled form
+    #: The methods whose equations a compiled form reproduces: a subclass that overrides any of
+    #: them loses its parent's compiled form (it runs its own equations in the readable loop).
+    DYNAMICS_METHODS: ClassVar[tuple[str, ...]] = (
+        "S", "reduced_matrices", "rhs", "derivatives", "project_disturbance", "M", "C", "_N_full",
+        "G", "N", "_reduced", "_S_Sdot", "_jacobians", "_M_C", "_rates", "posture_error",
+        "from_posture_error", "hitch_angle", "hitch_angles", "trailer_yaw_rate", "reference_inputs")
+
+    def compiled_plant(self):
+        """This model's dynamics as the compiled engine takes them
+        (:class:`~trailersim.model.compiled.CompiledPlant`), or None: the model then runs in the
+        readable loop.
+
+        A class provides a compiled form by defining ``_compiled_constants(self)`` next to the
+        dynamics it reproduces; a subclass that overrides any of :attr:`DYNAMICS_METHODS` or a
+        size does not inherit it.
+        """
+        owner = next((c for c in type(self).__mro__ if "_compiled_constants" in c.__dict__), None)
+        if owner is None:
+            return None
+        for name in self.DYNAMICS_METHODS:
+            if getattr(type(self), name, None) is not getattr(owner, name, None):
+                return None
+        for size in ("n_q", "n_u", "n_tau"):
+            expected = getattr(owner, size, None)
+            if isinstance(expected, int) and getattr(self, size) != expected:
+                return None
+        family, constants = owner.__dict__["_compiled_constants"](self)
+        if constants is None:
+            return None
+        from trailersim.model.compiled import compiled_plant_of
+
+        return compiled_plant_of(self, family, constants)
 
     # ------------------------------------------------------------------ defaults
     def rhs(

@@ -64,7 +64,6 @@ class PassiveVehicle(TractorTrailer):
     torque_names: ClassVar[tuple[str, ...]] = ("tau_r", "tau_l")
 
     steered_trailer: ClassVar[bool] = False
-    kernel: ClassVar[int | None] = 1  # trailersim._kernels: passive
 
     def trailer_yaw_rate(self, q: ArrayLike, u: ArrayLike) -> _Vec:
         """θ̇ = v sin(φ − θ) / d, the trailer's constraint, shape (...)."""
@@ -173,6 +172,10 @@ class PassiveVehicle(TractorTrailer):
         tau_d = _vector(tau_d, 3, "tau_d")
         d = self._k[7]
         return np.array([tau_d[0] + tau_d[2] * math.sin(q[2] - q[3]) / d, tau_d[1]])
+
+    def _compiled_constants(self):
+        """The compiled form of these dynamics (:mod:`trailersim.model.compiled`)."""
+        return 1, np.asarray(self._k, dtype=float)
 
     def rhs(
         self,

@@ -213,8 +213,8 @@ class _Train(VehicleModel):
     @property
     def body_constants(self) -> tuple[_Vec, _Vec, _Vec, _Vec, _Vec]:
         """The constants the dynamics are built from, read-only (for the compiled kernels,
-        :func:`trailersim._train_kernels.pack`): ``(m, cx, cy, I, d)`` — every body's mass (B,)
-        [kg], its offsets along and across the frame of each angle φ, θ1 … θN (B, N + 1) [m], the
+        :func:`trailersim.model._train_kernels.pack`): ``(m, cx, cy, I, d)`` — every body's mass
+        (B,) [kg], its offsets along and across the frame of each angle φ, θ1 … θN (B, N + 1) [m], the
         yaw inertia summed per angle (N + 1,) [kg m²] and the hitch lengths (N,) [m]."""
         return self._m, self._cx, self._cy, self._I, self._d
 
@@ -456,7 +456,15 @@ class TrainVehicle(_Train):
 
     name: ClassVar[str] = "train"
     steered_trailer: ClassVar[bool] = True
-    kernel: ClassVar[int | None] = 2  # trailersim._train_kernels: active train
+
+    def _compiled_constants(self):
+        """The compiled form of these dynamics (:mod:`trailersim.model._train_kernels`)."""
+        from trailersim.model import _train_kernels
+
+        try:
+            return 2, _train_kernels.pack(self)
+        except ValueError:  # bodies off the on-axle hitch chain: the readable loop runs it
+            return 2, None
 
     @property
     def n_u(self) -> int:  # type: ignore[override]
@@ -530,7 +538,15 @@ class PassiveTrainVehicle(_Train):
     input_names: ClassVar[tuple[str, ...]] = ("v", "w1")
     torque_names: ClassVar[tuple[str, ...]] = ("tau_r", "tau_l")
     steered_trailer: ClassVar[bool] = False
-    kernel: ClassVar[int | None] = 3  # trailersim._train_kernels: passive train
+
+    def _compiled_constants(self):
+        """The compiled form of these dynamics (:mod:`trailersim.model._train_kernels`)."""
+        from trailersim.model import _train_kernels
+
+        try:
+            return 3, _train_kernels.pack(self)
+        except ValueError:  # bodies off the on-axle hitch chain: the readable loop runs it
+            return 3, None
 
     def _rates(self, q: _Vec, v: float, w1: float) -> tuple[_Vec, _Vec]:
         """(g, ġ): θ̇_i = v g_i(q), and ġ_i along q̇ = S u, by the recursion over the carts."""

@@ -3,13 +3,16 @@
 :func:`simulate` runs a :class:`Scenario` with a controller (the paper's two-level controller of
 Fig. 4 by default) and returns a :class:`SimulationResult`. Two engines compute the same runs:
 
-- ``"reference"``: the generic, readable loop (:mod:`trailersim.sim.loop`) — any vehicle model,
-  any controller of the protocol (:mod:`trailersim.control.base`);
-- ``"fast"``: compiled kernels (:mod:`trailersim.sim.fast`) for the paper's controller on a
-  built-in vehicle, tested against the reference engine to 1e-9.
+- ``"fast"``: the compiled engine (:mod:`trailersim.sim.compiled`) — any controller, its outer
+  part called in Python at its own rate, the plant and the torque layer compiled in between —
+  for every vehicle with compiled dynamics (``model.compiled_plant()``: the built-ins);
+- ``"reference"``: the readable loop — any vehicle model, any controller of the protocol
+  (:mod:`trailersim.control.base`), every plant step in Python; the oracle the compiled engine
+  is tested against to 1e-9.
 
-``engine="auto"`` (the default) takes the fast one whenever it applies; ``result.engine`` says
-which ran.
+Both are driven by the one loop of :mod:`trailersim.sim.loop`. ``engine="auto"`` (the default)
+takes the compiled one whenever the vehicle has compiled dynamics; ``result.engine`` says which
+ran.
 """
 
 from __future__ import annotations
@@ -43,8 +46,8 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
         ``Cascade(MPCPosture(scenario.mpc), SlidingModeTorque(scenario.smc))``, or the kind
         ``scenario.controller`` names (:mod:`trailersim.control.registry`).
     engine : {"auto", "fast", "reference"}
-        "auto": "fast" when the default controller runs on a built-in vehicle, else
-        "reference". "fast" refuses what it cannot run.
+        "auto": "fast" (compiled) when the vehicle has compiled dynamics, else "reference"
+        (readable). "fast" refuses a vehicle without them.
     fail_mpc_at : set of int, optional
         MPC step indices at which the QP is treated as failed (with the default controller), in
         addition to ``scenario.faults.qp_failures``, to exercise the fallback.
@@ -106,27 +109,19 @@ class _Throttled:
 def _run(scenario, controller, engine, fail_mpc_at, progress):
     from trailersim.control.cascade import Cascade, SlidingModeTorque
     from trailersim.control.registry import controller_from_spec
-    from trailersim.sim import fast, loop
+    from trailersim.sim import loop
 
     if controller is None:  # the scenario's own kind (None again for the paper's)
         controller = controller_from_spec(scenario.controller, scenario)
         if controller is not None and fail_mpc_at:
             raise SettingsError("fail_mpc_at applies to the paper's controller only: the "
                                 f"scenario's controller is {scenario.controller.kind!r}")
-    can_fast = fast.eligible(scenario, controller)
-    if engine == "fast" and not can_fast:
-        why = ("a custom controller" if controller is not None
-               else f"the vehicle {scenario.vehicle_name!r} has no compiled kernel")
-        raise SettingsError(f"engine = 'fast' cannot run {why}: use engine='auto' or "
-                            "'reference'")
-    if can_fast and engine != "reference":
-        return fast.run_fast(scenario, fail_mpc_at or (), progress)
     if controller is None:
         controller = Cascade.paper(scenario.mpc, scenario.smc, fail_at=fail_mpc_at or ())
     elif getattr(controller, "output", None) == "velocity":
         controller = Cascade(controller, SlidingModeTorque(scenario.smc))
     try:
-        return loop.run_loop(scenario, controller, progress)
+        return loop.run(scenario, controller, engine, progress)
     except Exception as exc:
         from trailersim.control.base import ControllerFailure
 

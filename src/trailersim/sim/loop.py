@@ -1,26 +1,24 @@
-"""The generic closed loop (the readable engine): any vehicle model, any controller.
+"""The closed loop: one driver for every controller, on either stepper.
 
-Every plant step ``h`` (1 ms by default):
+:func:`run` resets the controller, asks it how it runs compiled
+(``controller.compiled_for(model)``, :mod:`trailersim.control.compiled`) and drives the plant:
 
-1. the controller sees an :class:`~trailersim.control.base.Observation` — the measured
-   configuration and velocities (the scenario's sensor noise and delay applied), the reference —
-   and, every ``controller.rate``, returns its command (held in between);
-2. the actuator applies the torque within the scenario's limits (rate, then magnitude);
-3. the disturbance is sampled and projected onto the model's coordinates;
-4. the sample is recorded; a hitch angle |φ − θ| beyond ``scenario.jackknife_angle`` ends the
-   run (status ``"jackknifed"``, the sample kept), and with a site a body overlapping an
-   obstacle (status ``"collision"``, checked in blocks, the record cut at the first overlapping
-   sample; :mod:`~trailersim.sim.collision`);
-5. the plant ``M̄ u̇ + C̄ u + τd = N̄ τ``, ``q̇ = S u`` advances one RK4 step
-   (:func:`~trailersim.model.rk4_step`), torque and disturbance held over the step.
+- **compiled** (``result.engine == "fast"``): the controller's outer part is called in Python at
+  its own rate (a posture controller, a policy, a torque law; the paper's MPC as one fused
+  compiled call per sample) and the plant, the actuator, the measurement and the torque layer
+  advance between two calls in one compiled segment
+  (:class:`~trailersim.sim.compiled.CompiledStepper`). A torque controller without a compiled
+  form is called at its rate and its torque held, on the compiled plant;
+- **readable** (``"reference"``): the whole controller in Python at its rate and every plant
+  step in Python (:class:`~trailersim.sim.stepper.ReadableStepper`) — the oracle the tests hold
+  the compiled engine to (to 1e-9).
 
-Steps 1–5 are the calls of a :class:`~trailersim.sim.stepper.PlantStepper`, which the Gymnasium
-environments (:mod:`trailersim.gym`) step the same way.
-
-A velocity-output controller is composed with the scenario's torque layer
-(:class:`~trailersim.control.cascade.Cascade`), so the loop itself only ever applies torques.
-A numerical failure (a NaN state, P beyond ``divergence_bound``) or a failing controller ends the
-run: the result keeps everything recorded up to that instant and says why in ``status``.
+The loop itself (:func:`drive`): at every call of the outer part (every ``K`` plant steps) it
+observes, calls, checks the command and advances the stepper to the next call; the stepper's
+end checks end the run (jackknifed, collision, NaN, diverged). A controller that raises
+:class:`~trailersim.control.base.ControllerFailure` ends the run with its status; any other
+exception, or a non-finite command of the wrong size, with ``"controller_failed"``; Ctrl-C with
+``"interrupted"``. The result keeps everything recorded up to that instant.
 """
 
 from __future__ import annotations
@@ -30,10 +28,13 @@ import time
 import numpy as np
 
 from trailersim.control.base import ControllerFailure, check_controller
+from trailersim.control.compiled import torque_plan
+from trailersim.errors import SettingsError
 from trailersim.sim.result import SimulationResult, Status
-from trailersim.sim.stepper import PlantStepper
+from trailersim.sim.setup import prepare
+from trailersim.sim.stepper import ReadableStepper
 
-__all__ = ["run_loop"]
+__all__ = ["run", "run_loop", "drive"]
 
 
 def _name(controller) -> str:
@@ -41,30 +42,83 @@ def _name(controller) -> str:
     return r if len(r) <= 80 and not r.startswith("<") else type(controller).__name__
 
 
-def run_loop(sc, controller, progress=None) -> SimulationResult:
-    """Run ``sc`` with ``controller`` (torque output; see :func:`trailersim.simulate`)."""
-    st = PlantStepper(sc)
-    rs = st.rs
-    N, t = rs.N, rs.t
-    ntau = st.ntau
+def run(sc, controller, engine: str = "auto", progress=None) -> SimulationResult:
+    """Run ``sc`` with the torque-output ``controller`` (see :func:`trailersim.simulate`) on the
+    compiled engine when the vehicle has compiled dynamics and ``engine`` allows it."""
     controller.reset(sc)
+    rs = prepare(sc)
     Kc = check_controller(controller, rs.h)
     if controller.output != "torque":
         raise ControllerFailure(Status.CONTROLLER_FAILED,
                                 "the loop applies torques: compose a velocity controller with a "
                                 "torque layer (trailersim.control.cascade.Cascade)")
+    name = _name(controller)
+    stepper = plan = None
+    if engine != "reference":
+        from trailersim.sim.compiled import CompiledStepper, compiled_plants
 
+        if compiled_plants(rs) is not None:
+            ask = getattr(controller, "compiled_for", None)
+            plan = ask(rs.model) if callable(ask) else None
+            if plan is None:
+                plan = torque_plan(controller, Kc, name)
+            stepper = CompiledStepper(sc, rs, plan.law, plan.layer, plan.predictor)
+        elif engine == "fast":
+            raise SettingsError(f"engine = 'fast' cannot run the vehicle {sc.vehicle_name!r}: it "
+                                "has no compiled dynamics (use engine='auto' or 'reference')")
+    if stepper is None:
+        stepper = ReadableStepper(sc, rs)
+        outer, K, skip_final, call = controller, Kc, False, None
+        check = _torque_check(rs.plant.n_tau, name)
+    else:
+        outer, K, skip_final = plan.outer, plan.rate_steps, plan.skip_final
+        call = (lambda j: stepper.fused_step(plan.fused)) if plan.fused is not None else None
+        check = (_velocity_check(rs.plant.n_u, type(outer).__name__) if plan.layer is not None
+                 else _torque_check(rs.plant.n_tau, name))
+    status, message, compute_time = drive(stepper, outer, K, check, name, skip_final=skip_final,
+                                          call=call, progress=progress)
+    n = stepper.last + 1
+    try:
+        if plan is None:
+            info = dict(controller.info()) if callable(getattr(controller, "info", None)) else {}
+        else:
+            info = plan.info(stepper.records_of_layer(n))
+        info = {k: _trim(v, n) for k, v in info.items()}
+    except Exception as exc:  # records are a courtesy: never lose the run for them
+        info = {"info_error": np.array([f"{type(exc).__name__}: {exc}"])}
+    return stepper.result(status, message, info, plan.name if plan else name, compute_time)
+
+
+def run_loop(sc, controller, progress=None) -> SimulationResult:
+    """Run ``sc`` with ``controller`` (torque output) in the readable engine."""
+    return run(sc, controller, "reference", progress)
+
+
+def drive(stepper, outer, K: int, check, name: str, *, skip_final: bool = False, call=None,
+          progress=None) -> tuple[str, str | None, float]:
+    """Drive ``stepper`` with ``outer`` called every ``K`` plant steps (the module docstring).
+
+    ``check(cmd, t)`` validates a command (raising :class:`ControllerFailure`); ``call(j)``, if
+    given, replaces observing and calling ``outer`` (a fused compiled step, checked by itself);
+    ``skip_final``: no call at the run's last sample once one was made. Returns the status, its
+    message (None: the stepper's own) and the compute time [s].
+    """
+    rs = stepper.rs
+    N, t = rs.N, rs.t
     status, message = Status.OK, "completed"
     start = time.perf_counter()
+    j0, called, cmd, next_progress = 0, False, None, 0
     try:
-        for j in range(N):
-            tau_d = st.disturbance(j)
-            if progress is not None and j % 100 == 0:
-                progress(t[j])
-            if j % Kc == 0:
-                obs = st.observation(j, tau_d)
+        while j0 < N:
+            final = j0 == N - 1
+            if j0 % K == 0 and not (final and skip_final and called):
                 try:
-                    cmd = np.asarray(controller.step(obs), dtype=float)
+                    if call is not None:
+                        call(j0)
+                    else:
+                        obs = stepper.observation(j0)
+                        cmd = np.asarray(outer.step(obs), dtype=float)
+                        check(cmd, obs.t)
                 except ControllerFailure as exc:
                     status, message = exc.status, exc.message
                     break
@@ -72,34 +126,44 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
                     raise
                 except Exception as exc:  # a user's controller: a status, not a crash
                     status = Status.CONTROLLER_FAILED
-                    message = (f"the controller {_name(controller)} raised at t = {t[j]:.3f} s: "
+                    message = (f"the controller {name} raised at t = {t[j0]:.3f} s: "
                                f"{type(exc).__name__}: {exc}")
                     break
-                if cmd.shape != (ntau,) or not np.all(np.isfinite(cmd)):
-                    status = Status.CONTROLLER_FAILED
-                    message = (f"the controller {_name(controller)} returned {cmd!r} at "
-                               f"t = {t[j]:.3f} s: expected {ntau} finite torques")
-                    break
-                st.actuate(cmd)
-            end = st.advance(j, tau_d)
+                called = True
+            if progress is not None and j0 >= next_progress:
+                progress(t[j0])
+                next_progress = j0 + 100
+            j1 = N if final else min(j0 + K, N - 1)
+            end = stepper.advance(j0, j1, cmd)
             if end is not None:
                 if end != Status.OK:
                     status, message = end, None
                 break
+            j0 = j1
     except KeyboardInterrupt:
         status, message = Status.INTERRUPTED, None
     compute_time = time.perf_counter() - start
     if progress is not None:
-        progress(t[max(st.last, 0)], final=True)
+        progress(t[max(stepper.last, 0)], final=True)
+    return status, message, compute_time
 
-    n = st.last + 1
-    info = {}
-    if callable(getattr(controller, "info", None)):
-        try:
-            info = {k: _trim(v, n) for k, v in dict(controller.info()).items()}
-        except Exception as exc:  # records are a courtesy: never lose the run for them
-            info = {"info_error": np.array([f"{type(exc).__name__}: {exc}"])}
-    return st.result(status, message, info, "reference", _name(controller), compute_time)
+
+def _torque_check(ntau: int, name: str):
+    def check(cmd, t):
+        if cmd.shape != (ntau,) or not np.all(np.isfinite(cmd)):
+            raise ControllerFailure(Status.CONTROLLER_FAILED,
+                                    f"the controller {name} returned {cmd!r} at t = {t:.3f} s: "
+                                    f"expected {ntau} finite torques")
+    return check
+
+
+def _velocity_check(m: int, name: str):
+    def check(cmd, t):
+        if cmd.shape != (m,) or not np.all(np.isfinite(cmd)):
+            raise ControllerFailure(Status.CONTROLLER_FAILED,
+                                    f"{name}.step returned {cmd!r} at t = {t:.3f} s: expected {m} "
+                                    "finite desired velocities")
+    return check
 
 
 def _trim(a, n: int):

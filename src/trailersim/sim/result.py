@@ -149,7 +149,7 @@ class SimulationResult:
         exactly (the passive trailer's natural reference, docs/model.md §10.5), starting at
         θr(0); computed on first use."""
         if self._natural is None:
-            from trailersim._kernels import natural_trailer
+            from trailersim.model.compiled import natural_trailer
 
             self._natural = natural_trailer(
                 np.ascontiguousarray(self.t), np.ascontiguousarray(self.q_ref[:, 2]),

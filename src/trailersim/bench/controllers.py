@@ -1,0 +1,103 @@
+"""Controllers on one engine: every kind's 80-s lotus beside the paper's cascade, in one run.
+
+What the one compiled engine promises, measured as ratios in the same process (these machines
+differ 2–4× in absolute speed, the ratios much less):
+
+- ``dob_ratio``: the ``dob`` kind (observer torque layer, limit-aware MPC, predictor) ÷ the
+  paper's cascade, loop compute time;
+- ``user_law_ratio``: a user's 10 Hz velocity law (Kanayama et al. 1990) over the paper's SMC ÷
+  the paper's cascade, the law's own time (measured around its ``step``) taken out;
+- ``nmpc_solver_share``: the share of an ``nmpc`` run's loop time spent in its NLP solves;
+- ``dob_reference_ratio``: the same ``dob`` run in the readable loop ÷ on the compiled engine
+  (what the compiled torque layer buys).
+
+Each run is repeated ``repeats`` times, the kinds interleaved (the same load for all), and the
+medians are reported.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+__all__ = ["controller_runs", "TimedLaw"]
+
+
+class TimedLaw:
+    """A user's velocity law (Kanayama et al., ICRA 1990, as examples/custom_controller.py) at
+    10 Hz, timing its own ``step`` (``own_time`` [s], summed since ``reset``)."""
+
+    output = "velocity"
+    rate = 0.1
+
+    def __init__(self, kx=1.0, ky=25.0, kphi=10.0, ktheta=2.0):
+        self.kx, self.ky, self.kphi, self.ktheta = kx, ky, kphi, ktheta
+
+    def reset(self, scenario):
+        self.n_u = scenario.model.n_u
+        self.own_time = 0.0
+
+    def step(self, obs):
+        t0 = time.perf_counter()
+        q, qr, ur = obs.q, obs.ref.q, obs.ref.u
+        c, s = math.cos(q[2]), math.sin(q[2])
+        dx, dy = qr[0] - q[0], qr[1] - q[1]
+        xe, ye = c * dx + s * dy, -s * dx + c * dy
+        ephi = math.remainder(float(qr[2] - q[2]), 2.0 * math.pi)
+        vr, w1r = ur[0], ur[1]
+        cmd = [vr * math.cos(ephi) + self.kx * xe,
+               w1r + vr * (self.ky * ye + self.kphi * math.sin(ephi))]
+        if self.n_u == 3:
+            cmd.append(ur[2] + self.ktheta * math.remainder(float(qr[3] - q[3]), 2.0 * math.pi))
+        out = np.array(cmd)
+        self.own_time += time.perf_counter() - t0
+        return out
+
+
+def controller_runs(repeats: int = 3, nmpc: bool = True) -> dict:
+    """The 80-s lotus (the paper's active run) under each controller (module docstring)."""
+    from trailersim.control.registry import ControllerSpec
+    from trailersim.sim import Scenario, simulate
+
+    base = Scenario.paper()
+    runs = {"paper": lambda: simulate(base),
+            "dob": lambda: simulate(base.replace(controller=ControllerSpec("dob")))}
+    law = TimedLaw()
+    runs["user_law"] = lambda: simulate(base, law)
+    if nmpc:
+        try:
+            import casadi  # noqa: F401
+        except ImportError:
+            nmpc = False
+        else:
+            runs["nmpc"] = lambda: simulate(base.replace(controller=ControllerSpec("nmpc")))
+    for fn in runs.values():  # compile, build the NLP once: untimed
+        fn()
+    loop = {k: [] for k in runs}
+    own, solver = [], []
+    for _ in range(repeats):
+        for k, fn in runs.items():
+            res = fn()
+            if not res.ok:
+                raise RuntimeError(f"controller bench: {k} ended {res.status}: {res.message}")
+            loop[k].append(res.compute_time)
+            if k == "user_law":
+                own.append(law.own_time)
+            if k == "nmpc":
+                solver.append(float(np.nansum(res.info["qp_solve_time"])) / res.compute_time)
+    med = {k: float(np.median(v)) for k, v in loop.items()}
+    out = {"loop_ms": {k: v * 1e3 for k, v in med.items()}, "engine": res.engine,
+           "repeats": repeats,
+           "dob_ratio": med["dob"] / med["paper"],
+           "user_law_own_ms": float(np.median(own)) * 1e3,
+           "user_law_ratio": (med["user_law"] - float(np.median(own))) / med["paper"]}
+    if nmpc:
+        out["nmpc_solver_share"] = float(np.median(solver))
+    t0 = time.perf_counter()
+    ref = simulate(base.replace(controller=ControllerSpec("dob")), engine="reference")
+    out["dob_reference_ms"] = ref.compute_time * 1e3
+    out["dob_reference_ratio"] = ref.compute_time / med["dob"]
+    out["dob_reference_wall_s"] = time.perf_counter() - t0
+    return out

@@ -1,0 +1,168 @@
+"""The compiled stepper: :meth:`~trailersim.sim.stepper.Stepper.advance` as one compiled call
+per segment (:func:`~trailersim.sim.compiled.kernels.run_segment`), the end checks shared with
+the readable stepper."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from trailersim.control import compiled as cc
+from trailersim.control.aware import Measurement, PredictedObservation
+from trailersim.control.cascade import COS_MIN
+from trailersim.errors import SettingsError
+from trailersim.model.compiled import workspace
+from trailersim.sim.compiled import kernels as kn
+from trailersim.sim.result import Status
+from trailersim.sim.setup import RunSetup
+from trailersim.sim.stepper import Stepper
+
+__all__ = ["CompiledStepper", "compiled_plants"]
+
+_LAWS = {cc.EQ29: kn.LAW_EQ29, cc.OFFSET: kn.LAW_OFFSET, cc.HELD: kn.LAW_HELD}
+_LAYERS = {cc.SMC: kn.LAYER_SMC, cc.DOB: kn.LAYER_DOB}
+_CODES = {kn.NAN: Status.NAN, kn.DIVERGED: Status.DIVERGED}
+
+
+def compiled_plants(rs: RunSetup):
+    """The compiled forms of the run's plant and of the controller's model, or None when either
+    has none (the readable stepper then runs it)."""
+    pp = rs.plant.compiled_plant()
+    pm = rs.model.compiled_plant() if pp is not None else None
+    if pp is None or pm is None:
+        return None
+    return pp, pm
+
+
+class CompiledStepper(Stepper):
+    """The plant, the actuator, the measurement and the torque layer of ``law``/``layer`` in one
+    compiled call per :meth:`advance`.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    rs : RunSetup, optional
+        Its prepared run.
+    law, layer : DesiredLaw, TorqueLayer, optional
+        The compiled desired law and torque layer (:mod:`trailersim.control.compiled`): the
+        command of :meth:`advance` is then what the law holds (its ``held()``, or the velocity
+        command); without them the command is a torque, applied at ``j0`` and held.
+    predictor : int
+        Plant steps of measurement delay that the layer's observation is predicted over.
+    """
+
+    engine = "fast"
+
+    def __init__(self, sc, rs: RunSetup | None = None, law=None, layer=None,
+                 predictor: int = 0) -> None:
+        super().__init__(sc, rs)
+        rs = self.rs
+        plants = compiled_plants(rs)
+        if plants is None:
+            raise SettingsError(f"the vehicle {sc.vehicle_name!r} has no compiled dynamics: use "
+                                "engine='reference'")
+        pp, pm = plants
+        m, nq, nt, N = pp.n_u, pp.n_q, pp.n_tau, rs.N
+        if (pm.n_q, pm.n_u, pm.n_tau) != (nq, m, nt):
+            raise SettingsError("the controller's model and the plant differ in size: use "
+                                "engine='reference'")
+        self.law, self.layer, self.D = law, layer, int(predictor)
+        fl = sc.faults
+        inf = np.full(m, np.inf)
+        if layer is not None:
+            gains = tuple(np.ascontiguousarray(g[:m], dtype=float) for g in layer.gains)
+            ucdot = cc.UCDOT_CODES[layer.ucdot]
+            lay = _LAYERS[layer.kind]
+            own_lim = inf if layer.own_limit is None else np.asarray(layer.own_limit, float)[:m]
+            own_rate = inf if layer.own_rate is None else np.asarray(layer.own_rate, float)[:m]
+            lawc = _LAWS[law.kind]
+            umin = -inf if law.umin is None else np.asarray(law.umin, float)
+            umax = inf if law.umax is None else np.asarray(law.umax, float)
+        else:
+            gains, ucdot, lay = (np.zeros(m),) * 3, 2, kn.LAYER_NONE
+            own_lim = own_rate = inf
+            lawc, umin, umax = kn.LAW_HELD, -inf, inf
+        self.held = np.zeros(max(m, nt))
+        D = self.D
+        self.dob = np.zeros(m + nq + m + 1)
+        self.psum = np.zeros(nq + m)
+        ring = np.zeros((max(D, 1), nq + m))
+        applied = np.zeros((D + 1, nt))
+        self.UC, self.UB, self.SURF, self.EST = (np.empty((N, m)) for _ in range(4))
+        self.SAT = np.zeros(N)
+        Q, U, QE, TAU = self.records
+        cs_ref = _cos_sin(rs.q_ref)
+        self._head = (pp.family, pp.k, pp.Nbar, pm.family, pm.k, pm.Nbar, pm.Nbar_inv,
+                      workspace(pp))
+        self._tail = (
+            N - 1, rs.h, self.x, self.held,
+            lawc, COS_MIN, umin, umax,
+            lay, *gains, ucdot, bool(layer.known) if layer else False,
+            bool(layer.antiwindup) if layer else False, float(layer.alpha) if layer else 0.0,
+            own_lim, own_rate,
+            np.zeros(m), np.zeros(nt), np.zeros(nt), self.dob, applied, D, ring, self.psum,
+            fl.torque_limit is not None, rs.tau_lim, fl.torque_rate_limit is not None,
+            rs.rate_lim, rs.delay, rs.NQ, rs.NU, rs.q_ref, cs_ref, rs.u_ref, rs.udot_ref,
+            rs.tau_d_all, Q, U, QE, TAU, self.UC, self.UB, self.SURF, self.EST, self.SAT,
+            sc.divergence_bound)
+
+    def observation(self, j: int):
+        """What the controller sees at sample ``j``; with a predictor, the state predicted over
+        the delay (a :class:`~trailersim.control.aware.PredictedObservation`)."""
+        obs = super().observation(j)
+        if self.D == 0:
+            return obs
+        nq = self.nq
+        xp = np.concatenate([obs.q, obs.u]) + self.psum
+        return PredictedObservation(
+            t=obs.t, k=obs.k, q=xp[:nq], u=xp[nq:], ref=obs.ref, reference=obs.reference,
+            model=obs.model, disturbance=obs.disturbance, dt=obs.dt,
+            measured=Measurement(obs.q, obs.u, self.D))
+
+    def advance(self, j0: int, j1: int, command) -> str | None:
+        law = self.law
+        if law is not None and law.held is not None:
+            self.held[: self.rs.plant.n_u] = law.held()
+        else:
+            c = np.asarray(command, dtype=float)
+            self.held[: c.size] = c
+        code, last, hitch = kn.run_segment(*self._head, j0, j1, *self._tail)
+        self.tau = self.records[3][last].copy()
+        return self.ends(j0, last, _CODES.get(code), hitch)
+
+    def records_of_layer(self, n: int) -> dict:
+        """The per-step records of the compiled torque layer, trimmed to ``n`` samples."""
+        return {"uc": self.UC[:n], "ubar": self.UB[:n], "surface": self.SURF[:n],
+                "tau_d_hat": self.EST[:n], "saturated": self.SAT[:n] > 0.5}
+
+    def fused_step(self, posture) -> None:
+        """One step of the fused MPC ``posture`` at the next sample: the measurement, eq. 17
+        and the QP build in one compiled call, then DAQP (:meth:`MPCPosture.step_prepared`)."""
+        rs, j = self.rs, self.last + 1
+        ws = posture.mpc.workspace()
+        s = posture.settings
+        Q, U = self.records[0], self.records[1]
+        t0 = time.perf_counter()
+        kn.mpc_prepare(j, self.x, Q, U, rs.NQ, rs.NU, rs.delay, rs.q_ref, rs.u_ref,
+                       posture.ubar, s.Np, s.Nc, s.T, ws["Qd"], ws["Rd"], s.rho, ws["umin"],
+                       ws["umax"], ws["H"], ws["f"], ws["bl"], ws["bu"], ws["G"], ws["E"])
+        posture.step_prepared(float(rs.t[j]), t0)
+
+
+_CS_CACHE: dict = {}
+
+
+def _cos_sin(q_ref: np.ndarray) -> np.ndarray:
+    """``[cos φr, sin φr]`` of the reference, kept while the reference is the same array (the
+    setup caches it across runs)."""
+    key = id(q_ref)
+    hit = _CS_CACHE.get(key)
+    if hit is not None and hit[0] is q_ref:
+        return hit[1]
+    cs = np.column_stack([np.cos(q_ref[:, 2]), np.sin(q_ref[:, 2])])
+    if len(_CS_CACHE) > 8:
+        _CS_CACHE.clear()
+    _CS_CACHE[key] = (q_ref, cs)
+    return cs
