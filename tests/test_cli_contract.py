@@ -12,15 +12,15 @@ from click.testing import CliRunner
 
 import trailersim.batch as study_mod
 import trailersim.bench.suite as bench_suite
-import trailersim.paper as paper_mod
-import trailersim.robustness as robustness_mod
+import trailersim.experiments.paper as paper_mod
+import trailersim.experiments.robustness as robustness_mod
 import trailersim.sim as simulation_mod
-from trailersim import disturbance as dist
+from trailersim.sim import disturbance as dist
 from trailersim.cli import main
 from trailersim.control.mpc import MPCController
 from trailersim.errors import SettingsError
-from trailersim.faults import MAX_LISTED_QP_FAILURES, Faults
-from trailersim.report import MANIFEST
+from trailersim.sim.faults import MAX_LISTED_QP_FAILURES, Faults
+from trailersim.output.write import MANIFEST
 from trailersim.sim import Scenario, simulate
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -13,8 +13,8 @@ if os.environ.get("CI", "").strip().lower() not in ("true", "1", "yes"):  # in t
     pytest.importorskip("commonroad")
 
 from trailersim.cli import main  # noqa: E402
-from trailersim.commonroad_export import read_commonroad, sample_run  # noqa: E402
-from trailersim.run_folder import read_folder  # noqa: E402
+from trailersim.bridges.commonroad import read_commonroad, sample_run  # noqa: E402
+from trailersim.output.read import read_folder  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 import trailersim as ts
 from trailersim.cli import main
-from trailersim.comparison import COLUMNS, parse_kinds
+from trailersim.experiments.comparison import COLUMNS, parse_kinds
 from trailersim.control.cascade import Cascade
 from trailersim.control.dob import DOBSettings
 from trailersim.control.registry import (
@@ -161,7 +161,7 @@ def test_compare_writes_the_csv_columns_and_the_figure(tmp_path):
 
 
 def test_compare_file_settings_go_to_their_kind_only(tmp_path):
-    from trailersim.comparison import compare_controllers
+    from trailersim.experiments.comparison import compare_controllers
 
     sc = _load(tmp_path, '[controller]\nkind = "dob"\nbandwidth = 5\n').replace(duration=0.3)
     pairs = compare_controllers(sc, ["dob", "paper"])
@@ -190,7 +190,7 @@ def test_compare_bad_file_one_line_per_problem(tmp_path):
 
 
 def test_robustness_grid_takes_the_controller_as_a_column():
-    from trailersim.robustness import default_cases, format_table, run_case
+    from trailersim.experiments.robustness import default_cases, format_table, run_case
 
     one = default_cases(duration=0.5)
     two = default_cases(duration=0.5, controllers=("paper", "dob"))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import trailersim as ts
-from trailersim.clearance import site_clearance
+from trailersim.analysis.clearance import site_clearance
 from trailersim.control.cascade import Cascade, SlidingModeTorque
 from trailersim.control.corridor import CorridorMPC, CorridorQP, CorridorSettings
 from trailersim.errors import SettingsError

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trailersim.disturbance import (
+from trailersim.sim.disturbance import (
     Constant,
     NoDisturbance,
     PaperDisturbance,

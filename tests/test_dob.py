@@ -18,11 +18,11 @@ from trailersim.control.aware import (
 from trailersim.control.cascade import Cascade, MPCPosture
 from trailersim.control.dob import DisturbanceObserver, DOBSettings, DOBTorque
 from trailersim.control.registry import ControllerSpec
-from trailersim.disturbance import Constant, PaperDisturbance, Scaled
+from trailersim.sim.disturbance import Constant, PaperDisturbance, Scaled
 from trailersim.errors import SettingsError
-from trailersim.faults import Faults
+from trailersim.sim.faults import Faults
 from trailersim.model import ActiveVehicle, PassiveVehicle, rk4_step
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 P = VehicleParams.paper()
 
@@ -166,7 +166,7 @@ def test_predictor_refuses_a_bad_delay_and_a_velocity_controller():
 
 def test_dob_beats_the_paper_on_its_experiment_at_no_higher_peak_torque():
     """eq. 47 unknown: the paper's ef ≈ 70, er ≈ 66; the observer's ≤ 30 (80 s, ~10 s)."""
-    from trailersim.comparison import comparison_row
+    from trailersim.experiments.comparison import comparison_row
 
     sc = ts.Scenario.paper()
     paper = comparison_row("paper", ts.simulate(sc))

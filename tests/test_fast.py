@@ -10,8 +10,8 @@ import pytest
 from _helpers import check_compiled_qp_build
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
-from trailersim.disturbance import PaperDisturbance, Sinusoid
-from trailersim.faults import Faults
+from trailersim.sim.disturbance import PaperDisturbance, Sinusoid
+from trailersim.sim.faults import Faults
 from trailersim.paths import Circle, Lotus, StraightLine
 from trailersim.sim import Scenario, simulate
 

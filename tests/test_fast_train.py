@@ -10,8 +10,8 @@ import pytest
 from _helpers import check_compiled_qp_build
 from trailersim import _kernels, _train_kernels
 from trailersim.control.mpc import MPCSettings
-from trailersim.disturbance import PaperDisturbance
-from trailersim.faults import Faults
+from trailersim.sim.disturbance import PaperDisturbance
+from trailersim.sim.faults import Faults
 from trailersim.model import PassiveTrainVehicle, TrailerParams, TrainVehicle
 from trailersim.paths import StraightLine
 from trailersim.sim import Scenario, simulate

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from trailersim.cli_study import run
+from trailersim.cli.study import run
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
-from trailersim.disturbance import (
+from trailersim.sim.disturbance import (
     Constant,
     NoDisturbance,
     PaperDisturbance,
@@ -35,8 +35,8 @@ from trailersim.files import (
     scenario_id,
     scenario_to_dict,
 )
-from trailersim.metrics import path_offsets
-from trailersim.params import VehicleParams
+from trailersim.analysis.metrics import path_offsets
+from trailersim.model.params import VehicleParams
 from trailersim.paths import Circle, FigureEight, LaneChange, StraightLine, Waypoints
 from trailersim.sim import Scenario, simulate
 

@@ -27,8 +27,8 @@ from hypothesis import strategies as st
 import trailersim
 import trailersim.batch as study_mod
 import trailersim.bench.suite as bench_suite
-import trailersim.paper as paper_mod
-import trailersim.robustness as robustness_mod
+import trailersim.experiments.paper as paper_mod
+import trailersim.experiments.robustness as robustness_mod
 import trailersim.sim as simulation_mod
 from _helpers import leaf_paths
 from trailersim.cli import main

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from trailersim.paper import run_paper
+from trailersim.experiments.paper import run_paper
 
 HERE = Path(__file__).parent / "golden"
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import trailersim as ts
-from trailersim.metrics import paper_indices
+from trailersim.analysis.metrics import paper_indices
 
 if os.environ.get("CI", "").strip().lower() in ("true", "1", "yes"):  # the test extra has it
     import gymnasium as gym

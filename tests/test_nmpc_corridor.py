@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import trailersim as ts
-from trailersim.clearance import site_clearance
+from trailersim.analysis.clearance import site_clearance
 from trailersim.control.cascade import Cascade, SlidingModeTorque
 from trailersim.errors import SettingsError
 from trailersim.files import load_scenario

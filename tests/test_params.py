@@ -1,4 +1,4 @@
-"""Tests of trailersim.params: the paper's Table 3, derived quantities, validation, round trips."""
+"""Tests of trailersim.model.params: the paper's Table 3, derived quantities, validation, round trips."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from trailersim.errors import ParameterError
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 # Table 3 of Liu, Yue, Guo, Zhang (2020), transcribed independently of params.py.
 TABLE_3 = {

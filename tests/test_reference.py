@@ -274,8 +274,7 @@ def test_duration_defaults_and_override():
 
 
 def test_vehicle_params_paper():
-    from trailersim import params
-
+    from trailersim.model import params
     vp = params.VehicleParams.paper()
     ref = ReferenceTrajectory(Lotus(), vp, planner="exact")
     assert ref.d == 0.4

@@ -14,7 +14,7 @@ import pytest
 import trailersim as ts
 from trailersim.control.mpc import error_model
 from trailersim.control.reversing import trailer_lq_gain
-from trailersim.disturbance import NoDisturbance
+from trailersim.sim.disturbance import NoDisturbance
 from trailersim.errors import PathError, SettingsError
 from trailersim.files.scenario import scenario_from_dict, scenario_to_dict
 from trailersim.paths import (
@@ -123,7 +123,7 @@ def test_reverse_reference_derivatives_match_finite_differences(planner, path):
     np.testing.assert_allclose(np.hypot(*(P - K).T), 0.4, atol=1e-12)
     assert np.all(np.einsum("ij,ij->i", K - P, D1) > 0)  # the trailer leads along the motion
     if planner == "exact":  # K_r on the path (its distance to the dense polyline of P)
-        from trailersim.metrics import path_offsets
+        from trailersim.analysis.metrics import path_offsets
 
         dense = path.position(np.linspace(0.0, path.duration + 10.0, 100_001))
         assert np.abs(path_offsets(dense, K)).max() < 1e-6
@@ -270,7 +270,7 @@ def test_the_exact_planner_through_a_route_cusp():
     the run it is searched in, the chord is d, and the rates match the angles (v_r's excepted
     in the cusp's window: there v_r and v_dot_r are interpolated apart, 2 % of v_dot_r's top,
     either planner); the active vehicle follows it."""
-    from trailersim.metrics import path_offsets
+    from trailersim.analysis.metrics import path_offsets
 
     route = ts.paths.Route([[0, 0], [4, 0], [2, 0], [2, -2]], speed=0.2, min_radius=0.6,
                            transition_length=0.3, directions=["forward", "reverse", "reverse"],

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from trailersim import io as tio
+from trailersim import _atomic as tio
 from trailersim.cli import main
 from trailersim.control.mpc import MPCController
-from trailersim.faults import Faults
-from trailersim.robustness import CONVERGED_K_M, CONVERGED_P_M, Case, default_cases, run_case
+from trailersim.sim.faults import Faults
+from trailersim.experiments.robustness import CONVERGED_K_M, CONVERGED_P_M, Case, default_cases, run_case
 from trailersim.sim import Scenario, simulate
 
 
@@ -138,7 +138,7 @@ def test_interrupted_simulation_keeps_the_completed_part(monkeypatch):
 
 
 def test_interrupted_paper_command_writes_nothing(tmp_path, monkeypatch):
-    import trailersim.paper as paper
+    import trailersim.experiments.paper as paper
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt

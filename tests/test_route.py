@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from trailersim import Scenario
-from trailersim.disturbance import NoDisturbance
+from trailersim.sim.disturbance import NoDisturbance
 from trailersim.errors import PathError, ScenarioFileError
 from trailersim.files import dump_scenario, load_scenario, scenario_from_dict
 from trailersim.paths import Route, Waypoints

@@ -9,10 +9,10 @@ import pytest
 
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
-from trailersim.disturbance import NoDisturbance, PaperDisturbance
+from trailersim.sim.disturbance import NoDisturbance, PaperDisturbance
 from trailersim.errors import SettingsError
 from trailersim.model import wrap_angle
-from trailersim.paper import run_paper
+from trailersim.experiments.paper import run_paper
 from trailersim.paths import Circle
 from trailersim.sim import Scenario, simulate
 

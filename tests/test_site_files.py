@@ -14,7 +14,7 @@ import trailersim as ts
 from trailersim.errors import ParameterError, ScenarioFileError, SettingsError
 from trailersim.files import dump_scenario, load_scenario, scenario_id
 from trailersim.geometry import VehicleGeometry
-from trailersim.site import MAX_OBSTACLES, Obstacle, Site
+from trailersim.geometry.site import MAX_OBSTACLES, Obstacle, Site
 
 SQUARE = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
 

@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 from trailersim.control.smc import SMCController, SMCSettings
 from trailersim.errors import SettingsError
 from trailersim.model import ActiveVehicle, PassiveVehicle, rk4_step
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 P = VehicleParams.paper()
 

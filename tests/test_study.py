@@ -30,10 +30,10 @@ from trailersim.batch import (
     study_from_dict,
     summarize,
 )
-from trailersim.cli_study import sweep
+from trailersim.cli.study import sweep
 from trailersim.files import ScenarioFileError, scenario_from_dict
 from trailersim.plotting import plot_study
-from trailersim.report import OutputExistsError
+from trailersim.output.write import OutputExistsError
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -359,7 +359,7 @@ def test_a_grid_of_repeated_integers_is_warned():
 def test_every_metric_of_a_run_is_a_known_name():
     from trailersim.batch.engines import _flatten
     from trailersim.sim import Scenario, simulate
-    from trailersim.site import Site
+    from trailersim.geometry.site import Site
 
     names = set()
     # with a site (the site.* keys) and one trailer wheel pair (its wheels' swept.* keys)

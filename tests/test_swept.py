@@ -1,4 +1,4 @@
-"""Swept-path analysis (trailersim.swept) and site clearance (trailersim.clearance): the
+"""Swept-path analysis (trailersim.analysis.swept) and site clearance (trailersim.analysis.clearance): the
 envelope against closed forms and against brute force, the lotus comparison, the bay example."""
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ import shapely
 
 import trailersim as ts
 from trailersim.batch.study import METRIC_NAMES
-from trailersim.clearance import site_clearance
-from trailersim.disturbance import NoDisturbance
+from trailersim.analysis.clearance import site_clearance
+from trailersim.sim.disturbance import NoDisturbance
 from trailersim.files import load_scenario
 from trailersim.geometry import vehicle_outlines
 from trailersim.paths import Circle
-from trailersim.site import Site
+from trailersim.geometry.site import Site
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -109,7 +109,7 @@ def test_envelope_is_within_its_stated_bounds_of_the_brute_force_union(paper_run
 
 
 def test_sample_indices_refine_where_the_motion_leaves_the_chord(paper_runs):
-    from trailersim.swept import sample_indices
+    from trailersim.analysis.swept import sample_indices
 
     res = paper_runs["active"]
     g, d = res.scenario.vehicle_geometry, res.scenario.params.d

@@ -30,7 +30,7 @@ from trailersim.model import (
     rk4_step,
     vehicle_model,
 )
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 # Every field distinct and nonzero (a = 0 would hide a mix-up of d and d − a), per cart too.
 GENERIC = VehicleParams(a=0.11, b=0.07, d=0.45, l=0.04, r=0.055, m1=1.7, m2=0.9, m3=0.06,

@@ -1,5 +1,5 @@
 """Every cart of a train in the views: outlines (trailersim.geometry.VehicleLayout), the swept
-envelope, band widths and site clearance (trailersim.swept, trailersim.clearance), the figures,
+envelope, band widths and site clearance (trailersim.analysis.swept, trailersim.analysis.clearance), the figures,
 the animation and the report — and one trailer's outputs as before."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from trailersim.errors import ParameterError
 from trailersim.geometry import OUTLINE_NAMES, VehicleGeometry, VehicleLayout, vehicle_outlines
 from trailersim.model.train import TrailerParams
 from trailersim.paths import Circle
-from trailersim.site import Obstacle, Site
+from trailersim.geometry.site import Obstacle, Site
 
 PAPER = ts.VehicleParams.paper()
 GEOMETRY = VehicleGeometry.for_params(PAPER)  # tractor 0.13 ahead, 0.07 behind P, 0.12 wide

@@ -12,7 +12,7 @@ import pytest
 
 import trailersim as ts
 from trailersim._validate import per_entry
-from trailersim.disturbance import NoDisturbance
+from trailersim.sim.disturbance import NoDisturbance
 from trailersim.errors import PathError, SettingsError
 from trailersim.model import TrailerParams, TrainVehicle, with_trailers
 from trailersim.paths import Circle, Lotus

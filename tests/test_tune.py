@@ -1,4 +1,4 @@
-"""Gain tuning (trailersim.tuning, ``trailersim tune``): the search space, resuming, best.toml,
+"""Gain tuning (trailersim.batch.tuning, ``trailersim tune``): the search space, resuming, best.toml,
 bad input, determinism. Short: a few trials of a few simulated seconds (the 200-trial result on
 the full paper experiment is measured in docs/tuning.md)."""
 
@@ -12,13 +12,13 @@ import pytest
 from click.testing import CliRunner
 
 import trailersim as ts
-from trailersim import tuning
+from trailersim.batch import tuning
 from trailersim.cli import main
-from trailersim.cli_tune import load_target
+from trailersim.cli.tune import load_target
 from trailersim.errors import SettingsError
 from trailersim.files import load_scenario
-from trailersim.metrics import paper_indices
-from trailersim.tuning import (
+from trailersim.analysis.metrics import paper_indices
+from trailersim.batch.tuning import (
     SEARCH_SPACES,
     Evaluation,
     TuningTarget,

@@ -18,7 +18,7 @@ import sympy as sp
 
 from trailersim.errors import ParameterError
 from trailersim.model import DEFAULT_PLANT_STEP, ActiveVehicle, PassiveVehicle, rk4_step
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 N_STATES = 50
 

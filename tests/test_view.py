@@ -175,7 +175,7 @@ def test_swept_path_and_site_results_get_their_section_when_present(view_folders
     metrics.json; the report shows every one of them, per vehicle for the paper."""
     import shutil
 
-    from trailersim.html_report import build_report
+    from trailersim.output.html_report import build_report
 
     for kind in ("run", "paper"):
         out = tmp_path / kind
@@ -202,7 +202,7 @@ def test_swept_path_and_site_results_get_their_section_when_present(view_folders
 def test_a_folder_with_only_a_gif_shows_the_gif(view_folders, tmp_path):
     import shutil
 
-    from trailersim.html_report import build_report
+    from trailersim.output.html_report import build_report
 
     out = tmp_path / "run"
     shutil.copytree(view_folders["run"], out)

@@ -12,7 +12,7 @@ Control (2020), doi:10.1016/j.ejcon.2019.12.003.
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from trailersim._version import __version__
 
 from trailersim import paths
 from trailersim.control.base import Controller, ControllerFailure, Observation
@@ -30,13 +30,13 @@ from trailersim.errors import (
     TrailersimError,
     TrailersimWarning,
 )
-from trailersim.faults import Faults
+from trailersim.sim.faults import Faults
 from trailersim.geometry import VehicleGeometry, vehicle_outlines
 from trailersim.model import ActiveVehicle, PassiveVehicle, VehicleModel, register_vehicle, rk4_step
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 from trailersim.reference import ReferenceState, ReferenceTrajectory
 from trailersim.sim import Scenario, SimulationResult, Status, simulate
-from trailersim.site import Obstacle, Site
+from trailersim.geometry.site import Obstacle, Site
 
 
 def __getattr__(name: str):
@@ -46,7 +46,7 @@ def __getattr__(name: str):
 
         return load_scenario
     if name == "swept_path":  # shapely loads on first use
-        from trailersim.swept import swept_path
+        from trailersim.analysis.swept import swept_path
 
         return swept_path
     if name in ("load_study", "run_study"):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from trailersim.paper import run_paper
+from trailersim.experiments.paper import run_paper
 
 TIMING_KEYS = ("median_solve_us", "p99_solve_us")
 GOLDEN = Path(__file__).with_name("paper_metrics_seed0.json")

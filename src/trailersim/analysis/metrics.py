@@ -195,9 +195,9 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         Length [s] of the final window over which ``final_window_rms`` is taken.
     swept : bool
         Add the swept-path analysis of the whole run (``swept``,
-        :func:`trailersim.swept.swept_path`, with the band widths after the transient too;
+        :func:`trailersim.analysis.swept.swept_path`, with the band widths after the transient too;
         about 0.3 s for the paper's run) and, when the scenario has a site, its clearance
-        (``site``, :mod:`trailersim.clearance`).
+        (``site``, :mod:`trailersim.analysis.clearance`).
 
     Returns
     -------
@@ -209,9 +209,9 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         ``peak_torque_Nm`` (one number per input); ``qp``: ``{solves, failures, fallbacks,
         median_solve_us, p99_solve_us, max_iterations, max_slack}``; for the passive vehicle
         ``natural``: the trailer errors against its natural reference; ``swept``: flat numbers
-        of :meth:`trailersim.swept.SweptPath.metrics` (docs/swept_path.md §4); with a site,
+        of :meth:`trailersim.analysis.swept.SweptPath.metrics` (docs/swept_path.md §4); with a site,
         ``site``: flat numbers and the ``conflicts`` list of
-        :meth:`trailersim.clearance.Clearance.metrics`; and ``status``, ``duration_s``,
+        :meth:`trailersim.analysis.clearance.Clearance.metrics`; and ``status``, ``duration_s``,
         ``transient_s``.
     """
     t = result.t
@@ -303,7 +303,7 @@ def _add_swept(out: dict, result, start: float) -> None:
         out.setdefault("notes", []).append(
             "no swept-path analysis: the run's configurations are not all finite")
         return
-    from trailersim.swept import swept_path
+    from trailersim.analysis.swept import swept_path
 
     sp = swept_path(result)
     out["swept"] = m = sp.metrics()

@@ -105,7 +105,7 @@ class SweptPath:
         For each wheel, its centre's lateral offset from the reference path of P with the
         largest magnitude [m] (left of travel > 0), among the positions beside the path (a
         wheel behind the path's start or past its end is not off-tracking).
-    clearance : trailersim.clearance.Clearance or None
+    clearance : trailersim.analysis.clearance.Clearance or None
         The site check of the whole run (None without a site or with an empty one).
     hulls : dict of str to ndarray of shapely polygons
         Per outline, the hull of each interval of the sampling rule (their union is the
@@ -506,7 +506,7 @@ def swept_path(result, *, start: float = 0.0, margin: float | None = None,
             offtracking[n] = float(o[np.argmax(np.abs(o))])
     clearance = None
     if sc.site is not None and sc.site.obstacles:
-        from trailersim.clearance import site_clearance
+        from trailersim.analysis.clearance import site_clearance
 
         clearance = site_clearance(result, sc.site, margin=margin, samples=sel,
                                    corners=corners, layout=layout)

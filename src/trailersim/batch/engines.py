@@ -198,9 +198,9 @@ def _probe(ex) -> None:
 
 
 def _worker_version() -> str:  # runs in the workers
-    import trailersim
+    from trailersim._version import __version__
 
-    return trailersim.__version__
+    return __version__
 
 
 _ADDRESS = re.compile(r"^(?:(?P<scheme>tcp|tls|ws|wss)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|"
@@ -291,7 +291,7 @@ def _dask_client(scheduler, workers):
 
 
 def _check_workers(client) -> None:
-    from trailersim import __version__
+    from trailersim._version import __version__
 
     try:
         versions = client.run(_worker_version)

@@ -195,8 +195,8 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
     :class:`_Recorder`)."""
     import tomli_w
 
-    from trailersim.io import atomic_write_text
-    from trailersim.report import OutputExistsError
+    from trailersim._atomic import atomic_write_text
+    from trailersim.output.write import OutputExistsError
 
     record = out / "study.toml"
     current = study.to_dict()
@@ -214,7 +214,7 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
 
 
 def _check_folder(out: FsPath, record: FsPath, current: dict, force: bool) -> None:
-    from trailersim.report import OutputExistsError
+    from trailersim.output.write import OutputExistsError
 
     if not force:
         if record.is_file():
@@ -263,7 +263,7 @@ def _table(specs: list[RunSpec], rows: dict[str, dict]):
 def _write_tables(out: FsPath, df, summary) -> list[FsPath]:
     import io
 
-    from trailersim.io import atomic_write_bytes, atomic_write_text
+    from trailersim._atomic import atomic_write_bytes, atomic_write_text
 
     df = _arrow_safe(df)
     buf = io.BytesIO()

@@ -49,8 +49,8 @@ DEFAULT_METRICS = (
 
 def _metric_names() -> frozenset[str]:
     """Every metric column of a study's table (the flattened keys of
-    :func:`trailersim.metrics.compute_metrics`, active and passive)."""
-    from trailersim.metrics import ERROR_KEYS
+    :func:`trailersim.analysis.metrics.compute_metrics`, active and passive)."""
+    from trailersim.analysis.metrics import ERROR_KEYS
 
     indices = (*ERROR_KEYS, "ef", "er", "em")
     names = {f"{a}.{k}" for a in ("signed_area", "iae") for k in indices}
@@ -207,7 +207,7 @@ class Study:
     metrics : tuple of str
         Headline metrics (terminal summary, plots); the table holds every metric.
     transient, final_window : float
-        Passed to :func:`trailersim.metrics.compute_metrics` [s].
+        Passed to :func:`trailersim.analysis.metrics.compute_metrics` [s].
     source : str
         Where the study came from (error messages).
     """

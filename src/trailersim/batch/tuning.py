@@ -161,7 +161,7 @@ def search_space(kind: str) -> SearchSpace:
     if space is None:
         raise SettingsError(f"--controller {kind!r} is invalid: it has no search space; choose "
                             f"one of {', '.join(SEARCH_SPACES)} or declare one with "
-                            "trailersim.tuning.register_search_space")
+                            "trailersim.batch.tuning.register_search_space")
     return space
 
 
@@ -325,7 +325,7 @@ def evaluate(target: TuningTarget, values: dict | None = None) -> Evaluation:
     Never raises for a run that fails: a gain the settings refuse is status "invalid", a run
     that ends early its status, anything else "error".
     """
-    from trailersim.metrics import paper_indices
+    from trailersim.analysis.metrics import paper_indices
     from trailersim.sim import simulate
 
     keys = parse_index(target.index)

@@ -119,7 +119,7 @@ def _corridor_steps(repeats: int = 3) -> dict:
     is (``_mpc_steps``; the moves are checked equal to the run's), ``median``/``p99`` of the
     per-step medians over ``repeats`` replays; and, for reference, the same steps as timed inside
     the closed loop (``in_loop_median``: the caches shared with the plant's simulation)."""
-    from trailersim.aisles import aisle_90
+    from trailersim.experiments.aisles import aisle_90
     from trailersim.bench.peers import mpc_inputs_from_result
     from trailersim.control.corridor import CorridorQP
     from trailersim.geometry import VehicleLayout

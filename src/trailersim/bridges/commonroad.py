@@ -62,7 +62,7 @@ def sample_run(folder, rate: float = DEFAULT_RATE) -> dict[str, dict[str, np.nda
         θ]`` [m, m, rad, rad], K [m], v [m/s], ω1 [rad/s], interpolated linearly in the folder's
         time series at ``t = k / rate``.
     """
-    from trailersim.run_folder import read_folder
+    from trailersim.output.read import read_folder
 
     f = folder if hasattr(folder, "series") else read_folder(folder)
     if f.kind == "study":
@@ -101,7 +101,7 @@ def commonroad_scenario(folder, rate: float = DEFAULT_RATE):
     from commonroad.scenario.state import CustomState, InitialState
     from commonroad.scenario.trajectory import Trajectory
 
-    from trailersim.run_folder import read_folder
+    from trailersim.output.read import read_folder
 
     f = folder if hasattr(folder, "series") else read_folder(folder)
     runs = sample_run(f, rate)
@@ -148,7 +148,7 @@ def export_commonroad(run_dir, out=None, rate: float = DEFAULT_RATE) -> Path:
     )
     from commonroad.planning.planning_problem import PlanningProblemSet
 
-    from trailersim.io import atomic_write_bytes
+    from trailersim._atomic import atomic_write_bytes
 
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / "commonroad.xml"

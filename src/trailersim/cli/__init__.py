@@ -17,8 +17,8 @@ from pathlib import Path
 
 import click
 
-from trailersim import __version__
-from trailersim.cli_types import INTERRUPTED, OneLineGroup, SafePath, Seconds, fail
+from trailersim._version import __version__
+from trailersim.cli.types import INTERRUPTED, OneLineGroup, SafePath, Seconds, fail
 from trailersim.errors import SettingsError, TrailersimError
 
 __all__ = ["main"]
@@ -27,7 +27,7 @@ __all__ = ["main"]
 def _nothing_written_unless_done(out: Path):
     """Around the work of a command whose output folder is prepared but not yet written: a
     refusal or Ctrl-C leaves the folder as it was (one line; exit 2 or 130)."""
-    from trailersim.report import release_out_dir
+    from trailersim.output.write import release_out_dir
 
     try:
         yield
@@ -81,8 +81,8 @@ def main() -> None:
 def paper(out: Path, seed: int, known_disturbance: bool, duration: float, no_figures: bool,
           animation: bool, force: bool) -> None:
     """Run the paper's experiment (Section 6) for both vehicles and print Tables 4 and 5."""
-    from trailersim.paper import format_tables, run_paper
-    from trailersim.report import check_out_dir, run_record, write_run
+    from trailersim.experiments.paper import format_tables, run_paper
+    from trailersim.output.write import check_out_dir, run_record, write_run
 
     run_id = run_record("paper", seed=seed, known_disturbance=known_disturbance,
                         duration=duration)
@@ -138,10 +138,10 @@ def robustness(out: Path, duration: float, workers: int | None, controllers: str
     import csv
     import io
 
-    from trailersim.comparison import parse_kinds
-    from trailersim.io import atomic_write_bytes, atomic_write_json, atomic_write_text
-    from trailersim.report import check_out_dir, release_out_dir, run_record, writing
-    from trailersim.robustness import (
+    from trailersim.experiments.comparison import parse_kinds
+    from trailersim._atomic import atomic_write_bytes, atomic_write_json, atomic_write_text
+    from trailersim.output.write import check_out_dir, release_out_dir, run_record, writing
+    from trailersim.experiments.robustness import (
         CONVERGED_K_M,
         CONVERGED_P_M,
         FINAL_WINDOW_S,
@@ -170,7 +170,7 @@ def robustness(out: Path, duration: float, workers: int | None, controllers: str
             bar.update(i - done[0])
             done[0] = i
 
-        from trailersim.cli_study import Terminated, interruptible_and_quiet
+        from trailersim.cli.study import Terminated, interruptible_and_quiet
 
         try:
             with interruptible_and_quiet():
@@ -225,8 +225,8 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> 
     """Measure the fast core: MPC step, the paper experiment, the CLI, batch throughput, and the
     same MPC in cvxpy and do-mpc (install them with: pip install '.[bench]')."""
     from trailersim.bench.suite import format_table, run_benchmarks
-    from trailersim.io import atomic_write_json
-    from trailersim.report import prepare_out_file
+    from trailersim._atomic import atomic_write_json
+    from trailersim.output.write import prepare_out_file
 
     if json_path is not None:
         try:
@@ -245,11 +245,11 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> 
 
 
 def _register_study_commands() -> None:
-    from trailersim.cli_compare import compare
-    from trailersim.cli_export import export
-    from trailersim.cli_study import run, sweep
-    from trailersim.cli_tune import tune
-    from trailersim.cli_view import animate, report
+    from trailersim.cli.compare import compare
+    from trailersim.cli.export import export
+    from trailersim.cli.study import run, sweep
+    from trailersim.cli.tune import tune
+    from trailersim.cli.view import animate, report
 
     main.add_command(run)
     main.add_command(sweep)

@@ -1,7 +1,7 @@
 """``trailersim compare SCENARIO.toml``: the registered controllers side by side on one scenario.
 
 Registered on the ``trailersim`` group by :mod:`trailersim.cli`. Writes ``comparison.csv`` (one
-row per controller, :data:`trailersim.comparison.COLUMNS`), ``comparison.png`` and the scenario as
+row per controller, :data:`trailersim.experiments.comparison.COLUMNS`), ``comparison.png`` and the scenario as
 run; bad input is one line, before any work (docs/robustness.md).
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import click
 
-from trailersim.cli_types import SafePath
+from trailersim.cli.types import SafePath
 from trailersim.errors import PathError, TrailersimError
 
 __all__ = ["compare"]
@@ -50,7 +50,7 @@ def format_rows(rows: list[dict]) -> str:
 
 
 def _csv_text(rows: list[dict]) -> str:
-    from trailersim.comparison import COLUMNS
+    from trailersim.experiments.comparison import COLUMNS
 
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(COLUMNS), extrasaction="ignore")
@@ -78,11 +78,11 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
             duration: float | None, no_figures: bool, force: bool) -> None:
     """Run the controllers side by side on the scenario of a TOML file (the kind its
     [controller] table names with the settings given there, the others with their defaults)."""
-    from trailersim.cli_study import interruptible_and_quiet
-    from trailersim.comparison import compare_controllers, parse_kinds
+    from trailersim.cli.study import interruptible_and_quiet
+    from trailersim.experiments.comparison import compare_controllers, parse_kinds
     from trailersim.control.registry import CONTROLLERS
     from trailersim.files import dump_scenario, load_scenario, scenario_id
-    from trailersim.report import check_out_dir, release_out_dir, run_record, writing
+    from trailersim.output.write import check_out_dir, release_out_dir, run_record, writing
 
     out = out if out is not None else Path("results") / f"compare_{scenario_path.stem}"
     try:
@@ -116,7 +116,7 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
     click.echo(format_rows(rows))
 
     def write() -> list[Path]:
-        from trailersim.io import atomic_write_bytes, atomic_write_text
+        from trailersim._atomic import atomic_write_bytes, atomic_write_text
 
         paths = [dump_scenario(scenario, out / "scenario.toml")]
         if not no_figures:

@@ -1,7 +1,7 @@
 """``trailersim export RUN_DIR --format commonroad``: a run folder as a CommonRoad scenario file.
 
 Registered on the ``trailersim`` group by :mod:`trailersim.cli`; the work is
-:mod:`trailersim.commonroad_export`. The output file is checked before the work and written
+:mod:`trailersim.bridges.commonroad`. The output file is checked before the work and written
 atomically; bad input is one line (exit status 2).
 """
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import click
 
-from trailersim.cli_types import SafePath, fail
+from trailersim.cli.types import SafePath, fail
 from trailersim.errors import TrailersimError
 
 __all__ = ["export"]
@@ -30,7 +30,7 @@ FORMATS = ("commonroad",)
 def export(run_dir: Path, fmt: str, rate: float, out: Path | None) -> None:
     """Export a run folder of 'trailersim run' or 'paper': the tractors' and trailers'
     trajectories and the site, as a CommonRoad scenario (docs/commonroad.md)."""
-    from trailersim.report import prepare_out_file, record_files
+    from trailersim.output.write import prepare_out_file, record_files
 
     out = out if out is not None else run_dir / "commonroad.xml"
     try:
@@ -39,7 +39,7 @@ def export(run_dir: Path, fmt: str, rate: float, out: Path | None) -> None:
         except ImportError:
             raise TrailersimError("--format commonroad needs commonroad-io: pip install "
                                   "'trailersim[commonroad]'") from None
-        from trailersim.commonroad_export import export_commonroad, sample_run
+        from trailersim.bridges.commonroad import export_commonroad, sample_run
 
         runs = sample_run(run_dir, rate)  # a run or paper folder, a valid rate
         prepare_out_file(out, "--out")

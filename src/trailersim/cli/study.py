@@ -15,9 +15,9 @@ from pathlib import Path
 
 import click
 
-from trailersim.cli_types import SafePath
+from trailersim.cli.types import SafePath
 from trailersim.errors import PathError, TrailersimError, TrailersimWarning
-from trailersim.run_folder import get_dotted
+from trailersim.output.read import get_dotted
 
 __all__ = ["run", "sweep"]
 
@@ -117,7 +117,7 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
         animation: bool, force: bool) -> None:
     """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
     from trailersim.files import dump_scenario, load_scenario, scenario_id
-    from trailersim.report import check_out_dir, run_record, write_run
+    from trailersim.output.write import check_out_dir, run_record, write_run
     from trailersim.sim import simulate
 
     out = out if out is not None else Path("results") / scenario_path.stem
@@ -198,7 +198,7 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
             if duration is not None:
                 study = study.with_base({"duration": duration})
             from trailersim.batch.engines import check_scheduler
-            from trailersim.report import prepare_out_dir
+            from trailersim.output.write import prepare_out_dir
 
             check_scheduler(scheduler)  # before the output folder is made
             prepare_out_dir(out)

@@ -1,7 +1,7 @@
 """``trailersim tune SCENARIO_OR_STUDY.toml --trials N``: a controller's gains searched by Optuna.
 
 Registered on the ``trailersim`` group by :mod:`trailersim.cli`; the engine is
-:mod:`trailersim.tuning`. Writes into ``--out`` the study (``study.db``, unless ``--storage``
+:mod:`trailersim.batch.tuning`. Writes into ``--out`` the study (``study.db``, unless ``--storage``
 names another), ``trials.csv`` and ``best.toml`` (the input scenario with the best gains, for
 ``trailersim run``). Bad input is one line, before any run; Ctrl-C keeps the finished trials and
 the same command resumes (docs/tuning.md).
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import click
 
-from trailersim.cli_types import INTERRUPTED, SafePath
+from trailersim.cli.types import INTERRUPTED, SafePath
 from trailersim.errors import SettingsError, TrailersimError
 
 __all__ = ["tune", "load_target"]
@@ -40,7 +40,7 @@ def _with_kind(scenario, kind: str | None):
 
 def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
                 max_torque: float | None = None, duration: float | None = None):
-    """The :class:`~trailersim.tuning.TuningTarget` of a scenario file or a study file (a file
+    """The :class:`~trailersim.batch.tuning.TuningTarget` of a scenario file or a study file (a file
     with a ``[sweep]`` table: the mean over its runs). ``kind``: the controller tuned (default:
     the file's ``[controller]`` kind, "paper" when absent).
 
@@ -51,7 +51,7 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
     """
     from trailersim.files import load_scenario, scenario_from_dict
     from trailersim.files.inputs import read_toml
-    from trailersim.tuning import MAX_RUNS_PER_TRIAL, TuningTarget, parse_index, search_space
+    from trailersim.batch.tuning import MAX_RUNS_PER_TRIAL, TuningTarget, parse_index, search_space
 
     parse_index(index)
     if kind is not None:
@@ -95,7 +95,7 @@ def _progress_line(trial, done: int, total: int, best, index: str) -> str:
 
 
 def _csv_text(rows: list[dict], gains: list[str]) -> str:
-    from trailersim.tuning import TRIAL_COLUMNS
+    from trailersim.batch.tuning import TRIAL_COLUMNS
 
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=[*TRIAL_COLUMNS, *gains], extrasaction="ignore")
@@ -120,8 +120,8 @@ def _best_toml(target, best, study_name: str, limit: float) -> str:
 
 
 def _write_outputs(out: Path, result, target, study_name: str) -> list[Path]:
-    from trailersim.io import atomic_write_text
-    from trailersim.tuning import best_trial, trials_rows
+    from trailersim._atomic import atomic_write_text
+    from trailersim.batch.tuning import best_trial, trials_rows
 
     study = result.study
     paths = [atomic_write_text(out / "trials.csv",
@@ -134,7 +134,7 @@ def _write_outputs(out: Path, result, target, study_name: str) -> list[Path]:
 
 
 def _summary(result, target) -> str:
-    from trailersim.tuning import best_trial
+    from trailersim.batch.tuning import best_trial
 
     b, base = best_trial(result.study), result.baseline
     lines = [f"{'':18s} {target.index:>10s} {'ef':>8s} {'er':>8s} {'em':>8s} {'τ peak N m':>11s}"]
@@ -201,8 +201,8 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
          duration: float | None, quiet: bool) -> None:
     """Search a controller's gains with Optuna (TPE) to minimise an IAE index of a scenario, or
     its mean over a study's runs, with the peak torque no higher than a limit; resumable."""
-    from trailersim.report import prepare_out_dir
-    from trailersim.tuning import run_tuning
+    from trailersim.output.write import prepare_out_dir
+    from trailersim.batch.tuning import run_tuning
 
     try:
         import optuna  # noqa: F401
@@ -229,7 +229,7 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
         if not quiet:
             click.echo(_progress_line(trial, done, total, best, target.index), err=True)
 
-    from trailersim.cli_study import interruptible_and_quiet
+    from trailersim.cli.study import interruptible_and_quiet
 
     try:
         with interruptible_and_quiet():
@@ -255,7 +255,7 @@ def _interrupted(out: Path, target, storage: str, study_name: str) -> None:
     """Ctrl-C: the finished trials are in the storage; write trials.csv and best.toml of them."""
     import optuna
 
-    from trailersim.tuning import TuningResult, _finished
+    from trailersim.batch.tuning import TuningResult, _finished
 
     msg = "the interrupted trial is dropped"
     try:

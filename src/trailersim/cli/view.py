@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from trailersim.cli_types import SafePath, fail
+from trailersim.cli.types import SafePath, fail
 from trailersim.errors import TrailersimError
 
 __all__ = ["animate", "report"]
@@ -36,7 +36,7 @@ class _Fps(click.ParamType):
 
 def _animate_folder(run_dir: Path, out: Path, fps: float) -> list[Path]:
     from trailersim.plotting.animation import animate as make
-    from trailersim.report import record_files
+    from trailersim.output.write import record_files
 
     t0 = time.perf_counter()
     try:
@@ -63,7 +63,7 @@ def animate(run_dir: Path, fps: float, out: Path | None) -> None:
     an MP4 and a GIF of the bodies, wheels, trails and swept envelope."""
     from trailersim.plotting.animation import ANIMATION_FILES
     from trailersim.plotting.animation import tracks_from_folder as check
-    from trailersim.report import prepare_out_file
+    from trailersim.output.write import prepare_out_file
 
     out = out if out is not None else run_dir / ANIMATION_FILES[0]
     try:
@@ -85,10 +85,10 @@ def animate(run_dir: Path, fps: float, out: Path | None) -> None:
 def report(folder: Path, no_animation: bool) -> None:
     """Write DIR/report.html: one self-contained page (figures, animation, interactive time
     series, indices, scenario, versions) of a run, paper or study folder; opens offline."""
-    from trailersim.html_report import REPORT_FILE, write_report
+    from trailersim.output.html_report import REPORT_FILE, write_report
     from trailersim.plotting.animation import ANIMATION_FILES
-    from trailersim.report import prepare_out_file, record_files
-    from trailersim.run_folder import read_folder
+    from trailersim.output.write import prepare_out_file, record_files
+    from trailersim.output.read import read_folder
 
     try:
         f = read_folder(folder)

@@ -41,8 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from trailersim.control.registry import ControllerSpec
-from trailersim.disturbance import PaperDisturbance, Scaled, Sinusoid, Step
-from trailersim.faults import Faults
+from trailersim.sim.disturbance import PaperDisturbance, Scaled, Sinusoid, Step
+from trailersim.sim.faults import Faults
 from trailersim.paths import FigureEight, Lotus
 from trailersim.sim import Scenario, simulate
 

@@ -157,7 +157,7 @@ def _parses(text: str) -> bool:
 def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
     """Read a site layout: obstacles ``{name, kind, polygon[, holes]}`` from a CSV or a GeoJSON
     file (by its suffix: ``.csv``; ``.geojson`` or ``.json``). Parsed as data, never evaluated;
-    the sizes are bounded (:data:`MAX_INPUT_BYTES`, and :class:`~trailersim.site.Site`'s limits
+    the sizes are bounded (:data:`MAX_INPUT_BYTES`, and :class:`~trailersim.geometry.site.Site`'s limits
     on obstacles and vertices).
 
     CSV: a header naming the columns ``name``, ``kind``, ``x``, ``y`` (any order and case,
@@ -172,7 +172,7 @@ def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
     ScenarioFileError
         Naming the scenario file, the key, the site file and the line or feature.
     """
-    from trailersim.site import MAX_OBSTACLES
+    from trailersim.geometry.site import MAX_OBSTACLES
 
     where = f"{source}: {key}" if source else key
     path = FsPath(path)

@@ -24,7 +24,7 @@ Reading is in two stages. First the file's structure and types are checked by th
 of :mod:`trailersim.files.schema` (``extra="forbid"``: a misspelt key is an error, with a
 suggestion); the models are generated from the dataclasses themselves (``dataclasses.fields``
 of :class:`~trailersim.MPCSettings`, :class:`~trailersim.SMCSettings`,
-:class:`~trailersim.faults.Faults`, the paths and the disturbances), so a new field of one of them
+:class:`~trailersim.sim.faults.Faults`, the paths and the disturbances), so a new field of one of them
 is in the schema without a change here. Then the dataclasses are built, which check the values
 (ranges, lengths, consistency). Every problem of either stage becomes one line of a
 :class:`ScenarioFileError`::
@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from trailersim import disturbance as _dist
+from trailersim.sim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.errors import ParameterError, PathError, ScenarioFileError, SettingsError
 from trailersim.files.inputs import read_site_file, read_toml, read_waypoints_csv
@@ -69,9 +69,9 @@ from trailersim.files.schema import (
     _value_type,
 )
 from trailersim.geometry import VehicleGeometry
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 from trailersim.sim import Scenario
-from trailersim.site import Site
+from trailersim.geometry.site import Site
 
 __all__ = [
     "load_scenario",
@@ -557,7 +557,7 @@ def dumps_scenario(scenario: Scenario) -> str:
 
 def dump_scenario(scenario: Scenario, path) -> FsPath:
     """Write the scenario as a TOML file, atomically; it reads back as the same scenario."""
-    from trailersim.io import atomic_write_text
+    from trailersim._atomic import atomic_write_text
 
     return atomic_write_text(path, dumps_scenario(scenario))
 

@@ -2,7 +2,7 @@
 
 Each annotation of a dataclass field (:class:`~trailersim.Scenario`,
 :class:`~trailersim.MPCSettings`, :class:`~trailersim.SMCSettings`,
-:class:`~trailersim.faults.Faults`, the paths, the disturbances) maps to one *value type*: a check
+:class:`~trailersim.sim.faults.Faults`, the paths, the disturbances) maps to one *value type*: a check
 that normalises a TOML value or fails with one "expected ..." phrase. The models of the file
 sections are generated from ``dataclasses.fields`` (``extra="forbid"``: a misspelt key is an error,
 with a suggestion), so a new field of one of the dataclasses is in the schema without a change
@@ -36,15 +36,15 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from trailersim import disturbance as _dist
+from trailersim.sim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.registry import CONTROLLERS, ControllerSpec
 from trailersim.errors import ScenarioFileError
 from trailersim.geometry import VehicleGeometry
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 from trailersim.sim import Scenario
-from trailersim.site import OBSTACLE_KINDS, ON_COLLISION, Site
+from trailersim.geometry.site import OBSTACLE_KINDS, ON_COLLISION, Site
 
 __all__ = ["PATH_KINDS", "PATH_DIRECTIONS", "DISTURBANCE_KINDS"]
 

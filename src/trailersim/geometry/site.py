@@ -4,7 +4,7 @@ A :class:`Site` is a tuple of named :class:`Obstacle` polygons (world frame, met
 clearance margin the analysis asks for (AutoTURN's "clearance envelope"). The data are plain
 tuples of floats (frozen, hashable, written back to a scenario file exactly); the shapely
 polygons are built on use (:attr:`Obstacle.geometry`). Reading sites from CSV and GeoJSON files
-is :mod:`trailersim.files.inputs`; the clearance of a run is :mod:`trailersim.clearance`.
+is :mod:`trailersim.files.inputs`; the clearance of a run is :mod:`trailersim.analysis.clearance`.
 """
 
 from __future__ import annotations

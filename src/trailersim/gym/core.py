@@ -19,7 +19,7 @@ kernel (``_kernels.run_segment`` in its held-command mode), which the tests hold
 loop. An episode is one run of the scenario: it ends at ``scenario.duration`` (``truncated``) or
 when the run fails — jackknifed, diverged, NaN (``terminated``). At its end
 ``info["statistics"]`` (beside gymnasium's ``RecordEpisodeStatistics`` key ``"episode"``) holds
-the paper's indices (eqs. 48–49, :func:`trailersim.metrics.paper_indices`) of the run, the same
+the paper's indices (eqs. 48–49, :func:`trailersim.analysis.metrics.paper_indices`) of the run, the same
 numbers :func:`trailersim.simulate` gives for the same scenario and command sequence.
 """
 
@@ -388,7 +388,7 @@ class TrailerEnv(gym.Env):
     def episode_statistics(self) -> dict:
         """The episode's return, length, status and the paper's indices (eqs. 48–49):
         ``iae`` (∫|e| dt) and ``signed_area`` (|∫e dt|) of ``ef``, ``er``, ``em``."""
-        from trailersim.metrics import paper_indices
+        from trailersim.analysis.metrics import paper_indices
 
         m = paper_indices(self.result())
         keys = ("ef", "er", "em")

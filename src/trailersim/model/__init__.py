@@ -23,7 +23,7 @@ from trailersim.model.base import (
 )
 from trailersim.model.passive import PassiveVehicle
 from trailersim.model.train import MAX_TRAILERS, PassiveTrainVehicle, TrailerParams, TrainVehicle
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 __all__ = [
     "DEFAULT_PLANT_STEP",

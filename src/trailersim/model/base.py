@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from trailersim.errors import ParameterError
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 __all__ = ["DEFAULT_PLANT_STEP", "VehicleModel", "TractorTrailer", "rk4_step", "wrap_angle"]
 
@@ -96,7 +96,7 @@ class VehicleModel:
         Entries of the configuration ``q``, the velocities ``u`` (with ``q̇ = S(q) u``) and the
         torques ``τ``.
     n_d : int
-        Entries of the disturbance as it is specified (:mod:`trailersim.disturbance` gives the
+        Entries of the disturbance as it is specified (:mod:`trailersim.sim.disturbance` gives the
         active vehicle's generalised force, 3 entries); :meth:`project_disturbance` maps it onto
         this model's ``n_u`` reduced coordinates.
     q_names, input_names, torque_names : tuple of str
@@ -138,7 +138,7 @@ class VehicleModel:
         if not isinstance(self.params, VehicleParams):
             raise ParameterError(
                 f"{type(self).__name__}.params = {self.params!r} is invalid: must be a "
-                f"trailersim.params.VehicleParams"
+                f"trailersim.model.params.VehicleParams"
             )
 
     def with_params(self, params: VehicleParams) -> VehicleModel:

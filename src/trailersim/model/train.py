@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike
 
 from trailersim.errors import ParameterError
 from trailersim.model.base import VehicleModel, _stacked, _Vec, _vector
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 
 __all__ = ["MAX_TRAILERS", "TrailerParams", "TrainVehicle", "PassiveTrainVehicle"]
 
@@ -47,7 +47,7 @@ MAX_TRAILERS: int = 20
 @dataclasses.dataclass(frozen=True, slots=True, kw_only=True)
 class TrailerParams:
     """One cart of a train, SI units (the trailer fields of
-    :class:`~trailersim.params.VehicleParams`).
+    :class:`~trailersim.model.params.VehicleParams`).
 
     Attributes
     ----------
@@ -108,7 +108,7 @@ class TrailerParams:
 
     @classmethod
     def from_vehicle(cls, params: VehicleParams) -> TrailerParams:
-        """The trailer of a :class:`~trailersim.params.VehicleParams` (d, a, m2, J2, m4, Itw)."""
+        """The trailer of a :class:`~trailersim.model.params.VehicleParams` (d, a, m2, J2, m4, Itw)."""
         return cls(d=params.d, a=params.a, m2=params.m2, J2=params.J2, m4=params.m4,
                    Itw=params.Itw)
 

@@ -1,7 +1,7 @@
 """One self-contained HTML page of a run, of the paper's experiment or of a study.
 
 :func:`write_report` writes ``DIR/report.html`` for an output folder of ``trailersim run``,
-``paper`` or ``sweep`` (:func:`trailersim.run_folder.read_folder`). Everything is inside the
+``paper`` or ``sweep`` (:func:`trailersim.output.read.read_folder`). Everything is inside the
 file — the figures as PNG data URIs, the animation as an MP4 data URI, plotly's JavaScript inline
 — so it opens from disk, offline, and no request leaves the page.
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trailersim.run_folder import RunFolder, flatten, get_dotted, read_folder
+from trailersim.output.read import RunFolder, flatten, get_dotted, read_folder
 
 __all__ = ["write_report", "build_report", "REPORT_FILE"]
 
@@ -318,7 +318,7 @@ def _figures(f: RunFolder, names: dict) -> str:
 def _versions(record: dict, timings) -> str:
     from importlib.metadata import PackageNotFoundError, version
 
-    from trailersim import __version__
+    from trailersim._version import __version__
 
     def installed(name: str) -> str:
         try:
@@ -494,7 +494,7 @@ def _study_page(f: RunFolder) -> str:
 
 def build_report(folder) -> str:
     """The HTML of the report of an output folder (path or
-    :class:`~trailersim.run_folder.RunFolder`)."""
+    :class:`~trailersim.output.read.RunFolder`)."""
     f = folder if isinstance(folder, RunFolder) else read_folder(folder)
     return _study_page(f) if f.kind == "study" else _run_page(f)
 
@@ -506,7 +506,7 @@ def write_report(folder, out=None) -> Path:
     -------
     Path
     """
-    from trailersim.io import atomic_write_text
+    from trailersim._atomic import atomic_write_text
 
     out = Path(out) if out is not None else Path(folder) / REPORT_FILE
     return atomic_write_text(out, build_report(folder))

@@ -8,7 +8,7 @@ Used by every command that writes results (``paper``, ``run``, ``robustness``; `
   ``.trailersim-files.json`` (the run's record, the files trailersim wrote there, and a stamp of
   every file present). Writing the manifest proves the folder writable, so an impossible
   ``--out`` (under ``/proc``, ``/sys`` or a regular file) is refused in one line, before the run.
-- Every file is written atomically (:mod:`trailersim.io`); ``metrics.json`` (or
+- Every file is written atomically (:mod:`trailersim._atomic`); ``metrics.json`` (or
   ``robustness.json``) last, so a complete record marks a complete run.
 - An interrupted command leaves a folder that the **same** command accepts again: the manifest
   names its run. A forced run of a *different* run removes, when it completes, the files of the
@@ -24,7 +24,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from trailersim import __version__
+from trailersim._version import __version__
 from trailersim.errors import TrailersimError
 
 __all__ = ["OutputExistsError", "MANIFEST", "check_out_dir", "prepare_out_dir",
@@ -130,7 +130,7 @@ def _stamp(path: Path) -> list[int] | None:
 
 
 def _write_manifest(out: Path, data: dict) -> None:
-    from trailersim.io import atomic_write_json
+    from trailersim._atomic import atomic_write_json
 
     atomic_write_json(out / MANIFEST, data)
 
@@ -319,7 +319,7 @@ def write_run(out, results: dict, metrics: dict, figures: str | None = "generic"
     list of Path
         The files written.
     """
-    from trailersim.io import atomic_write_json
+    from trailersim._atomic import atomic_write_json
 
     out = Path(out)
     try:

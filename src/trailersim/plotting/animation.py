@@ -109,9 +109,9 @@ def tracks_from_results(results, every: int = 10) -> list[Track]:
 
 
 def tracks_from_folder(folder) -> list[Track]:
-    """Tracks of an output folder (:func:`trailersim.run_folder.read_folder`); the paper's
+    """Tracks of an output folder (:func:`trailersim.output.read.read_folder`); the paper's
     passive vehicle on the left of the active one."""
-    from trailersim.run_folder import FolderError, read_folder
+    from trailersim.output.read import FolderError, read_folder
 
     f = folder if hasattr(folder, "series") else read_folder(folder)
     if f.kind == "study":
@@ -330,7 +330,7 @@ def render_frame(tracks, t: float, path=None) -> bytes:
     buf = io.BytesIO()
     imsave(buf, rgba, format="png")
     if path is not None:
-        from trailersim.io import atomic_write_bytes
+        from trailersim._atomic import atomic_write_bytes
 
         atomic_write_bytes(path, buf.getvalue())
     return buf.getvalue()

@@ -125,7 +125,7 @@ _SITE_STYLE = {"wall": ("0.35", "0.15", None), "rack": ("#d9b38c", "#8c5a2b", No
 
 
 def plot_site(ax, site) -> None:
-    """Draw the obstacles of ``site`` (:class:`~trailersim.site.Site`) on ``ax``, under
+    """Draw the obstacles of ``site`` (:class:`~trailersim.geometry.site.Site`) on ``ax``, under
     everything else, one legend entry per kind."""
     from matplotlib.patches import PathPatch
     from matplotlib.path import Path as MplPath
@@ -148,7 +148,7 @@ def plot_site(ax, site) -> None:
 
 
 def plot_swept(ax, swept) -> None:
-    """Draw a swept-path analysis (:class:`~trailersim.swept.SweptPath`) on ``ax``: the body
+    """Draw a swept-path analysis (:class:`~trailersim.analysis.swept.SweptPath`) on ``ax``: the body
     envelope, the clearance envelope's outline, and a cross at every site conflict."""
 
     def rings(geom):
@@ -177,7 +177,7 @@ def plot_swept(ax, swept) -> None:
 def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
     """Paths of P and K against the reference path (Figs. 5, 6), over the scenario's site
     (:func:`plot_site`) and a swept-path analysis (:func:`plot_swept`): ``swept`` a
-    :class:`~trailersim.swept.SweptPath`, None for none, or ``"auto"``: the run's own when the
+    :class:`~trailersim.analysis.swept.SweptPath`, None for none, or ``"auto"``: the run's own when the
     scenario has a site (its envelope and conflicts), none otherwise. A train draws every
     cart's K_i and, thin, its reference K_r,i (``result.trailer_ref_points()``)."""
     site = result.scenario.site
@@ -217,7 +217,7 @@ def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
 
 
 def _compare(results, keys, labels, ylabels, title, ax=None, signals=None):
-    from trailersim.metrics import error_signals
+    from trailersim.analysis.metrics import error_signals
 
     signals = error_signals if signals is None else signals
     results = [_thin(r) for r in results]
@@ -245,7 +245,7 @@ def plot_errors(results, which: str = "tractor", ax=None):
 
     ``which``: "tractor" (x1 − xr, y1 − yr), "trailer" (x2 − x2r, y2 − y2r) or "heading"
     (φ − φr, θ − θr). World-frame errors, as in eq. 48; a train's trailer is its last cart
-    (:func:`trailersim.metrics.error_signals`).
+    (:func:`trailersim.analysis.metrics.error_signals`).
     """
     results = list(np.atleast_1d(results))
     spec = {
@@ -263,7 +263,7 @@ def velocity_errors(result) -> dict[str, np.ndarray]:
     """The velocity errors ``u_r − u`` of a run: ``v``, ``w1`` and, for every cart i, the
     error of its yaw rate ``w{i+1}`` (θ̇_i, ``model.trailer_yaw_rates``: an input of an
     actively articulated cart, the dragged cart's rate of a passive one)."""
-    from trailersim.metrics import error_signals
+    from trailersim.analysis.metrics import error_signals
 
     e = error_signals(result)
     out = {"v": e["v"], "w1": e["w1"]}
@@ -393,7 +393,7 @@ def paper_figures(active, passive, out_dir, dpi: int = 130) -> list[Path]:
 def _save(fig, path, dpi: int) -> Path:
     import io
 
-    from trailersim.io import atomic_write_bytes
+    from trailersim._atomic import atomic_write_bytes
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
@@ -506,7 +506,7 @@ def _safe(name: str) -> str:
 def plot_summary(rows: list[dict]):
     """One figure: final-window RMS trailer error per case and path (log scale), converged or not.
     """
-    from trailersim.robustness import CONVERGED_K_M, FINAL_WINDOW_S
+    from trailersim.experiments.robustness import CONVERGED_K_M, FINAL_WINDOW_S
 
     plt = _plt()
 

@@ -153,7 +153,7 @@ class ReferenceTrajectory:
         motion; docs/reversing.md).
     params : object with float attribute ``d``
         Vehicle parameters; only ``d``, the distance from the hitch P to the trailer axle
-        midpoint K [m], is used (e.g. :class:`trailersim.params.VehicleParams`).
+        midpoint K [m], is used (e.g. :class:`trailersim.model.params.VehicleParams`).
     planner : {"paper", "exact"}
         Trailer planner: eq. 14 (``"paper"``) or the exact same-path planner (``"exact"``); see
         :mod:`trailersim.reference.planners`.

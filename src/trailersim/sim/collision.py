@@ -8,7 +8,7 @@ generic loop after every block of samples, the fast engine after every segment),
 the block: every
 outline of :meth:`~trailersim.geometry.VehicleLayout.place` (bodies and wheels, every cart of a
 train) against the union of the obstacles. An overlap is an intersection of interiors (touching
-is not a collision), as for the conflicts of :mod:`trailersim.clearance`; the site's clearance
+is not a collision), as for the conflicts of :mod:`trailersim.analysis.clearance`; the site's clearance
 *margin* is a conflict there, not a collision here.
 """
 
@@ -28,7 +28,7 @@ class CollisionCheck:
     ----------
     layout : VehicleLayout
         The bodies and wheels.
-    site : trailersim.site.Site
+    site : trailersim.geometry.site.Site
         With at least one obstacle.
     """
 

@@ -3,7 +3,7 @@ failures.
 
 All are fields of :class:`Faults`, the ``faults`` field of a :class:`~trailersim.Scenario`; the
 default ``Faults()`` injects nothing, so the paper's experiment stays the paper's. Disturbances
-beyond eq. 47 are the scenario's ``disturbance`` (any :mod:`trailersim.disturbance`), always
+beyond eq. 47 are the scenario's ``disturbance`` (any :mod:`trailersim.sim.disturbance`), always
 unknown to the controller unless ``SMCSettings.known_disturbance``.
 
 - **Plant–model mismatch**: the controller's model (its M̄, C̄, N̄ in eq. 33) has every mass and

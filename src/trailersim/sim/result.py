@@ -170,14 +170,14 @@ class SimulationResult:
         return self.status == Status.OK
 
     def metrics(self, **kwargs) -> dict:
-        """The error indices and further measures (:func:`trailersim.metrics.compute_metrics`)."""
-        from trailersim.metrics import compute_metrics
+        """The error indices and further measures (:func:`trailersim.analysis.metrics.compute_metrics`)."""
+        from trailersim.analysis.metrics import compute_metrics
 
         return compute_metrics(self, **kwargs)
 
     def swept_path(self, **kwargs):
-        """The swept-path analysis of the run (:func:`trailersim.swept.swept_path`)."""
-        from trailersim.swept import swept_path
+        """The swept-path analysis of the run (:func:`trailersim.analysis.swept.swept_path`)."""
+        from trailersim.analysis.swept import swept_path
 
         return swept_path(self, **kwargs)
 
@@ -248,7 +248,7 @@ class SimulationResult:
         """
         import io
 
-        from trailersim.io import atomic_write_text
+        from trailersim._atomic import atomic_write_text
 
         cols = self.columns()
         header = ",".join(f"{n} [{u}]" for n, (_, u) in cols.items())

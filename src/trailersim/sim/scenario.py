@@ -11,16 +11,16 @@ from trailersim._validate import as_real, checked_replace
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.registry import ControllerSpec
 from trailersim.control.smc import SMCSettings
-from trailersim.disturbance import Disturbance, PaperDisturbance
+from trailersim.sim.disturbance import Disturbance, PaperDisturbance
 from trailersim.errors import SettingsError
-from trailersim.faults import Faults
+from trailersim.sim.faults import Faults
 from trailersim.geometry import VehicleGeometry
 from trailersim.model import VEHICLES, VehicleModel, vehicle_model, with_trailers
-from trailersim.params import VehicleParams
+from trailersim.model.params import VehicleParams
 from trailersim.paths import Lotus, Path
 from trailersim.reference import ReferenceTrajectory
 from trailersim.reference.train import TrainReference
-from trailersim.site import Site
+from trailersim.geometry.site import Site
 
 __all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIAL_VELOCITIES",
            "JACKKNIFE_ANGLE"]
@@ -111,7 +111,7 @@ class Scenario:
         Only the swept-path analysis, the site check and the drawings read it: the dynamics
         use ``params`` alone. :attr:`vehicle_geometry` is the one in force.
     site : Site or None
-        Walls, racks and keep-out zones around the run (:class:`~trailersim.site.Site`),
+        Walls, racks and keep-out zones around the run (:class:`~trailersim.geometry.site.Site`),
         checked for clearance by the metrics and drawn in the trajectory figures; none by
         default.
     controller : ControllerSpec
@@ -154,7 +154,7 @@ class Scenario:
         if self.site is not None and not isinstance(self.site, Site):
             raise SettingsError(
                 f"Scenario.site = {self.site!r} is invalid: must be None or a "
-                "trailersim.site.Site")
+                "trailersim.geometry.site.Site")
         self._resolve_vehicle()
         _choice("planner", self.planner, PLANNERS)
         _choice("initial_velocity", self.initial_velocity, INITIAL_VELOCITIES)
