@@ -8,7 +8,7 @@ print it in one or two lines.
 from __future__ import annotations
 
 __all__ = ["TrailersimError", "ParameterError", "PathError", "SettingsError", "ScenarioFileError",
-           "StudyError", "TrailersimWarning"]
+           "StudyError", "OutputExistsError", "FolderError", "TrailersimWarning"]
 
 
 class TrailersimError(Exception):
@@ -48,6 +48,14 @@ class ScenarioFileError(TrailersimError, ValueError):
 
 class StudyError(TrailersimError, ValueError):
     """A study that cannot be run as asked (an engine or scheduler problem)."""
+
+
+class OutputExistsError(TrailersimError, ValueError):
+    """The output folder holds something else, or cannot be written; nothing was written."""
+
+
+class FolderError(TrailersimError, ValueError):
+    """The folder is not one trailersim wrote (or its files are damaged)."""
 
 
 class TrailersimWarning(UserWarning):

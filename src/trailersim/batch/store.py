@@ -17,7 +17,7 @@ import warnings
 from pathlib import Path as FsPath
 
 from trailersim.batch.study import RunSpec, Study
-from trailersim.errors import StudyError, TrailersimWarning
+from trailersim.errors import OutputExistsError, StudyError, TrailersimWarning
 
 __all__ = ["read_rows", "RUNS_FILE", "LOCK_FILE", "TIMING_COLUMNS"]
 
@@ -196,7 +196,6 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
     import tomli_w
 
     from trailersim._atomic import atomic_write_text
-    from trailersim.output.write import OutputExistsError
 
     record = out / "study.toml"
     current = study.to_dict()
@@ -214,7 +213,6 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
 
 
 def _check_folder(out: FsPath, record: FsPath, current: dict, force: bool) -> None:
-    from trailersim.output.write import OutputExistsError
 
     if not force:
         if record.is_file():
