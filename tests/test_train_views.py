@@ -285,7 +285,7 @@ def test_the_animation_draws_every_cart_where_the_run_puts_it(train_runs):
 
 def test_a_train_folder_animates_and_reports(tmp_path):
     from trailersim.cli import main
-    from trailersim.plotting.animation import tracks_from_folder
+    from trailersim.output.read import tracks_from_folder
 
     toml = tmp_path / "train.toml"
     toml.write_text('duration = 1.0\n[vehicle]\nkind = "passive"\ntrailers = 3\n')

@@ -163,7 +163,7 @@ def test_a_forced_different_run_removes_the_old_animation_and_report(view_folder
 
 
 def test_the_paper_panels_read_passive_then_active(view_folders):
-    from trailersim.plotting.animation import tracks_from_folder
+    from trailersim.output.read import tracks_from_folder
 
     tracks = tracks_from_folder(view_folders["paper"])
     assert [(t.name, t.steered_trailer) for t in tracks] == [("passive", False), ("active", True)]

@@ -2,7 +2,7 @@
 obstacles, and every conflict, with its time span and place (docs/swept_path.md §3).
 
 Two stages, exact to one recorded plant step. First the convex hulls of each outline between
-consecutive samples of the swept-path rule (:func:`trailersim.analysis.swept.sample_indices`) are
+consecutive samples of the swept-path rule (:func:`trailersim.analysis.sampling.sample_indices`) are
 measured against the site: a hull holds the outline at every step of its interval (to the
 rule's sub-millimetre error), so its distance bounds the interval's clearance from below. Then
 the outline is placed at every recorded step of the intervals that matter — those whose bound is
@@ -17,6 +17,7 @@ import dataclasses
 
 import numpy as np
 
+from trailersim.analysis.sampling import configurations, interval_hulls, sample_indices
 from trailersim.geometry import VehicleLayout
 
 __all__ = ["site_clearance", "Clearance", "Conflict"]
@@ -150,7 +151,7 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     margin : float, optional
         Conflict margin [m] (default ``site.margin``).
     samples, corners : optional
-        The sample indices of :func:`trailersim.analysis.swept.sample_indices` and the outlines there
+        The sample indices of :func:`trailersim.analysis.sampling.sample_indices` and the outlines there
         (:func:`~trailersim.geometry.vehicle_outlines`), when the caller has them.
     layout : VehicleLayout, optional
         The bodies (default :meth:`~trailersim.geometry.VehicleLayout.for_scenario` of the
@@ -162,7 +163,6 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     """
     import shapely
 
-    from trailersim.analysis.swept import _configurations, interval_hulls, sample_indices
 
     if not site.obstacles:
         raise ValueError("site_clearance: the site has no obstacles (give at least one)")
@@ -170,7 +170,7 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     sc = result.scenario
     t = np.asarray(result.t, dtype=float)
     layout = VehicleLayout.for_scenario(sc) if layout is None else layout
-    q = _configurations(result.q, layout)
+    q = configurations(result.q, layout)
     if samples is None:
         samples = sample_indices(q, None, layout)
     if corners is None:

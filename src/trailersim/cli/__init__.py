@@ -192,7 +192,8 @@ def robustness(out: Path, duration: float, workers: int | None, controllers: str
         from trailersim.plotting import plot_summary
 
         fig = plot_summary(rows if len(kinds) == 1 else [  # one bar per path and controller
-            {**r, "path": f"{r['path']} · {r['controller']}"} for r in rows])
+            {**r, "path": f"{r['path']} · {r['controller']}"} for r in rows],
+            converged_K_m=CONVERGED_K_M, final_window_s=FINAL_WINDOW_S)
         fig.savefig(png := io.BytesIO(), format="png", dpi=110)
         paths.append(atomic_write_bytes(out / "robustness_summary.png", png.getvalue()))
         clean = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}

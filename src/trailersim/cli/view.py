@@ -35,12 +35,13 @@ class _Fps(click.ParamType):
 
 
 def _animate_folder(run_dir: Path, out: Path, fps: float) -> list[Path]:
-    from trailersim.plotting.animation import animate as make
+    from trailersim.output.read import tracks_from_folder
     from trailersim.output.write import record_files
+    from trailersim.plotting.animation import animate as make
 
     t0 = time.perf_counter()
     try:
-        paths = make(run_dir, out, fps=fps)
+        paths = make(tracks_from_folder(run_dir), out, fps=fps)
     except (OSError, subprocess.CalledProcessError) as exc:  # disk full, ffmpeg refused
         detail = getattr(exc, "stderr", None) or exc
         if isinstance(detail, bytes):
@@ -61,9 +62,9 @@ def _animate_folder(run_dir: Path, out: Path, fps: float) -> list[Path]:
 def animate(run_dir: Path, fps: float, out: Path | None) -> None:
     """Animate a run folder of 'trailersim run' or 'paper' (the paper's vehicles side by side):
     an MP4 and a GIF of the bodies, wheels, trails and swept envelope."""
-    from trailersim.plotting.animation import ANIMATION_FILES
-    from trailersim.plotting.animation import tracks_from_folder as check
+    from trailersim.output.read import tracks_from_folder as check
     from trailersim.output.write import prepare_out_file
+    from trailersim.plotting.animation import ANIMATION_FILES
 
     out = out if out is not None else run_dir / ANIMATION_FILES[0]
     try:
@@ -86,9 +87,9 @@ def report(folder: Path, no_animation: bool) -> None:
     """Write DIR/report.html: one self-contained page (figures, animation, interactive time
     series, indices, scenario, versions) of a run, paper or study folder; opens offline."""
     from trailersim.output.html_report import REPORT_FILE, write_report
-    from trailersim.plotting.animation import ANIMATION_FILES
-    from trailersim.output.write import prepare_out_file, record_files
     from trailersim.output.read import read_folder
+    from trailersim.output.write import prepare_out_file, record_files
+    from trailersim.plotting.animation import ANIMATION_FILES
 
     try:
         f = read_folder(folder)

@@ -20,13 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from trailersim.errors import TrailersimError
+from trailersim.errors import FolderError
 
-__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "flatten"]
-
-
-class FolderError(TrailersimError, ValueError):
-    """The folder is not one trailersim wrote (or its files are damaged)."""
+__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "tracks_from_folder",
+           "flatten"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,6 +150,24 @@ def read_folder(path) -> RunFolder:
         raise FolderError(f"{str(path)!r}: holds no scenario.toml; rerun 'trailersim run' "
                           "into it")
     return RunFolder(path, kind, metrics, series, units, toml, scenarios)
+
+
+def tracks_from_folder(folder) -> list:
+    """The animation's tracks (:class:`trailersim.plotting.animation.Track`) of a run or paper
+    folder, or of a :class:`RunFolder`; the paper's passive vehicle on the left of the active
+    one."""
+    from trailersim.plotting.animation import track
+
+    f = folder if isinstance(folder, RunFolder) else read_folder(folder)
+    if f.kind == "study":
+        raise FolderError(f"{str(f.path)!r}: is a study folder; animate one run of it "
+                          "('trailersim run') or the paper's experiment")
+    tracks = []
+    for name, s in f.series.items():
+        sc = f.scenarios[name]
+        q = np.column_stack([s[c] for c in sc.model.q_names])
+        tracks.append(track(name, sc, s["t"], q, np.column_stack([s["xr"], s["yr"]])))
+    return sorted(tracks, key=lambda tr: tr.steered_trailer)
 
 
 def get_dotted(tree: dict, dotted: str):

@@ -25,7 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from trailersim._version import __version__
-from trailersim.errors import TrailersimError
+from trailersim.errors import OutputExistsError
 
 __all__ = ["OutputExistsError", "MANIFEST", "check_out_dir", "prepare_out_dir",
            "prepare_out_file", "finish_out_dir", "release_out_dir", "writing", "write_run",
@@ -35,10 +35,6 @@ __all__ = ["OutputExistsError", "MANIFEST", "check_out_dir", "prepare_out_dir",
 MANIFEST = ".trailersim-files.json"
 #: Files that hold a completed run's ``"run"`` record (folders written before the manifest).
 _RECORDS = ("metrics.json", "robustness.json")
-
-
-class OutputExistsError(TrailersimError, ValueError):
-    """The output folder holds something else, or cannot be written; nothing was written."""
 
 
 def run_record(command: str, **settings) -> dict:

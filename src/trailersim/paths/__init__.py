@@ -38,11 +38,11 @@ coordinate is written as ``c0 + c1 t + sum_i A_i cos(w_i t + psi_i)``, whose k-t
 ``sum_i A_i w_i^k cos(w_i t + psi_i + k pi/2)`` (plus ``c1`` for k = 1): no hand-derived
 derivative formulas, exact to rounding.
 
-Modules: :mod:`~trailersim.paths.base` (the :class:`Path` protocol and the validation helpers),
-:mod:`~trailersim.paths.analytic` (the analytic paths) and :mod:`~trailersim.paths.waypoints`
-(:class:`Waypoints`), :mod:`~trailersim.paths.route` (:class:`Route`, with its speed profile in
-``paths._speed``), :mod:`~trailersim.paths.reversed` (:class:`Reversed`). Every public name is
-importable from ``trailersim.paths``.
+Modules: :mod:`~trailersim.paths.base` (the :class:`Path` protocol, :class:`Reversed` and the
+validation helpers), :mod:`~trailersim.paths.analytic` (the analytic paths),
+:mod:`~trailersim.paths.waypoints` (:class:`Waypoints`) and :mod:`~trailersim.paths.route`
+(:class:`Route`, with its speed profile in ``paths._speed``). Every public name is importable
+from ``trailersim.paths``.
 
 References
 ----------
@@ -53,8 +53,7 @@ References
 
 from trailersim.paths.analytic import Circle, FigureEight, LaneChange, Lotus, StraightLine
 from trailersim.paths.base import N_DERIVATIVES as N_DERIVATIVES  # not in __all__, as before
-from trailersim.paths.base import Path
-from trailersim.paths.reversed import Reversed
+from trailersim.paths.base import Path, Reversed
 from trailersim.paths.route import Route
 from trailersim.paths.waypoints import Waypoints
 

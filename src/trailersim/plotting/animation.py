@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Track", "tracks_from_results", "tracks_from_folder", "animate", "render",
-           "render_frame", "render_array", "ANIMATION_FILES"]
+__all__ = ["Track", "track", "tracks_from_results", "animate", "render", "render_frame",
+           "render_array", "ANIMATION_FILES"]
 
 #: File names written into a run folder.
 ANIMATION_FILES = ("animation.mp4", "animation.gif")
@@ -89,7 +89,7 @@ class Track:
         return self.q.shape[1] - 3
 
 
-def _track(name, scenario, t, q, ref) -> Track:
+def track(name, scenario, t, q, ref) -> Track:
     """A track of ``scenario``'s vehicle: its hitch lengths and every cart's outlines."""
     from trailersim.geometry import VehicleLayout
 
@@ -103,26 +103,9 @@ def tracks_from_results(results, every: int = 10) -> list[Track]:
     (every ``every``-th plant step, as the CSV files hold)."""
     if not isinstance(results, dict):
         results = {results.vehicle: results}
-    tracks = [_track(name, r.scenario, r.t[::every], r.q[::every], r.q_ref[::every, :2])
+    tracks = [track(name, r.scenario, r.t[::every], r.q[::every], r.q_ref[::every, :2])
               for name, r in results.items()]
     return sorted(tracks, key=lambda tr: tr.steered_trailer)  # stable: given order otherwise
-
-
-def tracks_from_folder(folder) -> list[Track]:
-    """Tracks of an output folder (:func:`trailersim.output.read.read_folder`); the paper's
-    passive vehicle on the left of the active one."""
-    from trailersim.output.read import FolderError, read_folder
-
-    f = folder if hasattr(folder, "series") else read_folder(folder)
-    if f.kind == "study":
-        raise FolderError(f"{str(f.path)!r}: is a study folder; animate one run of it "
-                          "('trailersim run') or the paper's experiment")
-    tracks = []
-    for name, s in f.series.items():
-        sc = f.scenarios[name]
-        q = np.column_stack([s[c] for c in sc.model.q_names])
-        tracks.append(_track(name, sc, s["t"], q, np.column_stack([s["xr"], s["yr"]])))
-    return sorted(tracks, key=lambda tr: tr.steered_trailer)
 
 
 def _frame_times(tracks, fps: float) -> np.ndarray:
@@ -430,15 +413,18 @@ def render(tracks, mp4, gif=None, fps: float = 10.0) -> list[Path]:
 
 
 def animate(source, out=None, fps: float = 10.0, gif: bool = True) -> list[Path]:
-    """Animate a run: an output folder of ``trailersim run`` / ``paper``, a
-    :class:`~trailersim.SimulationResult`, or ``{name: result}`` (side by side).
+    """Animate a run: its tracks (one panel each, side by side), a
+    :class:`~trailersim.SimulationResult`, or ``{name: result}``.
+
+    An output folder is read by the caller:
+    ``animate(tracks_from_folder(folder), folder / ANIMATION_FILES[0])``
+    (:func:`trailersim.output.read.tracks_from_folder`).
 
     Parameters
     ----------
-    source : path, SimulationResult or dict of str to SimulationResult
-    out : path, optional
-        The MP4 file (the GIF is written beside it, ``.gif``). Default: ``animation.mp4`` in the
-        folder ``source``; required for results.
+    source : list of Track, SimulationResult or dict of str to SimulationResult
+    out : path
+        The MP4 file (the GIF is written beside it, ``.gif``); required.
     fps : float
         Frames per second (each frame advances 1/fps s of simulated time).
     gif : bool
@@ -460,13 +446,15 @@ def animate(source, out=None, fps: float = 10.0, gif: bool = True) -> list[Path]
     >>> shutil.rmtree(folder)
     """
     if isinstance(source, (str, os.PathLike)):
-        tracks = tracks_from_folder(source)
-        out = Path(out) if out is not None else Path(source) / ANIMATION_FILES[0]
+        raise TypeError(f"animate({str(source)!r}): give tracks or results; read a folder with "
+                        "trailersim.output.read.tracks_from_folder")
+    if out is None:
+        raise ValueError("out is required: give the MP4 file name")
+    if isinstance(source, (list, tuple)) and all(isinstance(tr, Track) for tr in source):
+        tracks = list(source)
     else:
-        if out is None:
-            raise ValueError("out is required when animating results: give the MP4 file name")
         tracks = tracks_from_results(source)
-        out = Path(out)
+    out = Path(out)
     if not (fps > 0 and np.isfinite(fps)):
         raise ValueError(f"fps = {fps!r} is invalid: give a finite number > 0, e.g. 10")
     mp4 = out.with_suffix(".mp4")

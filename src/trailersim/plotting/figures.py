@@ -10,12 +10,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from trailersim.batch.study import Study
 
 __all__ = [
     "plot_trajectory",
@@ -414,13 +411,25 @@ def run_figures(result, out_dir, prefix: str = "run", dpi: int = 110) -> list[Pa
 # studies
 
 
-def plot_study(df, study: Study | None = None, metrics: Iterable[str] | None = None, out=None,
-               dpi: int = 110):
+def plot_study(df, study=None, metrics: Iterable[str] | None = None, out=None,
+               dpi: int = 110, *, inputs: Iterable[str] | None = None):
     """Figures of a study: each headline metric against each numeric swept parameter (one line
     per value of a second axis, when there is one), and histograms over the seeds (an axis on
     ``seed``, or a random study).
 
     Only runs with status "ok" are drawn. matplotlib is imported here, not with the module.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The study's table (:func:`trailersim.batch.run_study`).
+    study : trailersim.batch.Study, optional
+        Gives the defaults of ``metrics`` and ``inputs``, the title and whether the runs are
+        random draws (only its ``name``, ``mode``, ``metrics`` and ``axis_names`` are read).
+    metrics : iterable of str, optional
+        The headline metrics drawn (at most six); default the study's.
+    inputs : iterable of str, optional
+        The table's input columns (the swept parameters); default the study's axis names.
 
     Returns
     -------
@@ -429,15 +438,16 @@ def plot_study(df, study: Study | None = None, metrics: Iterable[str] | None = N
     """
     import pandas as pd
 
-    from trailersim.batch.study import DEFAULT_METRICS
-    from trailersim.batch.summary import _input_columns
+    from trailersim.errors import SettingsError
 
+    if study is None and metrics is None:
+        raise SettingsError("plot_study: give the study or the metrics to draw")
     plt = _plt()
-    metrics = [m for m in (metrics if metrics is not None else
-                           (study.metrics if study is not None else DEFAULT_METRICS))
+    metrics = [m for m in (metrics if metrics is not None else study.metrics)
                if m in df.columns][:6]
     ok = df[df["status"] == "ok"]
-    inputs = _input_columns(df)
+    inputs = [c for c in (inputs if inputs is not None else
+                          study.axis_names if study is not None else ()) if c in df.columns]
     title = study.name if study is not None else "study"
     figures: list[tuple[str, Any]] = []
     if not metrics or ok.empty:
@@ -503,11 +513,13 @@ def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in name)
 
 
-def plot_summary(rows: list[dict]):
+def plot_summary(rows: list[dict], *, converged_K_m: float, final_window_s: float):
     """One figure: final-window RMS trailer error per case and path (log scale), converged or not.
-    """
-    from trailersim.experiments.robustness import CONVERGED_K_M, FINAL_WINDOW_S
 
+    ``rows`` are the robustness grid's (:func:`trailersim.experiments.robustness.run_robustness`);
+    ``converged_K_m`` is the convergence bound drawn, ``final_window_s`` the window the RMS is taken
+    over (the grid's criteria, given by the caller).
+    """
     plt = _plt()
 
     paths = sorted({r["path"] for r in rows}, key=[r["path"] for r in rows].index)
@@ -525,14 +537,14 @@ def plot_summary(rows: list[dict]):
                 label=p)
         for yy, c in zip(y, cases):
             if sub[c].get("status") != "ok":
-                ax.text(CONVERGED_K_M * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
+                ax.text(converged_K_m * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
                         va="center", fontsize=7, color="tab:red")
-    ax.axvline(CONVERGED_K_M, color="k", ls="--", lw=0.8, label="convergence bound (K)")
+    ax.axvline(converged_K_m, color="k", ls="--", lw=0.8, label="convergence bound (K)")
     ax.set_xscale("log")
     ax.set_yticks(y + hgt * (len(paths) - 1) / 2, cases, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel(f"trailer point K: RMS distance from its reference over the last "
-                  f"{FINAL_WINDOW_S:g} s [m]  (green: converged, red: not)")
+                  f"{final_window_s:g} s [m]  (green: converged, red: not)")
     ax.set_title("Robustness grid, active articulation (lighter to darker: "
                  + ", ".join(paths) + ")")
     ax.grid(True, axis="x", alpha=0.3, which="both")
