@@ -112,11 +112,13 @@ def test_a_study_too_large_is_refused_before_anything_is_built(data, count):
 
 
 def test_a_study_built_in_python_is_bounded_too():
+    """A study checks itself when it is made: in Python as from a file, and when replaced."""
     study = study_from_dict(_study([{"field": "seed", "values": [0]}]))
-    big = Study(base=study.base, axes=(Axis(("seed",), low=0, high=1e9, integer=True),))
-    assert big.run_count == 10**9 + 1
-    with pytest.raises(SettingsError, match="MAX_RUNS"):
-        expand(big)
+    axes = (Axis(("seed",), low=0, high=1e9, integer=True),)
+    with pytest.raises(ScenarioFileError, match=f"more than the limit of {MAX_RUNS:,}"):
+        Study(base=study.base, axes=axes)
+    with pytest.raises(ScenarioFileError, match=f"more than the limit of {MAX_RUNS:,}"):
+        study.replace(axes=axes)
 
 
 def test_a_study_at_the_limit_is_accepted():

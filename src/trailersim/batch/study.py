@@ -7,24 +7,27 @@ A study is a base scenario and a sweep over some of its fields (the file format 
 ``run_id`` (a hash of the canonical JSON of its scenario and metric settings). Study files are read
 by :mod:`trailersim.batch.study_file`; the runs are computed by :mod:`trailersim.batch.engines`.
 
-This module is the data model: it imports the file layer only when a study is checked or
-expanded, so that :mod:`trailersim.batch.study_file` can build a :class:`Study` without a cycle.
+This module is the data model, and a :class:`Study` checks itself when it is made (built from a
+file, in Python, or by :meth:`Study.replace`); it imports the file layer inside the functions
+that check and expand one, so that importing it stays cheap.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import hashlib
 import itertools
 import json
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from trailersim.errors import TrailersimError
+from trailersim.errors import ScenarioFileError, TrailersimError, TrailersimWarning
 
 __all__ = ["Axis", "Study", "RunSpec", "expand", "DEFAULT_METRICS", "METRIC_NAMES", "MAX_RUNS",
            "MAX_INTEGER"]
@@ -225,12 +228,34 @@ class Study:
 
     __hash__ = None  # the base is a dict
 
+    def __post_init__(self) -> None:
+        """Check the study as a study file is checked (one line per problem, naming
+        ``source`` and the key), and make every field of the base explicit."""
+        object.__setattr__(self, "base", _canonical_base(self.base, self.source))
+        problems = _study_problems(self)
+        if problems:
+            raise ScenarioFileError(problems)
+        if self.run_count > MAX_RUNS:
+            what = ("sweep.samples" if self.mode == "random" else "sweep.axis: "
+                    + " x ".join(count_text(a.size) for a in self.axes) + " values")
+            raise ScenarioFileError(
+                f"{self.source}: {what}: {count_text(self.run_count)} runs, more than the limit "
+                f"of {MAX_RUNS:,} (expected fewer values or samples; split a larger study into "
+                "several)")
+        for i, axis in enumerate(self.axes):
+            _check_axis_fields(self.base, axis, self.source, i)
+            if self.mode == "grid" and axis.integer and axis.num is not None:
+                distinct = len(set(axis.grid_values()))
+                if distinct < axis.num:
+                    warnings.warn(
+                        f"{self.source}: sweep.axis.{i}: num = {axis.num} points of "
+                        f"{axis.low:g} .. {axis.high:g} rounded to integers are {distinct} "
+                        "distinct values: runs repeat (give num <= the integers in the range, "
+                        "or no num for every one)", TrailersimWarning, stacklevel=3)
+
     def replace(self, **changes) -> Study:
         """A modified copy, checked like a loaded study."""
-        from trailersim.batch.study_file import study_from_dict
-
-        return study_from_dict(
-            dataclasses.replace(self, **changes).to_dict(), source=self.source)
+        return dataclasses.replace(self, **changes)
 
     def with_base(self, changes: Mapping[str, Any]) -> Study:
         """A copy whose base has the dotted keys of ``changes`` set, e.g.
@@ -267,6 +292,143 @@ class Study:
         if self.samples is not None:
             out["sweep"]["samples"] = self.samples
         return out
+
+
+def _canonical_base(base, source: str) -> dict:
+    """The base scenario with every field explicit, so that an axis sets a key of the actual
+    path, disturbance term, ... (a base that is no scenario is refused, keys prefixed
+    ``base.``)."""
+    from trailersim.files.scenario import scenario_from_dict, scenario_to_dict
+
+    if not isinstance(base, Mapping):
+        raise ScenarioFileError(f"{source}: base: not a table (got {type(base).__name__}; "
+                                "expected the content of a scenario file)")
+    canonical = scenario_to_dict(scenario_from_dict(base, source=source, _prefix="base."))
+    if base.get("duration") == "path":
+        canonical["duration"] = "path"  # follows a swept path
+    return canonical
+
+
+def _study_problems(study: Study) -> list[str]:
+    """What is wrong with the sweep and the report of ``study``, one line each."""
+    source = study.source
+    problems: list[str] = []
+    if study.mode not in ("grid", "random"):
+        problems.append(f"{source}: sweep.mode: got {study.mode!r} (expected \"grid\" or "
+                        "\"random\")")
+    if not study.axes:
+        problems.append(f"{source}: sweep.axis: empty (expected at least one [[sweep.axis]])")
+    if study.mode == "random" and (study.samples is None or study.samples < 1):
+        problems.append(f"{source}: sweep.samples: "
+                        + ("missing" if study.samples is None else f"got {study.samples}")
+                        + " (expected the number of runs of a random study, >= 1)")
+    if study.mode == "grid" and study.samples is not None:
+        problems.append(f"{source}: sweep.samples: only for mode = \"random\" (got "
+                        f"{study.samples}; expected no samples in a grid)")
+    if study.seed < 0:
+        problems.append(f"{source}: sweep.seed: negative (got {study.seed}; expected an integer "
+                        ">= 0)")
+    for j, name in enumerate(study.metrics):
+        if name not in METRIC_NAMES:
+            close = difflib.get_close_matches(name, sorted(METRIC_NAMES), n=1, cutoff=0.6)
+            problems.append(
+                f"{source}: report.metrics.{j}: unknown metric (got {name!r}; expected a column "
+                "of the table such as 'iae.er', 'swept_path_width_m', 'qp.failures'"
+                + (f"; did you mean {close[0]!r}?)" if close else "; see docs/scenarios.md)"))
+    for key in ("transient", "final_window"):
+        value = getattr(study, key)
+        if not (math.isfinite(value) and value >= 0):
+            problems.append(f"{source}: report.{key}: not a finite time >= 0 (got {value}; "
+                            "expected seconds, e.g. 10.0)")
+    valid = []
+    for i, axis in enumerate(study.axes):
+        errs = _axis_problems(axis, study.mode, f"{source}: sweep.axis.{i}")
+        problems += errs
+        if not errs:
+            valid.append(axis)
+    names = [a for ax in valid for a in ax.fields]
+    for name in sorted({n for n in names if names.count(n) > 1}):
+        problems.append(f"{source}: sweep.axis: field {name!r} is swept twice (expected each "
+                        "field in one axis; sweep fields together with field = [..])")
+    return problems
+
+
+def _axis_problems(ax: Axis, mode: str, where: str) -> list[str]:
+    from trailersim.files.schema import _show
+
+    fields = ax.fields
+    problems = []
+    if not fields:
+        problems.append(f"{where}.field: empty (expected a dotted scenario key)")
+    has_values = ax.values is not None
+    has_range = ax.low is not None or ax.high is not None
+    if has_values == has_range:
+        problems.append(f"{where}: {'both' if has_values else 'neither'} values and low/high "
+                        "given (expected values = [...] or low = .., high = ..)")
+    if has_range:
+        if ax.low is None or ax.high is None:
+            problems.append(f"{where}: {'high' if ax.low is not None else 'low'}: missing "
+                            "(expected both low and high)")
+        elif not (math.isfinite(ax.low) and math.isfinite(ax.high)):
+            bad = "low" if not math.isfinite(ax.low) else "high"
+            problems.append(f"{where}.{bad}: not a finite number (got {getattr(ax, bad)}; "
+                            "expected a finite bound of the range)")
+        elif not ax.low < ax.high:
+            problems.append(f"{where}.high: not above low (got low = {ax.low}, high = "
+                            f"{ax.high}; expected low < high)")
+        elif ax.log and ax.low <= 0:
+            problems.append(f"{where}.low: not > 0 with log = true (got {ax.low}; expected a "
+                            "positive range)")
+        elif ax.integer and max(abs(ax.low), abs(ax.high)) > MAX_INTEGER:
+            problems.append(f"{where}: integer range beyond 2^53 (got low = {ax.low:g}, high = "
+                            f"{ax.high:g}; expected integer bounds within +-{MAX_INTEGER})")
+        elif ax.integer and math.floor(ax.high) < math.ceil(ax.low):
+            problems.append(f"{where}: no integer from low to high (got low = {ax.low}, high = "
+                            f"{ax.high}; expected a range holding at least one integer)")
+        if len(fields) > 1:
+            problems.append(f"{where}: a range sweeps one field (got field = {list(fields)}; "
+                            "expected values = [[...], ...] for several fields)")
+        if mode == "grid" and ax.num is None and not ax.integer:
+            problems.append(f"{where}.num: missing (expected the number of grid points of "
+                            "low .. high, or integer = true for every integer)")
+        if ax.num is not None and ax.num < 1:
+            problems.append(f"{where}.num: got {ax.num} (expected an integer >= 1)")
+    if has_values and len(fields) > 1:
+        for j, v in enumerate(ax.values):
+            if not isinstance(v, (list, tuple)) or len(v) != len(fields):
+                problems.append(f"{where}.values.{j}: got {_show(v)} (expected a list of "
+                                f"{len(fields)} values, one per field {list(fields)})")
+    if ax.labels is not None:
+        n = len(ax.values) if has_values else None
+        if n is None:
+            problems.append(f"{where}.labels: only with values (expected no labels with a "
+                            "range)")
+        elif len(ax.labels) != n:
+            problems.append(f"{where}.labels: {len(ax.labels)} labels for {n} values (expected "
+                            "one label per value)")
+    return problems
+
+
+def _check_axis_fields(base: dict, axis: Axis, source: str, i: int) -> None:
+    """Refuse an axis whose field is not a key of the scenario (a misspelling)."""
+    from trailersim.files.scenario import _set_dotted, scenario_from_dict
+
+    first = axis.values[0] if axis.values is not None else axis.low
+    trial = copy.deepcopy(base)
+    values = first if len(axis.fields) > 1 else [first]
+    for f, v in zip(axis.fields, values):
+        _set_dotted(trial, f, v, source, f"sweep.axis.{i}.field")
+    try:
+        scenario_from_dict(trial, source=source, _prefix="")
+    except ScenarioFileError as exc:
+        for key, kind in exc.details:
+            for f in axis.fields:
+                if kind in ("unknown", "missing") and (key == f or key.startswith(f + ".")
+                                                        or f.startswith(key + ".")):
+                    why = exc.problems[exc.details.index((key, kind))].split(": ", 1)[1]
+                    raise ScenarioFileError(
+                        f"{source}: sweep.axis.{i}.field: {f!r} is not a field of the base "
+                        f"scenario ({why})") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -378,17 +540,12 @@ def expand(study: Study) -> list[RunSpec]:
     run id hashes: ``Q = 100`` and ``Q = [100, 100, 100, 100]`` are the same run. A run whose
     values are invalid keeps its raw dict and fails in :func:`run_one` as status "invalid".
     """
-    from trailersim.errors import SettingsError
     from trailersim.files.scenario import (
         _set_dotted,
         canonical_json,
         scenario_from_dict,
         scenario_to_dict,
     )
-
-    if study.run_count > MAX_RUNS:
-        raise SettingsError(f"study {study.name!r}: {count_text(study.run_count)} runs is more "
-                            f"than the limit of {MAX_RUNS:,} (MAX_RUNS): split it into studies")
 
     options = {"transient": float(study.transient), "final_window": float(study.final_window)}
     # the swept-path analysis (~0.3 s a run, docs/swept_path.md) for the studies that report a

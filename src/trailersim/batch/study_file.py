@@ -19,33 +19,16 @@ loaded, not in every run.
 from __future__ import annotations
 
 import copy
-import difflib
-import math
-import warnings
 from collections.abc import Mapping
 from pathlib import Path as FsPath
 from typing import Any
 
 from pydantic import ValidationError, create_model
 
-from trailersim.batch.study import (
-    DEFAULT_METRICS,
-    MAX_INTEGER,
-    MAX_RUNS,
-    METRIC_NAMES,
-    Axis,
-    Study,
-    count_text,
-)
-from trailersim.errors import ScenarioFileError, TrailersimWarning
+from trailersim.batch.study import DEFAULT_METRICS, Axis, Study
+from trailersim.errors import ScenarioFileError
 from trailersim.files.inputs import read_toml
-from trailersim.files.scenario import (
-    _resolve_files,
-    _set_dotted,
-    load_scenario_dict,
-    scenario_from_dict,
-    scenario_to_dict,
-)
+from trailersim.files.scenario import _resolve_files, load_scenario_dict
 from trailersim.files.schema import (
     _CONFIG,
     _SIMPLE,
@@ -134,55 +117,11 @@ def study_from_dict(mapping: Mapping, source: str = "<study>", base_dir=None) ->
     base = _load_base(data.get("base"), source, base_dir)
     sweep = model.sweep
     report = model.report
-    mode = sweep.mode or "grid"
-    problems: list[str] = []
-    if not sweep.axis:
-        problems.append(f"{source}: sweep.axis: empty (expected at least one [[sweep.axis]])")
-    if mode == "random" and (sweep.samples is None or sweep.samples < 1):
-        problems.append(f"{source}: sweep.samples: "
-                        + ("missing" if sweep.samples is None else f"got {sweep.samples}")
-                        + " (expected the number of runs of a random study, >= 1)")
-    if mode == "grid" and sweep.samples is not None:
-        problems.append(f"{source}: sweep.samples: only for mode = \"random\" (got "
-                        f"{sweep.samples}; expected no samples in a grid)")
-    if sweep.seed is not None and sweep.seed < 0:
-        problems.append(f"{source}: sweep.seed: negative (got {sweep.seed}; expected an integer "
-                        ">= 0)")
-    problems += _report_problems(report, source)
-    axes = []
-    for i, ax in enumerate(sweep.axis):
-        axis, errs = _make_axis(ax, mode, f"{source}: sweep.axis.{i}")
-        problems += errs
-        if axis is not None:
-            axes.append(axis)
-    names = [a for ax in axes for a in ax.fields]
-    for name in sorted({n for n in names if names.count(n) > 1}):
-        problems.append(f"{source}: sweep.axis: field {name!r} is swept twice (expected each "
-                        "field in one axis; sweep fields together with field = [..])")
-    if problems:
-        raise ScenarioFileError(problems)
-    count = math.prod(a.size or 0 for a in axes) if mode == "grid" else sweep.samples
-    if count > MAX_RUNS:
-        what = ("sweep.samples" if mode == "random" else
-                "sweep.axis: " + " x ".join(count_text(a.size) for a in axes) + " values")
-        raise ScenarioFileError(
-            f"{source}: {what}: {count_text(count)} runs, more than the limit of {MAX_RUNS:,} "
-            "(expected fewer values or samples; split a larger study into several)")
-    for i, axis in enumerate(axes):
-        _check_axis_fields(base, axis, source, i)
-        if mode == "grid" and axis.integer and axis.num is not None:
-            distinct = len(set(axis.grid_values()))
-            if distinct < axis.num:
-                warnings.warn(
-                    f"{source}: sweep.axis.{i}: num = {axis.num} points of {axis.low:g} .. "
-                    f"{axis.high:g} rounded to integers are {distinct} distinct values: runs "
-                    "repeat (give num <= the integers in the range, or no num for every one)",
-                    TrailersimWarning, stacklevel=2)
     metrics = tuple(report.metrics) if report and report.metrics else DEFAULT_METRICS
-    study = Study(
+    return Study(  # checks itself
         base=base,
-        axes=tuple(axes),
-        mode=mode,
+        axes=tuple(_make_axis(ax) for ax in sweep.axis),
+        mode=sweep.mode or "grid",
         samples=sweep.samples,
         seed=sweep.seed if sweep.seed is not None else 0,
         name=model.name or "study",
@@ -192,93 +131,23 @@ def study_from_dict(mapping: Mapping, source: str = "<study>", base_dir=None) ->
                       else 10.0),
         source=source,
     )
-    return study
 
 
-def _report_problems(report, source: str) -> list[str]:
-    """Unknown metric names, and windows that are not finite times >= 0."""
-    problems = []
-    if report is None:
-        return problems
-    for j, name in enumerate(report.metrics or ()):
-        if name not in METRIC_NAMES:
-            close = difflib.get_close_matches(name, sorted(METRIC_NAMES), n=1, cutoff=0.6)
-            problems.append(
-                f"{source}: report.metrics.{j}: unknown metric (got {name!r}; expected a column "
-                "of the table such as 'iae.er', 'swept_path_width_m', 'qp.failures'"
-                + (f"; did you mean {close[0]!r}?)" if close else "; see docs/scenarios.md)"))
-    for key in ("transient", "final_window"):
-        value = getattr(report, key)
-        if value is not None and not (math.isfinite(value) and value >= 0):
-            problems.append(f"{source}: report.{key}: not a finite time >= 0 (got {value}; "
-                            "expected seconds, e.g. 10.0)")
-    return problems
-
-
-def _make_axis(ax, mode: str, where: str):
+def _make_axis(ax) -> Axis:
+    """The axis as written (checked by the :class:`Study` it goes into)."""
     fields = (ax.field,) if isinstance(ax.field, str) else tuple(ax.field)
-    problems = []
-    if not fields:
-        problems.append(f"{where}.field: empty (expected a dotted scenario key)")
-    has_values = ax.values is not None
-    has_range = ax.low is not None or ax.high is not None
-    if has_values == has_range:
-        problems.append(f"{where}: {'both' if has_values else 'neither'} values and low/high "
-                        "given (expected values = [...] or low = .., high = ..)")
-    if has_range:
-        if ax.low is None or ax.high is None:
-            problems.append(f"{where}: {'high' if ax.low is not None else 'low'}: missing "
-                            "(expected both low and high)")
-        elif not (math.isfinite(ax.low) and math.isfinite(ax.high)):
-            bad = "low" if not math.isfinite(ax.low) else "high"
-            problems.append(f"{where}.{bad}: not a finite number (got {getattr(ax, bad)}; "
-                            "expected a finite bound of the range)")
-        elif not ax.low < ax.high:
-            problems.append(f"{where}.high: not above low (got low = {ax.low}, high = "
-                            f"{ax.high}; expected low < high)")
-        elif ax.log and ax.low <= 0:
-            problems.append(f"{where}.low: not > 0 with log = true (got {ax.low}; expected a "
-                            "positive range)")
-        elif ax.integer and max(abs(ax.low), abs(ax.high)) > MAX_INTEGER:
-            problems.append(f"{where}: integer range beyond 2^53 (got low = {ax.low:g}, high = "
-                            f"{ax.high:g}; expected integer bounds within +-{MAX_INTEGER})")
-        elif ax.integer and math.floor(ax.high) < math.ceil(ax.low):
-            problems.append(f"{where}: no integer from low to high (got low = {ax.low}, high = "
-                            f"{ax.high}; expected a range holding at least one integer)")
-        if len(fields) > 1:
-            problems.append(f"{where}: a range sweeps one field (got field = {list(fields)}; "
-                            "expected values = [[...], ...] for several fields)")
-        if mode == "grid" and ax.num is None and not ax.integer:
-            problems.append(f"{where}.num: missing (expected the number of grid points of "
-                            "low .. high, or integer = true for every integer)")
-        if ax.num is not None and ax.num < 1:
-            problems.append(f"{where}.num: got {ax.num} (expected an integer >= 1)")
-    if has_values and len(fields) > 1:
-        for j, v in enumerate(ax.values):
-            if not isinstance(v, list) or len(v) != len(fields):
-                problems.append(f"{where}.values.{j}: got {_show(v)} (expected a list of "
-                                f"{len(fields)} values, one per field {list(fields)})")
-    if ax.labels is not None:
-        n = len(ax.values) if has_values else None
-        if n is None:
-            problems.append(f"{where}.labels: only with values (expected no labels with a "
-                            "range)")
-        elif len(ax.labels) != n:
-            problems.append(f"{where}.labels: {len(ax.labels)} labels for {n} values (expected "
-                            "one label per value)")
-    if problems:
-        return None, problems
     return Axis(
         fields=fields,
-        values=tuple(ax.values) if has_values else None,
+        values=tuple(ax.values) if ax.values is not None else None,
         low=ax.low, high=ax.high, num=ax.num,
         log=bool(ax.log), integer=bool(ax.integer),
         labels=tuple(ax.labels) if ax.labels is not None else None,
-    ), []
+    )
 
 
 def _load_base(base, source: str, base_dir) -> dict:
-    """The base scenario: a file name, or a table (optionally ``file = "..."`` plus overrides)."""
+    """The base scenario: a file name, or a table (optionally ``file = "..."`` plus overrides),
+    its files read in (the :class:`Study` checks it and makes every field explicit)."""
     if base is None:
         base = {}
     if isinstance(base, str):
@@ -297,13 +166,7 @@ def _load_base(base, source: str, base_dir) -> dict:
         if not full.is_absolute() and base_dir is not None:
             full = FsPath(base_dir) / full
         out = load_scenario_dict(full)
-    out = _merge(out, _resolve_files(base, base_dir, source, "base."))
-    scenario = scenario_from_dict(out, source=source, base_dir=base_dir, _prefix="base.")
-    # every field explicit, so that an axis sets a key of the actual path, disturbance term, ...
-    canonical = scenario_to_dict(scenario)
-    if out.get("duration") == "path":
-        canonical["duration"] = "path"  # follows a swept path
-    return canonical
+    return _merge(out, _resolve_files(base, base_dir, source, "base."))
 
 
 def _merge(base: dict, over: Mapping) -> dict:
@@ -318,25 +181,3 @@ def _merge(base: dict, over: Mapping) -> dict:
         else:
             out[k] = copy.deepcopy(v)
     return out
-
-
-
-def _check_axis_fields(base: dict, axis: Axis, source: str, i: int) -> None:
-    """Refuse an axis whose field is not a key of the scenario (a misspelling)."""
-    first = axis.values[0] if axis.values is not None else axis.low
-    trial = copy.deepcopy(base)
-    values = first if len(axis.fields) > 1 else [first]
-    for f, v in zip(axis.fields, values):
-        _set_dotted(trial, f, v, source, f"sweep.axis.{i}.field")
-    try:
-        scenario_from_dict(trial, source=source, _prefix="")
-    except ScenarioFileError as exc:
-        for key, kind in exc.details:
-            for f in axis.fields:
-                if kind in ("unknown", "missing") and (key == f or key.startswith(f + ".")
-                                                        or f.startswith(key + ".")):
-                    why = exc.problems[exc.details.index((key, kind))].split(": ", 1)[1]
-                    raise ScenarioFileError(
-                        f"{source}: sweep.axis.{i}.field: {f!r} is not a field of the base "
-                        f"scenario ({why})") from None
-

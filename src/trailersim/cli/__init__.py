@@ -262,6 +262,3 @@ def _register_study_commands() -> None:
 
 
 _register_study_commands()
-
-if __name__ == "__main__":  # pragma: no cover
-    main()
