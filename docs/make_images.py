@@ -13,7 +13,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from trailersim.paper import run_paper
+from trailersim.experiments.paper import run_paper
 from trailersim.plotting import plot_trajectory
 
 HERE = Path(__file__).parent

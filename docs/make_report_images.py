@@ -38,7 +38,8 @@ def _browser():
 
 
 def main() -> None:
-    from trailersim.plotting.animation import render_frame, tracks_from_folder
+    from trailersim.output.read import tracks_from_folder
+    from trailersim.plotting.animation import render_frame
 
     IMAGES.mkdir(exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:

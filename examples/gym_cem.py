@@ -20,7 +20,7 @@ import numpy as np
 
 import trailersim as ts
 import trailersim.gym  # noqa: F401  (registers the environments)
-from trailersim.metrics import paper_indices
+from trailersim.analysis.metrics import paper_indices
 
 STEPS = [0]  # environment steps taken
 
