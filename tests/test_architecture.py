@@ -68,7 +68,8 @@ def _import_nodes(node, function=None):
             continue
         if isinstance(child, (ast.Import, ast.ImportFrom)):
             yield child, function
-        inner = child.name if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)) else function
+        is_function = isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef))
+        inner = child.name if is_function else function
         yield from _import_nodes(child, inner)
 
 
@@ -259,7 +260,8 @@ def test_no_module_outside_the_models_branches_on_a_kernel_id():
 
 
 def test_the_code_cites_no_document_outside_the_repository():
-    bad = [f"{p.relative_to(SRC)}" for p in MODULES.values() if re.search(r"\bSPEC\b", p.read_text())]
+    bad = [f"{p.relative_to(SRC)}" for p in MODULES.values()
+           if re.search(r"\bSPEC\b", p.read_text())]
     assert not bad, bad
 
 

@@ -1,4 +1,5 @@
-"""Tests of trailersim.model.params: the paper's Table 3, derived quantities, validation, round trips."""
+"""Tests of trailersim.model.params: the paper's Table 3, derived quantities, validation, round
+trips."""
 
 from __future__ import annotations
 

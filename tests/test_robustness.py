@@ -13,7 +13,13 @@ from trailersim import _atomic as tio
 from trailersim.cli import main
 from trailersim.control.mpc import MPCController
 from trailersim.sim.faults import Faults
-from trailersim.experiments.robustness import CONVERGED_K_M, CONVERGED_P_M, Case, default_cases, run_case
+from trailersim.experiments.robustness import (
+    CONVERGED_K_M,
+    CONVERGED_P_M,
+    Case,
+    default_cases,
+    run_case,
+)
 from trailersim.sim import Scenario, simulate
 
 

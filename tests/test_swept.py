@@ -1,5 +1,6 @@
-"""Swept-path analysis (trailersim.analysis.swept) and site clearance (trailersim.analysis.clearance): the
-envelope against closed forms and against brute force, the lotus comparison, the bay example."""
+"""Swept-path analysis (trailersim.analysis.swept) and site clearance
+(trailersim.analysis.clearance): the envelope against closed forms and against brute force, the
+lotus comparison, the bay example."""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """Every cart of a train in the views: outlines (trailersim.geometry.VehicleLayout), the swept
-envelope, band widths and site clearance (trailersim.analysis.swept, trailersim.analysis.clearance), the figures,
-the animation and the report — and one trailer's outputs as before."""
+envelope, band widths and site clearance (trailersim.analysis.swept,
+trailersim.analysis.clearance), the figures, the animation and the report — and one trailer's
+outputs as before."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""Gain tuning (trailersim.batch.tuning, ``trailersim tune``): the search space, resuming, best.toml,
-bad input, determinism. Short: a few trials of a few simulated seconds (the 200-trial result on
-the full paper experiment is measured in docs/tuning.md)."""
+"""Gain tuning (trailersim.batch.tuning, ``trailersim tune``): the search space, resuming,
+best.toml, bad input, determinism. Short: a few trials of a few simulated seconds (the 200-trial
+result on the full paper experiment is measured in docs/tuning.md)."""
 
 from __future__ import annotations
 

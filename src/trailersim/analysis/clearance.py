@@ -151,8 +151,8 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     margin : float, optional
         Conflict margin [m] (default ``site.margin``).
     samples, corners : optional
-        The sample indices of :func:`trailersim.analysis.sampling.sample_indices` and the outlines there
-        (:func:`~trailersim.geometry.vehicle_outlines`), when the caller has them.
+        The sample indices of :func:`trailersim.analysis.sampling.sample_indices` and the outlines
+        there (:func:`~trailersim.geometry.vehicle_outlines`), when the caller has them.
     layout : VehicleLayout, optional
         The bodies (default :meth:`~trailersim.geometry.VehicleLayout.for_scenario` of the
         run's scenario: every body of a train).

@@ -11,11 +11,11 @@ until none does. Each interval contributes the convex hull of each outline at it
 (``shapely.union_all``). The error, for a rigid outline of diameter D:
 
 - *inside* (swept but not covered) ≤ ε, the measured chord deviation
-  (:attr:`trailersim.analysis.swept.SweptPath.sampling_error`): the largest distance, at a recorded step, of a body point
-  from the point ``(1 − λ) A + λ B`` of its chord between the positions A, B at the interval's
-  samples, λ chosen per step (least squares over the body's corners). That distance is a convex
-  function of the point, so its largest value over a body is at a corner of the body's bounding
-  rectangle, and the chord lies in the hull;
+  (:attr:`trailersim.analysis.swept.SweptPath.sampling_error`): the largest distance, at a recorded
+  step, of a body point from the point ``(1 − λ) A + λ B`` of its chord between the positions A, B
+  at the interval's samples, λ chosen per step (least squares over the body's corners). That
+  distance is a convex function of the point, so its largest value over a body is at a corner of the
+  body's bounding rectangle, and the chord lies in the hull;
 - *outside* (covered but not swept) ≤ ε + Δ D / 4, with Δ the interval's turn: a point
   ``(1 − μ) g_a p + μ g_b p'`` of the hull is within ``|(R_a − R_b) w| ≤ Δ |p − p'| / 4`` of the
   point μ of the chord of ``y = (1 − μ) p + μ p'``, and that is within ε of where y passes.

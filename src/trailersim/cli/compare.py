@@ -1,8 +1,8 @@
 """``trailersim compare SCENARIO.toml``: the registered controllers side by side on one scenario.
 
 Registered on the ``trailersim`` group by :mod:`trailersim.cli`. Writes ``comparison.csv`` (one
-row per controller, :data:`trailersim.experiments.comparison.COLUMNS`), ``comparison.png`` and the scenario as
-run; bad input is one line, before any work (docs/robustness.md).
+row per controller, :data:`trailersim.experiments.comparison.COLUMNS`), ``comparison.png`` and the
+scenario as run; bad input is one line, before any work (docs/robustness.md).
 """
 
 from __future__ import annotations

@@ -157,8 +157,8 @@ def _parses(text: str) -> bool:
 def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
     """Read a site layout: obstacles ``{name, kind, polygon[, holes]}`` from a CSV or a GeoJSON
     file (by its suffix: ``.csv``; ``.geojson`` or ``.json``). Parsed as data, never evaluated;
-    the sizes are bounded (:data:`MAX_INPUT_BYTES`, and :class:`~trailersim.geometry.site.Site`'s limits
-    on obstacles and vertices).
+    the sizes are bounded (:data:`MAX_INPUT_BYTES`, and :class:`~trailersim.geometry.site.Site`'s
+    limits on obstacles and vertices).
 
     CSV: a header naming the columns ``name``, ``kind``, ``x``, ``y`` (any order and case,
     others ignored), then one line per corner; the consecutive lines of a name are one polygon.

@@ -24,8 +24,8 @@ Reading is in two stages. First the file's structure and types are checked by th
 of :mod:`trailersim.files.schema` (``extra="forbid"``: a misspelt key is an error, with a
 suggestion); the models are generated from the dataclasses themselves (``dataclasses.fields``
 of :class:`~trailersim.MPCSettings`, :class:`~trailersim.SMCSettings`,
-:class:`~trailersim.sim.faults.Faults`, the paths and the disturbances), so a new field of one of them
-is in the schema without a change here. Then the dataclasses are built, which check the values
+:class:`~trailersim.sim.faults.Faults`, the paths and the disturbances), so a new field of one of
+them is in the schema without a change here. Then the dataclasses are built, which check the values
 (ranges, lengths, consistency). Every problem of either stage becomes one line of a
 :class:`ScenarioFileError`::
 

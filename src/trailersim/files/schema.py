@@ -2,8 +2,8 @@
 
 Each annotation of a dataclass field (:class:`~trailersim.Scenario`,
 :class:`~trailersim.MPCSettings`, :class:`~trailersim.SMCSettings`,
-:class:`~trailersim.sim.faults.Faults`, the paths, the disturbances) maps to one *value type*: a check
-that normalises a TOML value or fails with one "expected ..." phrase. The models of the file
+:class:`~trailersim.sim.faults.Faults`, the paths, the disturbances) maps to one *value type*: a
+check that normalises a TOML value or fails with one "expected ..." phrase. The models of the file
 sections are generated from ``dataclasses.fields`` (``extra="forbid"``: a misspelt key is an error,
 with a suggestion), so a new field of one of the dataclasses is in the schema without a change
 here. :func:`_format_validation_error` turns a pydantic error into the one-line-per-problem

@@ -145,8 +145,8 @@ def plot_site(ax, site) -> None:
 
 
 def plot_swept(ax, swept) -> None:
-    """Draw a swept-path analysis (:class:`~trailersim.analysis.swept.SweptPath`) on ``ax``: the body
-    envelope, the clearance envelope's outline, and a cross at every site conflict."""
+    """Draw a swept-path analysis (:class:`~trailersim.analysis.swept.SweptPath`) on ``ax``: the
+    body envelope, the clearance envelope's outline, and a cross at every site conflict."""
 
     def rings(geom):
         for poly in getattr(geom, "geoms", [geom]):
@@ -174,8 +174,8 @@ def plot_swept(ax, swept) -> None:
 def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
     """Paths of P and K against the reference path (Figs. 5, 6), over the scenario's site
     (:func:`plot_site`) and a swept-path analysis (:func:`plot_swept`): ``swept`` a
-    :class:`~trailersim.analysis.swept.SweptPath`, None for none, or ``"auto"``: the run's own when the
-    scenario has a site (its envelope and conflicts), none otherwise. A train draws every
+    :class:`~trailersim.analysis.swept.SweptPath`, None for none, or ``"auto"``: the run's own when
+    the scenario has a site (its envelope and conflicts), none otherwise. A train draws every
     cart's K_i and, thin, its reference K_r,i (``result.trailer_ref_points()``)."""
     site = result.scenario.site
     if isinstance(swept, str) and swept == "auto":

@@ -8,8 +8,8 @@ generic loop after every block of samples, the fast engine after every segment),
 the block: every
 outline of :meth:`~trailersim.geometry.VehicleLayout.place` (bodies and wheels, every cart of a
 train) against the union of the obstacles. An overlap is an intersection of interiors (touching
-is not a collision), as for the conflicts of :mod:`trailersim.analysis.clearance`; the site's clearance
-*margin* is a conflict there, not a collision here.
+is not a collision), as for the conflicts of :mod:`trailersim.analysis.clearance`; the site's
+clearance *margin* is a conflict there, not a collision here.
 """
 
 from __future__ import annotations

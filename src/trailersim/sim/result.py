@@ -170,7 +170,8 @@ class SimulationResult:
         return self.status == Status.OK
 
     def metrics(self, **kwargs) -> dict:
-        """The error indices and further measures (:func:`trailersim.analysis.metrics.compute_metrics`)."""
+        """The error indices and further measures
+        (:func:`trailersim.analysis.metrics.compute_metrics`)."""
         from trailersim.analysis.metrics import compute_metrics
 
         return compute_metrics(self, **kwargs)
