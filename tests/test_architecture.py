@@ -106,15 +106,19 @@ def _imports(module: str):
             yield full, function, node.lineno
 
 
+def _edges():
+    """(module, imported module, line, is it the allowance) for every import of the package."""
+    for module in MODULES:
+        for name, function, line in _imports(module):
+            target = _known(name)
+            if target is not None and target != module:
+                yield module, target, line, (module, function, target) == ALLOWANCE
+
+
 def _graph() -> dict[str, set[str]]:
     graph = {m: set() for m in MODULES}
-    for module in MODULES:
-        for name, function, _ in _imports(module):
-            target = _known(name)
-            if target is None or target == module:
-                continue
-            if (module, function, target) == ALLOWANCE:
-                continue
+    for module, target, _, allowed in _edges():
+        if not allowed:
             graph[module].add(target)
     return graph
 
@@ -168,17 +172,11 @@ def test_a_room_imports_only_rooms_below_it():
     assert rooms <= set(order), f"rooms missing from ROOMS: {sorted(rooms - set(order))}"
     bad = []
     allowance_used = False
-    for module in MODULES:
-        for name, function, line in _imports(module):
-            target = _known(name)
-            if target is None or target == module:
-                continue
-            if (module, function, target) == ALLOWANCE:
-                allowance_used = True
-                continue
-            if order[_room(target)] > order[_room(module)]:
-                bad.append(f"{MODULES[module].relative_to(SRC)}:{line}: {_room(module)} imports "
-                           f"{target} ({_room(target)} is above it)")
+    for module, target, line, allowed in _edges():
+        allowance_used |= allowed
+        if not allowed and order[_room(target)] > order[_room(module)]:
+            bad.append(f"{MODULES[module].relative_to(SRC)}:{line}: {_room(module)} imports "
+                       f"{target} ({_room(target)} is above it)")
     assert not bad, "\n".join(bad)
     assert allowance_used, f"the allowance {ALLOWANCE} is stale: remove it"
 
