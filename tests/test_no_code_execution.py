@@ -47,6 +47,8 @@ _SAFE_YAML_LOADERS = ("SafeLoader", "CSafeLoader", "BaseLoader")
 _ALLOWED = {
     ("bench/peers.py", "_import_peer"): "importlib.import_module of the names in the constant "
     "table _PEER_MODULES ('cvxpy', 'casadi', 'do_mpc'), never of user input",
+    ("__init__.py", "create_module"): "importlib.import_module of the new module names in the "
+    "constant table ALIASES (the package's own modules), never of user input",
 }
 
 
