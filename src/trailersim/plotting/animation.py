@@ -338,7 +338,7 @@ def render_array(scenario, t, q, ref, t_now: float, name: str = "") -> np.ndarra
         The time shown [s].
     """
     tr = track(name or scenario.vehicle_name, scenario, np.asarray(t, dtype=float),
-                np.asarray(q, dtype=float), np.asarray(ref, dtype=float))
+               np.asarray(q, dtype=float), np.asarray(ref, dtype=float))
     scene = _Scene([tr])
     return np.asarray(scene.frame(min(float(t_now), float(tr.t[-1]))))[..., :3].copy()
 
