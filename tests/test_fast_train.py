@@ -11,9 +11,9 @@ import pytest
 from _helpers import check_compiled_qp_build
 from trailersim.control import _mpc_kernels
 from trailersim.control.mpc import MPCSettings
-from trailersim.disturbance import PaperDisturbance
-from trailersim.faults import Faults
 from trailersim.model import PassiveTrainVehicle, TrailerParams, TrainVehicle, _train_kernels
+from trailersim.sim.disturbance import PaperDisturbance
+from trailersim.sim.faults import Faults
 from trailersim.paths import StraightLine
 from trailersim.sim import Scenario, simulate
 

@@ -1,6 +1,7 @@
 """Every cart of a train in the views: outlines (trailersim.geometry.VehicleLayout), the swept
-envelope, band widths and site clearance (trailersim.swept, trailersim.clearance), the figures,
-the animation and the report — and one trailer's outputs as before."""
+envelope, band widths and site clearance (trailersim.analysis.swept,
+trailersim.analysis.clearance), the figures, the animation and the report — and one trailer's
+outputs as before."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from trailersim.errors import ParameterError
 from trailersim.geometry import OUTLINE_NAMES, VehicleGeometry, VehicleLayout, vehicle_outlines
 from trailersim.model.train import TrailerParams
 from trailersim.paths import Circle
-from trailersim.site import Obstacle, Site
+from trailersim.geometry.site import Obstacle, Site
 
 PAPER = ts.VehicleParams.paper()
 GEOMETRY = VehicleGeometry.for_params(PAPER)  # tractor 0.13 ahead, 0.07 behind P, 0.12 wide
@@ -285,7 +286,7 @@ def test_the_animation_draws_every_cart_where_the_run_puts_it(train_runs):
 
 def test_a_train_folder_animates_and_reports(tmp_path):
     from trailersim.cli import main
-    from trailersim.plotting.animation import tracks_from_folder
+    from trailersim.output.read import tracks_from_folder
 
     toml = tmp_path / "train.toml"
     toml.write_text('duration = 1.0\n[vehicle]\nkind = "passive"\ntrailers = 3\n')

@@ -17,7 +17,7 @@ import warnings
 from pathlib import Path as FsPath
 
 from trailersim.batch.study import RunSpec, Study
-from trailersim.errors import StudyError, TrailersimWarning
+from trailersim.errors import OutputExistsError, StudyError, TrailersimWarning
 
 __all__ = ["read_rows", "RUNS_FILE", "LOCK_FILE", "TIMING_COLUMNS"]
 
@@ -195,8 +195,7 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
     :class:`_Recorder`)."""
     import tomli_w
 
-    from trailersim.io import atomic_write_text
-    from trailersim.report import OutputExistsError
+    from trailersim._atomic import atomic_write_text
 
     record = out / "study.toml"
     current = study.to_dict()
@@ -214,7 +213,6 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
 
 
 def _check_folder(out: FsPath, record: FsPath, current: dict, force: bool) -> None:
-    from trailersim.report import OutputExistsError
 
     if not force:
         if record.is_file():
@@ -263,7 +261,7 @@ def _table(specs: list[RunSpec], rows: dict[str, dict]):
 def _write_tables(out: FsPath, df, summary) -> list[FsPath]:
     import io
 
-    from trailersim.io import atomic_write_bytes, atomic_write_text
+    from trailersim._atomic import atomic_write_bytes, atomic_write_text
 
     df = _arrow_safe(df)
     buf = io.BytesIO()

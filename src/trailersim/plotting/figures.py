@@ -10,12 +10,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from trailersim.batch.study import Study
 
 __all__ = [
     "plot_trajectory",
@@ -125,7 +122,7 @@ _SITE_STYLE = {"wall": ("0.35", "0.15", None), "rack": ("#d9b38c", "#8c5a2b", No
 
 
 def plot_site(ax, site) -> None:
-    """Draw the obstacles of ``site`` (:class:`~trailersim.site.Site`) on ``ax``, under
+    """Draw the obstacles of ``site`` (:class:`~trailersim.geometry.site.Site`) on ``ax``, under
     everything else, one legend entry per kind."""
     from matplotlib.patches import PathPatch
     from matplotlib.path import Path as MplPath
@@ -148,8 +145,8 @@ def plot_site(ax, site) -> None:
 
 
 def plot_swept(ax, swept) -> None:
-    """Draw a swept-path analysis (:class:`~trailersim.swept.SweptPath`) on ``ax``: the body
-    envelope, the clearance envelope's outline, and a cross at every site conflict."""
+    """Draw a swept-path analysis (:class:`~trailersim.analysis.swept.SweptPath`) on ``ax``: the
+    body envelope, the clearance envelope's outline, and a cross at every site conflict."""
 
     def rings(geom):
         for poly in getattr(geom, "geoms", [geom]):
@@ -177,8 +174,8 @@ def plot_swept(ax, swept) -> None:
 def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
     """Paths of P and K against the reference path (Figs. 5, 6), over the scenario's site
     (:func:`plot_site`) and a swept-path analysis (:func:`plot_swept`): ``swept`` a
-    :class:`~trailersim.swept.SweptPath`, None for none, or ``"auto"``: the run's own when the
-    scenario has a site (its envelope and conflicts), none otherwise. A train draws every
+    :class:`~trailersim.analysis.swept.SweptPath`, None for none, or ``"auto"``: the run's own when
+    the scenario has a site (its envelope and conflicts), none otherwise. A train draws every
     cart's K_i and, thin, its reference K_r,i (``result.trailer_ref_points()``)."""
     site = result.scenario.site
     if isinstance(swept, str) and swept == "auto":
@@ -217,7 +214,7 @@ def plot_trajectory(result, ax=None, title: str | None = None, swept="auto"):
 
 
 def _compare(results, keys, labels, ylabels, title, ax=None, signals=None):
-    from trailersim.metrics import error_signals
+    from trailersim.analysis.metrics import error_signals
 
     signals = error_signals if signals is None else signals
     results = [_thin(r) for r in results]
@@ -245,7 +242,7 @@ def plot_errors(results, which: str = "tractor", ax=None):
 
     ``which``: "tractor" (x1 − xr, y1 − yr), "trailer" (x2 − x2r, y2 − y2r) or "heading"
     (φ − φr, θ − θr). World-frame errors, as in eq. 48; a train's trailer is its last cart
-    (:func:`trailersim.metrics.error_signals`).
+    (:func:`trailersim.analysis.metrics.error_signals`).
     """
     results = list(np.atleast_1d(results))
     spec = {
@@ -263,7 +260,7 @@ def velocity_errors(result) -> dict[str, np.ndarray]:
     """The velocity errors ``u_r − u`` of a run: ``v``, ``w1`` and, for every cart i, the
     error of its yaw rate ``w{i+1}`` (θ̇_i, ``model.trailer_yaw_rates``: an input of an
     actively articulated cart, the dragged cart's rate of a passive one)."""
-    from trailersim.metrics import error_signals
+    from trailersim.analysis.metrics import error_signals
 
     e = error_signals(result)
     out = {"v": e["v"], "w1": e["w1"]}
@@ -393,7 +390,7 @@ def paper_figures(active, passive, out_dir, dpi: int = 130) -> list[Path]:
 def _save(fig, path, dpi: int) -> Path:
     import io
 
-    from trailersim.io import atomic_write_bytes
+    from trailersim._atomic import atomic_write_bytes
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
@@ -414,13 +411,25 @@ def run_figures(result, out_dir, prefix: str = "run", dpi: int = 110) -> list[Pa
 # studies
 
 
-def plot_study(df, study: Study | None = None, metrics: Iterable[str] | None = None, out=None,
-               dpi: int = 110):
+def plot_study(df, study=None, metrics: Iterable[str] | None = None, out=None,
+               dpi: int = 110, *, inputs: Iterable[str] | None = None):
     """Figures of a study: each headline metric against each numeric swept parameter (one line
     per value of a second axis, when there is one), and histograms over the seeds (an axis on
     ``seed``, or a random study).
 
     Only runs with status "ok" are drawn. matplotlib is imported here, not with the module.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The study's table (:func:`trailersim.batch.run_study`).
+    study : trailersim.batch.Study, optional
+        Gives the defaults of ``metrics`` and ``inputs``, the title and whether the runs are
+        random draws (only its ``name``, ``mode``, ``metrics`` and ``axis_names`` are read).
+    metrics : iterable of str, optional
+        The headline metrics drawn (at most six); default the study's.
+    inputs : iterable of str, optional
+        The table's input columns (the swept parameters); default the study's axis names.
 
     Returns
     -------
@@ -429,15 +438,16 @@ def plot_study(df, study: Study | None = None, metrics: Iterable[str] | None = N
     """
     import pandas as pd
 
-    from trailersim.batch.study import DEFAULT_METRICS
-    from trailersim.batch.summary import _input_columns
+    from trailersim.errors import SettingsError
 
+    if study is None and metrics is None:
+        raise SettingsError("plot_study: give the study or the metrics to draw")
     plt = _plt()
-    metrics = [m for m in (metrics if metrics is not None else
-                           (study.metrics if study is not None else DEFAULT_METRICS))
+    metrics = [m for m in (metrics if metrics is not None else study.metrics)
                if m in df.columns][:6]
     ok = df[df["status"] == "ok"]
-    inputs = _input_columns(df)
+    inputs = [c for c in (inputs if inputs is not None else
+                          study.axis_names if study is not None else ()) if c in df.columns]
     title = study.name if study is not None else "study"
     figures: list[tuple[str, Any]] = []
     if not metrics or ok.empty:
@@ -503,11 +513,13 @@ def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in name)
 
 
-def plot_summary(rows: list[dict]):
+def plot_summary(rows: list[dict], *, converged_K_m: float, final_window_s: float):
     """One figure: final-window RMS trailer error per case and path (log scale), converged or not.
-    """
-    from trailersim.robustness import CONVERGED_K_M, FINAL_WINDOW_S
 
+    ``rows`` are the robustness grid's (:func:`trailersim.experiments.robustness.run_robustness`);
+    ``converged_K_m`` is the convergence bound drawn, ``final_window_s`` the window the RMS is taken
+    over (the grid's criteria, given by the caller).
+    """
     plt = _plt()
 
     paths = sorted({r["path"] for r in rows}, key=[r["path"] for r in rows].index)
@@ -525,14 +537,14 @@ def plot_summary(rows: list[dict]):
                 label=p)
         for yy, c in zip(y, cases):
             if sub[c].get("status") != "ok":
-                ax.text(CONVERGED_K_M * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
+                ax.text(converged_K_m * 0.02, yy + i * hgt, f"{p}: {sub[c]['status']}",
                         va="center", fontsize=7, color="tab:red")
-    ax.axvline(CONVERGED_K_M, color="k", ls="--", lw=0.8, label="convergence bound (K)")
+    ax.axvline(converged_K_m, color="k", ls="--", lw=0.8, label="convergence bound (K)")
     ax.set_xscale("log")
     ax.set_yticks(y + hgt * (len(paths) - 1) / 2, cases, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel(f"trailer point K: RMS distance from its reference over the last "
-                  f"{FINAL_WINDOW_S:g} s [m]  (green: converged, red: not)")
+                  f"{final_window_s:g} s [m]  (green: converged, red: not)")
     ax.set_title("Robustness grid, active articulation (lighter to darker: "
                  + ", ".join(paths) + ")")
     ax.grid(True, axis="x", alpha=0.3, which="both")
