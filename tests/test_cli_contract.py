@@ -1,5 +1,6 @@
-"""The command line's contract (issue 10): every refusal is one line before the work, every output
-path is checked first, Ctrl-C is one line and exit 130, and no leftover blocks a rerun."""
+"""The command line's contract (docs/robustness.md): every refusal is one line before the
+work, every output path is checked first, Ctrl-C is one line and exit 130, and no leftover
+blocks a rerun."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fuzz the command line (issue 10): generated bad scenario files, study files and argument
+"""Fuzz the command line: generated bad scenario files, study files and argument
 lists, run in-process through ``trailersim.cli:main``; every one must exit with status 2 and
 print one line, ``trailersim: error: …``, without a traceback — before any work (the entry
 points of the work raise if they are reached, so an input that is accepted fails the test).
@@ -185,8 +185,8 @@ STUDY = {
 
 
 def _not_yet_checked(key: tuple) -> bool:
-    """Study keys whose bad values are still accepted when the file is read (issue 10, items 1
-    and 14, the study module's): an axis' values (checked run by run), and the report's
+    """Study keys whose bad values are still accepted when the file is read (the
+    study module checks them later): an axis' values (checked run by run), and the report's
     metrics names and NaN windows."""
     return key[:2] == ("report", "metrics") or (key[:2] == ("sweep", "axis") and len(key) > 3
                                                  and key[3] == "values")
@@ -201,7 +201,7 @@ def _study_leaves() -> list[tuple]:
 
 def _bad_study_value(key: tuple) -> st.SearchStrategy:
     bad = bad_for(_get(STUDY, key))
-    if key[0] == "report":  # NaN windows: item 14
+    if key[0] == "report":  # NaN windows: accepted when the file is read
         bad = bad.filter(lambda v: v == v)
     return bad
 

@@ -1,4 +1,4 @@
-"""The nonlinear MPC with the site's obstacles as constraints (docs/nmpc.md §7, issue 15)."""
+"""The nonlinear MPC with the site's obstacles as constraints (docs/nmpc.md §9)."""
 
 from __future__ import annotations
 

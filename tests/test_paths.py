@@ -376,7 +376,7 @@ def test_waypoints_random_points(steps, speed):
 
 
 def test_a_route_beyond_the_point_limit_is_refused_before_the_spline(monkeypatch):
-    """Issue 10 items 3 and 16: the spline's set-up grows with the points (about 7 s for
+    """The spline's set-up grows with the points (about 7 s for
     100,000); beyond the limit the route is refused at once, naming the count and the limit."""
     import scipy.interpolate
 

@@ -1,4 +1,4 @@
-"""Reversing (issue 12): paths driven in reverse gear, both planners backwards, the paper's cascade
+"""Reversing: paths driven in reverse gear, both planners backwards, the paper's cascade
 for the active vehicle driving backwards, the jackknife limit, and the passive trailer's reversing
 controller (docs/reversing.md)."""
 
@@ -448,7 +448,7 @@ def test_jackknife_angle_pi_switches_the_check_off():
 
 
 def test_docking_route_with_stops_at_both_ends_and_a_cusp():
-    """Issue 12: a route that starts at rest, stops and reverses (a cusp), and reverses into a
+    """Docking: a route that starts at rest, stops and reverses (a cusp), and reverses into a
     bay to rest is planned through its stops (the ends planned as cusps of the mirrored route);
     the active vehicle docks with the trailer point within 2 cm and 1° of the goal, and the
     passive vehicle under the paper's controller (blind to its hitch angle) jackknifes."""
@@ -504,7 +504,7 @@ def test_path_foot_keeps_to_the_run_being_driven():
 
 
 def test_hitch_cascade_docks_the_passive_vehicle():
-    """Issue 12: the passive vehicle with its reversing controller docks (the route's reverse leg
+    """The passive vehicle with its reversing controller docks (the route's reverse leg
     runs back over its forward one; before K's foot kept to the run being driven it diverged at
     56.7 s, the foot stuck at the start where P' = 0)."""
     from trailersim.files import load_scenario

@@ -1,4 +1,4 @@
-"""Robustness: faults, the study, atomic writes and interruptions (issue "Robust")."""
+"""Robustness: faults, the study, atomic writes and interruptions (docs/robustness.md)."""
 
 from __future__ import annotations
 

@@ -49,11 +49,11 @@ def test_route_stays_in_the_corridor_where_the_spline_leaves_it(min_radius, tran
     for i in range(1, len(CORNERS) - 1):
         inside |= _in_triangle(p, CORNERS[i - 1], CORNERS[i], CORNERS[i + 1])
     assert inside.all(), p[~inside][:3]
-    # the tightest axis-aligned facts of the issue's example
+    # the tightest axis-aligned facts of these corners
     assert p[:, 0].max() <= 3.0 + 1e-12 and p[:, 1].min() >= -1e-12
     spline = Waypoints(CORNERS, speed=0.2)
     q = spline.position(np.linspace(0.0, spline.duration, 20001))
-    assert q[:, 0].max() > 3.1 and q[:, 1].min() < -0.1  # the 14 cm swing of the issue
+    assert q[:, 0].max() > 3.1 and q[:, 1].min() < -0.1  # the spline swings outside the corridor
     # the straight parts lie on the legs, from each end to the corner's setback
     e = route.corner_setbacks
     assert np.all(e[1:-1] > 0) and e[0] == e[-1] == 0

@@ -170,7 +170,7 @@ def test_bad_scenarios_are_refused(change, field):
 
 
 def test_a_run_longer_than_its_route_says_so():
-    """Issue 10 item 15: past the last waypoint the reference runs on straight; the run warns
+    """Past the last waypoint the reference runs on straight; the run warns
     and its message says so, and a run that stops at the route's end does not."""
     import warnings
 
@@ -190,7 +190,7 @@ def test_a_run_longer_than_its_route_says_so():
 
 @pytest.mark.parametrize("engine", ["fast", "reference"])
 def test_progress_is_reported_up_to_the_end(engine):
-    """Issue 10 item 16: a long run can show progress; the reports are monotone and the last one
+    """A long run can show progress; the reports are monotone and the last one
     is the end of the run."""
     calls = []
     sc = Scenario.paper(duration=2.0)

@@ -1,5 +1,5 @@
-"""Studies and input files at their limits (issue 10): refused in one line before any run, never
-a traceback, a lost table or an orphaned process."""
+"""Studies and input files at their limits (docs/robustness.md): refused in one line before
+any run, never a traceback, a lost table or an orphaned process."""
 
 from __future__ import annotations
 

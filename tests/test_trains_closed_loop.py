@@ -1,4 +1,4 @@
-"""Trains in the closed loop (issue 13, docs/trains.md): planning every cart, the paper's
+"""Trains in the closed loop (docs/trains.md): planning every cart, the paper's
 cascade sized to N + 2 inputs, the passive train under the tractor-only controller, and the
 per-cart results. The closed forms are the steady circle's: the active train's hitches are the
 same-path angles, the passive train's carts run on r_i = √(r_{i−1}² − d_i²)."""
@@ -151,7 +151,7 @@ def test_a_train_jackknifes_at_any_hitch():
 
 
 def test_on_the_lotus_every_active_cart_tracks_and_passive_carts_cut_more_each():
-    """The issue's lotus claim: 3 carts, the paper's experiment (eq. 47 unknown, qe(0) of
+    """The lotus claim of docs/trains.md: 3 carts, the paper's experiment (eq. 47 unknown, qe(0) of
     Section 6), every active cart within 3 cm of the path after the transient; the passive carts'
     off-tracking grows with the cart's index."""
     active = ts.simulate(ts.Scenario.paper(vehicle="active", trailers=3))

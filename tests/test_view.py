@@ -214,7 +214,7 @@ def test_a_folder_with_only_a_gif_shows_the_gif(view_folders, tmp_path):
 
 
 def test_the_animation_draws_the_site():
-    """Issue 11 item 4: the site's walls and racks are in every frame, under the vehicle."""
+    """The site's walls and racks are in every frame, under the vehicle."""
     import dataclasses
 
     import imageio.v3 as iio

@@ -17,7 +17,7 @@ Measured on the machine it runs on, in one run:
   ``trailersim/Tracking-v0`` made by ``gymnasium.make`` (its wrappers included) on the fast
   engine — one step holds the action 0.1 s, 100 plant steps of 1 ms with the sliding-mode layer —
   with seeded uniform random actions, resets (and their episode statistics) included;
-- trains (issue 13): the 80-s lotus of the active train for N = 1 … 5 (``TrainVehicle``, N = 1
+- trains: the 80-s lotus of the active train for N = 1 … 5 (``TrainVehicle``, N = 1
   too, on the train kernels) and of the paper's ``ActiveVehicle`` beside them — the time per N
   and its ratio to N = 1 — and one MPC step of the N = 5 train, replayed over its 800 steps;
 - the peers (``pip install '.[bench]'``): the same MPC in cvxpy and in do-mpc on the same 800 QPs,
@@ -44,7 +44,7 @@ import numpy as np
 
 __all__ = ["run_benchmarks", "format_table", "TARGETS"]
 
-#: The targets of the fast core (issues "Fast" and 9), for the table's verdict column.
+#: The targets of the fast core (docs/performance.md), for the table's verdict column.
 TARGETS = {
     "mpc_step_us_median": 20.0,
     "mpc_step_us_p99": 80.0,

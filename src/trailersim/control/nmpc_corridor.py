@@ -1,4 +1,4 @@
-"""The nonlinear MPC with the site's obstacles as constraints (docs/nmpc.md §9, issue 15 item 3).
+"""The nonlinear MPC with the site's obstacles as constraints (docs/nmpc.md §9).
 
 :class:`NMPCCorridor` is :class:`~trailersim.control.nmpc.NonlinearMPC` whose NLP
 (:class:`~trailersim.control.nmpc_ocp.NMPCProblem` with :class:`~trailersim.control.nmpc_ocp.
