@@ -1,4 +1,4 @@
-"""Regenerate the pictures of docs/report.md and the README's animation frame.
+"""Regenerate the pictures of docs/report.md, its animation frame included.
 
     python docs/make_report_images.py            # needs /usr/bin/chromium and chromedriver
 
