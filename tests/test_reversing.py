@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 import trailersim as ts
-from trailersim.control.mpc import error_model
+from trailersim.control.mpc import MPCController, MPCSettings, desired_velocities, error_model
 from trailersim.control.reversing import trailer_lq_gain
+from trailersim.control.smc import SMCController
 from trailersim.disturbance import NoDisturbance
 from trailersim.errors import PathError, SettingsError
 from trailersim.files.scenario import scenario_from_dict, scenario_to_dict
@@ -350,6 +351,38 @@ def test_error_model_is_the_jacobian_of_the_exact_dynamics_in_reverse():
     assert A[1, 2] == vr
 
 
+#: The mirror of the tracking error in reverse gear (docs/model.md §10.9): ex, ey and v change
+#: sign, the angles and the yaw rates do not.
+MIRROR_QE, MIRROR_U = np.diag([-1.0, -1.0, 1.0, 1.0]), np.diag([-1.0, 1.0, 1.0])
+PAPER_START = (-0.4, -0.2, math.pi / 5, math.pi / 20)
+MIRRORED_START = (0.4, 0.2, math.pi / 5, math.pi / 20)
+
+
+@pytest.mark.parametrize("fast", [False, True], ids=["numpy", "compiled"])
+def test_mpc_eq29_and_ucdot_in_reverse_gear_are_the_mirror_of_forward_gear(fast):
+    """At -vr the MPC's move for the mirrored state is the mirrored move (exactly: Q, R diagonal,
+    the bounds symmetric), eq. 29's vc and §10.2's dvc/dt change sign, the rates do not."""
+    rng = np.random.default_rng(12)
+    for _ in range(50):
+        qe = rng.normal(size=4) * [0.3, 0.2, 0.5, 0.3]
+        ub = rng.normal(size=3) * [0.2, 0.3, 0.3]
+        vr, w1r = rng.uniform(0.05, 0.2), rng.normal() * 0.2
+        fwd = MPCController(MPCSettings.paper(), fast=fast).step(qe, ub, vr, w1r)
+        back = MPCController(MPCSettings.paper(), fast=fast).step(MIRROR_QE @ qe, MIRROR_U @ ub,
+                                                                  -vr, w1r)
+        assert fwd.ok and back.ok
+        np.testing.assert_allclose(back.ubar, MIRROR_U @ fwd.ubar, rtol=0, atol=1e-12)
+        ref_u, ref_udot = np.array([vr, w1r, 0.1]), rng.normal(size=3) * 0.05
+        for ephi in (qe[2], 1.5):  # 1.5 rad: inside the guard |cos ephi| >= 0.1
+            np.testing.assert_allclose(desired_velocities(MIRROR_U @ ub, MIRROR_U @ ref_u, ephi),
+                                       MIRROR_U @ desired_velocities(ub, ref_u, ephi), atol=1e-15)
+            for mode in ("exact", "reference", "none"):
+                np.testing.assert_allclose(
+                    SMCController.uc_derivative(mode, -ub[0], -vr, MIRROR_U @ ref_udot, ephi, 0.3),
+                    MIRROR_U @ SMCController.uc_derivative(mode, ub[0], vr, ref_udot, ephi, 0.3),
+                    atol=1e-15)
+
+
 # -- closed loop ------------------------------------------------------------------------------
 
 
@@ -363,6 +396,45 @@ def test_active_vehicle_reverses_the_lotus_as_well_as_it_drives_it_forwards():
     for key in ("max_trailer_offset_m", "swept_path_width_m"):
         assert back[key] <= 1.5 * fwd[key], (key, back[key], fwd[key])
     assert back["swept_path_width_m"] < 0.08  # measured 7.06 cm (forwards 6.50 cm)
+
+
+def _circle_offsets(reverse: bool, start) -> np.ndarray:
+    """Largest distance of P and of K from the circle over the last 15 s of one lap [m]."""
+    path = Circle(radius=1.2, speed=0.12)
+    res = ts.simulate(ts.Scenario.paper(path=path.backwards() if reverse else path,
+                                        duration=path.duration, initial_error=start))
+    assert res.status == "ok" and res.engine == "fast"
+    late = res.t > res.t[-1] - 15.0
+    return np.array([np.abs(np.hypot(*pts[late].T) - 1.2).max()
+                     for pts in (res.q[:, :2], res.trailer)])
+
+
+def _lotus_offsets(reverse: bool, start) -> np.ndarray:
+    res = ts.simulate(ts.Scenario.paper(path=Lotus().backwards() if reverse else Lotus(),
+                                        initial_error=start))
+    assert res.status == "ok"
+    m = res.metrics()
+    return np.array([m["max_tractor_offset_m"], m["max_trailer_offset_m"]])
+
+
+def test_reverse_gear_tracks_within_1p5x_of_forward_from_the_same_start():
+    """The circle of R = 1.2 m (0.12 m/s, one lap, the last 15 s) and the lotus (after 20 s):
+    reversing from the mirrored start, P and K are within 1.5x of forwards from the paper's start
+    (measured: circle 1.11x, 1.01x; lotus 1.00x, 1.15x). The paper's qe(0) is given in the frame
+    of the reference heading, which points against the motion in reverse gear: reversing from it
+    is the mirror of driving forwards from the mirrored start, and is as far off as that
+    (measured 18.6 and 16.8 mm against 18.5 and 18.2 mm, 13x the forward run from the paper's
+    start): the start makes the difference, not the gear (docs/model.md §10.9)."""
+    fwd = _circle_offsets(False, PAPER_START)  # measured 1.41, 1.39 mm
+    back = _circle_offsets(True, MIRRORED_START)  # 1.56, 1.41 mm
+    assert np.all(back <= 1.5 * fwd), (back, fwd)
+    assert np.all(fwd < 2e-3), fwd
+    back_paper = _circle_offsets(True, PAPER_START)  # 18.63, 16.76 mm
+    fwd_mirrored = _circle_offsets(False, MIRRORED_START)  # 18.47, 18.24 mm
+    assert np.all(back_paper <= 1.5 * fwd_mirrored), (back_paper, fwd_mirrored)
+    assert np.all(fwd_mirrored > 10 * fwd), (fwd_mirrored, fwd)
+    fwd, back = _lotus_offsets(False, PAPER_START), _lotus_offsets(True, MIRRORED_START)
+    assert np.all(back <= 1.5 * fwd), (back, fwd)  # measured 1.49, 4.04 cm against 1.49, 3.52
 
 
 def test_reversed_steady_circle_hitch_angle_tends_to_the_same_path_value():
