@@ -41,14 +41,14 @@ from hypothesis.extra import numpy as hnp
 
 import trailersim
 from _helpers import leaf_paths
-from trailersim.sim import disturbance as dist
 from trailersim import paths
 from trailersim._validate import MAX_ENTRIES
 from trailersim.cli import main
 from trailersim.control.qp import solver_choices
 from trailersim.errors import ParameterError, PathError, SettingsError, TrailersimError
-from trailersim.sim.faults import Faults
 from trailersim.model.params import VehicleParams
+from trailersim.sim import disturbance as dist
+from trailersim.sim.faults import Faults
 
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 

@@ -16,13 +16,13 @@ import trailersim.bench.suite as bench_suite
 import trailersim.experiments.paper as paper_mod
 import trailersim.experiments.robustness as robustness_mod
 import trailersim.sim as simulation_mod
-from trailersim.sim import disturbance as dist
 from trailersim.cli import main
 from trailersim.control.mpc import MPCController
 from trailersim.errors import SettingsError
-from trailersim.sim.faults import MAX_LISTED_QP_FAILURES, Faults
 from trailersim.output.write import MANIFEST
 from trailersim.sim import Scenario, simulate
+from trailersim.sim import disturbance as dist
+from trailersim.sim.faults import MAX_LISTED_QP_FAILURES, Faults
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -12,8 +12,8 @@ from click.testing import CliRunner
 if os.environ.get("CI", "").strip().lower() not in ("true", "1", "yes"):  # in the test extra
     pytest.importorskip("commonroad")
 
-from trailersim.cli import main  # noqa: E402
 from trailersim.bridges.commonroad import read_commonroad, sample_run  # noqa: E402
+from trailersim.cli import main  # noqa: E402
 from trailersim.output.read import read_folder  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

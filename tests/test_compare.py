@@ -12,7 +12,6 @@ from click.testing import CliRunner
 
 import trailersim as ts
 from trailersim.cli import main
-from trailersim.experiments.comparison import COLUMNS, parse_kinds
 from trailersim.control.cascade import Cascade
 from trailersim.control.dob import DOBSettings
 from trailersim.control.registry import (
@@ -22,6 +21,7 @@ from trailersim.control.registry import (
     register_controller,
 )
 from trailersim.errors import ScenarioFileError, SettingsError
+from trailersim.experiments.comparison import COLUMNS, parse_kinds
 from trailersim.files import (
     dumps_scenario,
     load_scenario,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from trailersim.errors import SettingsError
 from trailersim.sim.disturbance import (
     Constant,
     NoDisturbance,
@@ -17,7 +18,6 @@ from trailersim.sim.disturbance import (
     UniformNoise,
     Window,
 )
-from trailersim.errors import SettingsError
 
 
 def test_paper_disturbance_eq47_window_and_bounds():

@@ -18,11 +18,11 @@ from trailersim.control.aware import (
 from trailersim.control.cascade import Cascade, MPCPosture
 from trailersim.control.dob import DisturbanceObserver, DOBSettings, DOBTorque
 from trailersim.control.registry import ControllerSpec
-from trailersim.sim.disturbance import Constant, PaperDisturbance, Scaled
 from trailersim.errors import SettingsError
-from trailersim.sim.faults import Faults
 from trailersim.model import ActiveVehicle, PassiveVehicle, rk4_step
 from trailersim.model.params import VehicleParams
+from trailersim.sim.disturbance import Constant, PaperDisturbance, Scaled
+from trailersim.sim.faults import Faults
 
 P = VehicleParams.paper()
 

@@ -10,10 +10,10 @@ import pytest
 from _helpers import check_compiled_qp_build
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
-from trailersim.sim.disturbance import PaperDisturbance, Sinusoid
-from trailersim.sim.faults import Faults
 from trailersim.paths import Circle, Lotus, StraightLine
 from trailersim.sim import Scenario, simulate
+from trailersim.sim.disturbance import PaperDisturbance, Sinusoid
+from trailersim.sim.faults import Faults
 
 FIELDS = ("q", "u", "uc", "ubar", "tau", "qe", "surface", "dubar", "natural_theta")
 

@@ -12,10 +12,10 @@ from _helpers import check_compiled_qp_build
 from trailersim.control import _mpc_kernels
 from trailersim.control.mpc import MPCSettings
 from trailersim.model import PassiveTrainVehicle, TrailerParams, TrainVehicle, _train_kernels
-from trailersim.sim.disturbance import PaperDisturbance
-from trailersim.sim.faults import Faults
 from trailersim.paths import StraightLine
 from trailersim.sim import Scenario, simulate
+from trailersim.sim.disturbance import PaperDisturbance
+from trailersim.sim.faults import Faults
 
 FIELDS = ("q", "u", "uc", "ubar", "tau", "qe", "surface", "dubar")
 

@@ -10,19 +10,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from trailersim.analysis.metrics import path_offsets
 from trailersim.cli.study import run
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
-from trailersim.sim.disturbance import (
-    Constant,
-    NoDisturbance,
-    PaperDisturbance,
-    Scaled,
-    Sinusoid,
-    Step,
-    UniformNoise,
-    Window,
-)
 from trailersim.errors import PathError
 from trailersim.files import (
     DISTURBANCE_KINDS,
@@ -35,10 +26,19 @@ from trailersim.files import (
     scenario_id,
     scenario_to_dict,
 )
-from trailersim.analysis.metrics import path_offsets
 from trailersim.model.params import VehicleParams
 from trailersim.paths import Circle, FigureEight, LaneChange, StraightLine, Waypoints
 from trailersim.sim import Scenario, simulate
+from trailersim.sim.disturbance import (
+    Constant,
+    NoDisturbance,
+    PaperDisturbance,
+    Scaled,
+    Sinusoid,
+    Step,
+    UniformNoise,
+    Window,
+)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCENARIO_EXAMPLES = ["paper", "warehouse_route", "s_bend_limit", "big_vehicle", "site_bay"]

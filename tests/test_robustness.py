@@ -12,7 +12,6 @@ from click.testing import CliRunner
 from trailersim import _atomic as tio
 from trailersim.cli import main
 from trailersim.control.mpc import MPCController
-from trailersim.sim.faults import Faults
 from trailersim.experiments.robustness import (
     CONVERGED_K_M,
     CONVERGED_P_M,
@@ -21,6 +20,7 @@ from trailersim.experiments.robustness import (
     run_case,
 )
 from trailersim.sim import Scenario, simulate
+from trailersim.sim.faults import Faults
 
 
 @pytest.mark.parametrize("scale", [0.8, 1.2])

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from trailersim import Scenario
-from trailersim.sim.disturbance import NoDisturbance
 from trailersim.errors import PathError, ScenarioFileError
 from trailersim.files import dump_scenario, load_scenario, scenario_from_dict
 from trailersim.paths import Route, Waypoints
+from trailersim.sim.disturbance import NoDisturbance
 
 CORNERS = [[0.0, 0.0], [2.0, 0.0], [3.0, 1.0], [3.0, 3.0]]
 #: drive past a bay, stop, reverse straight back, then turn into the bay (a cusp at [6, 0])

@@ -9,12 +9,12 @@ import pytest
 
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.smc import SMCSettings
-from trailersim.sim.disturbance import NoDisturbance, PaperDisturbance
 from trailersim.errors import SettingsError
-from trailersim.model import wrap_angle
 from trailersim.experiments.paper import run_paper
+from trailersim.model import wrap_angle
 from trailersim.paths import Circle
 from trailersim.sim import Scenario, simulate
+from trailersim.sim.disturbance import NoDisturbance, PaperDisturbance
 
 
 @pytest.fixture(scope="module")

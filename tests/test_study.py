@@ -32,8 +32,8 @@ from trailersim.batch import (
 )
 from trailersim.cli.study import sweep
 from trailersim.files import ScenarioFileError, scenario_from_dict
-from trailersim.plotting import plot_study
 from trailersim.output.write import OutputExistsError
+from trailersim.plotting import plot_study
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

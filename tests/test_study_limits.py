@@ -27,7 +27,6 @@ from trailersim.batch import (
     METRIC_NAMES,
     Axis,
     Study,
-    expand,
     load_study,
     read_rows,
     run_study,
@@ -360,8 +359,8 @@ def test_a_grid_of_repeated_integers_is_warned():
 
 def test_every_metric_of_a_run_is_a_known_name():
     from trailersim.batch.engines import _flatten
-    from trailersim.sim import Scenario, simulate
     from trailersim.geometry.site import Site
+    from trailersim.sim import Scenario, simulate
 
     names = set()
     # with a site (the site.* keys) and one trailer wheel pair (its wheels' swept.* keys)

@@ -13,13 +13,13 @@ import pytest
 import shapely
 
 import trailersim as ts
-from trailersim.batch.study import METRIC_NAMES
 from trailersim.analysis.clearance import site_clearance
-from trailersim.sim.disturbance import NoDisturbance
+from trailersim.batch.study import METRIC_NAMES
 from trailersim.files import load_scenario
 from trailersim.geometry import vehicle_outlines
-from trailersim.paths import Circle
 from trailersim.geometry.site import Site
+from trailersim.paths import Circle
+from trailersim.sim.disturbance import NoDisturbance
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -16,9 +16,9 @@ from click.testing import CliRunner
 import trailersim as ts
 from trailersim.errors import ParameterError
 from trailersim.geometry import OUTLINE_NAMES, VehicleGeometry, VehicleLayout, vehicle_outlines
+from trailersim.geometry.site import Obstacle, Site
 from trailersim.model.train import TrailerParams
 from trailersim.paths import Circle
-from trailersim.geometry.site import Obstacle, Site
 
 PAPER = ts.VehicleParams.paper()
 GEOMETRY = VehicleGeometry.for_params(PAPER)  # tractor 0.13 ahead, 0.07 behind P, 0.12 wide

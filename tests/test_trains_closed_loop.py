@@ -12,11 +12,11 @@ import pytest
 
 import trailersim as ts
 from trailersim._validate import per_entry
-from trailersim.sim.disturbance import NoDisturbance
 from trailersim.errors import PathError, SettingsError
 from trailersim.model import TrailerParams, TrainVehicle, with_trailers
 from trailersim.paths import Circle, Lotus
 from trailersim.reference.train import TrainReference
+from trailersim.sim.disturbance import NoDisturbance
 
 R, V = 1.5, 0.15
 

@@ -12,12 +12,8 @@ import pytest
 from click.testing import CliRunner
 
 import trailersim as ts
-from trailersim.batch import tuning
-from trailersim.cli import main
-from trailersim.cli.tune import load_target
-from trailersim.errors import SettingsError
-from trailersim.files import load_scenario
 from trailersim.analysis.metrics import paper_indices
+from trailersim.batch import tuning
 from trailersim.batch.tuning import (
     SEARCH_SPACES,
     Evaluation,
@@ -27,6 +23,10 @@ from trailersim.batch.tuning import (
     parse_index,
     run_tuning,
 )
+from trailersim.cli import main
+from trailersim.cli.tune import load_target
+from trailersim.errors import SettingsError
+from trailersim.files import load_scenario
 
 optuna = pytest.importorskip("optuna")
 

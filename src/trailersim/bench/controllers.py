@@ -8,8 +8,8 @@ differ 2–4× in absolute speed, the ratios much less):
 - ``user_law_ratio``: a user's 10 Hz velocity law (Kanayama et al. 1990) over the paper's SMC ÷
   the paper's cascade, the law's own time (measured around its ``step``) taken out;
 - ``nmpc_solver_share``: the share of an ``nmpc`` run's loop time spent in its NLP solves;
-- ``dob_reference_ratio``: the same ``dob`` run in the readable loop ÷ on the compiled engine
-  (what the compiled torque layer buys).
+- ``dob_reference_ratio``: a 10-s ``dob`` run in the readable loop ÷ on the compiled engine
+  (what the compiled torque layer buys; ``reference=False`` leaves it out).
 
 Each run is repeated ``repeats`` times, the kinds interleaved (the same load for all), and the
 medians are reported.
@@ -56,7 +56,7 @@ class TimedLaw:
         return out
 
 
-def controller_runs(repeats: int = 3, nmpc: bool = True) -> dict:
+def controller_runs(repeats: int = 3, nmpc: bool = True, reference: bool = True) -> dict:
     """The 80-s lotus (the paper's active run) under each controller (module docstring)."""
     from trailersim.control.registry import ControllerSpec
     from trailersim.sim import Scenario, simulate
@@ -95,9 +95,10 @@ def controller_runs(repeats: int = 3, nmpc: bool = True) -> dict:
            "user_law_ratio": (med["user_law"] - float(np.median(own))) / med["paper"]}
     if nmpc:
         out["nmpc_solver_share"] = float(np.median(solver))
-    t0 = time.perf_counter()
-    ref = simulate(base.replace(controller=ControllerSpec("dob")), engine="reference")
-    out["dob_reference_ms"] = ref.compute_time * 1e3
-    out["dob_reference_ratio"] = ref.compute_time / med["dob"]
-    out["dob_reference_wall_s"] = time.perf_counter() - t0
+    if reference:
+        short = base.replace(duration=10.0, controller=ControllerSpec("dob"))
+        fast = min(simulate(short).compute_time for _ in range(repeats))
+        ref = simulate(short, engine="reference")
+        out["dob_reference_ms"] = ref.compute_time * 1e3
+        out["dob_reference_ratio"] = ref.compute_time / fast
     return out

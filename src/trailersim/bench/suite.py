@@ -10,6 +10,10 @@ Measured on the machine it runs on, in one run:
 - the paper's experiment (active and passive, 80 s each, plant at 1 ms) as compute time —
   ``simulate`` twice, the reference cache emptied first so nothing is carried over — for the fast
   engine and, once, for the readable reference engine (the ratio);
+- controllers on one engine (:mod:`trailersim.bench.controllers`): the 80-s lotus under the
+  ``dob`` kind, a user's 10 Hz velocity law over the SMC and the ``nmpc`` kind, each as a ratio to
+  the paper's cascade in the same run, the NMPC's share of its loop spent in the NLP, and the
+  readable loop ÷ the compiled engine for ``dob``;
 - the CLI's wall time, ``trailersim paper`` in a fresh process with figures: cold (an empty
   compilation cache: import, numba compilation, figures) and warm (cache filled);
 - batch throughput: closed-loop paper runs per second over a Monte Carlo batch on all cores;
@@ -53,6 +57,11 @@ TARGETS = {
     "nmpc_step_us_p99": 2000.0,
     "mpc_step_train5_us_median": 60.0,
     "paper_compute_ms": 120.0,
+    # one engine: every controller at compiled speed (80-s lotus, ratios to the paper's cascade)
+    "dob_ratio": 2.0,
+    "user_law_ratio": 2.5,
+    "nmpc_solver_share_pct": 85.0,
+    "corridor_in_loop_us_median": 60.0,
     "train5_ratio_to_train1": 5.0,  # at most linear in N
     "cli_warm_s": 5.0,
     "ratio_isolated_cvxpy": 100.0,
@@ -119,9 +128,9 @@ def _corridor_steps(repeats: int = 3) -> dict:
     is (``_mpc_steps``; the moves are checked equal to the run's), ``median``/``p99`` of the
     per-step medians over ``repeats`` replays; and, for reference, the same steps as timed inside
     the closed loop (``in_loop_median``: the caches shared with the plant's simulation)."""
-    from trailersim.experiments.aisles import aisle_90
     from trailersim.bench.peers import mpc_inputs_from_result
     from trailersim.control.corridor import CorridorQP
+    from trailersim.experiments.aisles import aisle_90
     from trailersim.geometry import VehicleLayout
     from trailersim.sim import simulate
 
@@ -360,6 +369,12 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
     out["paper_compute_reference_engine_ms"] = float(ref[0] * 1e3)
     out["engine_ratio"] = float(ref[0] / np.median(fast))
 
+    progress("controllers on one engine: the 80-s lotus under paper, dob, a user's 10 Hz law, "
+             "nmpc …")
+    from trailersim.bench.controllers import controller_runs
+
+    out["controllers"] = controller_runs(repeats=2 if quick else 3, reference=not quick)
+
     if cli:
         progress("command line: cold (empty compilation cache) and warm …")
         with tempfile.TemporaryDirectory() as tmp:
@@ -437,7 +452,8 @@ def format_table(r: dict) -> str:
     if cs:
         row("corridor MPC step (aisle_90), median [µs]", cs["median"], "",
             TARGETS["corridor_step_us_median"])
-        row("  same steps, timed in the closed loop [µs]", cs["in_loop_median"], "")
+        row("  same steps, timed in the closed loop [µs]", cs["in_loop_median"], "",
+            TARGETS["corridor_in_loop_us_median"])
         row("  corridor rows per such step, median", cs["rows_median"], "")
     nm = r.get("nmpc_step_us", {})
     if nm.get("available"):
@@ -456,6 +472,17 @@ def format_table(r: dict) -> str:
         TARGETS["paper_compute_ms"])
     row("  same, reference engine [ms]", r["paper_compute_reference_engine_ms"], "")
     row("  fast ÷ reference engine speed-up [×]", r["engine_ratio"], "")
+    co = r.get("controllers")
+    if co:
+        row("80-s lotus, the paper's cascade, loop [ms]", co["loop_ms"]["paper"], "")
+        row("  dob kind ÷ paper's cascade [×]", co["dob_ratio"], "", TARGETS["dob_ratio"])
+        row("  user's 10 Hz law over SMC ÷ paper's [×]", co["user_law_ratio"], "",
+            TARGETS["user_law_ratio"])
+        if "nmpc_solver_share" in co:
+            row("  nmpc run: share of its loop in the NLP [%]", 100 * co["nmpc_solver_share"],
+                "", TARGETS["nmpc_solver_share_pct"], smaller=False)
+        if "dob_reference_ratio" in co:
+            row("  dob, readable loop ÷ compiled (10 s) [×]", co["dob_reference_ratio"], "")
     tr = r.get("train_runs")
     if tr:
         row("80-s lotus, the paper's ActiveVehicle [ms]", tr["active_vehicle"]["wall_ms"], "")

@@ -138,9 +138,8 @@ def robustness(out: Path, duration: float, workers: int | None, controllers: str
     import csv
     import io
 
-    from trailersim.experiments.comparison import parse_kinds
     from trailersim._atomic import atomic_write_bytes, atomic_write_json, atomic_write_text
-    from trailersim.output.write import check_out_dir, release_out_dir, run_record, writing
+    from trailersim.experiments.comparison import parse_kinds
     from trailersim.experiments.robustness import (
         CONVERGED_K_M,
         CONVERGED_P_M,
@@ -149,6 +148,7 @@ def robustness(out: Path, duration: float, workers: int | None, controllers: str
         format_table,
         run_robustness,
     )
+    from trailersim.output.write import check_out_dir, release_out_dir, run_record, writing
 
     try:
         kinds = parse_kinds(controllers)
@@ -225,8 +225,8 @@ def robustness(out: Path, duration: float, workers: int | None, controllers: str
 def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool) -> None:
     """Measure the fast core: MPC step, the paper experiment, the CLI, batch throughput, and the
     same MPC in cvxpy and do-mpc (install them with: pip install '.[bench]')."""
-    from trailersim.bench.suite import format_table, run_benchmarks
     from trailersim._atomic import atomic_write_json
+    from trailersim.bench.suite import format_table, run_benchmarks
     from trailersim.output.write import prepare_out_file
 
     if json_path is not None:

@@ -79,8 +79,8 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
     """Run the controllers side by side on the scenario of a TOML file (the kind its
     [controller] table names with the settings given there, the others with their defaults)."""
     from trailersim.cli.study import interruptible_and_quiet
-    from trailersim.experiments.comparison import compare_controllers, parse_kinds
     from trailersim.control.registry import CONTROLLERS
+    from trailersim.experiments.comparison import compare_controllers, parse_kinds
     from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.output.write import check_out_dir, release_out_dir, run_record, writing
 

@@ -49,9 +49,9 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
     TrailersimError
         One line per problem of the file or the options.
     """
+    from trailersim.batch.tuning import MAX_RUNS_PER_TRIAL, TuningTarget, parse_index, search_space
     from trailersim.files import load_scenario, scenario_from_dict
     from trailersim.files.inputs import read_toml
-    from trailersim.batch.tuning import MAX_RUNS_PER_TRIAL, TuningTarget, parse_index, search_space
 
     parse_index(index)
     if kind is not None:
@@ -201,8 +201,8 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
          duration: float | None, quiet: bool) -> None:
     """Search a controller's gains with Optuna (TPE) to minimise an IAE index of a scenario, or
     its mean over a study's runs, with the peak torque no higher than a limit; resumable."""
-    from trailersim.output.write import prepare_out_dir
     from trailersim.batch.tuning import run_tuning
+    from trailersim.output.write import prepare_out_dir
 
     try:
         import optuna  # noqa: F401

@@ -41,10 +41,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from trailersim.control.registry import ControllerSpec
-from trailersim.sim.disturbance import PaperDisturbance, Scaled, Sinusoid, Step
-from trailersim.sim.faults import Faults
 from trailersim.paths import FigureEight, Lotus
 from trailersim.sim import Scenario, simulate
+from trailersim.sim.disturbance import PaperDisturbance, Scaled, Sinusoid, Step
+from trailersim.sim.faults import Faults
 
 __all__ = ["Case", "default_cases", "run_case", "run_robustness", "format_table",
            "CONVERGED_P_M", "CONVERGED_K_M"]

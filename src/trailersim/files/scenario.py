@@ -49,7 +49,6 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from trailersim.sim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.errors import ParameterError, PathError, ScenarioFileError, SettingsError
 from trailersim.files.inputs import read_site_file, read_toml, read_waypoints_csv
@@ -69,9 +68,10 @@ from trailersim.files.schema import (
     _value_type,
 )
 from trailersim.geometry import VehicleGeometry
+from trailersim.geometry.site import Site
 from trailersim.model.params import VehicleParams
 from trailersim.sim import Scenario
-from trailersim.geometry.site import Site
+from trailersim.sim import disturbance as _dist
 
 __all__ = [
     "load_scenario",

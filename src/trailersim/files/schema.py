@@ -36,15 +36,15 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from trailersim.sim import disturbance as _dist
 from trailersim import paths as _paths
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.registry import CONTROLLERS, ControllerSpec
 from trailersim.errors import ScenarioFileError
 from trailersim.geometry import VehicleGeometry
+from trailersim.geometry.site import OBSTACLE_KINDS, ON_COLLISION, Site
 from trailersim.model.params import VehicleParams
 from trailersim.sim import Scenario
-from trailersim.geometry.site import OBSTACLE_KINDS, ON_COLLISION, Site
+from trailersim.sim import disturbance as _dist
 
 __all__ = ["PATH_KINDS", "PATH_DIRECTIONS", "DISTURBANCE_KINDS"]
 

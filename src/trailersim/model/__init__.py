@@ -21,9 +21,9 @@ from trailersim.model.base import (
     rk4_step,
     wrap_angle,
 )
+from trailersim.model.params import VehicleParams
 from trailersim.model.passive import PassiveVehicle
 from trailersim.model.train import MAX_TRAILERS, PassiveTrainVehicle, TrailerParams, TrainVehicle
-from trailersim.model.params import VehicleParams
 
 __all__ = [
     "DEFAULT_PLANT_STEP",

@@ -75,7 +75,7 @@ def pack(model) -> np.ndarray:
         [[p.b, p.r, n1 - 1], mu, sx, sy, kappa, inertia, d]), dtype=float)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def reduced_terms(passive, k, x, uo, Mb, cu, W):
     """M̄(q) (n_u × n_u) and C̄(q, q̇) u with q̇ = S(q) u (eq. 8), into ``Mb`` and ``cu``; q is
     ``x[:uo]``, u ``x[uo:]`` (no views: a view costs a reference count in the hot loop).
@@ -214,7 +214,7 @@ def reduced_terms(passive, k, x, uo, Mb, cu, W):
             Mb[j, i] = Mb[i, j]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _solve_spd(A, b, x, xo, n):
     """x[xo:xo + n] = A⁻¹ b for symmetric positive definite A (n × n), by Cholesky; A is
     overwritten."""
@@ -241,7 +241,7 @@ def _solve_spd(A, b, x, xo, n):
         x[xo + i] = s / A[i, i]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _rhs(passive, k, Nbar, x, nq, tau, td, out, Mb, cu, rhs, W):
     """Plant right-hand side (eqs. 3 and 9): [q̇; u̇] of x = [q; u] into ``out``."""
     nu = x.size - nq

@@ -108,7 +108,8 @@ class TrailerParams:
 
     @classmethod
     def from_vehicle(cls, params: VehicleParams) -> TrailerParams:
-        """The trailer of a :class:`~trailersim.model.params.VehicleParams` (d, a, m2, J2, m4, Itw)."""
+        """The trailer of a :class:`~trailersim.model.params.VehicleParams` (d, a, m2, J2, m4,
+        Itw)."""
         return cls(d=params.d, a=params.a, m2=params.m2, J2=params.J2, m4=params.m4,
                    Itw=params.Itw)
 
@@ -214,8 +215,8 @@ class _Train(VehicleModel):
     def body_constants(self) -> tuple[_Vec, _Vec, _Vec, _Vec, _Vec]:
         """The constants the dynamics are built from, read-only (for the compiled kernels,
         :func:`trailersim.model._train_kernels.pack`): ``(m, cx, cy, I, d)`` — every body's mass
-        (B,) [kg], its offsets along and across the frame of each angle φ, θ1 … θN (B, N + 1) [m], the
-        yaw inertia summed per angle (N + 1,) [kg m²] and the hitch lengths (N,) [m]."""
+        (B,) [kg], its offsets along and across the frame of each angle φ, θ1 … θN (B, N + 1) [m],
+        the yaw inertia summed per angle (N + 1,) [kg m²] and the hitch lengths (N,) [m]."""
         return self._m, self._cx, self._cy, self._I, self._d
 
     @property

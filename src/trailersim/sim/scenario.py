@@ -11,16 +11,16 @@ from trailersim._validate import as_real, checked_replace
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.registry import ControllerSpec
 from trailersim.control.smc import SMCSettings
-from trailersim.sim.disturbance import Disturbance, PaperDisturbance
 from trailersim.errors import SettingsError
-from trailersim.sim.faults import Faults
 from trailersim.geometry import VehicleGeometry
+from trailersim.geometry.site import Site
 from trailersim.model import VEHICLES, VehicleModel, vehicle_model, with_trailers
 from trailersim.model.params import VehicleParams
 from trailersim.paths import Lotus, Path
 from trailersim.reference import ReferenceTrajectory
 from trailersim.reference.train import TrainReference
-from trailersim.geometry.site import Site
+from trailersim.sim.disturbance import Disturbance, PaperDisturbance
+from trailersim.sim.faults import Faults
 
 __all__ = ["Scenario", "PAPER_INITIAL_ERROR", "MAX_SAMPLES", "PLANNERS", "INITIAL_VELOCITIES",
            "JACKKNIFE_ANGLE"]

@@ -30,7 +30,8 @@ from trailersim.control._mpc_kernels import mpc_build, mpc_build_train
 from trailersim.model.compiled import force, project, reduced, rk4, torque_from_force, wrap
 
 __all__ = ["OK", "NAN", "DIVERGED", "LAW_EQ29", "LAW_OFFSET", "LAW_HELD", "LAYER_SMC",
-           "LAYER_DOB", "LAYER_NONE", "run_segment", "mpc_prepare", "measure"]
+           "LAYER_DOB", "LAYER_NONE", "run_segment", "mpc_prepare", "mpc_prepare_train",
+           "measure"]
 
 # status codes returned by run_segment
 OK, NAN, DIVERGED = 0, 1, 2
@@ -286,28 +287,41 @@ def run_segment(
     return OK, j1 - 1, hitch
 
 
-@njit(cache=True, error_model="numpy")
-def mpc_prepare(j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T, Qd, Rd, rho,
-                umin, umax, H, f, bl, bu, G, E):
-    """Measure at sample j, form the posture error (eq. 17) and build the MPC's QP (eq. 27) into
-    its workspace: the error state ``[ex, ey, eφ, eθ1 …]`` of n = n_u + 1 entries."""
+@njit(cache=True, inline="always", error_model="numpy")
+def _posture_error(j, x, Q, U, NQ, NU, delay, q_ref, qe):
+    """The measured posture error at sample j (eq. 17), ``qe`` of n = n_u + 1 entries."""
     nq = Q.shape[1]
     m = U.shape[1]
-    n = m + 1
     xm = np.empty(nq + m)
     measure(j, x, Q, U, NQ, NU, delay, nq, m, xm)
     cr = math.cos(q_ref[j, 2])
     sr = math.sin(q_ref[j, 2])
     dx = xm[0] - q_ref[j, 0]
     dy = xm[1] - q_ref[j, 1]
-    qe = np.empty(n)
     qe[0] = cr * dx + sr * dy
     qe[1] = -sr * dx + cr * dy
-    for i in range(2, n):
+    for i in range(2, qe.size):
         qe[i] = wrap(xm[i] - q_ref[j, i])
-    if n <= 4:
-        mpc_build(u_ref[j, 0], u_ref[j, 1], qe, ubar, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax,
-                  H, f, bl, bu, G, E)
-    else:
-        mpc_build_train(u_ref[j, 0], u_ref[j, 1], qe, ubar, n, m, Np, Nc, T, Qd, Rd, rho, umin,
-                        umax, H, f, bl, bu, G, E)
+
+
+@njit(cache=True, error_model="numpy")
+def mpc_prepare(j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T, Qd, Rd, rho,
+                umin, umax, H, f, bl, bu, G, E):
+    """Measure at sample j, form the posture error (eq. 17) and build the MPC's QP (eq. 27) into
+    its workspace, for the paper's vehicles (the error state of n = n_u + 1 ≤ 4 entries)."""
+    m = U.shape[1]
+    qe = np.empty(m + 1)
+    _posture_error(j, x, Q, U, NQ, NU, delay, q_ref, qe)
+    mpc_build(u_ref[j, 0], u_ref[j, 1], qe, ubar, m + 1, m, Np, Nc, T, Qd, Rd, rho, umin, umax,
+              H, f, bl, bu, G, E)
+
+
+@njit(cache=True, error_model="numpy")
+def mpc_prepare_train(j, x, Q, U, NQ, NU, delay, q_ref, u_ref, ubar, Np, Nc, T, Qd, Rd, rho,
+                      umin, umax, H, f, bl, bu, G, E):
+    """:func:`mpc_prepare` for an error state of any size (every heading of a train)."""
+    m = U.shape[1]
+    qe = np.empty(m + 1)
+    _posture_error(j, x, Q, U, NQ, NU, delay, q_ref, qe)
+    mpc_build_train(u_ref[j, 0], u_ref[j, 1], qe, ubar, m + 1, m, Np, Nc, T, Qd, Rd, rho, umin,
+                    umax, H, f, bl, bu, G, E)

@@ -145,7 +145,8 @@ class CompiledStepper(Stepper):
         s = posture.settings
         Q, U = self.records[0], self.records[1]
         t0 = time.perf_counter()
-        kn.mpc_prepare(j, self.x, Q, U, rs.NQ, rs.NU, rs.delay, rs.q_ref, rs.u_ref,
+        prepare = kn.mpc_prepare if posture.mpc.n <= 4 else kn.mpc_prepare_train
+        prepare(j, self.x, Q, U, rs.NQ, rs.NU, rs.delay, rs.q_ref, rs.u_ref,
                        posture.ubar, s.Np, s.Nc, s.T, ws["Qd"], ws["Rd"], s.rho, ws["umin"],
                        ws["umax"], ws["H"], ws["f"], ws["bl"], ws["bu"], ws["G"], ws["E"])
         posture.step_prepared(float(rs.t[j]), t0)
