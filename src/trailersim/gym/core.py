@@ -21,7 +21,8 @@ ends at for the same commands. An episode is one run of the scenario: it ends at
 ``scenario.duration`` (``truncated``) or when the run fails — jackknifed, collision, diverged,
 NaN (``terminated``). At its end ``info["statistics"]`` (beside gymnasium's
 ``RecordEpisodeStatistics`` key ``"episode"``) holds the paper's indices (eqs. 48–49,
-:func:`trailersim.analysis.metrics.paper_indices`) of the run, the same numbers :func:`trailersim.simulate` gives for the same scenario and command sequence.
+:func:`trailersim.analysis.metrics.paper_indices`) of the run, the same numbers
+:func:`trailersim.simulate` gives for the same scenario and command sequence.
 """
 
 from __future__ import annotations
