@@ -240,3 +240,23 @@ def test_engine_refuses_bad_arguments(tmp_path):
         parse_index("ef+ef")
     with pytest.raises(SettingsError, match="no search space"):
         tuning.search_space("hitch_cascade")
+
+
+def test_ctrl_c_inside_a_simulation_stops_the_study_and_the_trial_is_drawn_again(tmp_path):
+    from _helpers import interrupt_cli
+
+    out = tmp_path / "o"
+    args = ["tune", EXAMPLES / "dob.toml", "--trials", "2", "--duration", "4", "--out", out,
+            "-q"]
+    # simulation 1: the baseline's peak torque; 2: trial 0, the scenario's own gains
+    code, _, err = interrupt_cli(args, simulation=2)
+    assert code == 130, err
+    assert "Traceback" not in err and "interrupted" in err.splitlines()[-1]
+    study = optuna.load_study(study_name="dob", storage=f"sqlite:///{out / 'study.db'}")
+    assert [t.state.name for t in study.trials] == ["FAIL"]  # not a finished (pruned) trial
+    r = CliRunner().invoke(main, [*map(str, args[:3]), "1", *map(str, args[4:])])
+    assert r.exit_code == 0, r.output
+    study = optuna.load_study(study_name="dob", storage=f"sqlite:///{out / 'study.db'}")
+    redo = study.trials[-1]
+    assert redo.state.name == "COMPLETE"
+    assert redo.params == SEARCH_SPACES["dob"].current(load_scenario(EXAMPLES / "dob.toml"))

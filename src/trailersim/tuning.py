@@ -345,6 +345,8 @@ def evaluate(target: TuningTarget, values: dict | None = None) -> Evaluation:
         except Exception as exc:  # a trial that cannot run is a pruned trial, whatever failed
             return Evaluation(math.nan, {}, math.nan, "error",
                               f"{where}{type(exc).__name__}: {exc}")
+        if res.status == "interrupted":  # Ctrl-C reached the simulation: the trial is not
+            raise KeyboardInterrupt       # finished (Optuna marks it failed; a resume redraws it)
         if res.tau.size:
             peak = max(peak, float(np.nanmax(np.abs(res.tau))))
         if not res.ok:
@@ -467,7 +469,9 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
     Raises
     ------
     KeyboardInterrupt
-        Passed on: the interrupted trial is recorded as failed, the finished ones stay.
+        Passed on (also when it reached a simulation, which then ends "interrupted"): the
+        interrupted trial is recorded as failed, not finished, and a resume draws it again; the
+        finished ones stay.
     """
     import optuna
 
@@ -493,8 +497,10 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
                             f"a limit of {stored:g} N m; give --max-torque {stored:g} or another "
                             "--study-name")
     start = space.current(target.base)
-    if not study.trials and space.within(start):
-        study.enqueue_trial(start)  # the first trial: the scenario's own gains
+    waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
+    if not _finished(study) and not waiting and space.within(start):
+        study.enqueue_trial(start)  # the first trial: the scenario's own gains (again, when
+        #                             the first attempt was interrupted)
 
     def objective(trial):
         values = {g.name: trial.suggest_float(g.name, g.low, g.high, log=g.log)
