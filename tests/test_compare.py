@@ -210,3 +210,16 @@ def test_robustness_cli_refuses_an_unknown_controller(tmp_path):
                                   str(tmp_path / "o")])
     assert r.exit_code == 2 and "--controllers 'paper,none' is invalid" in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_ctrl_c_inside_a_simulation_stops_compare_with_130(tmp_path):
+    from _helpers import interrupt_cli
+
+    out = tmp_path / "o"
+    code, stdout, err = interrupt_cli(["compare", EXAMPLES / "dob.toml", "--controllers",
+                                       "dob,paper", "--duration", "4", "--out", out],
+                                      simulation=1)
+    assert code == 130, err
+    assert "Traceback" not in err and err.splitlines()[-1].startswith("trailersim: interrupted")
+    assert "running paper" not in err  # the next kind does not run
+    assert not (out / "comparison.csv").exists() and stdout == ""

@@ -88,6 +88,12 @@ def compare_controllers(scenario, kinds=None, progress=None) -> list[tuple[dict,
         ``ControllerKind.applies_to``).
     progress : callable, optional
         ``progress(kind)`` before each run.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Ctrl-C, also when it reached a simulation (which then ends "interrupted"): no further
+        kind runs.
     """
     from trailersim.sim import simulate
 
@@ -100,5 +106,7 @@ def compare_controllers(scenario, kinds=None, progress=None) -> list[tuple[dict,
         if progress is not None:
             progress(kind)
         result = simulate(scenario.replace(controller=spec))
+        if result.status == "interrupted":  # Ctrl-C: stop here, run nothing more
+            raise KeyboardInterrupt
         out.append((comparison_row(kind, result), result))
     return out
