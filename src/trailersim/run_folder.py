@@ -90,6 +90,43 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     return {n: data[:, i] for i, n in enumerate(names)}, units
 
 
+#: Columns that place a body or its reference (besides the model's own ``q`` and inputs).
+_PLACED = ("t", "xr", "yr", "x2", "y2")
+
+
+def _check_series(csv: Path, s: dict, scenario) -> None:
+    """Refuse a time series its run's scenario cannot have written: a column the scenario's
+    vehicle needs missing (the CSV of another run), a non-finite position, angle or speed, or a
+    time column that is not finite, does not start at 0, does not increase by at least the
+    plant step or runs past the scenario's duration. What reads a folder back (animation,
+    export, report) sizes its work from the time column: this bounds it by the scenario's."""
+    fix = "rerun the command that wrote it (or restore the file)"
+    model = scenario.model
+    needed = [*model.q_names, *model.input_names]
+    missing = [c for c in needed if c not in s]
+    if missing:
+        raise FolderError(f"{csv}: has no column {', '.join(missing)}, which the vehicle of the "
+                          f"run's scenario needs (a time series of another run?); {fix}")
+    for col in (*_PLACED, *needed, *(c for c in s if c[:2] in ("xK", "yK"))):
+        if col not in s:
+            continue
+        bad = np.flatnonzero(~np.isfinite(s[col]))
+        if bad.size:
+            raise FolderError(f"{csv}: column {col}, row {bad[0] + 1}: {s[col][bad[0]]!r} is not "
+                              f"a finite number; {fix}")
+    t, h, end = s["t"], scenario.plant_step, scenario.duration
+    if abs(t[0]) > h / 2:
+        raise FolderError(f"{csv}: column t, row 1: {t[0]!r} s: a run's time starts at 0; {fix}")
+    bad = np.flatnonzero(np.diff(t) < h / 2)
+    if bad.size:
+        k = bad[0] + 1
+        raise FolderError(f"{csv}: column t, row {k + 1}: {t[k]!r} s after {t[k - 1]!r} s: the "
+                          f"time must increase by at least the run's plant step {h:g} s; {fix}")
+    if t[-1] > end * (1 + 1e-9) + h / 2:
+        raise FolderError(f"{csv}: column t, row {t.size}: {t[-1]!r} s is past the run's "
+                          f"duration of {end:g} s (its scenario); {fix}")
+
+
 def _read_json(path: Path) -> dict:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -136,9 +173,14 @@ def read_folder(path) -> RunFolder:
                                             and {"active", "passive"} <= set(series)):
         from trailersim.sim import Scenario
 
-        seed = record.get("seed", 0)
-        scenarios = {name: Scenario.paper(vehicle=name, seed=seed) for name in series
-                     if name in ("active", "passive")}
+        seed, duration = record.get("seed", 0), record.get("duration", 80.0)
+        try:
+            scenarios = {name: Scenario.paper(vehicle=name, seed=seed, duration=duration)
+                         for name in series if name in ("active", "passive")}
+        except (TrailersimError, TypeError) as exc:
+            raise FolderError(f"{path / 'metrics.json'}: run.seed = {seed!r} or run.duration = "
+                              f"{duration!r} is not the paper's ({exc}); rerun 'trailersim "
+                              "paper' into the folder") from None
         kind, toml = "paper", None
         if set(scenarios) != set(series):
             raise FolderError(f"{str(path)!r}: a paper folder holds timeseries_active.csv and "
@@ -152,6 +194,8 @@ def read_folder(path) -> RunFolder:
     else:
         raise FolderError(f"{str(path)!r}: holds no scenario.toml; rerun 'trailersim run' "
                           "into it")
+    for name, s in series.items():
+        _check_series(path / f"timeseries_{name}.csv", s, scenarios[name])
     return RunFolder(path, kind, metrics, series, units, toml, scenarios)
 
 

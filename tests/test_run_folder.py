@@ -1,0 +1,88 @@
+"""Reading a run folder back (animate, export, report): a damaged or edited file is one line,
+exit status 2, before any work; the work is bounded by the run's own scenario."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from trailersim.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+CSV = "timeseries_active.csv"
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rf") / "run"
+    res = CliRunner().invoke(main, ["run", str(EXAMPLES / "paper.toml"), "--out", str(out),
+                                    "--duration", "1", "--no-figures"])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def _copy(run_dir, tmp_path) -> Path:
+    folder = tmp_path / "run"
+    shutil.copytree(run_dir, folder)
+    return folder
+
+
+def _edit_csv(folder: Path, column: str, edit) -> None:
+    """``edit(values)`` -> the column's new values (strings), written back in place."""
+    path = folder / CSV
+    lines = path.read_text().splitlines()
+    names = [h.partition(" [")[0] for h in lines[0].split(",")]
+    i = names.index(column)
+    rows = [ln.split(",") for ln in lines[1:]]
+    for r, v in zip(rows, edit([r[i] for r in rows])):
+        r[i] = v
+    path.write_text("\n".join([lines[0], *(",".join(r) for r in rows)]) + "\n")
+
+
+def _one_line(args, *words):
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("trailersim: error: "), res.output
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+def _both(folder, tmp_path, *words):
+    """animate and export refuse the folder in one line (nothing written)."""
+    _one_line(["animate", str(folder), "--fps", "1", "--out", str(tmp_path / "a.mp4")], *words)
+    _one_line(["export", str(folder), "--format", "commonroad", "--rate", "1", "--out",
+               str(tmp_path / "c.xml")], *words)
+    assert not (tmp_path / "a.mp4").exists() and not (tmp_path / "c.xml").exists()
+
+
+@pytest.mark.parametrize("edit,words", [
+    (lambda v: [*v[:-1], "30"], ("column t", "30.0", "past the run's duration of 1 s")),
+    (lambda v: [*v[:-1], "1e12"], ("column t", "1000000000000.0", "past the run's duration")),
+    (lambda v: [*v[:3], "nan", *v[4:]], ("column t, row 4", "nan", "not a finite number")),
+    (lambda v: [v[0], *("-" + x for x in v[1:])], ("column t, row 2", "must increase")),
+    (lambda v: [*v[:5], v[3], *v[6:]], ("column t, row 6", "must increase")),
+])
+def test_an_edited_time_column_is_refused_in_one_line(run_dir, tmp_path, edit, words):
+    folder = _copy(run_dir, tmp_path)
+    _edit_csv(folder, "t", edit)
+    _both(folder, tmp_path, CSV, *words)
+    _one_line(["report", str(folder), "--no-animation"], CSV, *words)
+
+
+def test_a_non_finite_position_is_refused_in_one_line(run_dir, tmp_path):
+    folder = _copy(run_dir, tmp_path)
+    _edit_csv(folder, "x1", lambda v: [*v[:2], "inf", *v[3:]])
+    _both(folder, tmp_path, CSV, "column x1, row 3", "inf")
+
+
+def test_a_trains_scenario_beside_a_one_trailer_time_series_is_refused(run_dir, tmp_path):
+    from trailersim.files import dump_scenario, load_scenario
+
+    folder = _copy(run_dir, tmp_path)
+    dump_scenario(load_scenario(EXAMPLES / "tugger_train.toml"), folder / "scenario.toml")
+    _both(folder, tmp_path, CSV, "has no column theta1")
