@@ -223,3 +223,17 @@ def test_ctrl_c_inside_a_simulation_stops_compare_with_130(tmp_path):
     assert "Traceback" not in err and err.splitlines()[-1].startswith("trailersim: interrupted")
     assert "running paper" not in err  # the next kind does not run
     assert not (out / "comparison.csv").exists() and stdout == ""
+
+
+@pytest.mark.parametrize("example,kinds,bad", [
+    ("paper.toml", "paper,hitch_cascade", "hitch_cascade is not made for the vehicle 'active'"),
+    ("tugger_train.toml", "paper,nmpc", "nmpc is not made for the vehicle"),
+])
+def test_compare_refuses_a_kind_that_does_not_apply_before_the_first_run(tmp_path, example,
+                                                                         kinds, bad):
+    out = tmp_path / "o"
+    r = CliRunner().invoke(main, ["compare", str(EXAMPLES / example), "--controllers", kinds,
+                                  "--duration", "1", "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    assert r.output.count("\n") == 1 and bad in r.output and "leave it out" in r.output
+    assert "running" not in r.output and not out.exists()  # nothing ran, no folder claimed

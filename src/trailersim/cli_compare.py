@@ -79,7 +79,7 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
     """Run the controllers side by side on the scenario of a TOML file (the kind its
     [controller] table names with the settings given there, the others with their defaults)."""
     from trailersim.cli_study import interruptible_and_quiet
-    from trailersim.comparison import compare_controllers, parse_kinds
+    from trailersim.comparison import check_kinds, compare_controllers, parse_kinds
     from trailersim.control.registry import CONTROLLERS
     from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.report import check_out_dir, release_out_dir, run_record, writing
@@ -90,6 +90,7 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
         scenario = load_scenario(scenario_path)
         if controllers is None:  # every kind made for this vehicle
             kinds = [k for k in kinds if CONTROLLERS[k].applies_to(scenario.model)]
+        check_kinds(scenario, kinds)  # every kind, before the first run
         if duration is not None:
             scenario = scenario.replace(duration=duration)
         run_id = run_record("compare", scenario=str(scenario_path),

@@ -18,7 +18,7 @@ import numpy as np
 from trailersim.control.registry import CONTROLLERS, ControllerSpec
 from trailersim.errors import SettingsError
 
-__all__ = ["COLUMNS", "comparison_row", "compare_controllers", "parse_kinds"]
+__all__ = ["COLUMNS", "comparison_row", "compare_controllers", "parse_kinds", "check_kinds"]
 
 #: The columns of ``comparison.csv``, in order (units in the names).
 COLUMNS = ("controller", "status", "ef", "er", "em", "swept_width_m", "peak_torque_Nm",
@@ -41,6 +41,19 @@ def parse_kinds(text: str | None) -> list[str]:
     if len(set(kinds)) != len(kinds):
         raise SettingsError(f"--controllers {text!r} is invalid: a controller is named twice")
     return kinds
+
+
+def check_kinds(scenario, kinds) -> None:
+    """Refuse, before any run, a kind that is not made for the scenario's vehicle
+    (``ControllerKind.applies_to``): it would fail only when its turn comes."""
+    bad = [k for k in kinds if not CONTROLLERS[k].applies_to(scenario.model)]
+    if bad:
+        fits = [k for k, e in CONTROLLERS.items() if e.applies_to(scenario.model)]
+        raise SettingsError(
+            f"--controllers {','.join(kinds)!r} is invalid: {', '.join(bad)} "
+            f"{'is' if len(bad) == 1 else 'are'} not made for the vehicle "
+            f"{scenario.vehicle_name!r}; leave {'it' if len(bad) == 1 else 'them'} out "
+            f"(made for it: {', '.join(fits)})")
 
 
 def _solve_times(result) -> np.ndarray:
@@ -85,7 +98,7 @@ def compare_controllers(scenario, kinds=None, progress=None) -> list[tuple[dict,
         Its ``controller`` names the kind whose settings are used; the others take defaults.
     kinds : list of str, optional
         Registered kinds (default: every kind made for the scenario's vehicle,
-        ``ControllerKind.applies_to``).
+        ``ControllerKind.applies_to``); a kind not made for it is refused before any run.
     progress : callable, optional
         ``progress(kind)`` before each run.
 
@@ -100,6 +113,7 @@ def compare_controllers(scenario, kinds=None, progress=None) -> list[tuple[dict,
     if kinds is None:  # every kind made for this vehicle
         kinds = [k for k, e in CONTROLLERS.items() if e.applies_to(scenario.model)]
     kinds = list(kinds)
+    check_kinds(scenario, kinds)
     out = []
     for kind in kinds:
         spec = scenario.controller if scenario.controller.kind == kind else ControllerSpec(kind)
