@@ -81,3 +81,27 @@ def test_bad_export_options_are_one_line(folders, args, message):
 def test_a_folder_that_is_not_a_run_is_refused(tmp_path):
     res = CliRunner().invoke(main, ["export", str(tmp_path), "--format", "commonroad"])
     assert res.exit_code == 2 and "holds no metrics.json" in res.output
+
+
+def test_a_collision_runs_csv_and_export_end_with_the_colliding_sample(tmp_path):
+    # examples/aisle_90.toml with the passive vehicle under the paper's MPC: it strikes the rack
+    text = (EXAMPLES / "aisle_90.toml").read_text().replace('vehicle = "active"',
+                                                            'vehicle = "passive"')
+    text = text.replace('kind = "corridor"', 'kind = "paper"')
+    text = "\n".join(ln for ln in text.splitlines()
+                     if not ln.startswith(("margin", "circles", "activation")))
+    (tmp_path / "aisle.toml").write_text(text)
+    out = tmp_path / "run"
+    res = CliRunner().invoke(main, ["run", str(tmp_path / "aisle.toml"), "--out", str(out),
+                                    "--no-figures"])
+    assert res.exit_code == 1 and "collision at t = 8.874 s" in res.output, res.output
+    series = read_folder(out).series["passive"]
+    assert series["t"][-1] == pytest.approx(8.874, abs=1e-9)  # not 8.87, a 10th plant step
+    res = CliRunner().invoke(main, ["export", str(out), "--format", "commonroad"])
+    assert res.exit_code == 0, res.output
+    back = read_commonroad(out / "commonroad.xml")["passive"]
+    assert back["t"][-1] == pytest.approx(8.9)  # the first 10 Hz step not before 8.874 s
+    final = [series[c][-1] for c in ("x1", "y1", "phi", "theta")]
+    np.testing.assert_allclose(back["q"][-1], final, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(back["trailer"][-1], [series["x2"][-1], series["y2"][-1]],
+                               rtol=0, atol=1e-9)

@@ -15,7 +15,9 @@ site, read back by commonroad-io's own reader with the same numbers (to the last
   velocity is K's speed along its heading, ``v cos(φ − θ)`` (docs/model.md §2). Headings are
   the run's continuous angles, not wrapped;
 - the states are sampled at ``rate`` Hz (the scenario's ``dt = 1 / rate``), interpolated
-  linearly in the folder's time series (every 10th plant step, 100 Hz);
+  linearly in the folder's time series (every 10th plant step, 100 Hz, and the run's final
+  sample); when the run ended between two steps (a collision at 8.874 s, say) its final sample
+  is the state of the next step, so the export ends where the run ended;
 - the site's obstacles (docs/swept_path.md §3) are static obstacles with polygon shapes of their
   outer boundary (walls ``building``, keep-out zones ``constructionZone``, racks ``unknown``);
 - the scenario id is ``ZAM_Trailersim-1`` (``ZAM``: CommonRoad's country code of artificial
@@ -60,7 +62,8 @@ def sample_run(folder, rate: float = DEFAULT_RATE) -> dict[str, dict[str, np.nda
     dict
         ``{name: {"t", "q" (N, 4), "trailer" (N, 2), "v", "w1"}}``: time [s], ``[x1, y1, φ,
         θ]`` [m, m, rad, rad], K [m], v [m/s], ω1 [rad/s], interpolated linearly in the folder's
-        time series at ``t = k / rate``.
+        time series at ``t = k / rate``; the run's final sample is always the last state (at the
+        first step not before it).
     """
     from trailersim.run_folder import read_folder
 
@@ -71,16 +74,21 @@ def sample_run(folder, rate: float = DEFAULT_RATE) -> dict[str, dict[str, np.nda
     out = {}
     for name, s in sorted(f.series.items()):
         t = np.asarray(s["t"], dtype=float)
-        step = float(np.min(np.diff(t))) if t.size > 1 else 0.0
+        # the series' sampling step (its last row, the run's final sample, may be nearer)
+        step = float(np.min(np.diff(t[:-1] if t.size > 2 else t))) if t.size > 1 else 0.0
         if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0) or (
                 step > 0 and rate * step > 1 + 1e-9):
             most = f"{1 / step:g}" if step > 0 else "any"
             raise ExportError(f"--rate {rate!r} is invalid: give a rate in Hz > 0 and at most "
                               f"the time series' {most} Hz")
         ts = np.arange(int(np.floor(t[-1] * rate + 1e-9)) + 1) / rate
+        at = ts
+        if t[-1] - ts[-1] > 1e-9:  # the run ended between two steps (a collision, say): its
+            ts = np.append(ts, ts.size / rate)  # final sample is the state of the next step
+            at = np.append(at, t[-1])
 
-        def col(key, ts=ts, t=t, s=s):
-            return np.interp(ts, t, np.asarray(s[key], dtype=float))
+        def col(key, at=at, t=t, s=s):
+            return np.interp(at, t, np.asarray(s[key], dtype=float))
 
         out[name] = {"t": ts, "q": np.column_stack([col(k) for k in ("x1", "y1", "phi",
                                                                       "theta")]),

@@ -8,7 +8,7 @@ Three kinds of folder are recognised, by their files:
   the ``paper`` command, ``timeseries_active.csv`` and ``timeseries_passive.csv``;
 - a **study** (``trailersim sweep``): ``results.csv`` or ``runs.jsonl``, ``summary.csv``.
 
-The time series are the CSV files the commands write (every 10th plant step, header
+The time series are the CSV files the commands write (every 10th plant step and the last, header
 ``name [unit]``, :meth:`trailersim.SimulationResult.to_csv`).
 """
 

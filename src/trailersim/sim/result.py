@@ -242,7 +242,8 @@ class SimulationResult:
         return cols
 
     def to_csv(self, path, every: int = 10) -> FsPath:
-        """Write the time series as CSV (every ``every``-th plant step; header ``name [unit]``).
+        """Write the time series as CSV (every ``every``-th plant step, and always the run's
+        final sample, e.g. the colliding one; header ``name [unit]``).
 
         The file is written atomically (a temporary file, then a rename).
         """
@@ -252,7 +253,11 @@ class SimulationResult:
 
         cols = self.columns()
         header = ",".join(f"{n} [{u}]" for n, (_, u) in cols.items())
-        data = np.column_stack([a for a, _ in cols.values()])[::every]
+        data = np.column_stack([a for a, _ in cols.values()])
+        rows = np.arange(0, len(data), every)
+        if rows.size and rows[-1] != len(data) - 1:  # the final sample: where the run ended
+            rows = np.append(rows, len(data) - 1)
+        data = data[rows]
         buf = io.StringIO()
         np.savetxt(buf, data, delimiter=",", header=header, comments="", fmt="%.9g")
         return atomic_write_text(path, buf.getvalue())
