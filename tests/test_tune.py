@@ -260,3 +260,25 @@ def test_ctrl_c_inside_a_simulation_stops_the_study_and_the_trial_is_drawn_again
     redo = study.trials[-1]
     assert redo.state.name == "COMPLETE"
     assert redo.params == SEARCH_SPACES["dob"].current(load_scenario(EXAMPLES / "dob.toml"))
+
+
+def test_ctrl_c_while_optuna_stores_a_trial_is_exit_130_with_the_outputs(tmp_path, monkeypatch):
+    import optuna.study._optimize as optimize
+
+    real, calls = optimize._tell_with_warning, [0]
+
+    def tell(**kw):  # Ctrl-C landing in the storage's commit of the second trial
+        calls[0] += 1
+        if calls[0] == 2:
+            raise KeyboardInterrupt
+        return real(**kw)
+
+    monkeypatch.setattr(optimize, "_tell_with_warning", tell)
+    out = tmp_path / "o"
+    r = CliRunner().invoke(main, ["tune", str(EXAMPLES / "paper.toml"), "--trials", "3",
+                                  "--duration", "1", "--out", str(out), "-q"])
+    assert r.exit_code == 130, r.output
+    assert "Traceback" not in r.output and "UnboundLocalError" not in r.output
+    assert "interrupted" in r.output and "1 finished trials are kept" in r.output
+    rows = list(csv.DictReader(open(out / "trials.csv", newline="")))
+    assert rows[0]["state"] == "complete" and (out / "best.toml").is_file()

@@ -525,12 +525,28 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
         mine.clear()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            study.optimize(objective, n_trials=1, catch=(),
-                           callbacks=[lambda _study, trial: mine.append(trial)])
+            try:
+                study.optimize(objective, n_trials=1, catch=(),
+                               callbacks=[lambda _study, trial: mine.append(trial)])
+            except Exception as exc:
+                if _caused_by_ctrl_c(exc):  # Ctrl-C in Optuna's commit of the trial: Optuna
+                    raise KeyboardInterrupt from None  # raises UnboundLocalError instead
+                raise
         ran += 1
         if progress is not None and mine:
             progress(mine[-1], len(_finished(study)), trials, best_trial(study))
     return TuningResult(study, baseline, limit, ran)
+
+
+def _caused_by_ctrl_c(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in the chain of exceptions that led to ``exc``."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def best_trial(study):
