@@ -282,3 +282,16 @@ def test_ctrl_c_while_optuna_stores_a_trial_is_exit_130_with_the_outputs(tmp_pat
     assert "interrupted" in r.output and "1 finished trials are kept" in r.output
     rows = list(csv.DictReader(open(out / "trials.csv", newline="")))
     assert rows[0]["state"] == "complete" and (out / "best.toml").is_file()
+
+
+def test_a_scenario_whose_own_run_fails_needs_max_torque(tmp_path):
+    out = tmp_path / "o"
+    args = ["tune", str(EXAMPLES / "delay_100ms.toml"), "--trials", "1", "--duration", "1",
+            "--out", str(out), "-q"]
+    r = CliRunner().invoke(main, args)  # the paper's gains jackknife with a 100 ms delay
+    assert r.exit_code == 2, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and "jackknifed" in lines[0] and "give --max-torque" in lines[0]
+    assert not (out / "trials.csv").exists()
+    r = CliRunner().invoke(main, [*args, "--max-torque", "6.66"])
+    assert r.exit_code in (0, 1) and "study holds" in r.output, r.output

@@ -485,9 +485,12 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
     baseline = evaluate(target)
     limit = target.max_torque
     if limit is None:
-        if not math.isfinite(baseline.peak_torque) or baseline.peak_torque <= 0:
-            raise SettingsError(f"the scenario's own gains do not run ({baseline.status}: "
-                                f"{baseline.message}); give --max-torque")
+        if not baseline.ok or not math.isfinite(baseline.peak_torque) or (
+                baseline.peak_torque <= 0):  # a failed run's peak torque is no limit
+            why = " ".join(f"{baseline.status}: {baseline.message}".split())
+            raise SettingsError(f"the scenario's own gains do not complete its run ({why}), so "
+                                "their peak torque cannot be the limit; give --max-torque, "
+                                "e.g. 6.66 [N m]")
         limit = baseline.peak_torque
     stored = study.user_attrs.get("max_torque_Nm")
     if stored is None:
