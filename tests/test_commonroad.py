@@ -105,3 +105,15 @@ def test_a_collision_runs_csv_and_export_end_with_the_colliding_sample(tmp_path)
     np.testing.assert_allclose(back["q"][-1], final, rtol=0, atol=1e-9)
     np.testing.assert_allclose(back["trailer"][-1], [series["x2"][-1], series["y2"][-1]],
                                rtol=0, atol=1e-9)
+
+
+def test_a_train_run_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "train"
+    res = CliRunner().invoke(main, ["run", str(EXAMPLES / "tugger_train.toml"), "--out",
+                                    str(out), "--duration", "0.5", "--no-figures"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["export", str(out), "--format", "commonroad"])
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and "is a run of a train" in lines[0] and "3 carts" in lines[0]
+    assert not (out / "commonroad.xml").exists()

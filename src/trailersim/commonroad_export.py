@@ -71,6 +71,12 @@ def sample_run(folder, rate: float = DEFAULT_RATE) -> dict[str, dict[str, np.nda
     if f.kind == "study":
         raise ExportError(f"{str(f.path)!r}: is a study folder; export one run of it "
                           "('trailersim run') or the paper's experiment")
+    for name, sc in f.scenarios.items():
+        n = sc.model.n_trailers
+        if n != 1:
+            raise ExportError(f"{str(f.path)!r}: is a run of a train ({name}: {n} carts); the "
+                              "CommonRoad export writes a tractor and one trailer: read the "
+                              "carts from its timeseries CSV (xK1, yK1, theta1, ...) instead")
     out = {}
     for name, s in sorted(f.series.items()):
         t = np.asarray(s["t"], dtype=float)
