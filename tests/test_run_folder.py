@@ -86,3 +86,40 @@ def test_a_trains_scenario_beside_a_one_trailer_time_series_is_refused(run_dir, 
     folder = _copy(run_dir, tmp_path)
     dump_scenario(load_scenario(EXAMPLES / "tugger_train.toml"), folder / "scenario.toml")
     _both(folder, tmp_path, CSV, "has no column theta1")
+
+
+@pytest.fixture(scope="module")
+def study_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("rfs")
+    (root / "s.toml").write_text(
+        f'name = "s"\n[base]\nfile = "{(EXAMPLES / "paper.toml").as_posix()}"\nduration = 0.5\n'
+        '[sweep]\nmode = "grid"\n[[sweep.axis]]\nfield = "seed"\nvalues = [0, 1]\n')
+    res = CliRunner().invoke(main, ["sweep", str(root / "s.toml"), "--out", str(root / "study"),
+                                    "--workers", "1", "--no-plots"])
+    assert res.exit_code == 0, res.output
+    return root / "study"
+
+
+@pytest.mark.parametrize("name", ["summary.csv", "study.toml", "results.csv"])
+def test_a_study_file_that_is_not_utf8_is_one_line_for_report(study_dir, tmp_path, name):
+    folder = tmp_path / "study"
+    shutil.copytree(study_dir, folder)
+    path = folder / name
+    path.write_bytes(path.read_bytes()[:20] + b"\xff\xfe" + path.read_bytes()[20:])
+    _one_line(["report", str(folder)], str(path), "not UTF-8 text: byte 0xff at offset 20")
+    assert not (folder / "report.html").exists()
+
+
+@pytest.mark.parametrize("name", ["metrics.json", CSV, "scenario.toml"])
+def test_a_run_folder_file_past_the_input_cap_is_refused_before_reading(run_dir, tmp_path,
+                                                                        name):
+    from trailersim.files.inputs import MAX_INPUT_BYTES
+
+    folder = _copy(run_dir, tmp_path)
+    with open(folder / name, "r+b") as fh:  # sparse: no disk, and never read
+        fh.truncate(MAX_INPUT_BYTES + 1)
+    for args in (["report", str(folder), "--no-animation"],
+                 ["animate", str(folder), "--out", str(tmp_path / "a.mp4")],
+                 ["export", str(folder), "--format", "commonroad", "--out",
+                  str(tmp_path / "c.xml")]):
+        _one_line(args, name, f"{MAX_INPUT_BYTES + 1:,} bytes, larger than the 64 MiB")

@@ -16,6 +16,7 @@ import base64
 import csv
 import datetime
 import html
+import io
 import json
 import math
 import platform
@@ -23,7 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from trailersim.run_folder import RunFolder, flatten, get_dotted, read_folder
+from trailersim.run_folder import (
+    FolderError,
+    RunFolder,
+    flatten,
+    get_dotted,
+    read_bytes,
+    read_folder,
+    read_text,
+)
 
 __all__ = ["write_report", "build_report", "REPORT_FILE"]
 
@@ -97,7 +106,7 @@ def _cell(key: str, value, prefix: str = "m-") -> str:
 
 
 def _png(path: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+    return "data:image/png;base64," + base64.b64encode(read_bytes(path)).decode("ascii")
 
 
 def _table(header: list[str], rows: list[list[str]], left: int = 1) -> str:
@@ -289,11 +298,11 @@ def _trajectory_figure(f: RunFolder) -> str:
 def _animation(f: RunFolder) -> str:
     mp4, gif = f.path / "animation.mp4", f.path / "animation.gif"
     if mp4.is_file():
-        data = base64.b64encode(mp4.read_bytes()).decode("ascii")
+        data = base64.b64encode(read_bytes(mp4)).decode("ascii")
         media = (f'<video id="animation" controls muted loop playsinline preload="auto" '
                  f'src="data:video/mp4;base64,{data}"></video>')
     elif gif.is_file():
-        data = base64.b64encode(gif.read_bytes()).decode("ascii")
+        data = base64.b64encode(read_bytes(gif)).decode("ascii")
         media = (f'<img id="animation" class="anim" alt="animation of the run" '
                  f'src="data:image/gif;base64,{data}">')
     else:
@@ -394,7 +403,7 @@ def _run_page(f: RunFolder) -> str:
 
 
 def _read_csv(path: Path) -> list[dict]:
-    with path.open(encoding="utf-8", newline="") as fh:
+    with io.StringIO(read_text(path), newline="") as fh:
         return list(csv.DictReader(fh))
 
 
@@ -416,12 +425,19 @@ def _study_page(f: RunFolder) -> str:
     from trailersim.batch.study import DEFAULT_METRICS
     from trailersim.batch.summary import _input_columns
 
-    study = tomllib.loads(f.scenario_toml) if f.scenario_toml else {}
+    try:
+        study = tomllib.loads(f.scenario_toml) if f.scenario_toml else {}
+    except tomllib.TOMLDecodeError as exc:
+        raise FolderError(f"{f.path / 'study.toml'}: not TOML ({exc}); rerun the study into the "
+                          "folder (or restore the file)") from None
     name = study.get("name", f.path.name)
-    if (f.path / "results.csv").is_file():
-        df = pd.read_csv(f.path / "results.csv")
-    else:
-        df = pd.read_json(f.path / "runs.jsonl", lines=True)
+    table = f.path / ("results.csv" if (f.path / "results.csv").is_file() else "runs.jsonl")
+    try:
+        text = io.StringIO(read_text(table))
+        df = pd.read_csv(text) if table.suffix == ".csv" else pd.read_json(text, lines=True)
+    except ValueError as exc:  # pandas' parser errors
+        raise FolderError(f"{table}: cannot be read ({' '.join(str(exc).split())}); rerun the "
+                          "study into the folder (or restore the file)") from None
     metrics = [m for m in (study.get("report", {}).get("metrics") or DEFAULT_METRICS)
                if m in df.columns]
     inputs = _input_columns(df)

@@ -100,8 +100,10 @@ def _plain_name(name) -> bool:
 
 
 def _raw_manifest(out: Path) -> dict | None:
+    from trailersim.run_folder import read_text  # (capped: a huge file is no manifest)
+
     try:
-        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        data = json.loads(read_text(out / MANIFEST))
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
@@ -140,8 +142,10 @@ def _legacy_record(out: Path):
     for name in _RECORDS:
         path = out / name
         if path.is_file():
+            from trailersim.run_folder import read_text  # (capped)
+
             try:
-                data = json.loads(path.read_text(encoding="utf-8"))
+                data = json.loads(read_text(path))
                 return True, data.get("run") if isinstance(data, dict) else None
             except (OSError, ValueError):
                 return True, None

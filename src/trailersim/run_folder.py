@@ -22,7 +22,8 @@ import numpy as np
 
 from trailersim.errors import TrailersimError
 
-__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "flatten"]
+__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "read_bytes",
+           "read_text", "flatten"]
 
 
 class FolderError(TrailersimError, ValueError):
@@ -59,6 +60,45 @@ class RunFolder:
     scenarios: dict
 
 
+def read_bytes(path) -> bytes:
+    """A file of an output folder, at most the input-file cap
+    (:data:`trailersim.files.inputs.MAX_INPUT_BYTES`), its size checked before reading.
+
+    Raises
+    ------
+    FolderError
+        The file is larger, or cannot be read.
+    """
+    from trailersim.files.inputs import MAX_INPUT_BYTES
+
+    path = Path(path)
+    fix = "rerun the command that wrote it (or restore the file)"
+    try:
+        size = path.stat().st_size
+        if size <= MAX_INPUT_BYTES:
+            with path.open("rb") as fh:
+                data = fh.read(MAX_INPUT_BYTES + 1)
+            size = len(data)
+    except OSError as exc:
+        raise FolderError(f"{path}: cannot be read ({exc.strerror or exc}); {fix}") from None
+    if size > MAX_INPUT_BYTES:
+        raise FolderError(f"{path}: {size:,} bytes, larger than the "
+                          f"{MAX_INPUT_BYTES // (1024 * 1024)} MiB a file read back from an "
+                          f"output folder may have (damaged, or not trailersim's); {fix}")
+    return data
+
+
+def read_text(path) -> str:
+    """:func:`read_bytes`, decoded as UTF-8 (a one-line :class:`FolderError` otherwise)."""
+    data = read_bytes(path)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FolderError(f"{path}: not UTF-8 text: byte 0x{data[exc.start]:02x} at offset "
+                          f"{exc.start} (damaged, or not trailersim's); rerun the command that "
+                          "wrote it (or restore the file)") from None
+
+
 def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """A ``timeseries_<name>.csv`` as ``({column: values}, {column: unit})``.
 
@@ -68,12 +108,15 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         When the file cannot be read or has no ``t``, ``x1``, ``y1``, ``phi``, ``theta`` (a
         train's ``theta1``), ``xr``, ``yr`` columns.
     """
+    import io
+
     path = Path(path)
+    text = read_text(path)
     try:
-        with path.open(encoding="utf-8") as fh:
+        with io.StringIO(text) as fh:
             header = fh.readline().strip().split(",")
             data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except (OSError, ValueError, UnicodeDecodeError) as exc:
+    except ValueError as exc:
         raise FolderError(f"{path}: cannot be read as a trailersim time series ({exc}); "
                           "rerun the command that wrote it") from None
     names, units = [], {}
@@ -129,8 +172,8 @@ def _check_series(csv: Path, s: dict, scenario) -> None:
 
 def _read_json(path: Path) -> dict:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        data = json.loads(read_text(path))
+    except ValueError as exc:
         raise FolderError(f"{path}: cannot be read ({exc}); rerun the command that wrote "
                           "it") from None
     if not isinstance(data, dict):
@@ -154,7 +197,7 @@ def read_folder(path) -> RunFolder:
                                              or (path / "runs.jsonl").is_file()):
         study = path / "study.toml"
         return RunFolder(path, "study", {}, {}, {},
-                         study.read_text(encoding="utf-8") if study.is_file() else None, {})
+                         read_text(study) if study.is_file() else None, {})
     if not (path / "metrics.json").is_file():
         raise FolderError(f"{str(path)!r}: holds no metrics.json (nor a study's summary.csv); "
                           "give the output folder of 'trailersim run', 'paper' or 'sweep'")
@@ -188,8 +231,9 @@ def read_folder(path) -> RunFolder:
     elif scenario_file.is_file():
         from trailersim.files import load_scenario
 
+        toml = read_text(scenario_file)  # (capped, before the loader reads it)
         scenario = load_scenario(scenario_file)
-        kind, toml = "run", scenario_file.read_text(encoding="utf-8")
+        kind = "run"
         scenarios = dict.fromkeys(series, scenario)
     else:
         raise FolderError(f"{str(path)!r}: holds no scenario.toml; rerun 'trailersim run' "
