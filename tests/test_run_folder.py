@@ -123,3 +123,24 @@ def test_a_run_folder_file_past_the_input_cap_is_refused_before_reading(run_dir,
                  ["export", str(folder), "--format", "commonroad", "--out",
                   str(tmp_path / "c.xml")]):
         _one_line(args, name, f"{MAX_INPUT_BYTES + 1:,} bytes, larger than the 64 MiB")
+
+
+def test_a_read_only_run_folder_exports_and_animates_to_another_folder(run_dir, tmp_path,
+                                                                      monkeypatch):
+    from trailersim import report
+
+    def read_only(out, data):  # what writing into a read-only folder does (as root: it would not)
+        raise PermissionError(13, "Permission denied", str(out))
+
+    monkeypatch.setattr(report, "_write_manifest", read_only)
+    folder = _copy(run_dir, tmp_path)
+    before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    for args in (["export", str(folder), "--format", "commonroad", "--out",
+                  str(elsewhere / "c.xml")],
+                 ["animate", str(folder), "--fps", "2", "--out", str(elsewhere / "a.mp4")]):
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code == 0, res.output
+    assert {p.name for p in elsewhere.iterdir()} == {"c.xml", "a.mp4", "a.gif"}
+    assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before

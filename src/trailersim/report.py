@@ -290,12 +290,14 @@ def writing(out, write: Callable[[], list[Path]]) -> list[Path]:
 def record_files(out, paths) -> None:
     """Add files written into a claimed folder after its run (an animation, a report) to its
     manifest, so that a forced different run removes them with the rest (no manifest: nothing
-    to do)."""
+    to do; no file inside the folder: nothing either, the folder is not touched)."""
     out = Path(out)
+    names = {Path(p).name for p in paths if Path(p).parent.resolve() == out.resolve()}
+    if not names:  # written elsewhere (--out): the folder may well be read-only
+        return
     data = _raw_manifest(out)
     if data is None or "run" not in data:
         return
-    names = {Path(p).name for p in paths if Path(p).parent.resolve() == out.resolve()}
     files = data.get("files") if isinstance(data.get("files"), list) else []
     data["files"] = sorted(set(files) | {n for n in names if _plain_name(n)})
     _write_manifest(out, data)
