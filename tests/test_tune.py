@@ -295,3 +295,34 @@ def test_a_scenario_whose_own_run_fails_needs_max_torque(tmp_path):
     assert not (out / "trials.csv").exists()
     r = CliRunner().invoke(main, [*args, "--max-torque", "6.66"])
     assert r.exit_code in (0, 1) and "study holds" in r.output, r.output
+
+
+def test_tune_messages_say_what_happened(tmp_path, monkeypatch):
+    out = tmp_path / "o"
+    base = ["tune", str(EXAMPLES / "paper.toml"), "--duration", "1", "--out", str(out), "-q"]
+    assert CliRunner().invoke(main, [*base, "--trials", "3"]).exit_code == 0
+    r = CliRunner().invoke(main, [*base, "--trials", "2"])
+    assert r.exit_code == 0 and "ran 0 trials" in r.output and "the study holds 3)" in r.output
+    # a read-only database: the database's reason, not Optuna's guess
+    ro = f"sqlite:///file:{out / 'study.db'}?mode=ro&uri=true"
+    r = CliRunner().invoke(main, [*base, "--trials", "4", "--storage", ro])
+    assert r.exit_code == 2 and "readonly database" in r.output and "max length" not in r.output
+
+    def collides(target, values=None):
+        return Evaluation(math.nan, {}, 1.0, "collision", "collision at t = 0.5 s")
+
+    monkeypatch.setattr(tuning, "evaluate", collides)
+    r = CliRunner().invoke(main, [*base[:-3], "--out", str(tmp_path / "c"), "--trials", "2",
+                                  "--max-torque", "5"])
+    assert r.exit_code == 1 and "no trial completed its runs (2 pruned: collision 2)" in r.output
+    assert "peak torque within" not in r.output
+
+    def interrupted(target, values=None):
+        if values is not None:
+            raise KeyboardInterrupt
+        return Evaluation(1.0, {"ef": 1.0, "er": 0.0, "em": 0.0}, 1.0, "ok")
+
+    monkeypatch.setattr(tuning, "evaluate", interrupted)
+    r = CliRunner().invoke(main, [*base[:-3], "--out", str(tmp_path / "i"), "--trials", "2"])
+    assert r.exit_code == 130 and "trials.csv written" in r.output, r.output
+    assert "best.toml written" not in r.output and not (tmp_path / "i" / "best.toml").exists()

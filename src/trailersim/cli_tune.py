@@ -145,7 +145,15 @@ def _summary(result, target) -> str:
 
     lines.append(row("scenario's gains", base.value, base.indices, base.peak_torque))
     if b is None:
-        lines.append(f"no trial kept the peak torque within {result.max_torque:.4g} N m")
+        from collections import Counter
+
+        trials = [t for t in result.study.trials if t.state.name in ("COMPLETE", "PRUNED")]
+        if any(t.state.name == "COMPLETE" for t in trials):
+            lines.append(f"no trial kept the peak torque within {result.max_torque:.4g} N m")
+        else:  # every trial's run ended early: the torque is not what stopped them
+            why = Counter(t.user_attrs.get("status", "pruned") for t in trials)
+            lines.append(f"no trial completed its runs ({len(trials)} pruned: "
+                         + ", ".join(f"{k} {n}" for k, n in why.most_common()) + ")")
         return "\n".join(lines)
     lines.append(row(f"best (trial {b.number})", b.value, b.user_attrs,
                      b.user_attrs["peak_torque_Nm"]))
@@ -244,8 +252,10 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
         paths = _write_outputs(out, result, target, study_name)
     except OSError as exc:
         _fail(f"--out {out}: writing the results failed ({exc}); choose another folder")
+    from trailersim.tuning import _finished
+
     click.echo(f"\nran {result.ran} trials in {time.perf_counter() - t0:.1f} s (the study holds "
-               f"{trials}); wrote {', '.join(p.name for p in paths)} to {out}/; the study is "
+               f"{len(_finished(result.study))}); wrote {', '.join(p.name for p in paths)} to {out}/; the study is "
                f"{study_name!r} in {storage}")
     if len(paths) < 2:
         sys.exit(1)
@@ -262,8 +272,10 @@ def _interrupted(out: Path, target, storage: str, study_name: str) -> None:
         study = optuna.load_study(study_name=study_name, storage=storage)
         done = len(_finished(study))
         result = TuningResult(study, None, study.user_attrs.get("max_torque_Nm", math.nan), 0)
-        _write_outputs(out, result, target, study_name)
-        msg += f"; {done} finished trials are kept, trials.csv and best.toml written to {out}/"
+        paths = _write_outputs(out, result, target, study_name)
+        msg += (f"; {done} finished trials are kept, {' and '.join(p.name for p in paths)} "
+                f"written to {out}/" + ("" if len(paths) > 1 else " (no feasible trial yet, "
+                                        "so no best.toml)"))
     except Exception:  # nothing more to save
         pass
     click.echo(f"trailersim: interrupted; {msg}; run the same command again to resume",

@@ -424,6 +424,8 @@ def open_study(storage: str, study_name: str, target: TuningTarget, seed: int = 
                                         direction="minimize", load_if_exists=True,
                                         sampler=_sampler(seed, 0))
     except Exception as exc:  # SQLAlchemy's and Optuna's errors: one line, naming the URL
+        if isinstance(exc, optuna.exceptions.StorageInternalError) and exc.__cause__:
+            exc = exc.__cause__  # the database's reason, not Optuna's guess ("max length")
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise SettingsError(f"--storage {storage!r}: cannot be opened ({first}); give an Optuna "
                             "storage URL such as sqlite:///study.db") from None
