@@ -222,7 +222,9 @@ def test_resuming_another_target_in_the_same_study_is_refused(tmp_path):
     assert r.exit_code == 2 and "another --study-name" in r.output
     r = CliRunner().invoke(main, [*base, "--max-torque", "3"])
     assert r.exit_code == 2 and "was started with a limit" in r.output
-    r = CliRunner().invoke(main, [*base, "--study-name", "other", "--index", "em"])
+    r = CliRunner().invoke(main, [*base, "--study-name", "other", "--index", "em", "--out",
+                                  str(tmp_path / "other"), "--storage",
+                                  f"sqlite:///{out / 'study.db'}"])  # one storage, two studies
     assert r.exit_code == 0, r.output
 
 
@@ -326,3 +328,27 @@ def test_tune_messages_say_what_happened(tmp_path, monkeypatch):
     r = CliRunner().invoke(main, [*base[:-3], "--out", str(tmp_path / "i"), "--trials", "2"])
     assert r.exit_code == 130 and "trials.csv written" in r.output, r.output
     assert "best.toml written" not in r.output and not (tmp_path / "i" / "best.toml").exists()
+
+
+def test_tune_out_and_storage_that_would_lose_work_are_refused(tmp_path):
+    run = tmp_path / "run"
+    assert CliRunner().invoke(main, ["run", str(EXAMPLES / "paper.toml"), "--out", str(run),
+                                     "--duration", "0.5", "--no-figures"]).exit_code == 0
+    base = ["tune", str(EXAMPLES / "paper.toml"), "--trials", "1", "--duration", "1", "-q"]
+
+    def refused(args, *words):
+        r = CliRunner().invoke(main, [*base, *args])
+        assert r.exit_code == 2, r.output
+        lines = r.output.strip().splitlines()
+        assert len(lines) == 1 and all(w in lines[0] for w in words), lines
+
+    refused(["--out", str(run)], "holds metrics.json", "choose another folder")
+    assert not (run / "study.db").exists() and not (run / "trials.csv").exists()
+    out = tmp_path / "t"
+    for url in ("sqlite://", "sqlite:///:memory:"):
+        refused(["--out", str(out), "--storage", url], "in-memory database", "resume")
+    assert CliRunner().invoke(main, [*base, "--out", str(out)]).exit_code == 0
+    before = (out / "trials.csv").read_bytes(), (out / "best.toml").read_bytes()
+    refused(["--out", str(out), "--study-name", "second"], "holds trials.csv and best.toml of "
+            "the study 'paper'", "another --out")
+    assert ((out / "trials.csv").read_bytes(), (out / "best.toml").read_bytes()) == before

@@ -79,6 +79,46 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
                         index, max_torque)
 
 
+#: The file in ``--out`` naming the study whose trials.csv and best.toml the folder holds.
+_MARK = ".trailersim-tune.json"
+#: Files of other commands' outputs (a run, the paper's, a study, a comparison, robustness).
+_OTHERS = ("metrics.json", "robustness.json", "summary.csv", "runs.jsonl", "results.csv",
+           "comparison.csv", ".trailersim-files.json")
+
+
+def _check_storage(storage: str) -> None:
+    if "://" not in storage:
+        raise SettingsError(f"--storage {storage!r} is invalid: give an Optuna storage URL "
+                            "such as sqlite:///study.db or postgresql://user@host/db")
+    head, _, rest = storage.partition("://")
+    if head.split("+")[0] == "sqlite" and (rest in ("", "/") or ":memory:" in rest
+                                           or "mode=memory" in rest):
+        raise SettingsError(f"--storage {storage!r} is invalid: an in-memory database ends with "
+                            "the command, so the study could not resume; give a file, e.g. "
+                            "sqlite:///study.db")
+
+
+def _check_out(out: Path, study_name: str) -> None:
+    """Refuse a folder of another command's output, or one holding another study's files."""
+    import json
+
+    if not out.is_dir():
+        return
+    other = [n for n in _OTHERS if (out / n).exists()]
+    if other:
+        raise SettingsError(f"--out {str(out)!r}: holds {other[0]}, the output of another "
+                            "command (a run or a study), not a tuning's; choose another folder")
+    try:
+        with (out / _MARK).open("rb") as fh:
+            name = json.loads(fh.read(10_000).decode("utf-8")).get("study_name")
+    except (OSError, ValueError, AttributeError):
+        return  # none yet (or unreadable: this study's name is written anew)
+    if name != study_name:
+        raise SettingsError(f"--study-name {study_name!r}: --out {str(out)!r} holds trials.csv "
+                            f"and best.toml of the study {name!r}; give this study another "
+                            "--out (both may share one --storage)")
+
+
 def _f(x, w: int = 8, p: int = 2) -> str:
     return f"{x:{w}.{p}f}" if isinstance(x, (int, float)) and math.isfinite(x) else f"{'—':>{w}s}"
 
@@ -223,11 +263,16 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
         if not study_name.strip() or len(study_name) > 200:
             raise SettingsError(f"--study-name {study_name!r} is invalid: give a name of 1 to "
                                 "200 characters")
-        if storage is not None and "://" not in storage:
-            raise SettingsError(f"--storage {storage!r} is invalid: give an Optuna storage URL "
-                                "such as sqlite:///study.db or postgresql://user@host/db")
+        if storage is not None:
+            _check_storage(storage)
         target = load_target(path, kind, index, max_torque, duration)
+        _check_out(out, study_name)
         prepare_out_dir(out)
+        from trailersim.io import atomic_write_json
+
+        atomic_write_json(out / _MARK, {"study_name": study_name})
+    except OSError as exc:
+        _fail(f"--out {str(out)!r}: cannot be written ({exc}); choose another folder")
     except TrailersimError as exc:
         _fail(str(exc))
     storage = storage if storage is not None else f"sqlite:///{(out / 'study.db').resolve()}"
