@@ -144,3 +144,14 @@ def test_a_read_only_run_folder_exports_and_animates_to_another_folder(run_dir, 
         assert res.exit_code == 0, res.output
     assert {p.name for p in elsewhere.iterdir()} == {"c.xml", "a.mp4", "a.gif"}
     assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
+
+
+@pytest.mark.parametrize("args,words", [
+    (["animate", "{run}", "--fps", "1e-300", "--out", "{tmp}/a.mp4"], ("--fps", "[0.1, 60]")),
+    (["animate", "{run}", "--fps", "0.05", "--out", "{tmp}/a.mp4"], ("--fps", "[0.1, 60]")),
+    (["export", "{run}", "--format", "commonroad", "--rate", "1e-300", "--out", "{tmp}/c.xml"],
+     ("--rate 1e-300 is invalid", "at least 0.1")),
+])
+def test_frame_and_state_rates_are_bounded_below(run_dir, tmp_path, args, words):
+    _one_line([a.format(run=run_dir, tmp=tmp_path) for a in args], *words)
+    assert not list(tmp_path.iterdir())

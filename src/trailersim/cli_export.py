@@ -24,7 +24,8 @@ FORMATS = ("commonroad",)
 @click.option("--format", "fmt", type=click.Choice(FORMATS), required=True,
               help="The file format: commonroad (a CommonRoad scenario XML, via commonroad-io).")
 @click.option("--rate", type=float, default=10.0, show_default=True,
-              help="Sampling rate of the exported states [Hz] (at most the time series' 100 Hz).")
+              help="Sampling rate of the exported states [Hz] (0.1 to the time series' 100 "
+                   "Hz).")
 @click.option("--out", "out", type=SafePath(path_type=Path, dir_okay=False), default=None,
               help="The output file [default: RUN_DIR/commonroad.xml].")
 def export(run_dir: Path, fmt: str, rate: float, out: Path | None) -> None:

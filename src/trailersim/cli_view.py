@@ -19,8 +19,12 @@ from trailersim.errors import TrailersimError
 __all__ = ["animate", "report"]
 
 
+#: Lowest ``--fps``: a frame every 10 s of simulated time (below, ffmpeg refuses the rate).
+MIN_FPS = 0.1
+
+
 class _Fps(click.ParamType):
-    """Frames per second: a finite number in (0, 60]."""
+    """Frames per second: a finite number in [MIN_FPS, 60]."""
 
     name = "fps"
 
@@ -29,8 +33,9 @@ class _Fps(click.ParamType):
             x = float(value)
         except (TypeError, ValueError):
             self.fail(f"{value!r} is not a number; give frames per second, e.g. 10", param, ctx)
-        if not (0 < x <= 60):
-            self.fail(f"{value!r} is not in (0, 60] frames per second; give e.g. 10", param, ctx)
+        if not (MIN_FPS <= x <= 60):
+            self.fail(f"{value!r} is not in [{MIN_FPS:g}, 60] frames per second; give e.g. 10",
+                      param, ctx)
         return x
 
 

@@ -45,6 +45,9 @@ __all__ = ["sample_run", "commonroad_scenario", "export_commonroad", "read_commo
 
 #: Default sampling rate of the export [Hz] (CommonRoad scenarios are usually at 10 Hz).
 DEFAULT_RATE = 10.0
+#: Lowest sampling rate [Hz]: a state every 10 s (below, ``1e-300`` wrote ``timeStepSize =
+#: 1e300``).
+MIN_RATE = 0.1
 
 _SITE_TYPES = {"wall": "BUILDING", "keep_out": "CONSTRUCTION_ZONE", "rack": "UNKNOWN"}
 _SOURCE = re.compile(r"(\w+)=(\d+)/(\d+)")
@@ -82,11 +85,12 @@ def sample_run(folder, rate: float = DEFAULT_RATE) -> dict[str, dict[str, np.nda
         t = np.asarray(s["t"], dtype=float)
         # the series' sampling step (its last row, the run's final sample, may be nearer)
         step = float(np.min(np.diff(t[:-1] if t.size > 2 else t))) if t.size > 1 else 0.0
-        if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate > 0) or (
+        if not (isinstance(rate, (int, float)) and np.isfinite(rate) and rate >= MIN_RATE) or (
                 step > 0 and rate * step > 1 + 1e-9):
             most = f"{1 / step:g}" if step > 0 else "any"
-            raise ExportError(f"--rate {rate!r} is invalid: give a rate in Hz > 0 and at most "
-                              f"the time series' {most} Hz")
+            raise ExportError(f"--rate {rate!r} is invalid: give a rate in Hz of at least "
+                              f"{MIN_RATE:g} (a state every {1 / MIN_RATE:g} s) and at most the "
+                              f"time series' {most} Hz")
         ts = np.arange(int(np.floor(t[-1] * rate + 1e-9)) + 1) / rate
         at = ts
         if t[-1] - ts[-1] > 1e-9:  # the run ended between two steps (a collision, say): its
