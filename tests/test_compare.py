@@ -237,3 +237,16 @@ def test_compare_refuses_a_kind_that_does_not_apply_before_the_first_run(tmp_pat
     assert r.exit_code == 2, r.output
     assert r.output.count("\n") == 1 and bad in r.output and "leave it out" in r.output
     assert "running" not in r.output and not out.exists()  # nothing ran, no folder claimed
+
+
+def test_compare_says_when_it_leaves_out_the_files_own_kind(tmp_path, monkeypatch):
+    for kind in [k for k in CONTROLLERS if k not in ("paper", "hitch_cascade")]:
+        monkeypatch.delitem(CONTROLLERS, kind)  # a short comparison: the paper's kind only
+    f = tmp_path / "s.toml"
+    f.write_text('vehicle = "active"\nduration = 0.3\n[controller]\nkind = "hitch_cascade"\n')
+    r = CliRunner().invoke(main, ["compare", str(f), "--out", str(tmp_path / "o"),
+                                  "--no-figures"])
+    assert r.exit_code == 0, r.output
+    warnings = [ln for ln in r.output.splitlines() if ln.startswith("trailersim: warning:")]
+    assert len(warnings) == 1 and "'hitch_cascade' is not made for the vehicle 'active'" in \
+        warnings[0] and "left out (running paper)" in warnings[0]

@@ -90,6 +90,11 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
         scenario = load_scenario(scenario_path)
         if controllers is None:  # every kind made for this vehicle
             kinds = [k for k in kinds if CONTROLLERS[k].applies_to(scenario.model)]
+            own = scenario.controller.kind
+            if own not in kinds:
+                click.echo(f"trailersim: warning: {scenario_path}: its controller kind {own!r} "
+                           f"is not made for the vehicle {scenario.vehicle_name!r}: left out "
+                           f"(running {', '.join(kinds)})", err=True)
         check_kinds(scenario, kinds)  # every kind, before the first run
         if duration is not None:
             scenario = scenario.replace(duration=duration)
