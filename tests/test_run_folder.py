@@ -3,6 +3,7 @@ exit status 2, before any work; the work is bounded by the run's own scenario.""
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
@@ -155,3 +156,20 @@ def test_a_read_only_run_folder_exports_and_animates_to_another_folder(run_dir, 
 def test_frame_and_state_rates_are_bounded_below(run_dir, tmp_path, args, words):
     _one_line([a.format(run=run_dir, tmp=tmp_path) for a in args], *words)
     assert not list(tmp_path.iterdir())
+
+
+def test_report_says_which_metrics_are_not_finite(run_dir, tmp_path):
+    import json
+
+    folder = _copy(run_dir, tmp_path)
+    m = json.loads((folder / "metrics.json").read_text())
+    m["iae"]["ef"], m["swept_path_width_m"] = math.nan, math.inf
+    (folder / "metrics.json").write_text(json.dumps(m))
+    res = CliRunner().invoke(main, ["report", str(folder), "--no-animation"])
+    assert res.exit_code == 0, res.output
+    warnings = [ln for ln in res.output.splitlines() if ln.startswith("trailersim: warning:")]
+    assert len(warnings) == 1 and "metrics.json: 2 value(s) are not finite" in warnings[0]
+    assert "iae.ef = nan" in warnings[0] and "swept_path_width_m = inf" in warnings[0]
+    html = (folder / "report.html").read_text()
+    assert 'id="non-finite"' in html and "iae.ef = nan" in html
+

@@ -90,7 +90,7 @@ def animate(run_dir: Path, fps: float, out: Path | None) -> None:
 def report(folder: Path, no_animation: bool) -> None:
     """Write DIR/report.html: one self-contained page (figures, animation, interactive time
     series, indices, scenario, versions) of a run, paper or study folder; opens offline."""
-    from trailersim.html_report import REPORT_FILE, write_report
+    from trailersim.html_report import REPORT_FILE, non_finite_metrics, write_report
     from trailersim.plotting.animation import ANIMATION_FILES
     from trailersim.report import prepare_out_file, record_files
     from trailersim.run_folder import read_folder
@@ -105,5 +105,11 @@ def report(folder: Path, no_animation: bool) -> None:
         record_files(folder, [path])
     except TrailersimError as exc:
         fail(str(exc))
+    bad = non_finite_metrics(f.metrics)
+    if bad:  # shown in the page too, but a number that is no number deserves a word here
+        click.echo(f"trailersim: warning: {folder / 'metrics.json'}: {len(bad)} value(s) are not "
+                   f"finite ({', '.join(f'{k} = {v}' for k, v in bad[:3])}"
+                   f"{', ...' if len(bad) > 3 else ''}); the report shows them as they are",
+                   err=True)
     click.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in "
                f"{time.perf_counter() - t0:.1f} s; open it in a browser: file://{path.resolve()}")

@@ -34,7 +34,7 @@ from trailersim.run_folder import (
     read_text,
 )
 
-__all__ = ["write_report", "build_report", "REPORT_FILE"]
+__all__ = ["write_report", "build_report", "REPORT_FILE", "non_finite_metrics"]
 
 #: The report's file name inside the folder.
 REPORT_FILE = "report.html"
@@ -181,8 +181,20 @@ def _spatial(m: dict, vehicles: list[str] | None) -> str:
             + _table(["measure"] + [c or "value" for c in cols], body))
 
 
+def non_finite_metrics(m: dict) -> list[tuple[str, float]]:
+    """``[(dotted key, value)]`` of the numbers of ``metrics.json`` that are NaN or ±inf."""
+    return [(k, v) for k, v in flatten(m).items()
+            if isinstance(v, float) and not math.isfinite(v)]
+
+
 def _notes(m: dict, vehicles: list[str] | None) -> str:
     out = []
+    bad = non_finite_metrics(m)
+    if bad:
+        listed = ", ".join(f"{k} = {v}" for k, v in bad[:10]) + (", ..." if len(bad) > 10
+                                                                 else "")
+        out.append(f'<p class="bad" id="non-finite">{len(bad)} value(s) of metrics.json are not '
+                   f"finite (NaN or ±inf), shown as they are: {_esc(listed)}</p>")
     for scope in vehicles or [None]:
         tree = m.get(scope, {}) if scope else m
         status = tree.get("status") if isinstance(tree, dict) else None
