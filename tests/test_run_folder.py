@@ -173,3 +173,25 @@ def test_report_says_which_metrics_are_not_finite(run_dir, tmp_path):
     html = (folder / "report.html").read_text()
     assert 'id="non-finite"' in html and "iae.ef = nan" in html
 
+
+@pytest.fixture(scope="module")
+def paper_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rfp") / "paper"
+    res = CliRunner().invoke(main, ["paper", "--out", str(out), "--duration", "0.5",
+                                    "--no-figures"])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+@pytest.mark.parametrize("seed", ["x", -1, 1.5])
+def test_a_bad_recorded_seed_names_metrics_json(paper_dir, tmp_path, seed):
+    import json
+
+    folder = tmp_path / "paper"
+    shutil.copytree(paper_dir, folder)
+    m = json.loads((folder / "metrics.json").read_text())
+    m["run"]["seed"] = seed
+    (folder / "metrics.json").write_text(json.dumps(m))
+    for args in (["report", str(folder), "--no-animation"],
+                 ["animate", str(folder), "--out", str(tmp_path / "a.mp4")]):
+        _one_line(args, str(folder / "metrics.json"), f"run.seed = {seed!r}")
