@@ -85,16 +85,13 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
     from trailersim.report import check_out_dir, release_out_dir, run_record, writing
 
     out = out if out is not None else Path("results") / f"compare_{scenario_path.stem}"
+    left_out = False
     try:
         kinds = parse_kinds(controllers)
         scenario = load_scenario(scenario_path)
         if controllers is None:  # every kind made for this vehicle
             kinds = [k for k in kinds if CONTROLLERS[k].applies_to(scenario.model)]
-            own = scenario.controller.kind
-            if own not in kinds:
-                click.echo(f"trailersim: warning: {scenario_path}: its controller kind {own!r} "
-                           f"is not made for the vehicle {scenario.vehicle_name!r}: left out "
-                           f"(running {', '.join(kinds)})", err=True)
+            left_out = scenario.controller.kind not in kinds
         check_kinds(scenario, kinds)  # every kind, before the first run
         if duration is not None:
             scenario = scenario.replace(duration=duration)
@@ -103,6 +100,10 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
         fail(str(exc))
+    if left_out:  # (after the checks: a refusal stays one line)
+        click.echo(f"trailersim: warning: {scenario_path}: its controller kind "
+                   f"{scenario.controller.kind!r} is not made for the vehicle "
+                   f"{scenario.vehicle_name!r}: left out (running {', '.join(kinds)})", err=True)
     t0 = time.perf_counter()
     try:
         with interruptible_and_quiet():
