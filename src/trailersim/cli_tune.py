@@ -300,8 +300,8 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
     from trailersim.tuning import _finished
 
     click.echo(f"\nran {result.ran} trials in {time.perf_counter() - t0:.1f} s (the study holds "
-               f"{len(_finished(result.study))}); wrote {', '.join(p.name for p in paths)} to {out}/; the study is "
-               f"{study_name!r} in {storage}")
+               f"{len(_finished(result.study))}); wrote {', '.join(p.name for p in paths)} to "
+               f"{out}/; the study is {study_name!r} in {storage}")
     if len(paths) < 2:
         sys.exit(1)
 
