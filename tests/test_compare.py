@@ -210,3 +210,43 @@ def test_robustness_cli_refuses_an_unknown_controller(tmp_path):
                                   str(tmp_path / "o")])
     assert r.exit_code == 2 and "--controllers 'paper,none' is invalid" in r.output
     assert not (tmp_path / "o").exists()
+
+
+def test_ctrl_c_inside_a_simulation_stops_compare_with_130(tmp_path):
+    from _helpers import interrupt_cli
+
+    out = tmp_path / "o"
+    code, stdout, err = interrupt_cli(["compare", EXAMPLES / "dob.toml", "--controllers",
+                                       "dob,paper", "--duration", "4", "--out", out],
+                                      simulation=1)
+    assert code == 130, err
+    assert "Traceback" not in err and err.splitlines()[-1].startswith("trailersim: interrupted")
+    assert "running paper" not in err  # the next kind does not run
+    assert not (out / "comparison.csv").exists() and stdout == ""
+
+
+@pytest.mark.parametrize("example,kinds,bad", [
+    ("paper.toml", "paper,hitch_cascade", "hitch_cascade is not made for the vehicle 'active'"),
+    ("tugger_train.toml", "paper,nmpc", "nmpc is not made for the vehicle"),
+])
+def test_compare_refuses_a_kind_that_does_not_apply_before_the_first_run(tmp_path, example,
+                                                                         kinds, bad):
+    out = tmp_path / "o"
+    r = CliRunner().invoke(main, ["compare", str(EXAMPLES / example), "--controllers", kinds,
+                                  "--duration", "1", "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    assert r.output.count("\n") == 1 and bad in r.output and "leave it out" in r.output
+    assert "running" not in r.output and not out.exists()  # nothing ran, no folder claimed
+
+
+def test_compare_says_when_it_leaves_out_the_files_own_kind(tmp_path, monkeypatch):
+    for kind in [k for k in CONTROLLERS if k not in ("paper", "hitch_cascade")]:
+        monkeypatch.delitem(CONTROLLERS, kind)  # a short comparison: the paper's kind only
+    f = tmp_path / "s.toml"
+    f.write_text('vehicle = "active"\nduration = 0.3\n[controller]\nkind = "hitch_cascade"\n')
+    r = CliRunner().invoke(main, ["compare", str(f), "--out", str(tmp_path / "o"),
+                                  "--no-figures"])
+    assert r.exit_code == 0, r.output
+    warnings = [ln for ln in r.output.splitlines() if ln.startswith("trailersim: warning:")]
+    assert len(warnings) == 1 and "'hitch_cascade' is not made for the vehicle 'active'" in \
+        warnings[0] and "left out (running paper)" in warnings[0]

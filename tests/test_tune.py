@@ -222,7 +222,9 @@ def test_resuming_another_target_in_the_same_study_is_refused(tmp_path):
     assert r.exit_code == 2 and "another --study-name" in r.output
     r = CliRunner().invoke(main, [*base, "--max-torque", "3"])
     assert r.exit_code == 2 and "was started with a limit" in r.output
-    r = CliRunner().invoke(main, [*base, "--study-name", "other", "--index", "em"])
+    r = CliRunner().invoke(main, [*base, "--study-name", "other", "--index", "em", "--out",
+                                  str(tmp_path / "other"), "--storage",
+                                  f"sqlite:///{out / 'study.db'}"])  # one storage, two studies
     assert r.exit_code == 0, r.output
 
 
@@ -240,3 +242,114 @@ def test_engine_refuses_bad_arguments(tmp_path):
         parse_index("ef+ef")
     with pytest.raises(SettingsError, match="no search space"):
         tuning.search_space("hitch_cascade")
+
+
+def test_ctrl_c_inside_a_simulation_stops_the_study_and_the_trial_is_drawn_again(tmp_path):
+    from _helpers import interrupt_cli
+
+    out = tmp_path / "o"
+    args = ["tune", EXAMPLES / "dob.toml", "--trials", "2", "--duration", "4", "--out", out,
+            "-q"]
+    # simulation 1: the baseline's peak torque; 2: trial 0, the scenario's own gains
+    code, _, err = interrupt_cli(args, simulation=2)
+    assert code == 130, err
+    assert "Traceback" not in err and "interrupted" in err.splitlines()[-1]
+    study = optuna.load_study(study_name="dob", storage=f"sqlite:///{out / 'study.db'}")
+    assert [t.state.name for t in study.trials] == ["FAIL"]  # not a finished (pruned) trial
+    r = CliRunner().invoke(main, [*map(str, args[:3]), "1", *map(str, args[4:])])
+    assert r.exit_code == 0, r.output
+    study = optuna.load_study(study_name="dob", storage=f"sqlite:///{out / 'study.db'}")
+    redo = study.trials[-1]
+    assert redo.state.name == "COMPLETE"
+    assert redo.params == SEARCH_SPACES["dob"].current(load_scenario(EXAMPLES / "dob.toml"))
+
+
+def test_ctrl_c_while_optuna_stores_a_trial_is_exit_130_with_the_outputs(tmp_path, monkeypatch):
+    import optuna.study._optimize as optimize
+
+    real, calls = optimize._tell_with_warning, [0]
+
+    def tell(**kw):  # Ctrl-C landing in the storage's commit of the second trial
+        calls[0] += 1
+        if calls[0] == 2:
+            raise KeyboardInterrupt
+        return real(**kw)
+
+    monkeypatch.setattr(optimize, "_tell_with_warning", tell)
+    out = tmp_path / "o"
+    r = CliRunner().invoke(main, ["tune", str(EXAMPLES / "paper.toml"), "--trials", "3",
+                                  "--duration", "1", "--out", str(out), "-q"])
+    assert r.exit_code == 130, r.output
+    assert "Traceback" not in r.output and "UnboundLocalError" not in r.output
+    assert "interrupted" in r.output and "1 finished trials are kept" in r.output
+    with open(out / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0]["state"] == "complete" and (out / "best.toml").is_file()
+
+
+def test_a_scenario_whose_own_run_fails_needs_max_torque(tmp_path):
+    out = tmp_path / "o"
+    args = ["tune", str(EXAMPLES / "delay_100ms.toml"), "--trials", "1", "--duration", "1",
+            "--out", str(out), "-q"]
+    r = CliRunner().invoke(main, args)  # the paper's gains jackknife with a 100 ms delay
+    assert r.exit_code == 2, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and "jackknifed" in lines[0] and "give --max-torque" in lines[0]
+    assert not (out / "trials.csv").exists()
+    r = CliRunner().invoke(main, [*args, "--max-torque", "6.66"])
+    assert r.exit_code in (0, 1) and "study holds" in r.output, r.output
+
+
+def test_tune_messages_say_what_happened(tmp_path, monkeypatch):
+    out = tmp_path / "o"
+    base = ["tune", str(EXAMPLES / "paper.toml"), "--duration", "1", "--out", str(out), "-q"]
+    assert CliRunner().invoke(main, [*base, "--trials", "3"]).exit_code == 0
+    r = CliRunner().invoke(main, [*base, "--trials", "2"])
+    assert r.exit_code == 0 and "ran 0 trials" in r.output and "the study holds 3)" in r.output
+    # a read-only database: the database's reason, not Optuna's guess
+    ro = f"sqlite:///file:{out / 'study.db'}?mode=ro&uri=true"
+    r = CliRunner().invoke(main, [*base, "--trials", "4", "--storage", ro])
+    assert r.exit_code == 2 and "readonly database" in r.output and "max length" not in r.output
+
+    def collides(target, values=None):
+        return Evaluation(math.nan, {}, 1.0, "collision", "collision at t = 0.5 s")
+
+    monkeypatch.setattr(tuning, "evaluate", collides)
+    r = CliRunner().invoke(main, [*base[:-3], "--out", str(tmp_path / "c"), "--trials", "2",
+                                  "--max-torque", "5"])
+    assert r.exit_code == 1 and "no trial completed its runs (2 pruned: collision 2)" in r.output
+    assert "peak torque within" not in r.output
+
+    def interrupted(target, values=None):
+        if values is not None:
+            raise KeyboardInterrupt
+        return Evaluation(1.0, {"ef": 1.0, "er": 0.0, "em": 0.0}, 1.0, "ok")
+
+    monkeypatch.setattr(tuning, "evaluate", interrupted)
+    r = CliRunner().invoke(main, [*base[:-3], "--out", str(tmp_path / "i"), "--trials", "2"])
+    assert r.exit_code == 130 and "trials.csv written" in r.output, r.output
+    assert "best.toml written" not in r.output and not (tmp_path / "i" / "best.toml").exists()
+
+
+def test_tune_out_and_storage_that_would_lose_work_are_refused(tmp_path):
+    run = tmp_path / "run"
+    assert CliRunner().invoke(main, ["run", str(EXAMPLES / "paper.toml"), "--out", str(run),
+                                     "--duration", "0.5", "--no-figures"]).exit_code == 0
+    base = ["tune", str(EXAMPLES / "paper.toml"), "--trials", "1", "--duration", "1", "-q"]
+
+    def refused(args, *words):
+        r = CliRunner().invoke(main, [*base, *args])
+        assert r.exit_code == 2, r.output
+        lines = r.output.strip().splitlines()
+        assert len(lines) == 1 and all(w in lines[0] for w in words), lines
+
+    refused(["--out", str(run)], "holds metrics.json", "choose another folder")
+    assert not (run / "study.db").exists() and not (run / "trials.csv").exists()
+    out = tmp_path / "t"
+    for url in ("sqlite://", "sqlite:///:memory:"):
+        refused(["--out", str(out), "--storage", url], "in-memory database", "resume")
+    assert CliRunner().invoke(main, [*base, "--out", str(out)]).exit_code == 0
+    before = (out / "trials.csv").read_bytes(), (out / "best.toml").read_bytes()
+    refused(["--out", str(out), "--study-name", "second"], "holds trials.csv and best.toml of "
+            "the study 'paper'", "another --out")
+    assert ((out / "trials.csv").read_bytes(), (out / "best.toml").read_bytes()) == before

@@ -345,6 +345,8 @@ def evaluate(target: TuningTarget, values: dict | None = None) -> Evaluation:
         except Exception as exc:  # a trial that cannot run is a pruned trial, whatever failed
             return Evaluation(math.nan, {}, math.nan, "error",
                               f"{where}{type(exc).__name__}: {exc}")
+        if res.status == "interrupted":  # Ctrl-C reached the simulation: the trial is not
+            raise KeyboardInterrupt       # finished (Optuna marks it failed; a resume redraws it)
         if res.tau.size:
             peak = max(peak, float(np.nanmax(np.abs(res.tau))))
         if not res.ok:
@@ -422,6 +424,8 @@ def open_study(storage: str, study_name: str, target: TuningTarget, seed: int = 
                                         direction="minimize", load_if_exists=True,
                                         sampler=_sampler(seed, 0))
     except Exception as exc:  # SQLAlchemy's and Optuna's errors: one line, naming the URL
+        if isinstance(exc, optuna.exceptions.StorageInternalError) and exc.__cause__:
+            exc = exc.__cause__  # the database's reason, not Optuna's guess ("max length")
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise SettingsError(f"--storage {storage!r}: cannot be opened ({first}); give an Optuna "
                             "storage URL such as sqlite:///study.db") from None
@@ -467,7 +471,9 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
     Raises
     ------
     KeyboardInterrupt
-        Passed on: the interrupted trial is recorded as failed, the finished ones stay.
+        Passed on (also when it reached a simulation, which then ends "interrupted"): the
+        interrupted trial is recorded as failed, not finished, and a resume draws it again; the
+        finished ones stay.
     """
     import optuna
 
@@ -481,9 +487,12 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
     baseline = evaluate(target)
     limit = target.max_torque
     if limit is None:
-        if not math.isfinite(baseline.peak_torque) or baseline.peak_torque <= 0:
-            raise SettingsError(f"the scenario's own gains do not run ({baseline.status}: "
-                                f"{baseline.message}); give --max-torque")
+        if not baseline.ok or not math.isfinite(baseline.peak_torque) or (
+                baseline.peak_torque <= 0):  # a failed run's peak torque is no limit
+            why = " ".join(f"{baseline.status}: {baseline.message}".split())
+            raise SettingsError(f"the scenario's own gains do not complete its run ({why}), so "
+                                "their peak torque cannot be the limit; give --max-torque, "
+                                "e.g. 6.66 [N m]")
         limit = baseline.peak_torque
     stored = study.user_attrs.get("max_torque_Nm")
     if stored is None:
@@ -493,8 +502,10 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
                             f"a limit of {stored:g} N m; give --max-torque {stored:g} or another "
                             "--study-name")
     start = space.current(target.base)
-    if not study.trials and space.within(start):
-        study.enqueue_trial(start)  # the first trial: the scenario's own gains
+    waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
+    if not _finished(study) and not waiting and space.within(start):
+        study.enqueue_trial(start)  # the first trial: the scenario's own gains (again, when
+        #                             the first attempt was interrupted)
 
     def objective(trial):
         values = {g.name: trial.suggest_float(g.name, g.low, g.high, log=g.log)
@@ -519,12 +530,28 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
         mine.clear()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            study.optimize(objective, n_trials=1, catch=(),
-                           callbacks=[lambda _study, trial: mine.append(trial)])
+            try:
+                study.optimize(objective, n_trials=1, catch=(),
+                               callbacks=[lambda _study, trial: mine.append(trial)])
+            except Exception as exc:
+                if _caused_by_ctrl_c(exc):  # Ctrl-C in Optuna's commit of the trial: Optuna
+                    raise KeyboardInterrupt from None  # raises UnboundLocalError instead
+                raise
         ran += 1
         if progress is not None and mine:
             progress(mine[-1], len(_finished(study)), trials, best_trial(study))
     return TuningResult(study, baseline, limit, ran)
+
+
+def _caused_by_ctrl_c(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in the chain of exceptions that led to ``exc``."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def best_trial(study):

@@ -80,16 +80,19 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
     [controller] table names with the settings given there, the others with their defaults)."""
     from trailersim.cli.study import interruptible_and_quiet
     from trailersim.control.registry import CONTROLLERS
-    from trailersim.experiments.comparison import compare_controllers, parse_kinds
+    from trailersim.experiments.comparison import check_kinds, compare_controllers, parse_kinds
     from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.output.write import check_out_dir, release_out_dir, run_record, writing
 
     out = out if out is not None else Path("results") / f"compare_{scenario_path.stem}"
+    left_out = False
     try:
         kinds = parse_kinds(controllers)
         scenario = load_scenario(scenario_path)
         if controllers is None:  # every kind made for this vehicle
             kinds = [k for k in kinds if CONTROLLERS[k].applies_to(scenario.model)]
+            left_out = scenario.controller.kind not in kinds
+        check_kinds(scenario, kinds)  # every kind, before the first run
         if duration is not None:
             scenario = scenario.replace(duration=duration)
         run_id = run_record("compare", scenario=str(scenario_path),
@@ -97,6 +100,10 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
         check_out_dir(out, run_id, force)
     except TrailersimError as exc:
         fail(str(exc))
+    if left_out:  # (after the checks: a refusal stays one line)
+        click.echo(f"trailersim: warning: {scenario_path}: its controller kind "
+                   f"{scenario.controller.kind!r} is not made for the vehicle "
+                   f"{scenario.vehicle_name!r}: left out (running {', '.join(kinds)})", err=True)
     t0 = time.perf_counter()
     try:
         with interruptible_and_quiet():

@@ -79,6 +79,46 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
                         index, max_torque)
 
 
+#: The file in ``--out`` naming the study whose trials.csv and best.toml the folder holds.
+_MARK = ".trailersim-tune.json"
+#: Files of other commands' outputs (a run, the paper's, a study, a comparison, robustness).
+_OTHERS = ("metrics.json", "robustness.json", "summary.csv", "runs.jsonl", "results.csv",
+           "comparison.csv", ".trailersim-files.json")
+
+
+def _check_storage(storage: str) -> None:
+    if "://" not in storage:
+        raise SettingsError(f"--storage {storage!r} is invalid: give an Optuna storage URL "
+                            "such as sqlite:///study.db or postgresql://user@host/db")
+    head, _, rest = storage.partition("://")
+    if head.split("+")[0] == "sqlite" and (rest in ("", "/") or ":memory:" in rest
+                                           or "mode=memory" in rest):
+        raise SettingsError(f"--storage {storage!r} is invalid: an in-memory database ends with "
+                            "the command, so the study could not resume; give a file, e.g. "
+                            "sqlite:///study.db")
+
+
+def _check_out(out: Path, study_name: str) -> None:
+    """Refuse a folder of another command's output, or one holding another study's files."""
+    import json
+
+    if not out.is_dir():
+        return
+    other = [n for n in _OTHERS if (out / n).exists()]
+    if other:
+        raise SettingsError(f"--out {str(out)!r}: holds {other[0]}, the output of another "
+                            "command (a run or a study), not a tuning's; choose another folder")
+    try:
+        with (out / _MARK).open("rb") as fh:
+            name = json.loads(fh.read(10_000).decode("utf-8")).get("study_name")
+    except (OSError, ValueError, AttributeError):
+        return  # none yet (or unreadable: this study's name is written anew)
+    if name != study_name:
+        raise SettingsError(f"--study-name {study_name!r}: --out {str(out)!r} holds trials.csv "
+                            f"and best.toml of the study {name!r}; give this study another "
+                            "--out (both may share one --storage)")
+
+
 def _f(x, w: int = 8, p: int = 2) -> str:
     return f"{x:{w}.{p}f}" if isinstance(x, (int, float)) and math.isfinite(x) else f"{'—':>{w}s}"
 
@@ -145,7 +185,15 @@ def _summary(result, target) -> str:
 
     lines.append(row("scenario's gains", base.value, base.indices, base.peak_torque))
     if b is None:
-        lines.append(f"no trial kept the peak torque within {result.max_torque:.4g} N m")
+        from collections import Counter
+
+        trials = [t for t in result.study.trials if t.state.name in ("COMPLETE", "PRUNED")]
+        if any(t.state.name == "COMPLETE" for t in trials):
+            lines.append(f"no trial kept the peak torque within {result.max_torque:.4g} N m")
+        else:  # every trial's run ended early: the torque is not what stopped them
+            why = Counter(t.user_attrs.get("status", "pruned") for t in trials)
+            lines.append(f"no trial completed its runs ({len(trials)} pruned: "
+                         + ", ".join(f"{k} {n}" for k, n in why.most_common()) + ")")
         return "\n".join(lines)
     lines.append(row(f"best (trial {b.number})", b.value, b.user_attrs,
                      b.user_attrs["peak_torque_Nm"]))
@@ -215,11 +263,16 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
         if not study_name.strip() or len(study_name) > 200:
             raise SettingsError(f"--study-name {study_name!r} is invalid: give a name of 1 to "
                                 "200 characters")
-        if storage is not None and "://" not in storage:
-            raise SettingsError(f"--storage {storage!r} is invalid: give an Optuna storage URL "
-                                "such as sqlite:///study.db or postgresql://user@host/db")
+        if storage is not None:
+            _check_storage(storage)
         target = load_target(path, kind, index, max_torque, duration)
+        _check_out(out, study_name)
         prepare_out_dir(out)
+        from trailersim._atomic import atomic_write_json
+
+        atomic_write_json(out / _MARK, {"study_name": study_name})
+    except OSError as exc:
+        _fail(f"--out {str(out)!r}: cannot be written ({exc}); choose another folder")
     except TrailersimError as exc:
         _fail(str(exc))
     storage = storage if storage is not None else f"sqlite:///{(out / 'study.db').resolve()}"
@@ -244,9 +297,11 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
         paths = _write_outputs(out, result, target, study_name)
     except OSError as exc:
         _fail(f"--out {out}: writing the results failed ({exc}); choose another folder")
+    from trailersim.batch.tuning import _finished
+
     click.echo(f"\nran {result.ran} trials in {time.perf_counter() - t0:.1f} s (the study holds "
-               f"{trials}); wrote {', '.join(p.name for p in paths)} to {out}/; the study is "
-               f"{study_name!r} in {storage}")
+               f"{len(_finished(result.study))}); wrote {', '.join(p.name for p in paths)} to "
+               f"{out}/; the study is {study_name!r} in {storage}")
     if len(paths) < 2:
         sys.exit(1)
 
@@ -262,8 +317,10 @@ def _interrupted(out: Path, target, storage: str, study_name: str) -> None:
         study = optuna.load_study(study_name=study_name, storage=storage)
         done = len(_finished(study))
         result = TuningResult(study, None, study.user_attrs.get("max_torque_Nm", math.nan), 0)
-        _write_outputs(out, result, target, study_name)
-        msg += f"; {done} finished trials are kept, trials.csv and best.toml written to {out}/"
+        paths = _write_outputs(out, result, target, study_name)
+        msg += (f"; {done} finished trials are kept, {' and '.join(p.name for p in paths)} "
+                f"written to {out}/" + ("" if len(paths) > 1 else " (no feasible trial yet, "
+                                        "so no best.toml)"))
     except Exception:  # nothing more to save
         pass
     click.echo(f"trailersim: interrupted; {msg}; run the same command again to resume",

@@ -19,8 +19,12 @@ from trailersim.errors import TrailersimError
 __all__ = ["animate", "report"]
 
 
+#: Lowest ``--fps``: a frame every 10 s of simulated time (below, ffmpeg refuses the rate).
+MIN_FPS = 0.1
+
+
 class _Fps(click.ParamType):
-    """Frames per second: a finite number in (0, 60]."""
+    """Frames per second: a finite number in [MIN_FPS, 60]."""
 
     name = "fps"
 
@@ -29,8 +33,9 @@ class _Fps(click.ParamType):
             x = float(value)
         except (TypeError, ValueError):
             self.fail(f"{value!r} is not a number; give frames per second, e.g. 10", param, ctx)
-        if not (0 < x <= 60):
-            self.fail(f"{value!r} is not in (0, 60] frames per second; give e.g. 10", param, ctx)
+        if not (MIN_FPS <= x <= 60):
+            self.fail(f"{value!r} is not in [{MIN_FPS:g}, 60] frames per second; give e.g. 10",
+                      param, ctx)
         return x
 
 
@@ -86,7 +91,7 @@ def animate(run_dir: Path, fps: float, out: Path | None) -> None:
 def report(folder: Path, no_animation: bool) -> None:
     """Write DIR/report.html: one self-contained page (figures, animation, interactive time
     series, indices, scenario, versions) of a run, paper or study folder; opens offline."""
-    from trailersim.output.html_report import REPORT_FILE, write_report
+    from trailersim.output.html_report import REPORT_FILE, non_finite_metrics, write_report
     from trailersim.output.read import read_folder
     from trailersim.output.write import prepare_out_file, record_files
     from trailersim.plotting.animation import ANIMATION_FILES
@@ -101,5 +106,11 @@ def report(folder: Path, no_animation: bool) -> None:
         record_files(folder, [path])
     except TrailersimError as exc:
         fail(str(exc))
+    bad = non_finite_metrics(f.metrics)
+    if bad:  # shown in the page too, but a number that is no number deserves a word here
+        click.echo(f"trailersim: warning: {folder / 'metrics.json'}: {len(bad)} value(s) are not "
+                   f"finite ({', '.join(f'{k} = {v}' for k, v in bad[:3])}"
+                   f"{', ...' if len(bad) > 3 else ''}); the report shows them as they are",
+                   err=True)
     click.echo(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) in "
                f"{time.perf_counter() - t0:.1f} s; open it in a browser: file://{path.resolve()}")

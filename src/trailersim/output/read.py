@@ -8,7 +8,7 @@ Three kinds of folder are recognised, by their files:
   the ``paper`` command, ``timeseries_active.csv`` and ``timeseries_passive.csv``;
 - a **study** (``trailersim sweep``): ``results.csv`` or ``runs.jsonl``, ``summary.csv``.
 
-The time series are the CSV files the commands write (every 10th plant step, header
+The time series are the CSV files the commands write (every 10th plant step and the last, header
 ``name [unit]``, :meth:`trailersim.SimulationResult.to_csv`).
 """
 
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from trailersim.errors import FolderError
+from trailersim.errors import FolderError, TrailersimError
 
-__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "tracks_from_folder",
-           "flatten"]
+__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "read_bytes",
+           "read_text", "tracks_from_folder", "flatten"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +56,45 @@ class RunFolder:
     scenarios: dict
 
 
+def read_bytes(path) -> bytes:
+    """A file of an output folder, at most the input-file cap
+    (:data:`trailersim.files.inputs.MAX_INPUT_BYTES`), its size checked before reading.
+
+    Raises
+    ------
+    FolderError
+        The file is larger, or cannot be read.
+    """
+    from trailersim.files.inputs import MAX_INPUT_BYTES
+
+    path = Path(path)
+    fix = "rerun the command that wrote it (or restore the file)"
+    try:
+        size = path.stat().st_size
+        if size <= MAX_INPUT_BYTES:
+            with path.open("rb") as fh:
+                data = fh.read(MAX_INPUT_BYTES + 1)
+            size = len(data)
+    except OSError as exc:
+        raise FolderError(f"{path}: cannot be read ({exc.strerror or exc}); {fix}") from None
+    if size > MAX_INPUT_BYTES:
+        raise FolderError(f"{path}: {size:,} bytes, larger than the "
+                          f"{MAX_INPUT_BYTES // (1024 * 1024)} MiB a file read back from an "
+                          f"output folder may have (damaged, or not trailersim's); {fix}")
+    return data
+
+
+def read_text(path) -> str:
+    """:func:`read_bytes`, decoded as UTF-8 (a one-line :class:`FolderError` otherwise)."""
+    data = read_bytes(path)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise FolderError(f"{path}: not UTF-8 text: byte 0x{data[exc.start]:02x} at offset "
+                          f"{exc.start} (damaged, or not trailersim's); rerun the command that "
+                          "wrote it (or restore the file)") from None
+
+
 def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """A ``timeseries_<name>.csv`` as ``({column: values}, {column: unit})``.
 
@@ -65,12 +104,15 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         When the file cannot be read or has no ``t``, ``x1``, ``y1``, ``phi``, ``theta`` (a
         train's ``theta1``), ``xr``, ``yr`` columns.
     """
+    import io
+
     path = Path(path)
+    text = read_text(path)
     try:
-        with path.open(encoding="utf-8") as fh:
+        with io.StringIO(text) as fh:
             header = fh.readline().strip().split(",")
             data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except (OSError, ValueError, UnicodeDecodeError) as exc:
+    except ValueError as exc:
         raise FolderError(f"{path}: cannot be read as a trailersim time series ({exc}); "
                           "rerun the command that wrote it") from None
     names, units = [], {}
@@ -87,10 +129,47 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     return {n: data[:, i] for i, n in enumerate(names)}, units
 
 
+#: Columns that place a body or its reference (besides the model's own ``q`` and inputs).
+_PLACED = ("t", "xr", "yr", "x2", "y2")
+
+
+def _check_series(csv: Path, s: dict, scenario) -> None:
+    """Refuse a time series its run's scenario cannot have written: a column the scenario's
+    vehicle needs missing (the CSV of another run), a non-finite position, angle or speed, or a
+    time column that is not finite, does not start at 0, does not increase by at least the
+    plant step or runs past the scenario's duration. What reads a folder back (animation,
+    export, report) sizes its work from the time column: this bounds it by the scenario's."""
+    fix = "rerun the command that wrote it (or restore the file)"
+    model = scenario.model
+    needed = [*model.q_names, *model.input_names]
+    missing = [c for c in needed if c not in s]
+    if missing:
+        raise FolderError(f"{csv}: has no column {', '.join(missing)}, which the vehicle of the "
+                          f"run's scenario needs (a time series of another run?); {fix}")
+    for col in (*_PLACED, *needed, *(c for c in s if c[:2] in ("xK", "yK"))):
+        if col not in s:
+            continue
+        bad = np.flatnonzero(~np.isfinite(s[col]))
+        if bad.size:
+            raise FolderError(f"{csv}: column {col}, row {bad[0] + 1}: {s[col][bad[0]]!r} is not "
+                              f"a finite number; {fix}")
+    t, h, end = s["t"], scenario.plant_step, scenario.duration
+    if abs(t[0]) > h / 2:
+        raise FolderError(f"{csv}: column t, row 1: {t[0]!r} s: a run's time starts at 0; {fix}")
+    bad = np.flatnonzero(np.diff(t) < h / 2)
+    if bad.size:
+        k = bad[0] + 1
+        raise FolderError(f"{csv}: column t, row {k + 1}: {t[k]!r} s after {t[k - 1]!r} s: the "
+                          f"time must increase by at least the run's plant step {h:g} s; {fix}")
+    if t[-1] > end * (1 + 1e-9) + h / 2:
+        raise FolderError(f"{csv}: column t, row {t.size}: {t[-1]!r} s is past the run's "
+                          f"duration of {end:g} s (its scenario); {fix}")
+
+
 def _read_json(path: Path) -> dict:
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        data = json.loads(read_text(path))
+    except ValueError as exc:
         raise FolderError(f"{path}: cannot be read ({exc}); rerun the command that wrote "
                           "it") from None
     if not isinstance(data, dict):
@@ -114,7 +193,7 @@ def read_folder(path) -> RunFolder:
                                              or (path / "runs.jsonl").is_file()):
         study = path / "study.toml"
         return RunFolder(path, "study", {}, {}, {},
-                         study.read_text(encoding="utf-8") if study.is_file() else None, {})
+                         read_text(study) if study.is_file() else None, {})
     if not (path / "metrics.json").is_file():
         raise FolderError(f"{str(path)!r}: holds no metrics.json (nor a study's summary.csv); "
                           "give the output folder of 'trailersim run', 'paper' or 'sweep'")
@@ -133,9 +212,14 @@ def read_folder(path) -> RunFolder:
                                             and {"active", "passive"} <= set(series)):
         from trailersim.sim import Scenario
 
-        seed = record.get("seed", 0)
-        scenarios = {name: Scenario.paper(vehicle=name, seed=seed) for name in series
-                     if name in ("active", "passive")}
+        seed, duration = record.get("seed", 0), record.get("duration", 80.0)
+        try:
+            scenarios = {name: Scenario.paper(vehicle=name, seed=seed, duration=duration)
+                         for name in series if name in ("active", "passive")}
+        except (TrailersimError, TypeError) as exc:
+            raise FolderError(f"{path / 'metrics.json'}: run.seed = {seed!r} or run.duration = "
+                              f"{duration!r} is not the paper's ({exc}); rerun 'trailersim "
+                              "paper' into the folder") from None
         kind, toml = "paper", None
         if set(scenarios) != set(series):
             raise FolderError(f"{str(path)!r}: a paper folder holds timeseries_active.csv and "
@@ -143,12 +227,15 @@ def read_folder(path) -> RunFolder:
     elif scenario_file.is_file():
         from trailersim.files import load_scenario
 
+        toml = read_text(scenario_file)  # (capped, before the loader reads it)
         scenario = load_scenario(scenario_file)
-        kind, toml = "run", scenario_file.read_text(encoding="utf-8")
+        kind = "run"
         scenarios = dict.fromkeys(series, scenario)
     else:
         raise FolderError(f"{str(path)!r}: holds no scenario.toml; rerun 'trailersim run' "
                           "into it")
+    for name, s in series.items():
+        _check_series(path / f"timeseries_{name}.csv", s, scenarios[name])
     return RunFolder(path, kind, metrics, series, units, toml, scenarios)
 
 

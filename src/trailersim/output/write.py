@@ -96,8 +96,10 @@ def _plain_name(name) -> bool:
 
 
 def _raw_manifest(out: Path) -> dict | None:
+    from trailersim.output.read import read_text  # (capped: a huge file is no manifest)
+
     try:
-        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        data = json.loads(read_text(out / MANIFEST))
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
@@ -136,8 +138,10 @@ def _legacy_record(out: Path):
     for name in _RECORDS:
         path = out / name
         if path.is_file():
+            from trailersim.output.read import read_text  # (capped)
+
             try:
-                data = json.loads(path.read_text(encoding="utf-8"))
+                data = json.loads(read_text(path))
                 return True, data.get("run") if isinstance(data, dict) else None
             except (OSError, ValueError):
                 return True, None
@@ -282,12 +286,14 @@ def writing(out, write: Callable[[], list[Path]]) -> list[Path]:
 def record_files(out, paths) -> None:
     """Add files written into a claimed folder after its run (an animation, a report) to its
     manifest, so that a forced different run removes them with the rest (no manifest: nothing
-    to do)."""
+    to do; no file inside the folder: nothing either, the folder is not touched)."""
     out = Path(out)
+    names = {Path(p).name for p in paths if Path(p).parent.resolve() == out.resolve()}
+    if not names:  # written elsewhere (--out): the folder may well be read-only
+        return
     data = _raw_manifest(out)
     if data is None or "run" not in data:
         return
-    names = {Path(p).name for p in paths if Path(p).parent.resolve() == out.resolve()}
     files = data.get("files") if isinstance(data.get("files"), list) else []
     data["files"] = sorted(set(files) | {n for n in names if _plain_name(n)})
     _write_manifest(out, data)
