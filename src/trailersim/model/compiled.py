@@ -7,10 +7,10 @@
 
 The functions are the same equations as the readable methods — ``rhs`` and
 :func:`~trailersim.model.rk4_step` (eqs. 3, 9), ``reduced_matrices`` (eq. 8),
-``project_disturbance`` — written as scalar loops that numba compiles, one dispatch on the family
-per call. The one-trailer vehicles keep their closed forms (Table 2); trains are generic in the
-number of carts N (docs/model.md §13). tests/test_compiled_plant.py holds every function to its
-readable twin.
+``project_disturbance`` — written as scalar loops that numba compiles, in two groups of the same
+signatures: the one-trailer vehicles' closed forms (Table 2, ``*_one``) and the trains', generic
+in the number of carts N (docs/model.md §13, ``*_train``). tests/test_compiled_plant.py holds
+every function to its readable twin.
 
 Constants of the one-trailer vehicles: ``k = [m0, A, Iφ, Iθ, m1 l, b, r, d]``; of a train,
 :func:`trailersim.model._train_kernels.pack`.
@@ -26,8 +26,9 @@ from numba import njit
 
 from trailersim.model import _train_kernels as _tk
 
-__all__ = ["CompiledPlant", "compiled_plant_of", "rk4", "force", "torque_from_force", "reduced",
-           "project", "workspace", "natural_trailer", "wrap", "TWO_PI"]
+__all__ = ["CompiledPlant", "compiled_plant_of", "workspace", "natural_trailer", "wrap", "TWO_PI",
+           "rk4_one", "force_one", "torque_one", "reduced_one", "project_one", "rk4_train",
+           "force_train", "torque_train", "reduced_train", "project_train"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -43,6 +44,9 @@ class CompiledPlant:
     ----------
     family : int
         Which compiled equations (opaque outside the models).
+    group : {"closed_form", "train"}
+        The set of compiled functions these equations belong to (the one-trailer closed forms,
+        or a train's, generic in N): the compiled segment of that group runs them.
     k : ndarray
         The model's constants, packed.
     Nbar : ndarray, shape (n_u, n_tau)
@@ -54,6 +58,7 @@ class CompiledPlant:
     """
 
     family: int
+    group: str
     k: np.ndarray
     Nbar: np.ndarray
     Nbar_inv: np.ndarray
@@ -76,7 +81,9 @@ def compiled_plant_of(model, family: int, constants) -> CompiledPlant:
         raise ValueError(f"{type(model).__name__}: N̄ has shape {Nbar.shape}, expected "
                          f"{(nu, ntau)}")
     k = np.ascontiguousarray(constants, dtype=float)
-    return CompiledPlant(family, k, Nbar, np.ascontiguousarray(np.linalg.inv(Nbar)), nq, nu, ntau)
+    group = "closed_form" if family in (_ONE_ACTIVE, _ONE_PASSIVE) else "train"
+    return CompiledPlant(family, group, k, Nbar, np.ascontiguousarray(np.linalg.inv(Nbar)), nq, nu,
+                         ntau)
 
 
 def workspace(plant: CompiledPlant) -> tuple:
@@ -88,7 +95,7 @@ def workspace(plant: CompiledPlant) -> tuple:
             np.zeros((m, m)), np.zeros(m), np.zeros(m), np.zeros((_tk.ROWS, n + 2)))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def wrap(a):
     """An angle wrapped to (−π, π]."""
     w = (a + math.pi) % TWO_PI - math.pi
@@ -98,7 +105,7 @@ def wrap(a):
 
 
 # --------------------------------------------------------------------- one trailer (closed form)
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _rhs_one(active, k, q0, q1, q2, q3, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
     """Plant right-hand side (eqs. 3 and 9); writes [ẋ1, ẏ1, φ̇, θ̇, v̇, ẇ1, (ẇ2)] into out."""
     m0, A, Iphi, Ith, m1l, b, r, d = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7]
@@ -153,45 +160,53 @@ def _rk4_one(active, k, x, tau, td, h, k1, k2, k3, k4, tmp):
         x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-# --------------------------------------------------------------------- the dispatch
-@njit(cache=True, inline="always", error_model="numpy")
-def rk4(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W):
+# --------------------------------------------------------------------- the two groups
+# Each group is one set of functions of the same signatures; the compiled segment takes the set
+# of its plant's group (CompiledPlant.group), so a run compiles only its own group's equations.
+# ``fam`` selects within a group (the steered or the towed trailer).
+@njit(cache=True, error_model="numpy")
+def rk4_one(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W):
     """One RK4 step of ``x = [q; u]`` in place (as :func:`~trailersim.model.rk4_step`), the
     torque ``τ`` and the reduced disturbance ``τd`` held over the step ``h``."""
-    if fam <= _ONE_PASSIVE:
-        _rk4_one(fam == _ONE_ACTIVE, k, x, tau, td, h, k1, k2, k3, k4, tmp)
-    else:
-        _tk.rk4(fam == _TRAIN_PASSIVE, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu,
-                rhs, W)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def force(fam, k, x, nq, a, F, Mb, cu, W):
-    """``F = M̄(q) a + C̄(q, u) u`` at ``x = [q; u]`` (eq. 33's bracket without τ̂d)."""
-    if fam <= _ONE_PASSIVE:
-        m0, A, Iphi, Ith, m1l, d = k[0], k[1], k[2], k[3], k[4], k[7]
-        sp = math.sin(x[2] - x[3])
-        cp = math.cos(x[2] - x[3])
-        v = x[4]
-        w1 = x[5]
-        if fam == _ONE_ACTIVE:
-            w2 = x[6]
-            F[0] = m0 * a[0] - A * sp * a[2] - m1l * w1 * w1 + A * cp * w2 * w2
-            F[1] = Iphi * a[1] + m1l * w1 * v
-            F[2] = -A * sp * a[0] + Ith * a[2] - A * cp * w1 * v
-        else:
-            thd = v * sp / d
-            F[0] = ((m0 + (Ith / (d * d) - 2.0 * A / d) * sp * sp) * a[0]
-                    + (Ith / d - 2.0 * A) * sp * cp * (w1 - thd) / d * v - m1l * w1 * w1)
-            F[1] = Iphi * a[1] + m1l * w1 * v
-        return
-    _force_train(fam == _TRAIN_PASSIVE, k, x, nq, a, F, Mb, cu, W)
+    _rk4_one(fam == _ONE_ACTIVE, k, x, tau, td, h, k1, k2, k3, k4, tmp)
 
 
 @njit(cache=True, error_model="numpy")
-def _force_train(passive, k, x, nq, a, F, Mb, cu, W):
+def rk4_train(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W):
+    """:func:`rk4_one` for a train."""
+    _tk.rk4(fam == _TRAIN_PASSIVE, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs,
+            W)
+
+
+@njit(cache=True, error_model="numpy")
+def _one_terms(k, x):
+    """The one-trailer constants and the hitch terms at ``x = [q; u]``: ``(m0, A, Iφ, Iθ, m1 l,
+    d, sin(φ − θ), cos(φ − θ), v, w1)``."""
+    return (k[0], k[1], k[2], k[3], k[4], k[7], math.sin(x[2] - x[3]), math.cos(x[2] - x[3]),
+            x[4], x[5])
+
+
+@njit(cache=True, error_model="numpy")
+def force_one(fam, k, x, nq, a, F, Mb, cu, W):
+    """``F = M̄(q) a + C̄(q, u) u`` at ``x = [q; u]`` (eq. 33's bracket without τ̂d)."""
+    m0, A, Iphi, Ith, m1l, d, sp, cp, v, w1 = _one_terms(k, x)
+    if fam == _ONE_ACTIVE:
+        w2 = x[6]
+        F[0] = m0 * a[0] - A * sp * a[2] - m1l * w1 * w1 + A * cp * w2 * w2
+        F[1] = Iphi * a[1] + m1l * w1 * v
+        F[2] = -A * sp * a[0] + Ith * a[2] - A * cp * w1 * v
+    else:
+        thd = v * sp / d
+        F[0] = ((m0 + (Ith / (d * d) - 2.0 * A / d) * sp * sp) * a[0]
+                + (Ith / d - 2.0 * A) * sp * cp * (w1 - thd) / d * v - m1l * w1 * w1)
+        F[1] = Iphi * a[1] + m1l * w1 * v
+
+
+@njit(cache=True, error_model="numpy")
+def force_train(fam, k, x, nq, a, F, Mb, cu, W):
+    """:func:`force_one` for a train."""
     m = F.size
-    _tk.reduced_terms(passive, k, x, nq, Mb, cu, W)
+    _tk.reduced_terms(fam == _TRAIN_PASSIVE, k, x, nq, Mb, cu, W)
     for i in range(m):
         acc = 0.0
         for c2 in range(m):
@@ -199,19 +214,22 @@ def _force_train(passive, k, x, nq, a, F, Mb, cu, W):
         F[i] = acc + cu[i]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def torque_from_force(fam, k, Ninv, F, tau):
-    """``τ = N̄⁻¹ F`` (closed form for the one-trailer vehicles)."""
-    if fam <= _ONE_PASSIVE:
-        b, r = k[5], k[6]
-        if fam == _ONE_ACTIVE:
-            tau[2] = F[2]  # N̄⁻¹ in closed form: τm = F2, τr ± τl from rows 1-2
-            tau[0] = 0.5 * (r * F[0] + r * (F[1] + F[2]) / b)
-            tau[1] = 0.5 * (r * F[0] - r * (F[1] + F[2]) / b)
-        else:
-            tau[0] = 0.5 * (r * F[0] + r * F[1] / b)
-            tau[1] = 0.5 * (r * F[0] - r * F[1] / b)
-        return
+@njit(cache=True, error_model="numpy")
+def torque_one(fam, k, Ninv, F, tau):
+    """``τ = N̄⁻¹ F``, N̄⁻¹ in closed form: τm = F2, τr ± τl from rows 1-2."""
+    b, r = k[5], k[6]
+    if fam == _ONE_ACTIVE:
+        tau[2] = F[2]
+        tau[0] = 0.5 * (r * F[0] + r * (F[1] + F[2]) / b)
+        tau[1] = 0.5 * (r * F[0] - r * (F[1] + F[2]) / b)
+    else:
+        tau[0] = 0.5 * (r * F[0] + r * F[1] / b)
+        tau[1] = 0.5 * (r * F[0] - r * F[1] / b)
+
+
+@njit(cache=True, error_model="numpy")
+def torque_train(fam, k, Ninv, F, tau):
+    """``τ = N̄⁻¹ F`` for a train."""
     m = F.size
     for i in range(m):
         acc = 0.0
@@ -220,69 +238,67 @@ def torque_from_force(fam, k, Ninv, F, tau):
         tau[i] = acc
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def reduced(fam, k, x, nq, Mb, cu, W):
+@njit(cache=True, error_model="numpy")
+def reduced_one(fam, k, x, nq, Mb, cu, W):
     """``M̄(q)`` into ``Mb`` and ``C̄(q, u) u`` into ``cu`` at ``x = [q; u]`` (eq. 8)."""
-    if fam <= _ONE_PASSIVE:
-        m0, A, Iphi, Ith, m1l, d = k[0], k[1], k[2], k[3], k[4], k[7]
-        s = math.sin(x[2] - x[3])
-        c = math.cos(x[2] - x[3])
-        v = x[4]
-        w1 = x[5]
-        if fam == _ONE_ACTIVE:
-            w2 = x[6]
-            Mb[0, 0] = m0
-            Mb[0, 1] = 0.0
-            Mb[0, 2] = -A * s
-            Mb[1, 0] = 0.0
-            Mb[1, 1] = Iphi
-            Mb[1, 2] = 0.0
-            Mb[2, 0] = -A * s
-            Mb[2, 1] = 0.0
-            Mb[2, 2] = Ith
-            cu[0] = -m1l * w1 * w1 + A * w2 * c * w2
-            cu[1] = m1l * w1 * v
-            cu[2] = -A * w1 * c * v
-        else:
-            thd = v * s / d
-            Mb[0, 0] = m0 + (Ith / d**2 - 2.0 * A / d) * s * s
-            Mb[0, 1] = 0.0
-            Mb[1, 0] = 0.0
-            Mb[1, 1] = Iphi
-            cu[0] = (Ith / d - 2.0 * A) * s * c * (w1 - thd) / d * v - m1l * w1 * w1
-            cu[1] = m1l * w1 * v
-        return
-    _reduced_train(fam == _TRAIN_PASSIVE, k, x, nq, Mb, cu, W)
+    m0, A, Iphi, Ith, m1l, d, s, c, v, w1 = _one_terms(k, x)
+    if fam == _ONE_ACTIVE:
+        w2 = x[6]
+        Mb[0, 0] = m0
+        Mb[0, 1] = 0.0
+        Mb[0, 2] = -A * s
+        Mb[1, 0] = 0.0
+        Mb[1, 1] = Iphi
+        Mb[1, 2] = 0.0
+        Mb[2, 0] = -A * s
+        Mb[2, 1] = 0.0
+        Mb[2, 2] = Ith
+        cu[0] = -m1l * w1 * w1 + A * w2 * c * w2
+        cu[1] = m1l * w1 * v
+        cu[2] = -A * w1 * c * v
+    else:
+        thd = v * s / d
+        Mb[0, 0] = m0 + (Ith / d**2 - 2.0 * A / d) * s * s
+        Mb[0, 1] = 0.0
+        Mb[1, 0] = 0.0
+        Mb[1, 1] = Iphi
+        cu[0] = (Ith / d - 2.0 * A) * s * c * (w1 - thd) / d * v - m1l * w1 * w1
+        cu[1] = m1l * w1 * v
 
 
 @njit(cache=True, error_model="numpy")
-def _reduced_train(passive, k, x, nq, Mb, cu, W):
-    _tk.reduced_terms(passive, k, x, nq, Mb, cu, W)
+def reduced_train(fam, k, x, nq, Mb, cu, W):
+    """:func:`reduced_one` for a train."""
+    _tk.reduced_terms(fam == _TRAIN_PASSIVE, k, x, nq, Mb, cu, W)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def project(fam, k, x, taud, j, td):
+@njit(cache=True, error_model="numpy")
+def project_one(fam, k, x, taud, j, td):
     """The specified disturbance ``taud[j]`` (the active vehicle's generalised force) in the
     model's reduced coordinates at the configuration ``x[:n_q]``, into ``td``."""
     if fam == _ONE_ACTIVE:
         td[0] = taud[j, 0]
         td[1] = taud[j, 1]
         td[2] = taud[j, 2]
-    elif fam == _ONE_PASSIVE:
+    else:
         td[0] = taud[j, 0] + taud[j, 2] * math.sin(x[2] - x[3]) / k[7]
         td[1] = taud[j, 1]
-    else:  # Sᵀ F, F = [τd1 cos φ, τd1 sin φ, τd2, τd3, 0…]
-        n = int(k[2])
-        cp = math.cos(x[2])
-        sp = math.sin(x[2])
-        td[0] = cp * (taud[j, 0] * cp) + sp * (taud[j, 0] * sp)
-        td[1] = taud[j, 1]
-        if fam == _TRAIN_PASSIVE:  # θ̇1 = v g_1, g_1 = sin(φ − θ1) / d_1
-            td[0] += math.sin(x[2] - x[3]) / k[3 + 5 * (n + 1)] * taud[j, 2]
-        else:
-            td[2] = taud[j, 2]
-            for i in range(3, td.size):
-                td[i] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def project_train(fam, k, x, taud, j, td):
+    """:func:`project_one` for a train: Sᵀ F, F = [τd1 cos φ, τd1 sin φ, τd2, τd3, 0…]."""
+    n = int(k[2])
+    cp = math.cos(x[2])
+    sp = math.sin(x[2])
+    td[0] = cp * (taud[j, 0] * cp) + sp * (taud[j, 0] * sp)
+    td[1] = taud[j, 1]
+    if fam == _TRAIN_PASSIVE:  # θ̇1 = v g_1, g_1 = sin(φ − θ1) / d_1
+        td[0] += math.sin(x[2] - x[3]) / k[3 + 5 * (n + 1)] * taud[j, 2]
+    else:
+        td[2] = taud[j, 2]
+        for i in range(3, td.size):
+            td[i] = 0.0
 
 
 @njit(cache=True, error_model="numpy")

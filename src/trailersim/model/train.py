@@ -151,6 +151,17 @@ def _resolve_trailers(trailers: object, params: VehicleParams,
         f"params' trailer repeated) or a sequence of trailersim.model.TrailerParams")
 
 
+def _train_compiled(model, family: int):
+    """``(family, packed constants)`` of a train, the constants None for bodies off the on-axle
+    hitch chain the compiled kernels assume (the readable loop then runs it)."""
+    from trailersim.model import _train_kernels
+
+    try:
+        return family, _train_kernels.pack(model)
+    except ValueError:
+        return family, None
+
+
 @dataclasses.dataclass(frozen=True)
 class _Train(VehicleModel):
     """The bodies both trains share: M(q), C(q, q̇), N(q) of the unconstrained train and the
@@ -460,12 +471,7 @@ class TrainVehicle(_Train):
 
     def _compiled_constants(self):
         """The compiled form of these dynamics (:mod:`trailersim.model._train_kernels`)."""
-        from trailersim.model import _train_kernels
-
-        try:
-            return 2, _train_kernels.pack(self)
-        except ValueError:  # bodies off the on-axle hitch chain: the readable loop runs it
-            return 2, None
+        return _train_compiled(self, 2)
 
     @property
     def n_u(self) -> int:  # type: ignore[override]
@@ -542,12 +548,7 @@ class PassiveTrainVehicle(_Train):
 
     def _compiled_constants(self):
         """The compiled form of these dynamics (:mod:`trailersim.model._train_kernels`)."""
-        from trailersim.model import _train_kernels
-
-        try:
-            return 3, _train_kernels.pack(self)
-        except ValueError:  # bodies off the on-axle hitch chain: the readable loop runs it
-            return 3, None
+        return _train_compiled(self, 3)
 
     def _rates(self, q: _Vec, v: float, w1: float) -> tuple[_Vec, _Vec]:
         """(g, ġ): θ̇_i = v g_i(q), and ġ_i along q̇ = S u, by the recursion over the carts."""

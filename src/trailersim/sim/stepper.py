@@ -40,6 +40,13 @@ __all__ = ["Stepper", "ReadableStepper"]
 class Stepper:
     """What both steppers share (see the module docstring).
 
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    rs : RunSetup, optional
+        Its prepared run (default: :func:`~trailersim.sim.setup.prepare` of ``sc``).
+
     Attributes
     ----------
     x : ndarray, shape (n_q + n_u,)
@@ -163,10 +170,8 @@ class ReadableStepper(Stepper):
 
     Parameters
     ----------
-    sc : Scenario
-        The validated scenario.
-    rs : RunSetup, optional
-        Its prepared run.
+    sc, rs
+        As :class:`Stepper`.
     layer : callable, optional
         ``layer(obs, command) -> torque``, called every plant step (a torque layer tracking a
         held velocity command); None: the command is the torque, applied at ``j0`` and held.

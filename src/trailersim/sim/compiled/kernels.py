@@ -27,11 +27,23 @@ import numpy as np
 from numba import njit
 
 from trailersim.control._mpc_kernels import mpc_build, mpc_build_train
-from trailersim.model.compiled import force, project, reduced, rk4, torque_from_force, wrap
+from trailersim.model.compiled import (
+    force_one,
+    force_train,
+    project_one,
+    project_train,
+    reduced_one,
+    reduced_train,
+    rk4_one,
+    rk4_train,
+    torque_one,
+    torque_train,
+    wrap,
+)
 
 __all__ = ["OK", "NAN", "DIVERGED", "LAW_EQ29", "LAW_OFFSET", "LAW_HELD", "LAYER_SMC",
-           "LAYER_DOB", "LAYER_NONE", "run_segment", "mpc_prepare", "mpc_prepare_train",
-           "measure"]
+           "LAYER_DOB", "LAYER_NONE", "SEGMENTS", "run_segment_one", "run_segment_train",
+           "mpc_prepare", "mpc_prepare_train", "measure"]
 
 # status codes returned by run_segment
 OK, NAN, DIVERGED = 0, 1, 2
@@ -40,7 +52,7 @@ LAW_EQ29, LAW_OFFSET, LAW_HELD = 0, 1, 2
 LAYER_SMC, LAYER_DOB, LAYER_NONE = 0, 1, 2
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def actuate(tau, tau_prev, m, h, has_rate, rate_lim, has_lim, tau_lim):
     """The actuator's limits on the commanded torque, in place: its rate (``±rate_lim`` from the
     last applied ``tau_prev`` over one step h), then its magnitude (``±tau_lim``); ``tau_prev``
@@ -67,7 +79,7 @@ def actuate(tau, tau_prev, m, h, has_rate, rate_lim, has_lim, tau_lim):
     return saturated
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def measure(j, x, Q, U, NQ, NU, delay, nq, nu, xm):
     """What the controllers see at sample j, ``xm = [q; u]``: the state ``delay`` steps ago plus
     noise (the current state when there is no delay, the initial one before the first recorded
@@ -82,32 +94,46 @@ def measure(j, x, Q, U, NQ, NU, delay, nq, nu, xm):
 
 
 @njit(cache=True, error_model="numpy")
-def run_segment(
-    fp, kp, Nbar_p, fm, km, Nbar_m, Ninv_m, ws,
-    j0, j1, jlast, h, x, held,
-    law, cos_min, umin, umax,
-    layer, gphi, gsig, gk, ucdot_mode, known, antiwindup, alpha, own_lim, own_rate,
-    integ, tau_prev, own_prev, dob, applied, D, ring, psum,
-    has_lim, tau_lim, has_rate, rate_lim, delay, NQ, NU,
-    q_ref, cs_ref, u_ref, udot_ref, taud,
-    Q, U, QE, TAU, UC, UB, SURF, EST, SAT, bound,
-):
-    """Plant steps j0 … j1−1 (and the final sample if j1 − 1 == jlast) under the held command
-    ``held`` (module docstring).
+def run_segment_one(head, j0, j1, tail):
+    """:func:`_segment` on the one-trailer vehicles' closed forms."""
+    return _segment(rk4_one, force_one, reduced_one, project_one, torque_one, head, j0, j1, tail)
 
-    ``fp``, ``kp``, ``Nbar_p``: the plant's compiled form; ``fm``, ``km``, ``Nbar_m``,
-    ``Ninv_m``: the controller's model's; ``ws``: their scratch arrays
-    (:func:`trailersim.model.compiled.workspace`). State updated in place: ``x = [q; u]``,
-    ``integ`` (∫ε of the PI surfaces), ``tau_prev`` (the applied torque), ``own_prev`` (the
-    observer layer's last output), ``dob`` (``[τ̂d (n_u), x of the last observed measurement,
-    seen]``), ``applied`` (the layer's outputs, a ring of D + 1), ``ring``/``psum`` (the
-    predictor's steps, a ring of D, and their sum).
+
+@njit(cache=True, error_model="numpy")
+def run_segment_train(head, j0, j1, tail):
+    """:func:`_segment` on the trains' equations."""
+    return _segment(rk4_train, force_train, reduced_train, project_train, torque_train, head, j0,
+                    j1, tail)
+
+
+@njit(inline="always", error_model="numpy")
+def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail):
+    """Plant steps j0 … j1−1 (and the final sample if j1 − 1 == jlast) under the held command
+    ``held`` (module docstring), with the functions of the plant's group
+    (:mod:`trailersim.model.compiled`; inlined into each group's entry, so a run compiles only
+    its own group's equations).
+
+    ``head``: ``(fp, kp, Nbar_p, fm, km, Nbar_m, Ninv_m, ws)``, the plant's compiled form, the
+    controller's model's and their scratch arrays (:func:`trailersim.model.compiled.workspace`);
+    ``tail``: the run's arrays and settings, in the order unpacked below. State updated in
+    place: ``x = [q; u]``, ``integ`` (∫ε of the PI surfaces), ``tau_prev`` (the applied
+    torque), ``own_prev`` (the observer layer's last output), ``dob`` (``[τ̂d (n_u), x of the
+    last observed measurement, seen]``), ``applied`` (the layer's outputs, a ring of D + 1),
+    ``ring``/``psum`` (the predictor's steps, a ring of D, and their sum).
 
     Returns
     -------
     (status, j, hitch) : the status code, the last recorded index and the largest raw hitch angle
         |α_i − α_(i+1)| recorded in the segment (the jackknife check's screen).
     """
+    fp, kp, Nbar_p, fm, km, Nbar_m, Ninv_m, ws = head
+    (jlast, h, x, held,
+     law, cos_min, umin, umax,
+     layer, gphi, gsig, gk, ucdot_mode, known, antiwindup, alpha, own_lim, own_rate,
+     integ, tau_prev, own_prev, dob, applied, D, ring, psum,
+     has_lim, tau_lim, has_rate, rate_lim, delay, NQ, NU,
+     q_ref, cs_ref, u_ref, udot_ref, taud,
+     Q, U, QE, TAU, UC, UB, SURF, EST, SAT, bound) = tail
     k1, k2, k3, k4, tmp, Mb, cu, rhs, W = ws
     nq = Q.shape[1]
     m = U.shape[1]
@@ -287,7 +313,11 @@ def run_segment(
     return OK, j1 - 1, hitch
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+#: The compiled segment of each group of compiled plants (``CompiledPlant.group``).
+SEGMENTS = {"closed_form": run_segment_one, "train": run_segment_train}
+
+
+@njit(cache=True, error_model="numpy")
 def _posture_error(j, x, Q, U, NQ, NU, delay, q_ref, qe):
     """The measured posture error at sample j (eq. 17), ``qe`` of n = n_u + 1 entries."""
     nq = Q.shape[1]

@@ -41,10 +41,8 @@ class CompiledStepper(Stepper):
 
     Parameters
     ----------
-    sc : Scenario
-        The validated scenario.
-    rs : RunSetup, optional
-        Its prepared run.
+    sc, rs
+        As :class:`~trailersim.sim.stepper.Stepper`.
     law, layer : DesiredLaw, TorqueLayer, optional
         The compiled desired law and torque layer (:mod:`trailersim.control.compiled`): the
         command of :meth:`advance` is then what the law holds (its ``held()``, or the velocity
@@ -94,6 +92,10 @@ class CompiledStepper(Stepper):
         self.SAT = np.zeros(N)
         Q, U, QE, TAU = self.records
         cs_ref = _cos_sin(rs.q_ref)
+        if pm.group != pp.group:
+            raise SettingsError("the controller's model and the plant have different compiled "
+                                "dynamics: use engine='reference'")
+        self._segment = kn.SEGMENTS[pp.group]
         self._head = (pp.family, pp.k, pp.Nbar, pm.family, pm.k, pm.Nbar, pm.Nbar_inv,
                       workspace(pp))
         self._tail = (
@@ -128,7 +130,7 @@ class CompiledStepper(Stepper):
         else:
             c = np.asarray(command, dtype=float)
             self.held[: c.size] = c
-        code, last, hitch = kn.run_segment(*self._head, j0, j1, *self._tail)
+        code, last, hitch = self._segment(self._head, j0, j1, self._tail)
         self.tau = self.records[3][last].copy()
         return self.ends(j0, last, _CODES.get(code), hitch)
 
