@@ -95,7 +95,7 @@ def workspace(plant: CompiledPlant) -> tuple:
             np.zeros((m, m)), np.zeros(m), np.zeros(m), np.zeros((_tk.ROWS, n + 2)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def wrap(a):
     """An angle wrapped to (−π, π]."""
     w = (a + math.pi) % TWO_PI - math.pi
@@ -105,7 +105,7 @@ def wrap(a):
 
 
 # --------------------------------------------------------------------- one trailer (closed form)
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rhs_one(active, k, q0, q1, q2, q3, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
     """Plant right-hand side (eqs. 3 and 9); writes [ẋ1, ẏ1, φ̇, θ̇, v̇, ẇ1, (ẇ2)] into out."""
     m0, A, Iphi, Ith, m1l, b, r, d = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7]
@@ -164,21 +164,21 @@ def _rk4_one(active, k, x, tau, td, h, k1, k2, k3, k4, tmp):
 # Each group is one set of functions of the same signatures; the compiled segment takes the set
 # of its plant's group (CompiledPlant.group), so a run compiles only its own group's equations.
 # ``fam`` selects within a group (the steered or the towed trailer).
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_one(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W):
     """One RK4 step of ``x = [q; u]`` in place (as :func:`~trailersim.model.rk4_step`), the
     torque ``τ`` and the reduced disturbance ``τd`` held over the step ``h``."""
     _rk4_one(fam == _ONE_ACTIVE, k, x, tau, td, h, k1, k2, k3, k4, tmp)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_train(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W):
     """:func:`rk4_one` for a train."""
     _tk.rk4(fam == _TRAIN_PASSIVE, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs,
             W)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _one_terms(k, x):
     """The one-trailer constants and the hitch terms at ``x = [q; u]``: ``(m0, A, Iφ, Iθ, m1 l,
     d, sin(φ − θ), cos(φ − θ), v, w1)``."""
@@ -186,7 +186,7 @@ def _one_terms(k, x):
             x[4], x[5])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def force_one(fam, k, x, nq, a, F, Mb, cu, W):
     """``F = M̄(q) a + C̄(q, u) u`` at ``x = [q; u]`` (eq. 33's bracket without τ̂d)."""
     m0, A, Iphi, Ith, m1l, d, sp, cp, v, w1 = _one_terms(k, x)
@@ -214,7 +214,7 @@ def force_train(fam, k, x, nq, a, F, Mb, cu, W):
         F[i] = acc + cu[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def torque_one(fam, k, Ninv, F, tau):
     """``τ = N̄⁻¹ F``, N̄⁻¹ in closed form: τm = F2, τr ± τl from rows 1-2."""
     b, r = k[5], k[6]
@@ -272,7 +272,7 @@ def reduced_train(fam, k, x, nq, Mb, cu, W):
     _tk.reduced_terms(fam == _TRAIN_PASSIVE, k, x, nq, Mb, cu, W)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def project_one(fam, k, x, taud, j, td):
     """The specified disturbance ``taud[j]`` (the active vehicle's generalised force) in the
     model's reduced coordinates at the configuration ``x[:n_q]``, into ``td``."""

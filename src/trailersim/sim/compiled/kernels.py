@@ -52,7 +52,7 @@ LAW_EQ29, LAW_OFFSET, LAW_HELD = 0, 1, 2
 LAYER_SMC, LAYER_DOB, LAYER_NONE = 0, 1, 2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def actuate(tau, tau_prev, m, h, has_rate, rate_lim, has_lim, tau_lim):
     """The actuator's limits on the commanded torque, in place: its rate (``±rate_lim`` from the
     last applied ``tau_prev`` over one step h), then its magnitude (``±tau_lim``); ``tau_prev``
@@ -79,7 +79,7 @@ def actuate(tau, tau_prev, m, h, has_rate, rate_lim, has_lim, tau_lim):
     return saturated
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def measure(j, x, Q, U, NQ, NU, delay, nq, nu, xm):
     """What the controllers see at sample j, ``xm = [q; u]``: the state ``delay`` steps ago plus
     noise (the current state when there is no delay, the initial one before the first recorded
@@ -140,7 +140,7 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
     nt = TAU.shape[1]
     nx = nq + m
     xm = np.empty(nx)  # measured
-    xc = np.empty(nx)  # what the layer sees: measured, or predicted over D steps
+    xc = np.empty(nx) if D > 0 else xm  # what the layer sees: measured, or predicted
     xp = np.empty(nx)  # the predictor's step
     mid = np.empty(nx)
     uc = np.zeros(m)
@@ -159,8 +159,9 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
     for j in range(j0, j1):
         # --- measurement: delayed, noisy (the true state is recorded in Q, U) -------------
         measure(j, x, Q, U, NQ, NU, delay, nq, m, xm)
-        for i in range(nx):
-            xc[i] = xm[i] + psum[i] if D > 0 else xm[i]
+        if D > 0:
+            for i in range(nx):
+                xc[i] = xm[i] + psum[i]
         # --- posture error (eq. 17) of the true state, for the record ---------------------
         cr = cs_ref[j, 0]
         sr = cs_ref[j, 1]
@@ -251,12 +252,13 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
                 SAT[j] = 1.0 if saturated else 0.0
                 for i in range(m):
                     EST[j, i] = est[i]
-            for i in range(nt):
-                out[i] = tau[i]
+            if D > 0:  # the predictor steps with the layer's output (before the actuator)
+                for i in range(nt):
+                    out[i] = tau[i]
             bound_ = actuate(tau, tau_prev, nt, h, has_rate, rate_lim, has_lim, tau_lim)
             if layer == LAYER_SMC:
                 saturated = antiwindup and bound_
-                if antiwindup:
+                if antiwindup and D > 0:  # its own clip is the actuator's
                     for i in range(nt):
                         out[i] = tau[i]
             if not saturated:
@@ -274,8 +276,9 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
             else:
                 for i in range(nt):
                     tau[i] = tau_prev[i]
-            for i in range(nt):
-                out[i] = tau[i]
+            if D > 0:
+                for i in range(nt):
+                    out[i] = tau[i]
         # --- records -------------------------------------------------------------------
         for i in range(nq):
             Q[j, i] = x[i]
