@@ -25,16 +25,16 @@ def study_dict(axes: list[dict], base: dict, mode: str = "grid", report: dict | 
     return data
 
 
-def check_compiled_qp_build(kind, seed: int, draws: int) -> None:
-    """The compiled QP build of ``MPCController(fast=True)`` equals the NumPy ``build_qp`` (and
+def check_compiled_qp_build(model, seed: int, draws: int) -> None:
+    """The compiled QP build of ``LTVMPC(fast=True)`` equals the NumPy ``build_qp`` (and
     both give the same move) at ``draws`` random errors, moves and reference speeds."""
     import numpy as np
 
-    from trailersim.control.mpc import MPCController, MPCSettings
+    from trailersim.control.mpc import LTVMPC, MPCSettings
 
     rng = np.random.default_rng(seed)
-    fast = MPCController(MPCSettings(), kind=kind, fast=True)
-    ref = MPCController(MPCSettings(), kind=kind)
+    fast = LTVMPC(MPCSettings(), model=model, fast=True)
+    ref = LTVMPC(MPCSettings(), model=model)
     for _ in range(draws):
         qe = rng.normal(size=fast.n) * 0.3
         up = rng.uniform(-0.5, 0.5, fast.m)

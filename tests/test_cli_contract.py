@@ -17,7 +17,7 @@ import trailersim.experiments.paper as paper_mod
 import trailersim.experiments.robustness as robustness_mod
 import trailersim.sim as simulation_mod
 from trailersim.cli import main
-from trailersim.control.mpc import MPCController
+from trailersim.control.mpc import LTVMPC
 from trailersim.errors import SettingsError
 from trailersim.output.write import MANIFEST
 from trailersim.sim import Scenario, simulate
@@ -205,7 +205,7 @@ def test_interrupted_run_while_writing_can_be_rerun(tmp_path, monkeypatch):
 
 def test_interrupted_run_simulation_exits_130_keeping_the_completed_part(tmp_path, monkeypatch):
     calls = {"n": 0}
-    real = MPCController.step_prepared
+    real = LTVMPC.step_prepared
 
     def interrupt_at_3(self, *a, **k):
         calls["n"] += 1
@@ -213,14 +213,14 @@ def test_interrupted_run_simulation_exits_130_keeping_the_completed_part(tmp_pat
             raise KeyboardInterrupt
         return real(self, *a, **k)
 
-    monkeypatch.setattr(MPCController, "step_prepared", interrupt_at_3)
+    monkeypatch.setattr(LTVMPC, "step_prepared", interrupt_at_3)
     out = tmp_path / "o"
     args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "1", "--no-figures"]
     result = invoke(args)
     assert result.exit_code == 130, result.output
     assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
     assert "trailersim: interrupted; the completed part of the run is kept" in result.output
-    monkeypatch.setattr(MPCController, "step_prepared", real)
+    monkeypatch.setattr(LTVMPC, "step_prepared", real)
     assert invoke(args).exit_code == 0
 
 

@@ -37,7 +37,7 @@ def test_without_a_site_the_corridor_mpc_is_the_papers():
 
 def test_disc_jacobian_matches_finite_differences(aisle):
     model = aisle.make_vehicle()
-    qp = CorridorQP(aisle.mpc, kind=model)
+    qp = CorridorQP(aisle.mpc, model=model)
     qp.configure(VehicleLayout.for_scenario(aisle), aisle.site, CorridorSettings())
     qr = np.array([[1.0, 0.2, 0.7, 0.4], [1.1, 0.3, 0.8, 0.5]])
     qe = np.array([[0.01, -0.02, 0.05, -0.1], [0.0, 0.03, -0.02, 0.2]])
@@ -102,7 +102,7 @@ def test_compiled_rows_equal_the_numpy_rows(aisle):
     future = aisle.make_reference().at(np.arange(1, aisle.mpc.Np + 1) * aisle.mpc.T + 8.5).q
     rows = []
     for fast in (False, True):
-        qp = CorridorQP(aisle.mpc, kind=model, fast=fast)
+        qp = CorridorQP(aisle.mpc, model=model, fast=fast)
         qp.configure(VehicleLayout.for_scenario(aisle), aisle.site, CorridorSettings())
         qp.future = future
         st = qp.step(qe, up, 0.2, 0.4)

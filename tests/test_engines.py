@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from trailersim.disturbance import PaperDisturbance
+from trailersim.faults import Faults
 
 import trailersim as ts
 from trailersim.control.registry import CONTROLLERS, ControllerSpec
-from trailersim.disturbance import PaperDisturbance
-from trailersim.faults import Faults
 from trailersim.files.scenario import load_scenario
 from trailersim.model import ActiveVehicle, PassiveTrainVehicle, PassiveVehicle, TrainVehicle
 

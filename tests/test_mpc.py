@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from trailersim.control.mpc import (
-    MPCController,
+    LTVMPC,
     MPCSettings,
     desired_velocities,
     error_model,
@@ -15,8 +15,8 @@ from trailersim.control.mpc import (
 from trailersim.errors import SettingsError
 
 
-def _random_case(rng, kind="active", big=False):
-    n = 4 if kind == "active" else 3
+def _random_case(rng, vehicle="active", big=False):
+    n = 4 if vehicle == "active" else 3
     m = n - 1
     scale = 1.0 if big else 0.2
     qe = rng.uniform(-1, 1, n) * np.array([scale, scale, 0.5, 0.3][:n])
@@ -29,10 +29,10 @@ def _random_case(rng, kind="active", big=False):
 def test_prediction_matches_simulation_of_the_augmented_model():
     """Y = Ψ ξ + Θ ΔU (eq. 24) equals stepping ξ(k+1) = Ā ξ + B̄ Δū (eq. 22) by hand."""
     rng = np.random.default_rng(1)
-    for kind in ("active", "passive"):
-        mpc = MPCController(MPCSettings(), kind=kind)
+    for vehicle in ("active", "passive"):
+        mpc = LTVMPC(MPCSettings(), model=vehicle)
         n, m, Np, Nc, T = mpc.n, mpc.m, 15, 5, 0.1
-        qe, ubar_prev, vr, w1r = _random_case(rng, kind)
+        qe, ubar_prev, vr, w1r = _random_case(rng, vehicle)
         dU = rng.normal(size=(Nc, m))
         Psi, Theta = mpc.prediction_matrices(vr, w1r)
         Y = Psi @ np.concatenate([qe, ubar_prev]) + Theta @ dU.ravel()
@@ -69,10 +69,10 @@ def test_unconstrained_move_is_the_least_squares_closed_form():
     """With no constraint active, ΔU* = −H⁻¹ g, the minimiser of ‖Ψξ + ΘΔU‖²_Q + ‖ΔU‖²_R."""
     rng = np.random.default_rng(2)
     wide = MPCSettings(ubar_min=-1e6, ubar_max=1e6, dubar_min=-1e6, dubar_max=1e6)
-    for kind in ("active", "passive"):
-        mpc = MPCController(wide, kind=kind)
+    for vehicle in ("active", "passive"):
+        mpc = LTVMPC(wide, model=vehicle)
         for _ in range(20):
-            qe, ubar_prev, vr, w1r = _random_case(rng, kind)
+            qe, ubar_prev, vr, w1r = _random_case(rng, vehicle)
             Psi, Theta = mpc.prediction_matrices(vr, w1r)
             xi = np.concatenate([qe, ubar_prev])
             # least squares: stack sqrt(Q) Θ over sqrt(R) I
@@ -85,14 +85,14 @@ def test_unconstrained_move_is_the_least_squares_closed_form():
             assert step.slack == pytest.approx(0.0, abs=1e-12)
 
 
-@pytest.mark.parametrize("kind", ["active", "passive"])
-def test_daqp_agrees_with_quadprog_on_random_constrained_instances(kind):
+@pytest.mark.parametrize("vehicle", ["active", "passive"])
+def test_daqp_agrees_with_quadprog_on_random_constrained_instances(vehicle):
     """DAQP (the default) against the Goldfarb–Idnani solver quadprog, to 1e-6."""
     rng = np.random.default_rng(3)
-    mpc = MPCController(MPCSettings(), kind=kind)
+    mpc = LTVMPC(MPCSettings(), model=vehicle)
     n_active_constraints = 0
     for _ in range(200):
-        qe, ubar_prev, vr, w1r = _random_case(rng, kind, big=True)
+        qe, ubar_prev, vr, w1r = _random_case(rng, vehicle, big=True)
         qp = mpc.build_qp(qe, ubar_prev, vr, w1r)
         a = solve_qp(*qp, solver="daqp")
         b = solve_qp(*qp, solver="quadprog")
@@ -107,7 +107,7 @@ def test_daqp_agrees_with_quadprog_on_random_constrained_instances(kind):
 def test_soft_constraints_use_the_slack_and_agree_across_solvers():
     rng = np.random.default_rng(4)
     s = MPCSettings(soft_ubar_bounds=True, hitch_angle_limit=0.3)
-    mpc = MPCController(s, kind="active")
+    mpc = LTVMPC(s, model="active")
     used = 0
     for _ in range(50):
         qe, ubar_prev, vr, w1r = _random_case(rng, "active", big=True)
@@ -125,7 +125,7 @@ def test_soft_constraints_use_the_slack_and_agree_across_solvers():
 def test_hitch_limit_bounds_the_predicted_hitch_angle():
     """With a hard-ish limit (large ρ) the predicted φ − θ stays within the bound."""
     s = MPCSettings(hitch_angle_limit=0.2, rho=1e6)
-    mpc = MPCController(s, kind="active")
+    mpc = LTVMPC(s, model="active")
     qe = np.array([0.0, 0.0, 0.3, -0.1])  # hitch error 0.4 pulling the prediction outward
     hitch_ref = np.full(15, 0.1)
     step = mpc.step(qe, np.zeros(3), 0.12, 0.05, hitch_ref)
@@ -142,7 +142,7 @@ def test_hitch_limit_bounds_the_predicted_hitch_angle():
 def test_constraints_hold_for_the_applied_moves():
     rng = np.random.default_rng(5)
     s = MPCSettings()
-    mpc = MPCController(s, kind="active")
+    mpc = LTVMPC(s, model="active")
     ubar = np.zeros(3)
     for _ in range(100):
         qe, _, vr, w1r = _random_case(rng, "active", big=True)
@@ -155,7 +155,7 @@ def test_constraints_hold_for_the_applied_moves():
 
 
 def test_fallback_shifted_plan_then_hold():
-    mpc = MPCController(MPCSettings(), kind="active")
+    mpc = LTVMPC(MPCSettings(), model="active")
     qe = np.array([0.3, -0.2, 0.1, 0.05])
     first = mpc.step(qe, np.zeros(3), 0.12, 0.05)
     plan = mpc._plan.copy()

@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("casadi")
 
 import trailersim as ts  # noqa: E402
-from trailersim.control.mpc import MPCController, MPCSettings  # noqa: E402
+from trailersim.control.mpc import LTVMPC, MPCSettings  # noqa: E402
 from trailersim.control.nmpc import NMPCSettings, NonlinearMPC  # noqa: E402
 from trailersim.control.nmpc_ocp import NMPCProblem, casadi_module  # noqa: E402
 from trailersim.errors import SettingsError  # noqa: E402
@@ -39,7 +39,7 @@ def test_nlp_agrees_with_the_papers_qp_where_the_linearisation_is_near_exact():
     nl = NMPCSettings(N=N, Q=100.0, q_trailer=0.0, R=1.0, integrator="euler",
                       hitch_angle_limit=None, tol=1e-10)
     prob = NMPCProblem(nl, ACTIVE)
-    qp = MPCController(MPCSettings(Np=N, Nc=N), kind="active")
+    qp = LTVMPC(MPCSettings(Np=N, Nc=N), model="active")
     base = np.array([1.0, -1.0, 1.0, 0.5])
     diffs = []
     for scale in (1e-4, 5e-5):

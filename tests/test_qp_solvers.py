@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from trailersim.control.mpc import MAX_NP_NC, MPCController, MPCSettings
+from trailersim.control.mpc import LTVMPC, MAX_NP_NC, MPCSettings
 from trailersim.control.qp import (
     FLAG_NO_SOLUTION,
     FLAG_NOT_FINITE,
@@ -112,17 +112,17 @@ def _failing(kind, good_calls=0):
      ("raise", FLAG_RAISED)],
 )
 def test_a_failing_callable_goes_through_the_fallback(kind, flag):
-    qp = MPCController(MPCSettings()).build_qp(np.array([0.1, 0.0, 0.0, 0.0]), np.zeros(3),
+    qp = LTVMPC(MPCSettings()).build_qp(np.array([0.1, 0.0, 0.0, 0.0]), np.zeros(3),
                                               0.12, 0.1)
     res = solve_qp(*qp, solver=_failing(kind))
     assert not res.ok and res.flag == flag and np.isnan(res.x).all() and res.message
     # in a controller: the first step leaves a plan of Nc = 5 moves; the failing steps use
     # the rest of it (4 moves), then hold ū
-    mpc = MPCController(MPCSettings(solver=_failing(kind, good_calls=1)))
+    mpc = LTVMPC(MPCSettings(solver=_failing(kind, good_calls=1)))
     qe, ubar = np.array([0.1, 0.0, 0.0, 0.0]), np.zeros(3)
     first = mpc.step(qe, ubar, 0.12, 0.1)
     assert first.ok and first.fallback == ""
-    plan = MPCController(MPCSettings()).step(qe, ubar, 0.12, 0.1)
+    plan = LTVMPC(MPCSettings()).step(qe, ubar, 0.12, 0.1)
     np.testing.assert_allclose(first.dubar, plan.dubar, atol=1e-6)
     steps = [mpc.step(qe, first.ubar, 0.12, 0.1) for _ in range(6)]
     assert [s.ok for s in steps] == [False] * 6

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import trailersim as ts
-from trailersim.control.mpc import MPCController, MPCSettings, desired_velocities, error_model
+from trailersim.control.mpc import LTVMPC, MPCSettings, desired_velocities, error_model
 from trailersim.control.reversing import trailer_lq_gain
-from trailersim.control.smc import SMCController
+from trailersim.control.smc import SlidingModeLaw
 from trailersim.errors import PathError, SettingsError
 from trailersim.files.scenario import scenario_from_dict, scenario_to_dict
 from trailersim.paths import (
@@ -367,8 +367,8 @@ def test_mpc_eq29_and_ucdot_in_reverse_gear_are_the_mirror_of_forward_gear(fast)
         qe = rng.normal(size=4) * [0.3, 0.2, 0.5, 0.3]
         ub = rng.normal(size=3) * [0.2, 0.3, 0.3]
         vr, w1r = rng.uniform(0.05, 0.2), rng.normal() * 0.2
-        fwd = MPCController(MPCSettings.paper(), fast=fast).step(qe, ub, vr, w1r)
-        back = MPCController(MPCSettings.paper(), fast=fast).step(MIRROR_QE @ qe, MIRROR_U @ ub,
+        fwd = LTVMPC(MPCSettings.paper(), fast=fast).step(qe, ub, vr, w1r)
+        back = LTVMPC(MPCSettings.paper(), fast=fast).step(MIRROR_QE @ qe, MIRROR_U @ ub,
                                                                   -vr, w1r)
         assert fwd.ok and back.ok
         np.testing.assert_allclose(back.ubar, MIRROR_U @ fwd.ubar, rtol=0, atol=1e-12)
@@ -378,8 +378,8 @@ def test_mpc_eq29_and_ucdot_in_reverse_gear_are_the_mirror_of_forward_gear(fast)
                                        MIRROR_U @ desired_velocities(ub, ref_u, ephi), atol=1e-15)
             for mode in ("exact", "reference", "none"):
                 np.testing.assert_allclose(
-                    SMCController.uc_derivative(mode, -ub[0], -vr, MIRROR_U @ ref_udot, ephi, 0.3),
-                    MIRROR_U @ SMCController.uc_derivative(mode, ub[0], vr, ref_udot, ephi, 0.3),
+                    SlidingModeLaw.uc_derivative(mode, -ub[0], -vr, MIRROR_U @ ref_udot, ephi, 0.3),
+                    MIRROR_U @ SlidingModeLaw.uc_derivative(mode, ub[0], vr, ref_udot, ephi, 0.3),
                     atol=1e-15)
 
 

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from trailersim import _atomic as tio
 from trailersim.cli import main
-from trailersim.control.mpc import MPCController
+from trailersim.control.mpc import LTVMPC
 from trailersim.experiments.robustness import (
     CONVERGED_K_M,
     CONVERGED_P_M,
@@ -128,7 +128,7 @@ def test_atomic_writer_leaves_old_file_on_interruption(tmp_path, monkeypatch):
 
 def test_interrupted_simulation_keeps_the_completed_part(monkeypatch):
     calls = {"n": 0}
-    real = MPCController.step_prepared
+    real = LTVMPC.step_prepared
 
     def interrupt_at_20(self, *a, **k):
         calls["n"] += 1
@@ -136,7 +136,7 @@ def test_interrupted_simulation_keeps_the_completed_part(monkeypatch):
             raise KeyboardInterrupt
         return real(self, *a, **k)
 
-    monkeypatch.setattr(MPCController, "step_prepared", interrupt_at_20)
+    monkeypatch.setattr(LTVMPC, "step_prepared", interrupt_at_20)
     res = simulate(Scenario.paper(duration=5.0))
     assert res.status == "interrupted" and "interrupted" in res.message
     assert res.t[-1] == pytest.approx(1.899, abs=1e-9)  # 19 segments of 100 plant steps done

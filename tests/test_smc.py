@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from trailersim.control.smc import SMCController, SMCSettings
+from trailersim.control.smc import SlidingModeLaw, SMCSettings
 from trailersim.errors import SettingsError
 from trailersim.model import ActiveVehicle, PassiveVehicle, rk4_step
 from trailersim.model.params import VehicleParams
@@ -20,7 +20,7 @@ def test_torque_realises_the_commanded_acceleration(cls):
     rng = np.random.default_rng(0)
     veh = cls(P)
     m = veh.n_u
-    smc = SMCController(veh, SMCSettings(known_disturbance=True))
+    smc = SlidingModeLaw(veh, SMCSettings(known_disturbance=True))
     for _ in range(50):
         q = rng.uniform(-1, 1, 4)
         u, uc, ucdot = rng.uniform(-0.5, 0.5, (3, m))
@@ -39,7 +39,7 @@ def test_torque_realises_the_commanded_acceleration(cls):
 def test_sliding_surface_follows_the_reaching_law():
     """Closed loop with constant uc: s(t) solves ṡ = −σ tanh s − k s (eq. 38) per channel."""
     veh = ActiveVehicle(P)
-    smc = SMCController(veh, SMCSettings())
+    smc = SlidingModeLaw(veh, SMCSettings())
     q = np.array([0.0, 0.0, 0.3, 0.1])
     u = np.zeros(3)
     uc = np.array([0.2, 0.3, -0.2])
@@ -65,7 +65,7 @@ def test_pi_surface_rejects_an_unknown_constant_disturbance():
     """τ̂d = 0 and a constant τd: s settles where σ tanh s + k s balances it, and the PI surface
     then forces ε̇ = −φ ε, so the velocity error still vanishes."""
     veh = ActiveVehicle(P)
-    smc = SMCController(veh, SMCSettings(known_disturbance=False))
+    smc = SlidingModeLaw(veh, SMCSettings(known_disturbance=False))
     q = np.array([0.0, 0.0, 0.0, 0.0])
     uc = np.array([0.15, 0.1, 0.1])
     u = uc.copy()
@@ -83,9 +83,9 @@ def test_known_disturbance_is_ignored_unless_enabled():
     args = (np.array([0, 0, 0.2, 0.1]), np.array([0.1, 0, 0]), np.array([0.12, 0.1, 0]),
             np.zeros(3))
     tau_d = np.array([0.2, 0.1, 0.05])
-    t_unknown, _ = SMCController(veh, SMCSettings()).torque(*args, tau_d, 1e-3)
-    t_none, _ = SMCController(veh, SMCSettings()).torque(*args, None, 1e-3)
-    t_known, _ = SMCController(veh, SMCSettings(known_disturbance=True)).torque(*args, tau_d, 1e-3)
+    t_unknown, _ = SlidingModeLaw(veh, SMCSettings()).torque(*args, tau_d, 1e-3)
+    t_none, _ = SlidingModeLaw(veh, SMCSettings()).torque(*args, None, 1e-3)
+    t_known, _ = SlidingModeLaw(veh, SMCSettings(known_disturbance=True)).torque(*args, tau_d, 1e-3)
     np.testing.assert_allclose(t_unknown, t_none)
     assert not np.allclose(t_known, t_unknown)
 
@@ -99,11 +99,11 @@ def test_uc_derivative_exact_matches_finite_difference_of_eq29():
 
     h = 1e-6
     fd = (vc(h) - vc(-h)) / (2 * h)
-    got = SMCController.uc_derivative("exact", ubar0, vr0, np.array([vdot, 0.2, 0.1]), ephi0,
+    got = SlidingModeLaw.uc_derivative("exact", ubar0, vr0, np.array([vdot, 0.2, 0.1]), ephi0,
                                       ephidot)
     assert got[0] == pytest.approx(fd, rel=1e-7)
     np.testing.assert_allclose(got[1:], [0.2, 0.1])
-    ref = SMCController.uc_derivative("reference", ubar0, vr0, np.array([vdot, 0.2, 0.1]),
+    ref = SlidingModeLaw.uc_derivative("reference", ubar0, vr0, np.array([vdot, 0.2, 0.1]),
                                       ephi0, ephidot)
     np.testing.assert_allclose(ref, [vdot, 0.2, 0.1])
 

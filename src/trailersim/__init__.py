@@ -18,15 +18,16 @@ import importlib.util
 import sys
 
 from trailersim import paths
+from trailersim._renamed import old_name
 from trailersim._version import __version__
 from trailersim.control.base import Controller, ControllerFailure, Observation
 from trailersim.control.cascade import Cascade, MPCPosture, SlidingModeTorque
 from trailersim.control.dob import DOBSettings, DOBTorque
-from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.mpc import LTVMPC, MPCSettings
 from trailersim.control.policy import PolicyController
 from trailersim.control.registry import CONTROLLERS, ControllerSpec, register_controller
 from trailersim.control.reversing import HitchCascade, HitchCascadeSettings
-from trailersim.control.smc import SMCController, SMCSettings
+from trailersim.control.smc import SlidingModeLaw, SMCSettings
 from trailersim.errors import (
     ParameterError,
     PathError,
@@ -57,7 +58,7 @@ def __getattr__(name: str):
         from trailersim import batch
 
         return getattr(batch, name)
-    raise AttributeError(f"module 'trailersim' has no attribute {name!r}")
+    return old_name(__name__, globals(), name)  # MPCController, SMCController: deprecated
 
 
 __all__ = [
@@ -80,9 +81,9 @@ __all__ = [
     "ReferenceTrajectory",
     "ReferenceState",
     "MPCSettings",
-    "MPCController",
+    "LTVMPC",
     "SMCSettings",
-    "SMCController",
+    "SlidingModeLaw",
     "Controller",
     "ControllerFailure",
     "ControllerSpec",

@@ -1,6 +1,6 @@
 """The peers of our MPC: the same controller written the way users of cvxpy and do-mpc write it.
 
-Our :class:`~trailersim.control.mpc.MPCController` condenses the QP of eq. 27 by hand and hands
+Our :class:`~trailersim.control.mpc.LTVMPC` condenses the QP of eq. 27 by hand and hands
 it to DAQP. A user of a modelling tool would write the same controller in that tool instead; this
 module does so, for two tools, so that the benchmark can compare *moves* (are we solving the same
 problem?) and *time per step* (what does the hand-condensed QP buy?) on the same inputs.
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from trailersim.control.mpc import MPCController, MPCSettings
+from trailersim.control.mpc import LTVMPC, MPCSettings
 from trailersim.errors import SettingsError
 
 __all__ = [
@@ -88,7 +88,7 @@ class CvxpyMPC:
         Horizons, weights and bounds (default: the paper's). ``soft_ubar_bounds`` is supported;
         ``hitch_angle_limit`` is not.
     kind : {"active", "passive"}
-        As for :class:`~trailersim.control.mpc.MPCController`.
+        As for :class:`~trailersim.control.mpc.LTVMPC`.
     solver : str
         A cvxpy solver name (default ``"CLARABEL"``, cvxpy's default QP solver, interior point).
     solver_options : dict, optional
@@ -107,7 +107,7 @@ class CvxpyMPC:
     constraints (eq. 26): ``Δū_min ≤ ΔU ≤ Δū_max`` row-wise and ``ū_min ≤ ū(t−1) + cumsum(ΔU) ≤
     ū_max``. Θ enters multiplied by a variable and nothing else, so the problem is DPP and cvxpy
     canonicalises it once; each :meth:`step` only refills the Parameters and re-solves.
-    ``Ψ`` and ``Θ`` are computed with NumPy by ``MPCController.prediction_matrices`` — the
+    ``Ψ`` and ``Θ`` are computed with NumPy by ``LTVMPC.prediction_matrices`` — the
     part a cvxpy user would also compute in NumPy; the QP itself is not taken from our code.
 
     The constructor solves once at a zero state so that cvxpy's DPP compilation (tens of ms,
@@ -129,7 +129,7 @@ class CvxpyMPC:
         _check_paper_formulation(s, "CvxpyMPC", allow_soft=True)
         n, m = _dims(kind)
         self.settings, self.kind, self.n, self.m = s, kind, n, m
-        self._pred = MPCController(s, kind=kind)  # NumPy prediction matrices only
+        self._pred = LTVMPC(s, model=kind)  # NumPy prediction matrices only
         Np, Nc = s.Np, s.Nc
 
         self.dU = cp.Variable((Nc, m), name="dU")
@@ -207,7 +207,7 @@ class DoMPC:
         Horizons, weights and bounds (default: the paper's). Neither ``soft_ubar_bounds`` nor
         ``hitch_angle_limit`` is supported.
     kind : {"active", "passive"}
-        As for :class:`~trailersim.control.mpc.MPCController`.
+        As for :class:`~trailersim.control.mpc.LTVMPC`.
     emulate_control_horizon : bool
         True (default): only the first ``Nc`` moves are free, as in ours (exact emulation, below).
         False: do-mpc's native formulation, a move at each of the ``Np`` steps — a different,
@@ -358,7 +358,7 @@ def mpc_inputs_from_result(result, *, check: bool = True, tol: float = 1e-9) -> 
     result : SimulationResult
         From :func:`trailersim.sim.simulate`.
     check : bool
-        Replay the inputs through a fresh :class:`MPCController` and raise ``ValueError`` unless
+        Replay the inputs through a fresh :class:`LTVMPC` and raise ``ValueError`` unless
         the moves equal ``result.dubar`` to ``tol`` (about 0.3 ms per step). This catches runs
         whose MPC did not see ``result.qe`` (measurement noise or delay) or whose QPs were
         forced to fail — not valid benchmark inputs.
@@ -390,7 +390,7 @@ def mpc_inputs_from_result(result, *, check: bool = True, tol: float = 1e-9) -> 
             float(result.u_ref[j, 1]),
         ))
     if check:
-        mpc = MPCController(sc.mpc, kind=sc.vehicle)
+        mpc = LTVMPC(sc.mpc, model=sc.vehicle)
         for k, inp in enumerate(out):
             err = float(np.max(np.abs(mpc.step(*inp).dubar - result.dubar[k, :m])))
             if not err <= tol:
@@ -528,9 +528,9 @@ def compare_peers(
         live[name] = _make_peer(name, s, kind, peer_options.get(name, {}))
         out[name] = {"available": True, "setup_s": time.perf_counter() - t0}
 
-    ours = MPCController(s, kind=kind, fast=True)  # the product's path (compiled QP build)
+    ours = LTVMPC(s, model=kind, fast=True)  # the product's path (compiled QP build)
     qe0, up0, vr0, w1r0 = steps[int(idx[0])]
-    MPCController(s, kind=kind, fast=True).step(  # import/compile, untimed, on a throwaway one
+    LTVMPC(s, model=kind, fast=True).step(  # import/compile, untimed, on a throwaway one
         np.asarray(qe0, dtype=float)[:n], np.asarray(up0, dtype=float)[:m], vr0, w1r0
     )
     t_ours: list[float] = []
@@ -571,7 +571,7 @@ def compare_peers(
               for q, u, vr, w1r in (steps[int(i)] for i in idx)]
     alone = np.empty((max(1, int(repeats_ours)), len(inputs)))
     for r in range(alone.shape[0]):
-        alone[r] = _time_alone(MPCController(s, kind=kind, fast=True), inputs)
+        alone[r] = _time_alone(LTVMPC(s, model=kind, fast=True), inputs)
     out["ours"]["isolated"] = _times_summary(np.median(alone, axis=0))
     for name in live:
         peer = _make_peer(name, s, kind, peer_options.get(name, {}))

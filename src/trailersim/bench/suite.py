@@ -2,7 +2,7 @@
 
 Measured on the machine it runs on, in one run:
 
-- one MPC step (build + solve, the public ``MPCController.step`` of the product's fast path),
+- one MPC step (build + solve, the public ``LTVMPC.step`` of the product's fast path),
   replayed over the 800 steps of the paper's active run: median and p99;
 - one nonlinear MPC step (``NonlinearMPC``'s NLP at N = 15: packing, FATROP/IPOPT, reading the
   solution) on the same 800 states, warm-started from its own previous step: median, p99 and the
@@ -109,11 +109,11 @@ def _paper_compute(engine: str, repeats: int) -> list[float]:
 
 
 def _mpc_steps(inputs, repeats: int = 3, kind="active") -> np.ndarray:
-    from trailersim.control.mpc import MPCController, MPCSettings
+    from trailersim.control.mpc import LTVMPC, MPCSettings
 
     per_step = np.empty((repeats, len(inputs)))
     for r in range(repeats):
-        mpc = MPCController(MPCSettings(), kind=kind, fast=True)
+        mpc = LTVMPC(MPCSettings(), model=kind, fast=True)
         for i, (qe, up, vr, w1r) in enumerate(inputs):
             t0 = time.perf_counter()
             mpc.step(qe, up, vr, w1r)
@@ -143,7 +143,7 @@ def _corridor_steps(repeats: int = 3) -> dict:
     per_step = np.empty((repeats, len(inputs)))
     rows = np.zeros(len(inputs), dtype=np.int64)
     for r in range(repeats):
-        qp = CorridorQP(s, kind=sc.make_vehicle(), fast=True)
+        qp = CorridorQP(s, model=sc.make_vehicle(), fast=True)
         qp.configure(VehicleLayout.for_scenario(sc), sc.site, sc.controller.settings)
         for k, (qe, up, vr, w1r) in enumerate(inputs):
             qp.future = ref_q[k + 1: k + s.Np + 1]

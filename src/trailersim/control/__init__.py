@@ -1,11 +1,17 @@
-"""The two-level controller of the paper (Fig. 4): MPC posture and SMC torque controllers; and
+"""The two levels of the paper's controller (Fig. 4): the LTV-MPC and the sliding-mode law (the
+controllers of the protocol that run them are in :mod:`trailersim.control.cascade`); and
 :class:`PolicyController`, any callable ``obs -> action`` as a controller of the protocol."""
 
 from __future__ import annotations
 
-from trailersim.control.mpc import MPCController, MPCSettings, MPCStep
+from trailersim._renamed import old_name
+from trailersim.control.mpc import LTVMPC, MPCSettings, MPCStep
 from trailersim.control.policy import PolicyController
-from trailersim.control.smc import SMCController, SMCSettings
+from trailersim.control.smc import SlidingModeLaw, SMCSettings
 
-__all__ = ["MPCController", "MPCSettings", "MPCStep", "PolicyController", "SMCController",
+__all__ = ["LTVMPC", "MPCSettings", "MPCStep", "PolicyController", "SlidingModeLaw",
            "SMCSettings"]
+
+
+def __getattr__(name: str):
+    return old_name(__name__, globals(), name)  # the old class names, deprecated

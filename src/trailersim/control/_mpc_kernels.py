@@ -1,5 +1,5 @@
 """Compiled twins of the MPC's QP build (numba): the same equations as
-:meth:`MPCController.build_qp <trailersim.control.mpc.MPCController.build_qp>` (eqs. 21-27, the
+:meth:`LTVMPC.build_qp <trailersim.control.mpc.LTVMPC.build_qp>` (eqs. 21-27, the
 paper's formulation: hard ū bounds, no hitch limit), built in place from the structure of the
 error model. :func:`mpc_build` covers the paper's vehicles (error state n ≤ 4),
 :func:`mpc_build_train` every heading of a train. tests/_helpers.check_compiled_qp_build holds

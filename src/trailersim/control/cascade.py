@@ -28,8 +28,8 @@ from trailersim.control.compiled import (
     TorqueLayer,
     runs_own,
 )
-from trailersim.control.mpc import MPCController, MPCSettings, desired_velocities
-from trailersim.control.smc import SMCController, SMCSettings
+from trailersim.control.mpc import LTVMPC, MPCSettings, desired_velocities
+from trailersim.control.smc import SlidingModeLaw, SMCSettings
 from trailersim.errors import SettingsError
 from trailersim.model import wrap_angle
 
@@ -81,7 +81,7 @@ class MPCPosture:
     def reset(self, scenario) -> None:
         s = self.settings
         model = scenario.make_vehicle(scenario.controller_params())
-        self.mpc = MPCController(s, kind=model)
+        self.mpc = LTVMPC(s, model=model)
         self.m = model.n_u
         self.n_mpc = int(math.floor(scenario.duration / s.T + 1e-9))
         self.fails = mpc_failure_steps(scenario, self.n_mpc, self._fail_at)
@@ -156,13 +156,13 @@ class MPCPosture:
     def compiled_step(self, model):
         """This posture controller, its step fused into one compiled call per sample, or None:
         the step must be this class's own and the QP the paper's formulation on DAQP
-        (:meth:`MPCController.workspace`). Switches ``self.mpc`` to the compiled build."""
+        (:meth:`LTVMPC.workspace`). Switches ``self.mpc`` to the compiled build."""
         s = self.settings
         if not runs_own(self, MPCPosture, "step", "_hitch_future") or s.solver != "daqp" or (
                 s.soft_ubar_bounds or s.hitch_angle_limit is not None):
             return None
         if not self.mpc.fast:
-            self.mpc = MPCController(s, kind=model, fast=True)
+            self.mpc = LTVMPC(s, model=model, fast=True)
         return self if self.mpc.compiled else None
 
     def desired(self, obs: Observation, ucdot_mode: str = "exact"):
@@ -171,7 +171,7 @@ class MPCPosture:
         ephi = wrap_angle(float(obs.q[2] - obs.ref.q[2]))
         ref = obs.ref
         uc = desired_velocities(self.ubar, ref.u, ephi, COS_MIN)  # eq. 29, guarded
-        ucdot = SMCController.uc_derivative(ucdot_mode, self.ubar[0], ref.u[0], ref.u_dot, ephi,
+        ucdot = SlidingModeLaw.uc_derivative(ucdot_mode, self.ubar[0], ref.u[0], ref.u_dot, ephi,
                                             obs.u[1] - ref.u[1], COS_MIN)
         self._ubar_rec.append(self.ubar.copy())
         return uc, ucdot
@@ -206,7 +206,7 @@ class SlidingModeTorque:
 
     def reset(self, scenario) -> None:
         model = scenario.make_vehicle(scenario.controller_params())
-        self.smc = SMCController(model, self.settings)
+        self.smc = SlidingModeLaw(model, self.settings)
         m = model.n_u
         fl = scenario.faults
         self.h = scenario.plant_step
@@ -233,7 +233,7 @@ class SlidingModeTorque:
 
     def compiled_layer(self) -> TorqueLayer | None:
         """This layer's compiled form (after ``reset``), while it runs this class's own law."""
-        if not runs_own(self, SlidingModeTorque, "track") or type(self.smc) is not SMCController:
+        if not runs_own(self, SlidingModeTorque, "track") or type(self.smc) is not SlidingModeLaw:
             return None
         g = self.smc.gains
         return TorqueLayer(SMC, g, self.settings.ucdot, known=self.settings.known_disturbance,

@@ -105,7 +105,7 @@ class CompiledPlan:
         Steps of measurement delay predicted over (0: none).
     fused : object or None
         An outer whose step runs as one compiled call per sample (the paper's MPC): it has
-        ``mpc`` (the :class:`~trailersim.control.mpc.MPCController` with its workspace),
+        ``mpc`` (the :class:`~trailersim.control.mpc.LTVMPC` with its workspace),
         ``ubar`` and ``step_prepared(t, t0)``.
     skip_final : bool
         The outer is not called at the run's last sample (a plan needs none there).

@@ -44,7 +44,7 @@ import numpy as np
 
 from trailersim._validate import as_real, checked_replace
 from trailersim.control.cascade import MPCPosture
-from trailersim.control.mpc import MPCController, MPCSettings, MPCStep
+from trailersim.control.mpc import LTVMPC, MPCSettings, MPCStep
 from trailersim.control.qp import INF, solve_qp
 from trailersim.errors import SettingsError
 
@@ -259,11 +259,11 @@ def nearby_halfplanes(p0: np.ndarray, reach: np.ndarray, edges, union, margin: f
     return mi, ei, nx, ny, gap
 
 
-class CorridorQP(MPCController):
+class CorridorQP(LTVMPC):
     """The MPC of eqs. 21–28 with the corridor rows of the module docstring.
 
     Before each :meth:`step` the caller sets :attr:`future` (the reference ``[xr, yr, φr, θr]``
-    at the Np predicted samples); without :attr:`edges` it is :class:`MPCController`.
+    at the Np predicted samples); without :attr:`edges` it is :class:`LTVMPC`.
     """
 
     def configure(self, layout, site, corridor: CorridorSettings) -> None:
@@ -471,7 +471,7 @@ class CorridorMPC(MPCPosture):
                 "vehicle = \"active\" or another controller")
         # with a site, the paper's part of the QP is built by the compiled kernel (when the MPC's
         # formulation is the paper's); without one, exactly MPCPosture's (pure) controller
-        self.mpc = CorridorQP(self.settings, kind=model,
+        self.mpc = CorridorQP(self.settings, model=model,
                               fast=site is not None and bool(site.obstacles))
         self.mpc.configure(VehicleLayout.for_scenario(scenario), site, self.corridor)
         self.mpc.last_slack = 0.0

@@ -39,7 +39,7 @@ import numpy as np
 
 from trailersim._validate import as_real, checked_replace
 from trailersim.control.compiled import DOB, TorqueLayer, runs_own
-from trailersim.control.smc import SMCController, SMCSettings
+from trailersim.control.smc import SlidingModeLaw, SMCSettings
 from trailersim.errors import SettingsError
 
 __all__ = ["DOBSettings", "DisturbanceObserver", "DOBTorque", "MAX_BANDWIDTH"]
@@ -197,7 +197,7 @@ class DOBTorque:
 
     def reset(self, scenario) -> None:
         model = scenario.make_vehicle(scenario.controller_params())
-        self.smc = SMCController(model, self.smc_settings.replace(known_disturbance=True))
+        self.smc = SlidingModeLaw(model, self.smc_settings.replace(known_disturbance=True))
         self.h = scenario.plant_step
         self.observer = DisturbanceObserver(model, self.settings.bandwidth, self.h)
         m = self.m = model.n_u
@@ -247,7 +247,7 @@ class DOBTorque:
         """This layer's compiled form (after ``reset``), while it runs this class's own law and
         observer."""
         if not (runs_own(self, DOBTorque, "track", "_observe", "disturbance_estimate")
-                and type(self.smc) is SMCController
+                and type(self.smc) is SlidingModeLaw
                 and runs_own(self.observer, DisturbanceObserver, "update", "reset")):
             return None
         return TorqueLayer(DOB, self.smc.gains, self.smc_settings.ucdot, alpha=self.observer.alpha,

@@ -1,4 +1,4 @@
-"""LTV model-predictive posture controller (Liu et al. 2020, Section 4, eqs. 17–29).
+"""The LTV model-predictive control of the posture (Liu et al. 2020, Section 4, eqs. 17–29).
 
 The kinematic tracking error ``qe = [ex, ey, ephi, etheta]`` (eq. 17, reference frame of the
 tractor reference) obeys, linearised about the reference (eq. 19),
@@ -7,7 +7,7 @@ tractor reference) obeys, linearised about the reference (eq. 19),
 
 with ``A = [[0, w1r, 0, 0], [−w1r, 0, vr, 0], [0, 0, 0, 0], [0, 0, 0, 0]]`` and
 ``B = [[1, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 1]]``, discretised as ``A_k = I + A T``,
-``B_k = B T`` (eq. 20). The controller works on increments of ``ubar`` with the augmented state
+``B_k = B T`` (eq. 20). The MPC works on increments of ``ubar`` with the augmented state
 ``xi = [qe; ubar(k−1)]`` (eqs. 21–23), predicts ``Np`` steps with ``Nc`` moves (eq. 24), and solves
 the QP of eq. 27,
 
@@ -18,7 +18,7 @@ the QP of eq. 27,
 with ``H = 2 (Θᵀ Q Θ + R)`` and ``g = 2 Θᵀ Q (Ψ ξ)``. The first move is applied (eq. 28) and the
 desired velocities for the dynamic level follow from eq. 29 (see :func:`desired_velocities`).
 
-The passive vehicle has no trailer input: the same controller runs on ``(ex, ey, ephi)`` with
+The passive vehicle has no trailer input: the same MPC runs on ``(ex, ey, ephi)`` with
 inputs ``(v, w1)`` (docs/model.md §10.5).
 
 The slack ``ε`` (eq. 25) enters no constraint of the paper's formulation, so it is inert there.
@@ -37,12 +37,14 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from trailersim._renamed import old_name
 from trailersim._validate import MAX_ENTRIES, checked_replace, per_entry
 from trailersim._validate import finite_real as _finite_real
 from trailersim._validate import real_array as _real_array
@@ -52,7 +54,7 @@ from trailersim.errors import SettingsError
 
 __all__ = [
     "MPCSettings",
-    "MPCController",
+    "LTVMPC",
     "MPCStep",
     "QPResult",
     "solve_qp",
@@ -61,6 +63,11 @@ __all__ = [
     "QP_SOLVERS",
     "MAX_NP_NC",
 ]
+
+
+def __getattr__(name: str):
+    return old_name(__name__, globals(), name)  # MPCController: LTVMPC, deprecated
+
 
 #: The solvers called directly; any qpsolvers backend or a callable is accepted too (see qp.py).
 QP_SOLVERS = DIRECT_SOLVERS
@@ -94,7 +101,7 @@ def _as_tuple(name: str, value, length: int) -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class MPCSettings:
-    """Settings of the MPC posture controller; defaults are the paper's (Section 6).
+    """Settings of the LTV-MPC (:class:`LTVMPC`); defaults are the paper's (Section 6).
 
     Attributes
     ----------
@@ -131,7 +138,7 @@ class MPCSettings:
         (``qpsolvers.available_solvers``, e.g. "clarabel", "osqp") goes through
         ``qpsolvers.solve_qp``. In Python only (a scenario file holds a name), a callable
         ``solver(P, q, G, h, A, b, lb, ub) -> x or None`` with qpsolvers' conventions; a None, a
-        NaN or an exception counts as a failed solve (the fallback of :class:`MPCController`).
+        NaN or an exception counts as a failed solve (the fallback of :class:`LTVMPC`).
     max_iterations : int
         Iteration limit passed to DAQP, in ``[1, 2**31 - 1]``.
     """
@@ -322,41 +329,70 @@ class MPCStep(NamedTuple):
     fallback: str
 
 
-@dataclass
-class MPCController:
-    """The LTV-MPC posture controller of eqs. 21–28.
+@dataclass(init=False)
+class LTVMPC:
+    """The linear time-varying MPC of eqs. 21–28: builds and solves the QP, one step a sample.
+
+    The algorithm, not a controller of the protocol: the posture controller that runs it at the
+    MPC rate is :class:`~trailersim.control.cascade.MPCPosture`.
 
     Parameters
     ----------
     settings : MPCSettings
         Horizons, weights, bounds and solver.
-    kind : str or VehicleModel
+    model : str or VehicleModel
         The vehicle (a registered name or a model): its ``n_u`` inputs ``[v, w1(, w2)]`` give the
         error state ``[ex, ey, ephi(, etheta)]``. Active: 4 states, 3 inputs; passive: 3 states
         and inputs ``[v, w1]`` (docs/model.md §10.5).
+    fast : bool
+        Build the QP with the compiled kernel (the paper's formulation only, see :attr:`compiled`).
+    kind : str or VehicleModel, keyword only
+        Deprecated: the former name of ``model`` (a DeprecationWarning).
 
     Notes
     -----
-    The controller keeps the previous optimal plan, used as a fallback (shifted by one sample,
+    The MPC keeps the previous optimal plan, used as a fallback (shifted by one sample,
     clipped to the bounds) if the solver fails; if no plan is left, ``ū`` is held (Δū = 0, which is
     always feasible). Every fallback is reported in :class:`MPCStep`.
 
     Examples
     --------
-    >>> mpc = MPCController(MPCSettings.paper(), kind="active")
+    >>> mpc = LTVMPC(MPCSettings.paper(), model="active")
     >>> step = mpc.step([0.1, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0], vr=0.12, w1r=0.1)
     >>> bool(step.ok), step.dubar.shape
     (True, (3,))
     """
 
     settings: MPCSettings = field(default_factory=MPCSettings)
-    kind: Any = "active"
+    model: Any = "active"
     fast: bool = False
+
+    def __init__(self, settings: MPCSettings | None = None, model: Any = None,
+                 fast: bool = False, *, kind: Any = None) -> None:
+        if kind is not None:
+            name = type(self).__name__
+            if model is not None:
+                raise TypeError(f"{name}: give the vehicle once, as model= (kind= is its "
+                                "deprecated name)")
+            warnings.warn(f"{name}(kind=...) is deprecated: the vehicle argument is model=",
+                          DeprecationWarning, stacklevel=2)
+            model = kind
+        self.settings = MPCSettings() if settings is None else settings
+        self.model = "active" if model is None else model
+        self.fast = fast
+        self.__post_init__()
+
+    @property
+    def kind(self) -> Any:
+        """Deprecated: the former name of :attr:`model`."""
+        warnings.warn(f"{type(self).__name__}.kind is deprecated: the vehicle is .model",
+                      DeprecationWarning, stacklevel=2)
+        return self.model
 
     def __post_init__(self) -> None:
         from trailersim.model import vehicle_model
 
-        model = vehicle_model(self.kind)  # a registered name or a VehicleModel
+        model = vehicle_model(self.model)  # a registered name or a VehicleModel
         s = self.settings
         m = model.n_u  # inputs [v, w1(, w2)]; error state [ex, ey, ephi(, etheta)]
         n = m + 1
@@ -523,7 +559,7 @@ class MPCController:
         """The preallocated QP arrays of the compiled path, for a caller that builds the QP itself
         (the fast simulation engine fuses the build into its compiled loop)."""
         if not self._compiled:
-            raise SettingsError("workspace() needs MPCController(fast=True) with the paper's "
+            raise SettingsError("workspace() needs LTVMPC(fast=True) with the paper's "
                                 "formulation (no soft bounds, no hitch limit)")
         return {"H": self._H, "f": self._f, "bl": self._bl_ws, "bu": self._bu_ws,
                 "G": self._G, "E": self._E, "Qd": self._Qd, "Rd": self._Rd,
@@ -604,7 +640,7 @@ class MPCController:
             ubar_prev = np.asarray(ubar_prev, dtype=float)
         if qe.shape != (self.n,) or ubar_prev.shape != (self.m,):
             raise ValueError(
-                f"MPCController.step: qe must have shape ({self.n},) and ubar_prev ({self.m},) "
+                f"LTVMPC.step: qe must have shape ({self.n},) and ubar_prev ({self.m},) "
                 f"for this vehicle, got {qe.shape} and {ubar_prev.shape}"
             )
         s = self.settings

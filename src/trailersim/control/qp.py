@@ -9,7 +9,7 @@ with ``±1e30`` (:data:`INF`) meaning "no bound". :func:`solve_qp` dispatches it
 
 * ``"daqp"`` (the default) and ``"quadprog"`` are called directly, as they always were: DAQP takes
   the two-sided form as it is (the fast simulation engine calls it directly too, see
-  :meth:`~trailersim.control.mpc.MPCController.step_prepared`); quadprog gets ``C x >= b``.
+  :meth:`~trailersim.control.mpc.LTVMPC.step_prepared`); quadprog gets ``C x >= b``.
 * any other name that `qpsolvers <https://qpsolvers.github.io/qpsolvers/>`_ knows and finds
   installed (``qpsolvers.available_solvers``: clarabel, osqp, highs, scs, ...) goes through
   ``qpsolvers.solve_qp``, the problem converted to its form ``G x <= h``, ``lb <= x <= ub``
@@ -21,7 +21,7 @@ with ``±1e30`` (:data:`INF`) meaning "no bound". :func:`solve_qp` dispatches it
 
 A failed solve — a flag other than optimal, None, a NaN or a wrongly shaped ``x``, an exception
 raised by the solver — is returned as ``ok=False`` with one of the flags below, and the MPC
-falls back on its previous plan (see :meth:`~trailersim.control.mpc.MPCController.fallback_move`).
+falls back on its previous plan (see :meth:`~trailersim.control.mpc.LTVMPC.fallback_move`).
 """
 
 from __future__ import annotations

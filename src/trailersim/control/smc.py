@@ -1,4 +1,4 @@
-"""Sliding-mode torque controller (Liu et al. 2020, Section 5, eqs. 30–45, Theorem 1).
+"""The sliding-mode torque law (Liu et al. 2020, Section 5, eqs. 30–45, Theorem 1).
 
 The dynamic level tracks the desired velocities ``uc`` of the posture controller (eq. 29). With
 ``ε = uc − u`` and the PI sliding surfaces ``s_i = ε_i + φ_i ∫₀ᵗ ε_i`` (eqs. 35–37), the
@@ -15,8 +15,8 @@ The paper puts the true disturbance into the law (``τ̂d = τd``), which cancel
 term carries it. ``known_disturbance=True`` restores the paper's law. With ``V = ½ sᵀ s``,
 ``V̇ = −Σ σ_i s_i tanh(s_i) − Σ k_i s_i² ≤ 0`` when the model is exact (Theorem 1).
 
-The controller keeps one piece of state, the integral ``∫ ε`` of the PI surfaces, advanced by the
-forward-Euler rule at the controller's rate (the plant step of the simulation).
+The law keeps one piece of state, the integral ``∫ ε`` of the PI surfaces, advanced by the
+forward-Euler rule at the rate it is applied (the plant step of the simulation).
 
 References
 ----------
@@ -30,13 +30,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim._renamed import old_name
 from trailersim._validate import MAX_ENTRIES, checked_replace, per_entry
 from trailersim._validate import real_array as _real_array
 from trailersim.errors import SettingsError
 
-__all__ = ["SMCSettings", "SMCController", "UCDOT_MODES"]
+__all__ = ["SMCSettings", "SlidingModeLaw", "UCDOT_MODES"]
 
 UCDOT_MODES = ("exact", "reference", "none")
+
+
+def __getattr__(name: str):
+    return old_name(__name__, globals(), name)  # SMCController: SlidingModeLaw, deprecated
 
 
 def _gains(name: str, value) -> tuple[float, ...]:
@@ -107,8 +112,11 @@ class SMCSettings:
         return checked_replace(self, changes)
 
 
-class SMCController:
-    """The sliding-mode torque controller of eq. 33, for the active or the passive vehicle.
+class SlidingModeLaw:
+    """The sliding-mode torque law of eq. 33, for the active or the passive vehicle.
+
+    The law, not a controller of the protocol: the torque layer that applies it at every plant
+    step is :class:`~trailersim.control.cascade.SlidingModeTorque`.
 
     Parameters
     ----------

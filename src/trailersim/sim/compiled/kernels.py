@@ -14,7 +14,7 @@ Per plant step ``j`` (docs/model.md §2–3, §5–7, §10, §14), as the readab
 4. the actuator's limits (rate, then magnitude), the records, one RK4 step of the plant, the
    NaN and divergence checks.
 
-The laws are the compiled twins of :mod:`trailersim.control` (``desired``, ``SMCController``,
+The laws are the compiled twins of :mod:`trailersim.control` (``desired``, ``SlidingModeLaw``,
 ``DisturbanceObserver``, ``Predicted``); the dynamics those of :mod:`trailersim.model.compiled`.
 tests/test_engines.py holds every controller kind on every vehicle to the readable loop.
 """
