@@ -370,16 +370,16 @@ def mpc_inputs_from_result(result, *, check: bool = True, tol: float = 1e-9) -> 
     -------
     list of tuple
         One ``(qe, ubar_prev, vr, w1r)`` per row of ``result.dubar``: MPC step k is plant sample
-        ``j = k K`` with ``K = T / plant_step``; ``qe = result.qe[j, :n]`` (n = 4 active, 3
-        passive), ``ū(t−1) = result.ubar[j − 1]`` (0 at k = 0: ū(−1) = 0), and
+        ``j = k s``, ``s = T / plant_step`` the plant steps per sample; ``qe = result.qe[j, :n]``
+        (n = 4 active, 3 passive), ``ū(t−1) = result.ubar[j − 1]`` (0 at k = 0: ū(−1) = 0), and
         ``(vr, w1r) = result.u_ref[j, :2]``.
     """
     sc = result.scenario
     n, m = _dims(sc.vehicle)
-    K = round(sc.mpc.T / sc.plant_step)
+    steps_per_sample = round(sc.mpc.T / sc.plant_step)
     out: list[MPCInput] = []
     for k in range(len(result.dubar)):
-        j = k * K
+        j = k * steps_per_sample
         if j >= len(result.qe):
             break
         up = np.zeros(m) if k == 0 else np.array(result.ubar[j - 1, :m], dtype=float)

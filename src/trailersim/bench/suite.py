@@ -177,10 +177,10 @@ def _nmpc_steps(result, repeats: int = 3) -> dict:
         problem = NMPCProblem(s, sc.make_vehicle(sc.controller_params()))
     except SettingsError as exc:  # CasADi not installed
         return {"available": False, "reason": str(exc)}
-    K = round(s.T / sc.plant_step)
+    steps_per_sample = round(s.T / sc.plant_step)
     ref = sc.make_reference()
     n = int(s.N)
-    js = range(0, len(result.t) - 1, K)
+    js = range(0, len(result.t) - 1, steps_per_sample)
     previews = [(np.array(result.qe[j, :4]), reference_preview(ref, float(result.t[j]), s))
                 for j in js]
     per_step = np.empty((repeats, len(previews)))
@@ -304,7 +304,7 @@ def gym_steps(n_steps: int = 10_000, repeats: int = 3) -> dict:
         cpu.append(time.process_time() - c0)
     return {"s_median": float(np.median(times)), "s_all": [float(x) for x in times],
             "cpu_s_median": float(np.median(cpu)), "cpu_s_all": [float(x) for x in cpu],
-            "n_steps": n_steps, "plant_steps_per_env_step": env.unwrapped.Ka,
+            "n_steps": n_steps, "plant_steps_per_env_step": env.unwrapped.steps_per_action,
             "engine": env.unwrapped.engine, "resets_per_repeat": resets / repeats}
 
 

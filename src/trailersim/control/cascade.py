@@ -291,7 +291,7 @@ class Cascade:
         self.rate = scenario.plant_step
         self.posture.reset(scenario)
         self.torque.reset(scenario)
-        self._K = check_controller(self.posture, scenario.plant_step)
+        self._steps_per_call = check_controller(self.posture, scenario.plant_step)
         # no plan at the final sample, the run's last: duration rounded down to whole MPC samples
         T = scenario.mpc.T
         self._last = int(math.floor(scenario.duration / T + 1e-9)) * int(
@@ -303,7 +303,7 @@ class Cascade:
 
     def step(self, obs: Observation) -> np.ndarray:
         j = self._j
-        if j % self._K == 0 and (j < self._last or self._held is None):
+        if j % self._steps_per_call == 0 and (j < self._last or self._held is None):
             cmd = np.asarray(self.posture.step(obs), dtype=float)
             if cmd.shape != (self.torque.m,) or not np.all(np.isfinite(cmd)):
                 raise ControllerFailure(
@@ -348,7 +348,7 @@ class Cascade:
             out["uc"] = records["uc"]
             return out
 
-        return CompiledPlan(outer=posture, rate_steps=self._K, law=law, layer=layer,
+        return CompiledPlan(outer=posture, rate_steps=self._steps_per_call, law=law, layer=layer,
                             fused=fused, skip_final=True, name=repr(self), info=info)
 
     def info(self) -> dict:

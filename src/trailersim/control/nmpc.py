@@ -314,8 +314,9 @@ class NonlinearMPC:
         instead of one per sample): ``(times of the samples, previews)``, or None where the
         horizon runs past the reference's span (each sample then evaluates its own)."""
         s = self.settings
-        K = int(round(s.T / h))
-        ts = (np.arange(self.n_steps + 1) * K) * h  # the samples' times, as the plant grid's
+        steps_per_sample = int(round(s.T / h))
+        # the samples' times, as the plant grid's
+        ts = (np.arange(self.n_steps + 1) * steps_per_sample) * h
         times = ts[:, None] + np.arange(2 * s.N + 1) * (0.5 * s.T)
         try:
             rs = reference.at(times.ravel())

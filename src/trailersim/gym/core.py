@@ -134,7 +134,7 @@ class TrailerEnv(gym.Env):
             raise SettingsError(f"failure_penalty = {failure_penalty!r} is invalid: give a "
                                 "finite number")
         self.base_scenario, self.action_kind, self.render_mode = base, action, render_mode
-        self.action_period, self.Ka = float(action_period), int(round(ratio))
+        self.action_period, self.steps_per_action = float(action_period), int(round(ratio))
         self.initial_noise, self.randomize_seed = noise.copy(), bool(randomize_seed)
         self.failure_penalty = float(failure_penalty)
         rs = prepare(base)
@@ -265,7 +265,7 @@ class TrailerEnv(gym.Env):
         cmd = command_from_action(a, self.scale)
         st, rs = self._st, self._st.rs
         j0 = self.j
-        j1 = min(j0 + self.Ka, rs.N - 1)
+        j1 = min(j0 + self.steps_per_action, rs.N - 1)
         final = j1 == rs.N - 1
         self.actions.append(a.copy())
         end = st.advance(j0, j1 + (1 if final else 0), cmd)
@@ -279,7 +279,7 @@ class TrailerEnv(gym.Env):
             j_end, x = j1, st.x
         self.status_failed = failed
         #: the environment steps the episode still had after this one (0 unless it failed)
-        self.remaining_steps = -(-(rs.N - 1 - j1) // self.Ka) if failed else 0
+        self.remaining_steps = -(-(rs.N - 1 - j1) // self.steps_per_action) if failed else 0
         self.status = end if failed else Status.OK
         obs = self._observation(j_end, x if failed else None)
         reward = self.reward(x, j_end, cmd, obs)
@@ -336,6 +336,6 @@ class TrailerEnv(gym.Env):
         n = max(st.last + 1, 1)
         Q = st.records[0][:n] if st.last >= 0 else st.x[None, : st.nq]
         rs = st.rs
-        stride = max(1, self.Ka // 10)
+        stride = max(1, self.steps_per_action // 10)
         return render_array(self.scenario, rs.t[:n:stride], Q[::stride], rs.q_ref[:, :2],
                             float(rs.t[min(self.j, rs.N - 1)]), name=type(self).__name__)

@@ -13,9 +13,9 @@
   step in Python (:class:`~trailersim.sim.stepper.ReadableStepper`) — the oracle the tests hold
   the compiled engine to (to 1e-9).
 
-The loop itself (:func:`drive`): at every call of the outer part (every ``K`` plant steps) it
-observes, calls, checks the command and advances the stepper to the next call; the stepper's
-end checks end the run (jackknifed, collision, NaN, diverged). A controller that raises
+The loop itself (:func:`drive`): at every call of the outer part (every ``steps_per_call`` plant
+steps) it observes, calls, checks the command and advances the stepper to the next call; the
+stepper's end checks end the run (jackknifed, collision, NaN, diverged). A controller that raises
 :class:`~trailersim.control.base.ControllerFailure` ends the run with its status; any other
 exception, or a non-finite command of the wrong size, with ``"controller_failed"``; Ctrl-C with
 ``"interrupted"``. The result keeps everything recorded up to that instant.
@@ -47,7 +47,7 @@ def run(sc, controller, engine: str = "auto", progress=None) -> SimulationResult
     compiled engine when the vehicle has compiled dynamics and ``engine`` allows it."""
     controller.reset(sc)
     rs = prepare(sc)
-    Kc = check_controller(controller, rs.h)
+    controller_steps = check_controller(controller, rs.h)  # plant steps per call
     if controller.output != "torque":
         raise ControllerFailure(Status.CONTROLLER_FAILED,
                                 "the loop applies torques: compose a velocity controller with a "
@@ -61,22 +61,22 @@ def run(sc, controller, engine: str = "auto", progress=None) -> SimulationResult
             ask = getattr(controller, "compiled_for", None)
             plan = ask(rs.model) if callable(ask) else None
             if plan is None:
-                plan = torque_plan(controller, Kc, name)
+                plan = torque_plan(controller, controller_steps, name)
             stepper = CompiledStepper(sc, rs, plan.law, plan.layer, plan.predictor)
         elif engine == "fast":
             raise SettingsError(f"engine = 'fast' cannot run the vehicle {sc.vehicle_name!r}: it "
                                 "has no compiled dynamics (use engine='auto' or 'reference')")
     if stepper is None:
         stepper = ReadableStepper(sc, rs)
-        outer, K, skip_final, call = controller, Kc, False, None
+        outer, steps_per_call, skip_final, call = controller, controller_steps, False, None
         check = _torque_check(rs.plant.n_tau, name)
     else:
-        outer, K, skip_final = plan.outer, plan.rate_steps, plan.skip_final
+        outer, steps_per_call, skip_final = plan.outer, plan.rate_steps, plan.skip_final
         call = (lambda j: stepper.fused_step(plan.fused)) if plan.fused is not None else None
         check = (_velocity_check(rs.plant.n_u, type(outer).__name__) if plan.layer is not None
                  else _torque_check(rs.plant.n_tau, name))
-    status, message, compute_time = drive(stepper, outer, K, check, name, skip_final=skip_final,
-                                          call=call, progress=progress)
+    status, message, compute_time = drive(stepper, outer, steps_per_call, check, name,
+                                          skip_final=skip_final, call=call, progress=progress)
     n = stepper.last + 1
     try:
         if plan is None:
@@ -94,9 +94,10 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
     return run(sc, controller, "reference", progress)
 
 
-def drive(stepper, outer, K: int, check, name: str, *, skip_final: bool = False, call=None,
-          progress=None) -> tuple[str, str | None, float]:
-    """Drive ``stepper`` with ``outer`` called every ``K`` plant steps (the module docstring).
+def drive(stepper, outer, steps_per_call: int, check, name: str, *, skip_final: bool = False,
+          call=None, progress=None) -> tuple[str, str | None, float]:
+    """Drive ``stepper`` with ``outer`` called every ``steps_per_call`` plant steps (the module
+    docstring).
 
     ``check(cmd, t)`` validates a command (raising :class:`ControllerFailure`); ``call(j)``, if
     given, replaces observing and calling ``outer`` (a fused compiled step, checked by itself);
@@ -111,7 +112,7 @@ def drive(stepper, outer, K: int, check, name: str, *, skip_final: bool = False,
     try:
         while j0 < N:
             final = j0 == N - 1
-            if j0 % K == 0 and not (final and skip_final and called):
+            if j0 % steps_per_call == 0 and not (final and skip_final and called):
                 try:
                     if call is not None:
                         call(j0)
@@ -133,7 +134,7 @@ def drive(stepper, outer, K: int, check, name: str, *, skip_final: bool = False,
             if progress is not None and j0 >= next_progress:
                 progress(t[j0])
                 next_progress = j0 + 100
-            j1 = N if final else min(j0 + K, N - 1)
+            j1 = N if final else min(j0 + steps_per_call, N - 1)
             end = stepper.advance(j0, j1, cmd)
             if end is not None:
                 if end != Status.OK:

@@ -50,7 +50,7 @@ class RunSetup:
     plant: object  # the plant's VehicleModel
     model: object  # the controller's VehicleModel (model mismatch, scaled masses)
     h: float  # plant step [s]
-    K: int  # plant steps per MPC sample (T / h)
+    steps_per_sample: int  # plant steps per MPC sample (T / h)
     n_mpc: int  # MPC samples in the run
     N: int  # samples recorded, t = 0 … n_mpc T
     t: np.ndarray
@@ -134,9 +134,9 @@ def prepare(sc) -> RunSetup:
     m, nq = plant.n_u, plant.n_q
     h = sc.plant_step
     T = sc.mpc.T
-    K = int(round(T / h))
+    steps_per_sample = int(round(T / h))
     n_mpc = int(math.floor(sc.duration / T + 1e-9))
-    N = n_mpc * K + 1
+    N = n_mpc * steps_per_sample + 1
     t = np.arange(N) * h
     ref, q_ref, u_ref, udot_ref, trailer_refs = reference_grid(sc, t)
     tau_d_all = np.ascontiguousarray(sc.disturbance.sample(t, sc.seed))
@@ -153,5 +153,5 @@ def prepare(sc) -> RunSetup:
     x0[:nq] = plant.from_posture_error(q_ref[0], per_entry(sc.initial_error, nq))  # §10.6
     x0[nq:] = plant.reference_inputs(u_ref[0]) if sc.initial_velocity == "reference" else 0.0
     tau_lim, rate_lim = fl.torque_limits(plant.n_tau)
-    return RunSetup(plant, model, h, K, n_mpc, N, t, ref, q_ref, u_ref, udot_ref, trailer_refs,
-                    tau_d_all, NQ, NU, delay, x0, tau_lim, rate_lim)
+    return RunSetup(plant, model, h, steps_per_sample, n_mpc, N, t, ref, q_ref, u_ref, udot_ref,
+                    trailer_refs, tau_d_all, NQ, NU, delay, x0, tau_lim, rate_lim)
