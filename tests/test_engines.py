@@ -11,13 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from trailersim.disturbance import PaperDisturbance
-from trailersim.faults import Faults
 
 import trailersim as ts
 from trailersim.control.registry import CONTROLLERS, ControllerSpec
 from trailersim.files.scenario import load_scenario
 from trailersim.model import ActiveVehicle, PassiveTrainVehicle, PassiveVehicle, TrainVehicle
+from trailersim.sim.disturbance import PaperDisturbance
+from trailersim.sim.faults import Faults
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CI = os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
