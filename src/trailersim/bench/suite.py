@@ -2,7 +2,7 @@
 
 Measured on the machine it runs on, in one run:
 
-- one MPC step (build + solve, the public ``MPCController.step`` of the product's fast path),
+- one MPC step (build + solve, the public ``LTVMPC.step`` of the product's fast path),
   replayed over the 800 steps of the paper's active run: median and p99;
 - one nonlinear MPC step (``NonlinearMPC``'s NLP at N = 15: packing, FATROP/IPOPT, reading the
   solution) on the same 800 states, warm-started from its own previous step: median, p99 and the
@@ -109,11 +109,11 @@ def _paper_compute(engine: str, repeats: int) -> list[float]:
 
 
 def _mpc_steps(inputs, repeats: int = 3, kind="active") -> np.ndarray:
-    from trailersim.control.mpc import MPCController, MPCSettings
+    from trailersim.control.mpc import LTVMPC, MPCSettings
 
     per_step = np.empty((repeats, len(inputs)))
     for r in range(repeats):
-        mpc = MPCController(MPCSettings(), kind=kind, fast=True)
+        mpc = LTVMPC(MPCSettings(), model=kind, fast=True)
         for i, (qe, up, vr, w1r) in enumerate(inputs):
             t0 = time.perf_counter()
             mpc.step(qe, up, vr, w1r)
@@ -143,7 +143,7 @@ def _corridor_steps(repeats: int = 3) -> dict:
     per_step = np.empty((repeats, len(inputs)))
     rows = np.zeros(len(inputs), dtype=np.int64)
     for r in range(repeats):
-        qp = CorridorQP(s, kind=sc.make_vehicle(), fast=True)
+        qp = CorridorQP(s, model=sc.make_vehicle(), fast=True)
         qp.configure(VehicleLayout.for_scenario(sc), sc.site, sc.controller.settings)
         for k, (qe, up, vr, w1r) in enumerate(inputs):
             qp.future = ref_q[k + 1: k + s.Np + 1]
@@ -177,10 +177,10 @@ def _nmpc_steps(result, repeats: int = 3) -> dict:
         problem = NMPCProblem(s, sc.make_vehicle(sc.controller_params()))
     except SettingsError as exc:  # CasADi not installed
         return {"available": False, "reason": str(exc)}
-    K = round(s.T / sc.plant_step)
+    steps_per_sample = round(s.T / sc.plant_step)
     ref = sc.make_reference()
     n = int(s.N)
-    js = range(0, len(result.t) - 1, K)
+    js = range(0, len(result.t) - 1, steps_per_sample)
     previews = [(np.array(result.qe[j, :4]), reference_preview(ref, float(result.t[j]), s))
                 for j in js]
     per_step = np.empty((repeats, len(previews)))
@@ -304,7 +304,7 @@ def gym_steps(n_steps: int = 10_000, repeats: int = 3) -> dict:
         cpu.append(time.process_time() - c0)
     return {"s_median": float(np.median(times)), "s_all": [float(x) for x in times],
             "cpu_s_median": float(np.median(cpu)), "cpu_s_all": [float(x) for x in cpu],
-            "n_steps": n_steps, "plant_steps_per_env_step": env.unwrapped.Ka,
+            "n_steps": n_steps, "plant_steps_per_env_step": env.unwrapped.steps_per_action,
             "engine": env.unwrapped.engine, "resets_per_repeat": resets / repeats}
 
 
