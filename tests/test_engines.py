@@ -182,6 +182,31 @@ def test_a_failing_users_controller_ends_both_engines_alike():
     assert fast.t.shape == ref.t.shape
 
 
+def test_a_controller_without_reset_is_refused_in_one_line():
+    class NoReset:
+        output, rate = "velocity", 0.1
+
+        def step(self, obs):
+            return obs.ref.u
+
+    with pytest.raises(ts.errors.SettingsError, match=r"NoReset has no method reset\(\)"):
+        ts.simulate(ts.Scenario.paper(duration=1.0), NoReset())
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_what_a_controller_sees_is_read_only(engine):
+    """The posture controller and the torque layer see the same measurement: a controller that
+    writes into it fails, it does not change the torques silently."""
+
+    class Meddles(Kanayama):
+        def step(self, obs):
+            obs.q[0] += 1.0
+            return super().step(obs)
+
+    res = ts.simulate(ts.Scenario.paper(duration=1.0), Meddles(), engine=engine)
+    assert res.status == "controller_failed" and "read-only" in res.message
+
+
 @dataclasses.dataclass(frozen=True)
 class HeavierActive(ActiveVehicle):
     """A user's vehicle whose dynamics differ from the built-in's: a trailer twice as heavy in
@@ -254,6 +279,21 @@ def test_the_environments_drive_into_the_aisles_wall_alike_in_both_engines(actio
     sim = ts.simulate(sc, pol)
     assert sim.status == "collision" and float(sim.t[-1]) == tf
     np.testing.assert_allclose(sim.q, rf.q, rtol=0, atol=1e-9)
+
+
+def test_the_environments_refuse_a_seed_flag_that_is_no_bool_and_report_a_float_return():
+    gymnasium = _gym()
+    import trailersim.gym as tg
+
+    with pytest.raises(ts.errors.SettingsError, match="randomize_seed = 'no' is invalid"):
+        tg.TrackingEnv(randomize_seed="no")
+    env = gymnasium.make("trailersim/Tracking-v0", duration=0.3).unwrapped
+    env.reset(seed=0)
+    while True:
+        *_, term, trunc, info = env.step(np.zeros(3))
+        if term or trunc:
+            break
+    assert type(info["statistics"]["return"]) is float
 
 
 def test_the_environments_run_trains_on_the_compiled_stepper():

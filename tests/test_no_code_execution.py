@@ -49,6 +49,8 @@ _ALLOWED = {
     "table _PEER_MODULES ('cvxpy', 'casadi', 'do_mpc'), never of user input",
     ("__init__.py", "create_module"): "importlib.import_module of the new module names in the "
     "constant table ALIASES (the package's own modules), never of user input",
+    ("__init__.py", "__getattr__"): "importlib.import_module of a former module path only when "
+    "it is a key of the constant table ALIASES (``ts.disturbance``), never of user input",
 }
 
 

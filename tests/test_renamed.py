@@ -100,3 +100,13 @@ def test_an_ltvmpc_pickles_and_an_unknown_name_is_still_an_attribute_error():
     for module in ("trailersim", "trailersim.control", "trailersim.control.mpc"):
         assert not hasattr(importlib.import_module(module), "no_such_name")
     assert not hasattr(importlib.import_module("trailersim.control.mpc"), "SMCController")
+
+
+def test_a_former_module_path_is_an_attribute_of_the_package_too():
+    """``ts.disturbance``, ``ts.faults`` and the other former top-level modules are attributes of
+    ``import trailersim as ts``, as they were before the rooms, and the very modules."""
+    import trailersim as ts
+    from trailersim.analysis import metrics
+    from trailersim.sim import disturbance, faults
+
+    assert ts.disturbance is disturbance and ts.faults is faults and ts.metrics is metrics

@@ -58,6 +58,10 @@ def __getattr__(name: str):
         from trailersim import batch
 
         return getattr(batch, name)
+    if f"{__name__}.{name}" in ALIASES:  # a module by its former path (``ts.disturbance``)
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
     return old_name(__name__, globals(), name)  # MPCController, SMCController: deprecated
 
 

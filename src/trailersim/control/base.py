@@ -32,7 +32,7 @@ import numpy as np
 from trailersim.errors import SettingsError
 
 __all__ = ["OUTPUTS", "Controller", "ControllerFailure", "Observation", "ReferenceSample",
-           "check_controller"]
+           "check_controller", "check_methods"]
 
 #: The kinds of command a controller may return.
 OUTPUTS = ("velocity", "torque")
@@ -121,9 +121,9 @@ class ControllerFailure(Exception):
         self.message = message
 
 
-def check_controller(controller, plant_step: float) -> int:
-    """Check ``controller`` against the protocol after its ``reset``; return its rate in plant
-    steps. One-line :class:`~trailersim.errors.SettingsError` naming what is wrong."""
+def check_methods(controller) -> None:
+    """``controller`` has the protocol's methods (before anything calls them); one-line
+    :class:`~trailersim.errors.SettingsError` naming the missing one."""
     name = type(controller).__name__
     for attr in ("reset", "step"):
         if not callable(getattr(controller, attr, None)):
@@ -131,6 +131,13 @@ def check_controller(controller, plant_step: float) -> int:
                 f"controller {name} has no method {attr}(): a controller needs rate, output, "
                 "reset(scenario) and step(obs) (trailersim.control.base)"
             )
+
+
+def check_controller(controller, plant_step: float) -> int:
+    """Check ``controller`` against the protocol after its ``reset``; return its rate in plant
+    steps. One-line :class:`~trailersim.errors.SettingsError` naming what is wrong."""
+    name = type(controller).__name__
+    check_methods(controller)
     output = getattr(controller, "output", None)
     if output not in OUTPUTS:
         raise SettingsError(

@@ -135,6 +135,9 @@ class TrailerEnv(gym.Env):
                                 "finite number")
         self.base_scenario, self.action_kind, self.render_mode = base, action, render_mode
         self.action_period, self.steps_per_action = float(action_period), int(round(ratio))
+        if not isinstance(randomize_seed, (bool, np.bool_)):
+            raise SettingsError(f"randomize_seed = {randomize_seed!r} is invalid: give True or "
+                                "False")
         self.initial_noise, self.randomize_seed = noise.copy(), bool(randomize_seed)
         self.failure_penalty = float(failure_penalty)
         rs = prepare(base)
@@ -319,7 +322,7 @@ class TrailerEnv(gym.Env):
 
         m = paper_indices(self.result())
         keys = ("ef", "er", "em")
-        return {"return": self.episode_return, "length": self.steps, "status": self.status,
+        return {"return": float(self.episode_return), "length": self.steps, "status": self.status,
                 "duration_s": float(self._st.rs.t[self._st.last]),
                 "iae": {k: float(m["iae"][k]) for k in keys},
                 "signed_area": {k: float(m["signed_area"][k]) for k in keys}}

@@ -107,6 +107,7 @@ class _Throttled:
 
 
 def _run(scenario, controller, engine, fail_mpc_at, progress):
+    from trailersim.control.base import check_methods
     from trailersim.control.cascade import Cascade, SlidingModeTorque
     from trailersim.control.registry import controller_from_spec
     from trailersim.sim import loop
@@ -118,7 +119,9 @@ def _run(scenario, controller, engine, fail_mpc_at, progress):
                                 f"scenario's controller is {scenario.controller.kind!r}")
     if controller is None:
         controller = Cascade.paper(scenario.mpc, scenario.smc, fail_at=fail_mpc_at or ())
-    elif getattr(controller, "output", None) == "velocity":
+    else:
+        check_methods(controller)  # before a reset is called on it (a user's object)
+    if getattr(controller, "output", None) == "velocity":
         controller = Cascade(controller, SlidingModeTorque(scenario.smc))
     try:
         return loop.run(scenario, controller, engine, progress)

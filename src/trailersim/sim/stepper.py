@@ -86,8 +86,9 @@ class Stepper:
     def disturbance(self, j: int) -> np.ndarray:
         """The disturbance of sample ``j`` in the model's coordinates, at the current state."""
         if self._td[0] != j:
-            self._td = (j, self.plant.project_disturbance(self.x[: self.nq],
-                                                          self.rs.tau_d_all[j]))
+            td = self.plant.project_disturbance(self.x[: self.nq], self.rs.tau_d_all[j])
+            td.setflags(write=False)
+            self._td = (j, td)
         return self._td[1]
 
     def measured(self, j: int) -> tuple[np.ndarray, np.ndarray]:
@@ -103,9 +104,12 @@ class Stepper:
         return base_q + rs.NQ[j], base_u + rs.NU[j]
 
     def observation(self, j: int) -> Observation:
-        """The :class:`~trailersim.control.base.Observation` of sample ``j``."""
+        """The :class:`~trailersim.control.base.Observation` of sample ``j``; its arrays are
+        read-only (the posture controller and the torque layer see the same measurement)."""
         rs = self.rs
         qm, um = self.measured(j)
+        qm.setflags(write=False)
+        um.setflags(write=False)
         return Observation(
             t=float(rs.t[j]), k=j, q=qm, u=um,
             ref=ReferenceSample(rs.q_ref[j], self.ur_model[j], self.udr_model[j],

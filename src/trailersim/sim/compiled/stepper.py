@@ -118,6 +118,7 @@ class CompiledStepper(Stepper):
             return obs
         nq = self.nq
         xp = np.concatenate([obs.q, obs.u]) + self.psum
+        xp.setflags(write=False)
         return PredictedObservation(
             t=obs.t, k=obs.k, q=xp[:nq], u=xp[nq:], ref=obs.ref, reference=obs.reference,
             model=obs.model, disturbance=obs.disturbance, dt=obs.dt,
