@@ -463,3 +463,13 @@ def test_active_mbar_closed_form_of_the_docs(n):
                 for j in range(n) if j != i)
         _, Cbar, _ = veh.reduced_matrices(q, u)
         close(Cbar @ u, cu)
+
+
+@pytest.mark.parametrize("field, value", [("d", 1e300), ("d", 1e160)])
+def test_a_cart_far_outside_any_physical_range_is_refused_as_the_vehicle_is(field, value):
+    """As ``VehicleParams`` refuses ``d = 1e300`` (its inertia overflows), so does a cart of a
+    train: before, the run produced inf metrics and failed writing them."""
+    with pytest.raises(ParameterError, match="overflows"):
+        TrailerParams.paper().replace(**{field: value})
+    with pytest.raises(ParameterError):
+        VehicleParams.paper().replace(d=1e300)

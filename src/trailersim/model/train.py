@@ -105,6 +105,18 @@ class TrailerParams:
             raise ParameterError(
                 f"TrailerParams.a = {self.a!r} m is invalid with d = {self.d!r} m: the centroid "
                 f"must lie between the cart's axle and its hitch, 0 <= a < d")
+        # the cart's second moment about the hitch, as VehicleParams checks its I_theta: a
+        # length or mass far outside any physical range overflows it (and every metric after)
+        try:
+            moment = self.m2 * (self.d - self.a) ** 2 + self.J2 + 2.0 * self.m4 * self.d ** 2 + (
+                2.0 * self.Itw)
+        except OverflowError:  # a float's power beyond the range
+            moment = math.inf
+        if not math.isfinite(moment):
+            raise ParameterError(
+                f"TrailerParams: m2 (d - a)^2 + J2 + 2 m4 d^2 + 2 Itw overflows with d = "
+                f"{self.d!r} m, a = {self.a!r} m, m2 = {self.m2!r} kg, m4 = {self.m4!r} kg: these "
+                "fields are far outside any physical range; give values whose moment is finite")
 
     @classmethod
     def from_vehicle(cls, params: VehicleParams) -> TrailerParams:
