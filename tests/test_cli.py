@@ -81,3 +81,23 @@ def test_console_script_is_installed():
     assert exe is not None
     out = subprocess.run([exe, "--help"], capture_output=True, text=True, check=True).stdout
     assert "paper" in out
+
+
+def test_run_says_how_far_the_run_got_and_the_metrics_notes(tmp_path):
+    """A run that ends early says where ("simulated 8.874 of 18.9354 s (ended collision ...)"),
+    not the scenario's duration; a run shorter than the transient prints the metrics' note."""
+    from click.testing import CliRunner
+
+    from trailersim.cli import main
+
+    text = (Path(__file__).resolve().parents[1] / "examples" / "aisle_90.toml").read_text()
+    text = text.replace('vehicle = "active"', 'vehicle = "passive"').replace(
+        'kind = "corridor"', 'kind = "paper"')
+    text = "\n".join(line for line in text.splitlines()
+                     if not line.startswith(("margin = 0.03", "circles", "activation")))
+    f = tmp_path / "aisle.toml"
+    f.write_text(text)
+    r = CliRunner().invoke(main, ["run", str(f), "--out", str(tmp_path / "o"), "--no-figures"])
+    assert r.exit_code == 0, r.output
+    assert "simulated 8.874 of 18.9354 s (ended collision at 8.874 s)" in r.output
+    assert "note: the run (8.874 s) is not longer than the transient" in r.output

@@ -152,8 +152,12 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
     dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks completion)
     paths = write_run(out, {name: result}, metrics, figures=None if no_figures else "generic",
                       animation=animation)
-    click.echo(f"\nsimulated {scenario.duration:g} s in {compute:.1f} s; wrote {len(paths) + 1} "
-               f"files to {out}/")
+    for note in metrics.get("notes", []):  # e.g. a run shorter than the transient
+        click.echo(f"  note: {note}")
+    reached = float(result.t[-1]) if result.t.size else 0.0
+    ended = "" if result.status == "ok" else f" (ended {result.status} at {reached:g} s)"
+    click.echo(f"\nsimulated {reached:g} of {scenario.duration:g} s{ended} in {compute:.1f} s; "
+               f"wrote {len(paths) + 1} files to {out}/")
     if result.status == "interrupted":  # the Ctrl-C convention: one line, exit 130
         click.echo(f"trailersim: interrupted; the completed part of the run is kept in {out}/",
                    err=True)
