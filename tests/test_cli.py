@@ -98,6 +98,6 @@ def test_run_says_how_far_the_run_got_and_the_metrics_notes(tmp_path):
     f = tmp_path / "aisle.toml"
     f.write_text(text)
     r = CliRunner().invoke(main, ["run", str(f), "--out", str(tmp_path / "o"), "--no-figures"])
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == 1, r.output  # a run that ended early: its partial results kept
     assert "simulated 8.874 of 18.9354 s (ended collision at 8.874 s)" in r.output
     assert "note: the run (8.874 s) is not longer than the transient" in r.output
