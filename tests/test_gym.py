@@ -270,3 +270,47 @@ def test_reaching_the_docking_goal_ends_the_episode_as_a_success():
     assert info["statistics"]["length"] == 1
     assert reward == pytest.approx(env.compute_reward(obs["achieved_goal"],
                                                       obs["desired_goal"], info))
+
+
+def _episode(env, actions, seed=0):
+    """Replay ``actions`` (then zeros) to the episode's end: (return, status)."""
+    env.reset(seed=seed)
+    total, i = 0.0, 0
+    while True:
+        a = actions[i] if i < len(actions) else np.zeros(env.action_space.shape)
+        _, r, term, trunc, info = env.step(a)
+        total += r
+        i += 1
+        if term or trunc:
+            return total, info["status"]
+
+
+def test_failing_never_pays_against_any_way_of_surviving():
+    """Adversarial action sequences on Tracking-v0: from the same state (the same prefix of
+    actions), a continuation that jackknifes scores below every continuation that survives,
+    however badly; and over the whole set, every failing episode below every surviving one."""
+    env = trailersim.gym.TrackingEnv(ts.Scenario.paper(duration=10.0), initial_noise=0.0,
+                                     randomize_seed=False)
+    n = env.action_space.shape[0]
+    rng = np.random.default_rng(3)
+    steps = 100
+    continuations = {
+        "spin": [np.array([0.5, 0.0, 1.0])] * steps,  # the hitch motor hard over: it folds
+        "zero": [np.zeros(n)] * steps,  # stop: the reference runs away
+        "random": list(rng.uniform(-0.3, 0.3, (steps, n))),
+        "bang": list(rng.choice([-0.15, 0.15], (steps, n))),
+        "forward": [np.array([0.6, 0.0, 0.0])] * steps,
+    }
+    failing, surviving = [], []
+    for k in (0, 20, 50):
+        prefix = list(rng.uniform(-0.2, 0.2, (k, n)))
+        out = {name: _episode(env, prefix + c[: steps - k]) for name, c in continuations.items()}
+        fails = {name: r for name, (r, st) in out.items() if st != "ok"}
+        lives = {name: r for name, (r, st) in out.items() if st == "ok"}
+        assert "spin" in fails and len(lives) >= 3, out
+        assert max(fails.values()) < min(lives.values()), (k, out)
+        failing += fails.values()
+        surviving += lives.values()
+    assert max(failing) < min(surviving)
+    # the bound is the worst a surviving step can cost: no step of these episodes exceeded it
+    assert env.worst_step_cost > 1.0

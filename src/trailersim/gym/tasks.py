@@ -38,8 +38,9 @@ class TrackingEnv(TrailerEnv):
         r = −Δt [100 (|ex1| + |ey1| + |ex2| + |ey2|) + 10 (|eφ| + |eθ|)] / 100 − c Δt |a|²
 
     so that without effort the return approximates ``−(ef + er) / 100`` of the run. At a failure
-    the error term counts ``1 + remaining_steps`` times (the failing error held to the end) and
-    ``failure_penalty`` is subtracted. Other parameters:
+    the step pays its own cost, then :attr:`worst_step_cost` (or its own cost, if larger) for
+    every step the episode had left, and ``failure_penalty``: failing from any state costs more
+    than any way of surviving from it to the end. Other parameters:
     :class:`~trailersim.gym.core.TrailerEnv`.
     """
 
@@ -50,7 +51,16 @@ class TrackingEnv(TrailerEnv):
             raise SettingsError(f"effort_weight = {effort_weight!r} is invalid: give a finite "
                                 "number >= 0")
         self.effort_weight = float(effort_weight)
-        m = self.base_scenario.model
+        sc = self.base_scenario
+        m = sc.model
+        #: The largest cost a step that does not fail can have: P within the divergence bound B
+        #: of its reference (|ex1| + |ey1| <= √2 B), the last cart's K within B + 2 Σ d_i of its
+        #: own, the angles wrapped (|e| <= π), every action entry within [−1, 1].
+        bound_p = math.sqrt(2.0) * sc.divergence_bound
+        bound_k = math.sqrt(2.0) * (sc.divergence_bound + 2.0 * sum(m.hitch_lengths))
+        dt = self.action_period
+        self.worst_step_cost = (dt * (100.0 * (bound_p + bound_k) + 10.0 * 2.0 * math.pi) / 100.0
+                                + self.effort_weight * dt * self.action_space.shape[0])
         n = m.n_q + 2 * m.n_u
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32)
 
@@ -75,8 +85,9 @@ class TrackingEnv(TrailerEnv):
         dt = self.action_period
         cost = dt * (100.0 * (abs(ex1) + abs(ey1) + abs(ex2) + abs(ey2))
                      + 10.0 * (abs(ephi) + abs(eth))) / 100.0
-        if self.status_failed:
-            cost = cost * (1 + self.remaining_steps) + self.failure_penalty
+        if self.status_failed:  # every step it cut short, at the worst a surviving one costs
+            cost = cost + self.remaining_steps * max(self.worst_step_cost, cost) + (
+                self.failure_penalty)
         return -cost - self.effort_weight * dt * float(a @ a)
 
 
