@@ -199,3 +199,21 @@ def test_progress_is_reported_up_to_the_end(engine):
     assert all(a[0] <= b[0] for a, b in zip(calls, calls[1:]))
     with pytest.raises(SettingsError, match="progress = 3 is invalid"):
         simulate(sc, progress=3)
+
+
+def test_the_past_the_end_note_says_how_the_path_goes_on():
+    """A circle's reference keeps circling past its end, a waypoint path's goes straight on: the
+    note says which, not 'straight past the route's last point' for both."""
+    import warnings
+
+    import trailersim as ts
+    from trailersim.paths import Circle, Waypoints
+
+    c = Circle(radius=1.2, speed=0.12)
+    w = Waypoints([[0, 0], [1, 0], [2, 1]], speed=0.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = ts.simulate(ts.Scenario.paper(path=c, duration=c.duration + 0.5))
+        rw = ts.simulate(ts.Scenario.paper(path=w, duration=w.duration + 0.5, planner="exact"))
+    assert "the formula of the circle goes on" in rc.message and "straight" not in rc.message
+    assert "straight on along its last tangent" in rw.message

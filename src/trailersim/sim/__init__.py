@@ -79,9 +79,9 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
     note = ""
     if beyond > 1e-9:
         note = (f"Scenario.duration = {scenario.duration:g} s runs {beyond:.3g} s past the end of "
-                f"its path ({scenario.path.duration:.6g} s): beyond it the reference continues "
-                "straight past the route's last point; set duration = path.duration (\"path\" "
-                "in a scenario file) to stop there")
+                f"its path ({scenario.path.duration:.6g} s): beyond it the reference follows the "
+                f"path's own continuation ({_continuation(scenario.path)}); set duration = "
+                "path.duration (\"path\" in a scenario file) to stop there")
         warnings.warn(TrailersimWarning(note), stacklevel=2)
     if progress is not None and not callable(progress):
         raise SettingsError(f"progress = {progress!r} is invalid: give a callable(t, duration)")
@@ -89,6 +89,16 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
     if note:
         result.message = f"{result.message}; note: {note}"
     return result
+
+
+def _continuation(path) -> str:
+    """How a path goes on past its end (docs of :mod:`trailersim.paths`), in a few words."""
+    from trailersim.paths import Route, Waypoints
+
+    inner = getattr(path, "path", path)  # a path driven in reverse gear continues as its own
+    if isinstance(inner, (Route, Waypoints)):
+        return "straight on along its last tangent"
+    return f"the formula of the {type(inner).__name__.lower()} goes on"
 
 
 class _Throttled:

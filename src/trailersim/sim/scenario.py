@@ -312,7 +312,8 @@ class Scenario:
     @property
     def past_path_end(self) -> float:
         """Seconds the run lasts beyond the end of a bounded path (0 when it does not): the
-        reference then continues straight past the route's last point."""
+        reference then follows the path's own continuation (a route's straight on along its last
+        tangent, an analytic path's formula)."""
         end = getattr(self.path, "duration", None)
         return max(0.0, self.duration - float(end)) if end is not None else 0.0
 
