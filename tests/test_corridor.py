@@ -143,3 +143,20 @@ def test_bay_corridor_passes_where_the_papers_and_the_passive_strike_rack_a():
     res = ts.simulate(bay)  # [controller] kind = "corridor"
     assert res.status == "ok"
     assert site_clearance(res, bay.site).min_clearance >= 0.02
+
+
+def test_the_colliding_conflict_reports_the_overlap_of_the_collision():
+    """The passive trailer strikes the aisle's rack at its last sample: its conflict's overlap
+    area is that overlap (the status message's 0.000519 mm²), not 0 from a sampling that missed
+    the last step."""
+    from pathlib import Path
+
+    from trailersim.control.registry import ControllerSpec
+    from trailersim.files import load_scenario
+
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "aisle_90.toml")
+    res = ts.simulate(sc.replace(vehicle="passive", controller=ControllerSpec("paper")))
+    assert res.status == "collision" and "overlap 0.000519 mm²" in res.message
+    conflicts = res.metrics()["site"]["conflicts"]
+    last = [c for c in conflicts if c["t_end_s"] == pytest.approx(float(res.t[-1]))]
+    assert last and max(c["overlap_area_m2"] for c in last) == pytest.approx(5.19e-10, rel=2e-3)

@@ -225,13 +225,11 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
 def _conflict(obstacle, geom, outline: str, t, rows, polys) -> Conflict:
     import shapely
 
-    # the largest overlap: every 10th step, then the steps around the best of those
-    coarse = np.arange(0, rows.size, 10)
+    # the largest overlap, over every step that overlaps (a collision's last step included)
     areas = np.zeros(rows.size)
-    areas[coarse] = shapely.area(shapely.intersection(polys[coarse], geom))
-    k0 = int(coarse[np.argmax(areas[coarse])])
-    fine = np.arange(max(k0 - 10, 0), min(k0 + 11, rows.size))
-    areas[fine] = shapely.area(shapely.intersection(polys[fine], geom))
+    hit = np.flatnonzero(shapely.intersects(polys, geom))
+    if hit.size:
+        areas[hit] = shapely.area(shapely.intersection(polys[hit], geom))
     if areas.max() > 0:
         k = int(np.argmax(areas))
         x, y = shapely.get_coordinates(shapely.centroid(shapely.intersection(polys[k], geom)))[0]
