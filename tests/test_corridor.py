@@ -157,6 +157,16 @@ def test_the_colliding_conflict_reports_the_overlap_of_the_collision():
     sc = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "aisle_90.toml")
     res = ts.simulate(sc.replace(vehicle="passive", controller=ControllerSpec("paper")))
     assert res.status == "collision" and "overlap 0.000519 mm²" in res.message
+    import shapely
+
+    from trailersim.geometry import vehicle_outlines
+
+    # the overlap at the last sample, from the outlines and the site's polygons directly
+    outlines = vehicle_outlines(res.q[-1], res.model.hitch_lengths,
+                                res.scenario.vehicle_geometry)
+    overlap = max(float(shapely.area(shapely.intersection(shapely.Polygon(c), g)))
+                  for c in outlines.values() for g in res.scenario.site.geometries())
+    assert overlap > 0
     conflicts = res.metrics()["site"]["conflicts"]
     last = [c for c in conflicts if c["t_end_s"] == pytest.approx(float(res.t[-1]))]
-    assert last and max(c["overlap_area_m2"] for c in last) == pytest.approx(5.19e-10, rel=2e-3)
+    assert last and max(c["overlap_area_m2"] for c in last) == pytest.approx(overlap, rel=1e-9)

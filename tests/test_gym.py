@@ -273,16 +273,19 @@ def test_reaching_the_docking_goal_ends_the_episode_as_a_success():
 
 
 def _episode(env, actions, seed=0):
-    """Replay ``actions`` (then zeros) to the episode's end: (return, status)."""
+    """Replay ``actions`` (then zeros) to the episode's end: (return, status, the lowest reward
+    of a step that did not fail)."""
     env.reset(seed=seed)
-    total, i = 0.0, 0
+    total, i, lowest = 0.0, 0, 0.0
     while True:
         a = actions[i] if i < len(actions) else np.zeros(env.action_space.shape)
         _, r, term, trunc, info = env.step(a)
         total += r
         i += 1
+        if not info["failed"]:
+            lowest = min(lowest, r)
         if term or trunc:
-            return total, info["status"]
+            return total, info["status"], lowest
 
 
 def test_failing_never_pays_against_any_way_of_surviving():
@@ -301,16 +304,17 @@ def test_failing_never_pays_against_any_way_of_surviving():
         "bang": list(rng.choice([-0.15, 0.15], (steps, n))),
         "forward": [np.array([0.6, 0.0, 0.0])] * steps,
     }
-    failing, surviving = [], []
+    failing, surviving, lowest = [], [], 0.0
     for k in (0, 20, 50):
         prefix = list(rng.uniform(-0.2, 0.2, (k, n)))
         out = {name: _episode(env, prefix + c[: steps - k]) for name, c in continuations.items()}
-        fails = {name: r for name, (r, st) in out.items() if st != "ok"}
-        lives = {name: r for name, (r, st) in out.items() if st == "ok"}
+        lowest = min([lowest] + [low for _, _, low in out.values()])
+        fails = {name: r for name, (r, st, _) in out.items() if st != "ok"}
+        lives = {name: r for name, (r, st, _) in out.items() if st == "ok"}
         assert "spin" in fails and len(lives) >= 3, out
         assert max(fails.values()) < min(lives.values()), (k, out)
         failing += fails.values()
         surviving += lives.values()
     assert max(failing) < min(surviving)
     # the bound is the worst a surviving step can cost: no step of these episodes exceeded it
-    assert env.worst_step_cost > 1.0
+    assert -lowest <= env.worst_step_cost

@@ -67,6 +67,7 @@ class CompiledStepper(Stepper):
             raise SettingsError("the controller's model and the plant differ in size: use "
                                 "engine='reference'")
         self.law, self.layer, self.D = law, layer, int(predictor)
+        self._ws_of, self._ws = None, None  # the fused MPC's workspace (fused_step)
         fl = sc.faults
         inf = np.full(m, np.inf)
         if layer is not None:
@@ -144,7 +145,9 @@ class CompiledStepper(Stepper):
         """One step of the fused MPC ``posture`` at the next sample: the measurement, eq. 17
         and the QP build in one compiled call, then DAQP (:meth:`MPCPosture.step_prepared`)."""
         rs, j = self.rs, self.last + 1
-        ws = posture.mpc.workspace()
+        if self._ws_of is not posture.mpc:  # looked up once per run, not per sample
+            self._ws_of, self._ws = posture.mpc, posture.mpc.workspace()
+        ws = self._ws
         s = posture.settings
         Q, U = self.records[0], self.records[1]
         t0 = time.perf_counter()
