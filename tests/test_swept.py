@@ -210,6 +210,40 @@ def test_site_bay_passive_trailer_strikes_the_rack_and_the_active_one_clears_it(
     assert numeric <= METRIC_NAMES
 
 
+def test_clearance_measures_only_the_obstacles_near_the_vehicle(bay_runs, monkeypatch):
+    """Obstacles far from the run (here 600 circles of 500 vertices, 50 m away) change neither
+    the clearance nor the work: the geometries handed to shapely's distance and to the conflict
+    test hold the same vertices as for the bay alone."""
+    from trailersim.analysis import clearance
+
+    res = bay_runs["passive"]
+    bay = res.scenario.site
+    far = [{"name": f"far {i}", "kind": "rack",
+            "polygon": shapely.get_coordinates(shapely.Point(50.0 + 3 * (i % 30), 50.0 + 3 * (
+                i // 30)).buffer(1.0, quad_segs=125)).tolist()} for i in range(600)]
+    big = Site(list(bay.obstacles) + far, margin=bay.margin, on_collision=bay.on_collision)
+    assert big.vertex_count - bay.vertex_count == 600 * 500
+
+    measured = []
+    distance, in_conflict = shapely.distance, clearance._in_conflict
+
+    def counting_distance(a, b, **kw):
+        measured.append(int(np.sum(shapely.get_num_coordinates(np.asarray(b, dtype=object)))))
+        return distance(a, b, **kw)
+
+    def counting_conflict(polys, obstacle, margin):
+        measured.append(int(shapely.get_num_coordinates(obstacle)))
+        return in_conflict(polys, obstacle, margin)
+
+    monkeypatch.setattr(shapely, "distance", counting_distance)
+    monkeypatch.setattr(clearance, "_in_conflict", counting_conflict)
+    small = site_clearance(res, bay)
+    work_bay, measured[:] = sum(measured), []
+    large = site_clearance(res, big)
+    assert sum(measured) == work_bay
+    assert large == small and large.conflicts
+
+
 def test_trajectory_figure_draws_the_site_and_the_conflicts(bay_runs):
     import matplotlib
 

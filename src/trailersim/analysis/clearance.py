@@ -9,6 +9,10 @@ the outline is placed at every recorded step of the intervals that matter — th
 below the smallest clearance found so far, and those within the margin of an obstacle — and
 measured exactly. A *conflict* is a run of consecutive steps at which an outline overlaps an
 obstacle (its interior: touching is not a conflict) or, with a margin, comes closer than it.
+
+Every distance goes through a spatial index of the obstacles (``shapely.STRtree``): an obstacle
+whose bounding box is farther from an outline than the nearest obstacle found is never measured,
+so the cost follows the obstacles near the vehicle, not the vertices of the whole site.
 """
 
 from __future__ import annotations
@@ -139,6 +143,43 @@ def _in_conflict(polys, obstacle, margin: float) -> np.ndarray:
     return shapely.intersects(polys, obstacle) & ~shapely.touches(polys, obstacle)
 
 
+def _distance(tree, geoms, radius: float = 1.0) -> np.ndarray:
+    """The distance of each of ``geoms`` to the nearest obstacle of ``tree`` (the distance to
+    the site, the union of its obstacles) [m].
+
+    Measured only against the obstacles within a radius of each geometry (the index's
+    ``dwithin`` query), the radius growing fourfold for those with none so near: an obstacle
+    beyond it is farther than the nearest one found."""
+    import shapely
+
+    obstacles = tree.geometries
+    geoms = np.asarray(geoms, dtype=object)
+    out = np.full(len(geoms), np.inf)
+    todo = np.arange(len(geoms))
+    while todo.size and radius < 1e8:  # beyond any site (coordinates within 1e6 m)
+        g, o = tree.query(geoms[todo], predicate="dwithin", distance=radius)
+        if g.size:
+            np.minimum.at(out, todo[g], shapely.distance(geoms[todo[g]], obstacles[o]))
+        todo = todo[~np.isfinite(out[todo])]
+        radius *= 4.0
+    if todo.size:  # not finite geometries (a diverged run's last step): as shapely measures
+        out[todo] = shapely.distance(geoms[todo, None], obstacles[None, :]).min(axis=1)
+    return out
+
+
+def _near(tree, polys, margin: float) -> dict[int, np.ndarray]:
+    """Obstacle index -> the indices of ``polys`` that may be in conflict with it: within
+    ``margin`` of it (intersecting it, without a margin); the others cannot be."""
+    if margin > 0:
+        pairs = tree.query(polys, predicate="dwithin", distance=margin)
+    else:
+        pairs = tree.query(polys, predicate="intersects")
+    order = np.lexsort((pairs[0], pairs[1]))
+    obs, rows = pairs[1][order], pairs[0][order]
+    cuts = np.flatnonzero(np.diff(obs)) + 1
+    return {int(o[0]): r for o, r in zip(np.split(obs, cuts), np.split(rows, cuts)) if o.size}
+
+
 def site_clearance(result, site, *, margin: float | None = None, samples=None,
                    corners=None, layout=None) -> Clearance:
     """The clearance of ``result``'s run from ``site`` (module docstring).
@@ -176,8 +217,7 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     if corners is None:
         corners = layout.place(q[samples])
     obstacles = site.geometries()
-    union = shapely.union_all(obstacles)
-    shapely.prepare(union)
+    tree = shapely.STRtree(obstacles)
     if samples.size == 1:  # a run of one step: one interval of that step
         samples = np.array([0, 0])
         corners = {n: np.concatenate([c, c]) for n, c in corners.items()}
@@ -185,14 +225,14 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
     found: dict[tuple[str, int], np.ndarray] = {}  # (outline, obstacle) -> conflicting steps
     for name, c in corners.items():
         hulls = interval_hulls(c)
-        bound = shapely.distance(hulls, union)
+        bound = _distance(tree, hulls)
         order = np.argsort(bound, kind="stable")
         for j in order:  # exact clearance: intervals whose bound is below the best so far
             if bound[j] > best[0] or (bound[j] == best[0] and samples[j] >= best[1]):
                 break
             rows = np.arange(samples[j], samples[j + 1] + 1)
             polys = _polygons(q[rows], layout, name)
-            dist = shapely.distance(polys, union)
+            dist = _distance(tree, polys)
             k = int(np.argmin(dist))
             if (dist[k], rows[k]) < best[:2]:
                 best = (float(dist[k]), int(rows[k]), name, polys[k])
@@ -202,14 +242,14 @@ def site_clearance(result, site, *, margin: float | None = None, samples=None,
         rows = np.unique(np.concatenate([np.arange(samples[j], samples[j + 1] + 1)
                                          for j in near]))
         polys = _polygons(q[rows], layout, name)
-        for oi, obs in enumerate(obstacles):
-            hit = _in_conflict(polys, obs, margin)
-            if hit.any():
+        for oi, cand in sorted(_near(tree, polys, margin).items()):
+            hit = cand[_in_conflict(polys[cand], obstacles[oi], margin)]
+            if hit.size:
                 found[(name, oi)] = (rows[hit], polys[hit])
     dist, step, name, poly = best
-    line = shapely.shortest_line(poly, union)
+    near_obs = int(np.min(tree.query_nearest(poly, all_matches=True)))  # the first of a tie
+    line = shapely.shortest_line(poly, obstacles[near_obs])
     (vx, vy), (sx, sy) = shapely.get_coordinates(line)
-    near_obs = int(np.argmin(shapely.distance(poly, obstacles)))
     conflicts = []
     for (outline, oi), (rows, polys) in found.items():
         breaks = np.flatnonzero(np.diff(rows) > 1) + 1
