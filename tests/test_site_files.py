@@ -17,6 +17,7 @@ from trailersim.geometry import VehicleGeometry
 from trailersim.geometry.site import MAX_OBSTACLES, Obstacle, Site
 
 SQUARE = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def _one_line(exc) -> str:
@@ -212,3 +213,108 @@ def test_unknown_site_key_and_bad_kind_in_a_file(tmp_path):
         with pytest.raises(ScenarioFileError) as exc:
             load_scenario(_file(tmp_path, body))
         assert fragment in _one_line(exc)
+
+
+# ------------------------------------------------------------------------- large sites
+
+
+def _triangles(n: int, name_length: int = 8, scale: float = 1.0) -> Site:
+    """``n`` triangles (the most rings per vertex) named by ``name_length`` characters."""
+    a, b = scale, scale * (1 + 2.0**-50)  # two numbers of 17 significant digits
+    return Site([{"name": f"{i:07d}".ljust(name_length, "\x01"), "kind": "rack",
+                  "polygon": [[a, a], [b, a], [a, b]]} for i in range(n)])
+
+
+def test_a_site_of_many_vertices_is_written_beside_the_scenario_and_reads_back(tmp_path):
+    from trailersim.files.scenario import INLINE_SITE_VERTICES, site_file_for
+
+    site = _triangles(INLINE_SITE_VERTICES // 3 + 1)
+    assert site.vertex_count > INLINE_SITE_VERTICES
+    sc = ts.Scenario(site=Site(site.obstacles, margin=0.03, on_collision="continue"))
+    path = dump_scenario(sc, tmp_path / "scenario.toml")
+    beside = site_file_for(path)
+    assert beside.name == "scenario.site.geojson" and beside.is_file()
+    text = path.read_text()
+    assert "obstacles" not in text and 'geojson = "scenario.site.geojson"' in text
+    assert len(text.encode()) < 10_000  # the scenario file no longer grows with the site
+    back = load_scenario(path)
+    assert back.site == sc.site and scenario_id(back) == scenario_id(sc)
+    doc = json.loads(beside.read_text())
+    ring = doc["features"][0]["geometry"]["coordinates"][0]
+    assert ring[0] == ring[-1]  # GeoJSON rings are closed (RFC 7946 §3.1.6)
+    small = ts.Scenario(site=_triangles(3))
+    dump_scenario(small, tmp_path / "small.toml")
+    assert "[[site.obstacles]]" in (tmp_path / "small.toml").read_text()
+    assert not site_file_for(tmp_path / "small.toml").exists()
+
+
+def test_every_site_within_the_limits_is_written_within_the_read_caps(tmp_path):
+    """The written files of the largest sites the limits allow fit the caps their reader
+    applies: the bound of the caps' docstring (52 bytes a point, a closing point a ring,
+    1.3 kB an obstacle) checked on sites of the longest coordinates (17 digits and a 3-digit
+    exponent: 24 characters) and names (200 characters written 6 bytes each)."""
+    from trailersim.files.inputs import MAX_SITE_FILE_BYTES
+    from trailersim.files.scenario import site_file_for
+    from trailersim.geometry.site import MAX_SITE_VERTICES
+
+    point, obstacle = 52, 1300
+    n = 4000
+    worst = _triangles(n, name_length=200, scale=-1.2345678901234567e-100)
+    assert {len(repr(v)) for o in worst.obstacles for p in o.polygon for v in p} == {24}
+    path = dump_scenario(ts.Scenario(site=worst), tmp_path / "scenario.toml")
+    size = site_file_for(path).stat().st_size
+    assert size <= n * (obstacle + 4 * point) + 100
+    assert path.stat().st_size < 10_000
+    rings = MAX_SITE_VERTICES // 3
+    bound = point * (MAX_SITE_VERTICES + rings) + obstacle * MAX_OBSTACLES + 100
+    assert bound <= MAX_SITE_FILE_BYTES
+    assert load_scenario(path).site == worst
+
+
+def test_a_site_past_the_vertex_limit_is_refused_before_any_polygon_is_built(tmp_path,
+                                                                               monkeypatch):
+    from trailersim.geometry import site as site_module
+
+    monkeypatch.setattr(site_module, "MAX_SITE_VERTICES", 50)
+    built = []
+    post_init = Obstacle.__post_init__
+    monkeypatch.setattr(Obstacle, "__post_init__", lambda self: (built.append(self.name),
+                                                                 post_init(self))[1])
+    ring = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]]  # 4 vertices, closed
+    features = [{"type": "Feature", "properties": {"name": f"o{i}", "kind": "rack"},
+                 "geometry": {"type": "Polygon", "coordinates": [ring]}} for i in range(13)]
+    (tmp_path / "s.geojson").write_text(json.dumps({"type": "FeatureCollection",
+                                                    "features": features}))
+    rows = "".join(f"o{i},rack,{x},{y}\n" for i in range(13) for x, y in ring[:4])
+    (tmp_path / "s.csv").write_text("name,kind,x,y\n" + rows)
+    for key, name in (("geojson", "s.geojson"), ("csv", "s.csv")):
+        with pytest.raises(ScenarioFileError) as exc:
+            load_scenario(_file(tmp_path, f'[site]\n{key} = "{name}"\n'))
+        line = _one_line(exc)
+        assert f"site.{key}" in line and name in line and "more than 50 vertices" in line
+        assert "simplify" in line and built == []
+    with pytest.raises(SettingsError, match="more than 50 vertices"):
+        Site([{"name": f"o{i}", "kind": "rack", "polygon": ring} for i in range(13)])
+    assert built == []
+    assert len(Site([{"name": f"o{i}", "kind": "rack", "polygon": ring}
+                     for i in range(12)]).obstacles) == 12  # 48 vertices: the closing points
+    #                                                          are not counted
+
+
+def test_a_run_of_a_large_site_writes_a_folder_that_reads_back(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from trailersim.cli import main
+    from trailersim.files import scenario as scenario_module
+    from trailersim.output.read import read_folder
+
+    monkeypatch.setattr(scenario_module, "INLINE_SITE_VERTICES", 3)
+    out = tmp_path / "run"
+    res = CliRunner().invoke(main, ["run", str(EXAMPLES / "site_bay.toml"), "--out", str(out),
+                                    "--duration", "1", "--no-figures"])
+    assert res.exit_code == 0, res.output
+    assert (out / "scenario.site.geojson").is_file()
+    folder = read_folder(out)
+    assert folder.scenarios["passive"].site == load_scenario(EXAMPLES / "site_bay.toml").site
+    manifest = json.loads((out / ".trailersim-files.json").read_text())
+    assert "scenario.site.geojson" in manifest["files"]

@@ -146,8 +146,10 @@ def _csv_text(rows: list[dict], gains: list[str]) -> str:
     return buf.getvalue()
 
 
-def _best_toml(target, best, study_name: str, limit: float) -> str:
-    from trailersim.files import dumps_scenario
+def _write_best(path: Path, target, best, study_name: str, limit: float) -> Path:
+    """best.toml: the input scenario with the best trial's gains, a comment first (a large
+    site beside it, as every scenario file trailersim writes)."""
+    from trailersim.files import dump_scenario
 
     scenario = target.space.apply(target.base, dict(best.params))
     a = best.user_attrs
@@ -156,7 +158,7 @@ def _best_toml(target, best, study_name: str, limit: float) -> str:
             f"IAE ef {a['ef']:.4g}, er {a['er']:.4g}, em {a['em']:.4g};\n"
             f"# peak torque {a['peak_torque_Nm']:.4g} N m (limit {limit:.4g}).\n"
             "#   trailersim run best.toml\n\n")
-    return head + dumps_scenario(scenario)
+    return dump_scenario(scenario, path, header=head)
 
 
 def _write_outputs(out: Path, result, target, study_name: str) -> list[Path]:
@@ -168,8 +170,8 @@ def _write_outputs(out: Path, result, target, study_name: str) -> list[Path]:
                                _csv_text(trials_rows(study), target.space.names))]
     best = best_trial(study)
     if best is not None:
-        paths.append(atomic_write_text(out / "best.toml",
-                                       _best_toml(target, best, study_name, result.max_torque)))
+        paths.append(_write_best(out / "best.toml", target, best, study_name,
+                                 result.max_torque))
     return paths
 
 

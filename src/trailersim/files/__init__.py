@@ -14,11 +14,18 @@ Format: ``docs/scenarios.md``.
 from __future__ import annotations
 
 from trailersim.errors import ScenarioFileError
-from trailersim.files.inputs import MAX_INPUT_BYTES, MAX_NESTING, read_toml, read_waypoints_csv
+from trailersim.files.inputs import (
+    MAX_INPUT_BYTES,
+    MAX_NESTING,
+    MAX_SITE_FILE_BYTES,
+    read_toml,
+    read_waypoints_csv,
+)
 from trailersim.files.scenario import (
     canonical_json,
     dump_scenario,
     dumps_scenario,
+    dumps_site_geojson,
     load_scenario,
     load_scenario_dict,
     scenario_from_dict,
@@ -33,6 +40,7 @@ __all__ = [
     "read_waypoints_csv",
     "MAX_INPUT_BYTES",
     "MAX_NESTING",
+    "MAX_SITE_FILE_BYTES",
     "PATH_KINDS",
     "DISTURBANCE_KINDS",
     "load_scenario",
@@ -41,6 +49,7 @@ __all__ = [
     "scenario_to_dict",
     "dump_scenario",
     "dumps_scenario",
+    "dumps_site_geojson",
     "canonical_json",
     "scenario_id",
 ]

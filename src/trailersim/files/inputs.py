@@ -21,24 +21,32 @@ import numpy as np
 from trailersim.errors import ScenarioFileError
 
 __all__ = ["read_toml", "read_waypoints_csv", "read_site_file", "MAX_INPUT_BYTES",
-           "MAX_NESTING"]
+           "MAX_NESTING", "MAX_SITE_FILE_BYTES"]
 
 #: Largest input file read [bytes] (64 MiB): scenario, study and waypoint files are far smaller.
 MAX_INPUT_BYTES = 64 * 1024 * 1024
 #: Deepest nesting of tables and arrays in a TOML document (a study of paths of points needs 9).
 MAX_NESTING = 32
+#: Largest site file read [bytes] (128 MiB): room for every site within the site's limits
+#: (10,000 obstacles, 1,000,000 vertices) as :func:`trailersim.files.dump_scenario` writes it
+#: (compact GeoJSON, closed rings, every coordinate to 17 digits: at most 52 bytes a point, one
+#: more point a ring, 1.3 kB an obstacle's name and kind; 83 MB in all).
+MAX_SITE_FILE_BYTES = 128 * 1024 * 1024
 
 
-def _read_text(path: FsPath, where: str, what: str, encoding: str = "utf-8") -> str:
-    """At most :data:`MAX_INPUT_BYTES` of ``path``, decoded; one-line errors starting ``where``.
+def _read_text(path: FsPath, where: str, what: str, encoding: str = "utf-8",
+               limit: int | None = None) -> str:
+    """At most ``limit`` bytes (default :data:`MAX_INPUT_BYTES`) of ``path``, decoded; one-line
+    errors starting ``where``.
 
     ``OSError`` is left to the caller (its message depends on the file's role)."""
+    limit = MAX_INPUT_BYTES if limit is None else limit
     with open(path, "rb") as fh:
-        data = fh.read(MAX_INPUT_BYTES + 1)
-    if len(data) > MAX_INPUT_BYTES:
+        data = fh.read(limit + 1)
+    if len(data) > limit:
         raise ScenarioFileError(
-            f"{where}: larger than {MAX_INPUT_BYTES // (1024 * 1024)} MiB (got more than "
-            f"{MAX_INPUT_BYTES} bytes; expected {what}: is it the right file?)")
+            f"{where}: larger than {limit / (1024 * 1024):g} MiB (got more than "
+            f"{limit} bytes; expected {what}: is it the right file?)")
     try:
         return data.decode(encoding)
     except UnicodeDecodeError as exc:
@@ -157,8 +165,9 @@ def _parses(text: str) -> bool:
 def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
     """Read a site layout: obstacles ``{name, kind, polygon[, holes]}`` from a CSV or a GeoJSON
     file (by its suffix: ``.csv``; ``.geojson`` or ``.json``). Parsed as data, never evaluated;
-    the sizes are bounded (:data:`MAX_INPUT_BYTES`, and :class:`~trailersim.geometry.site.Site`'s
-    limits on obstacles and vertices).
+    the sizes are bounded (:data:`MAX_SITE_FILE_BYTES`, and the limits of
+    :class:`~trailersim.geometry.site.Site` on obstacles and vertices, counted before any number
+    is converted).
 
     CSV: a header naming the columns ``name``, ``kind``, ``x``, ``y`` (any order and case,
     others ignored), then one line per corner; the consecutive lines of a name are one polygon.
@@ -172,8 +181,6 @@ def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
     ScenarioFileError
         Naming the scenario file, the key, the site file and the line or feature.
     """
-    from trailersim.geometry.site import MAX_OBSTACLES
-
     where = f"{source}: {key}" if source else key
     path = FsPath(path)
     suffix = path.suffix.lower()
@@ -182,15 +189,32 @@ def read_site_file(path, source: str = "", key: str = "site") -> list[dict]:
                                 "expected .csv or .geojson)")
     what = "a site CSV (name, kind, x, y)" if suffix == ".csv" else "a GeoJSON file"
     try:
-        text = _read_text(path, f"{where}: {path}", what, encoding="utf-8-sig")
+        text = _read_text(path, f"{where}: {path}", what, encoding="utf-8-sig",
+                          limit=MAX_SITE_FILE_BYTES)
     except OSError as exc:
         raise ScenarioFileError(f"{where}: cannot read the site file (got {str(path)!r}; "
                                 f"expected {what}: {exc.strerror or exc})") from None
-    obstacles = (_site_csv if suffix == ".csv" else _site_geojson)(text, f"{where}: {path}")
-    if len(obstacles) > MAX_OBSTACLES:
-        raise ScenarioFileError(f"{where}: {path}: {len(obstacles)} obstacles (expected at most "
-                                f"{MAX_OBSTACLES})")
-    return obstacles
+    return (_site_csv if suffix == ".csv" else _site_geojson)(text, f"{where}: {path}")
+
+
+def _too_many(where: str, what: str, limit: int, fix: str) -> ScenarioFileError:
+    return ScenarioFileError(f"{where}: more than {limit:,} {what} (expected at most {limit:,}: "
+                             f"{fix})")
+
+
+def _check_counts(where: str, obstacles: int, vertices: int) -> None:
+    """The site's limits (:data:`~trailersim.geometry.site.MAX_OBSTACLES`,
+    :data:`~trailersim.geometry.site.MAX_SITE_VERTICES`), checked on the counts alone, before
+    any polygon is built."""
+    from trailersim.geometry.site import MAX_OBSTACLES, MAX_SITE_VERTICES
+
+    if obstacles > MAX_OBSTACLES:
+        raise _too_many(where, "obstacles", MAX_OBSTACLES,
+                        "merge small ones, or keep only those near the route")
+    if vertices > MAX_SITE_VERTICES:
+        raise _too_many(where, "vertices", MAX_SITE_VERTICES,
+                        "simplify the polygons, e.g. with shapely's simplify, or keep only the "
+                        "obstacles near the route")
 
 
 def _csv_rows(text: str, where: str, expected: str) -> list[tuple[int, list[str]]]:
@@ -214,6 +238,7 @@ def _site_csv(text: str, where: str) -> list[dict]:
         raise ScenarioFileError(f"{where}: line {rows[0][0]}: header {rows[0][1]} lacks a "
                                 "column of name, kind, x, y (expected a header naming all four)")
     col = {c: header.index(c) for c in ("name", "kind", "x", "y")}
+    _check_counts(where, 0, len(rows) - 1)  # one line per corner
     out: list[dict] = []
     for lineno, r in rows[1:]:
         try:
@@ -235,6 +260,7 @@ def _site_csv(text: str, where: str) -> list[dict]:
                     f"{where}: line {lineno}: the corners of {name!r} are not consecutive "
                     "(expected all lines of an obstacle together)")
             out.append({"name": name, "kind": kind, "polygon": [[x, y]]})
+    _check_counts(where, len(out), 0)
     return out
 
 
@@ -261,6 +287,7 @@ def _site_geojson(text: str, where: str) -> list[dict]:
     else:
         raise ScenarioFileError(f"{where}: type {kind!r} (expected FeatureCollection, Feature, "
                                 "Polygon or MultiPolygon)")
+    _count_geojson(features, where)
     out = []
     for i, f in enumerate(features):
         fw = f"{where}: feature {i}"
@@ -293,6 +320,24 @@ def _site_geojson(text: str, where: str) -> list[dict]:
             rings = [_xy(r, f"{fw}: polygon {j}") for r in rings]
             out.append({"name": part, "kind": kind, "polygon": rings[0], "holes": rings[1:]})
     return out
+
+
+def _count_geojson(features: list, where: str) -> None:
+    """The site's limits checked on the parsed document's counts of polygons and positions,
+    before any position is converted (malformed parts are left to the conversion's messages)."""
+    from trailersim.geometry.site import MAX_OBSTACLES, count_vertices
+
+    parts = []
+    for f in features:
+        if len(parts) > MAX_OBSTACLES:
+            break
+        geom = f.get("geometry") if isinstance(f, dict) else None
+        coords = geom.get("coordinates") if isinstance(geom, dict) else None
+        if isinstance(coords, list):
+            polys = [coords] if geom.get("type") == "Polygon" else coords
+            parts += [{"polygon": r[0], "holes": r[1:]} for r in polys
+                      if isinstance(r, list) and r]
+    _check_counts(where, len(parts), count_vertices(parts))
 
 
 def _xy(ring, where: str) -> list:

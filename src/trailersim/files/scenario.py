@@ -80,6 +80,9 @@ __all__ = [
     "scenario_to_dict",
     "dump_scenario",
     "dumps_scenario",
+    "dumps_site_geojson",
+    "site_file_for",
+    "INLINE_SITE_VERTICES",
     "canonical_json",
     "scenario_id",
 ]
@@ -548,18 +551,62 @@ def scenario_id(scenario: Scenario) -> str:
     return hashlib.sha256(canonical_json(data).encode()).hexdigest()[:16]
 
 
-def dumps_scenario(scenario: Scenario) -> str:
-    """The scenario as TOML text (see :func:`scenario_to_dict`)."""
+#: The most vertices of a site :func:`dump_scenario` writes inline (``[[site.obstacles]]``); a
+#: larger site goes into a GeoJSON file beside the scenario file: TOML holds a point in about
+#: 70 bytes, so 1,000,000 vertices inline would pass the 64 MiB cap on scenario files.
+INLINE_SITE_VERTICES = 10_000
+
+
+def site_file_for(path) -> FsPath:
+    """Where :func:`dump_scenario` writes the site of a scenario file ``path`` that has more than
+    :data:`INLINE_SITE_VERTICES` vertices: ``<stem>.site.geojson`` beside it."""
+    path = FsPath(path)
+    return path.with_name(path.stem + ".site.geojson")
+
+
+def dumps_site_geojson(site: Site) -> str:
+    """The obstacles of ``site`` as a GeoJSON FeatureCollection (compact; rings closed; every
+    coordinate as Python writes a float, so it reads back bit for bit); the margin and
+    ``on_collision`` stay in the scenario file's ``[site]`` table."""
+    def ring(points):
+        return [list(p) for p in (*points, points[0])]
+
+    features = [{"type": "Feature", "properties": {"name": o.name, "kind": o.kind},
+                 "geometry": {"type": "Polygon",
+                              "coordinates": [ring(o.polygon), *(ring(h) for h in o.holes)]}}
+                for o in site.obstacles]
+    return json.dumps({"type": "FeatureCollection", "features": features},
+                      ensure_ascii=False, separators=(",", ":"), allow_nan=False) + "\n"
+
+
+def dumps_scenario(scenario: Scenario, site_file: str | None = None) -> str:
+    """The scenario as TOML text (see :func:`scenario_to_dict`); with ``site_file``, its site's
+    obstacles are not written inline but named as ``[site] geojson = site_file`` (a file
+    :func:`dumps_site_geojson` writes)."""
     import tomli_w
 
-    return tomli_w.dumps(scenario_to_dict(scenario))
+    data = scenario_to_dict(scenario)
+    if site_file is not None and "site" in data:
+        data["site"] = {**{k: v for k, v in data["site"].items() if k != "obstacles"},
+                        "geojson": str(site_file)}
+    return tomli_w.dumps(data)
 
 
-def dump_scenario(scenario: Scenario, path) -> FsPath:
-    """Write the scenario as a TOML file, atomically; it reads back as the same scenario."""
+def dump_scenario(scenario: Scenario, path, header: str = "") -> FsPath:
+    """Write the scenario as a TOML file, atomically; it reads back as the same scenario.
+
+    A site of more than :data:`INLINE_SITE_VERTICES` vertices is written first beside it, as
+    :func:`site_file_for` (``<stem>.site.geojson``), and named in ``[site]``: every site within
+    the site's limits so reads back within the input caps. ``header``: comment lines put first.
+    """
     from trailersim._atomic import atomic_write_text
 
-    return atomic_write_text(path, dumps_scenario(scenario))
+    path = FsPath(path)
+    site = getattr(scenario, "site", None)
+    site_file = None
+    if site is not None and site.vertex_count > INLINE_SITE_VERTICES:
+        site_file = atomic_write_text(site_file_for(path), dumps_site_geojson(site)).name
+    return atomic_write_text(path, header + dumps_scenario(scenario, site_file=site_file))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from trailersim._validate import as_real
 from trailersim.errors import SettingsError
 
 __all__ = ["Site", "Obstacle", "OBSTACLE_KINDS", "ON_COLLISION", "MAX_OBSTACLES",
-           "MAX_SITE_VERTICES"]
+           "MAX_SITE_VERTICES", "count_vertices"]
 
 #: What an obstacle is (drawn and reported by kind).
 OBSTACLE_KINDS = ("wall", "rack", "keep_out")
@@ -53,6 +53,36 @@ def _ring(value, where: str) -> tuple[tuple[float, float], ...]:
         raise SettingsError(f"{where} has {len(out)} distinct points: a polygon needs at least 3 "
                             "(give its corners in order, [[x, y], ...])")
     return tuple(out)
+
+
+def _ring_length(ring) -> int:
+    """The points of a ring as given (a closing point equal to the first not counted), without
+    checking them; 0 for what is not a sequence (its own check reports it)."""
+    if isinstance(ring, (str, bytes)) or not hasattr(ring, "__len__"):
+        return 0
+    n = len(ring)
+    try:
+        closed = n > 1 and tuple(ring[0]) == tuple(ring[-1])
+    except (TypeError, ValueError, IndexError, KeyError):
+        closed = False
+    return n - 1 if closed else n
+
+
+def count_vertices(obstacles) -> int:
+    """The vertices of ``obstacles`` (mappings ``{polygon, holes}`` or :class:`Obstacle`), counted
+    as given, before any is checked or built: the cheap test of :data:`MAX_SITE_VERTICES`
+    that comes before the expensive work. Stops counting past the limit."""
+    total = 0
+    for o in obstacles:
+        if isinstance(o, Obstacle):
+            total += o.vertex_count
+        elif isinstance(o, dict):
+            holes = o.get("holes") or ()
+            total += _ring_length(o.get("polygon")) + (
+                sum(_ring_length(h) for h in holes) if isinstance(holes, (list, tuple)) else 0)
+        if total > MAX_SITE_VERTICES:
+            break
+    return total
 
 
 def _short(value, limit: int = 60) -> str:
@@ -104,6 +134,11 @@ class Obstacle:
                 "give its corners in order around it, without crossing edges")
 
     @property
+    def vertex_count(self) -> int:
+        """Vertices of the exterior ring and the holes."""
+        return len(self.polygon) + sum(len(h) for h in self.holes)
+
+    @property
     def geometry(self):
         """The obstacle as a ``shapely.Polygon`` (cached)."""
         cached = self.__dict__.get("_geometry")
@@ -146,6 +181,12 @@ class Site:
         if len(obs) > MAX_OBSTACLES:
             raise SettingsError(f"Site.obstacles has {len(obs)} obstacles: at most "
                                 f"{MAX_OBSTACLES} are read (simplify the layout)")
+        vertices = count_vertices(obs)  # before building any polygon
+        if vertices > MAX_SITE_VERTICES:
+            raise SettingsError(f"Site.obstacles have more than {MAX_SITE_VERTICES:,} vertices: "
+                                f"at most {MAX_SITE_VERTICES:,} are read (simplify the polygons, "
+                                "e.g. with shapely's simplify, or keep only the obstacles near "
+                                "the route)")
         built = []
         for i, o in enumerate(obs):
             if isinstance(o, dict):
@@ -163,10 +204,6 @@ class Site:
         if dup:
             raise SettingsError(f"Site.obstacles: name {dup[0]!r} is used more than once: give "
                                 "every obstacle its own name")
-        vertices = sum(len(o.polygon) + sum(len(h) for h in o.holes) for o in built)
-        if vertices > MAX_SITE_VERTICES:
-            raise SettingsError(f"Site.obstacles have {vertices} vertices: at most "
-                                f"{MAX_SITE_VERTICES} are read (simplify the polygons)")
         object.__setattr__(self, "obstacles", tuple(built))
         m = as_real(self.margin)
         if m is None or not math.isfinite(m) or m < 0 or m > 100:
@@ -176,6 +213,11 @@ class Site:
         if self.on_collision not in ON_COLLISION:
             raise SettingsError(f"Site.on_collision = {_short(self.on_collision)} is invalid: "
                                 f"choose one of {ON_COLLISION}")
+
+    @property
+    def vertex_count(self) -> int:
+        """Vertices of all the obstacles' rings."""
+        return sum(o.vertex_count for o in self.obstacles)
 
     def geometries(self) -> list:
         """The obstacles' shapely polygons, in order."""
