@@ -353,3 +353,35 @@ def test_tune_out_and_storage_that_would_lose_work_are_refused(tmp_path):
     refused(["--out", str(out), "--study-name", "second"], "holds trials.csv and best.toml of "
             "the study 'paper'", "another --out")
     assert ((out / "trials.csv").read_bytes(), (out / "best.toml").read_bytes()) == before
+
+
+@pytest.mark.parametrize("existing", [False, True], ids=["new file", "existing tables"])
+def test_two_processes_starting_together_share_one_storage_and_one_budget(tmp_path, existing):
+    """Two ``trailersim tune`` processes on one SQLite file: neither fails creating the tables
+    (a new file), and the study holds the requested trials, not one more (both would start the
+    last one)."""
+    import os
+    import subprocess
+    import sys
+
+    import optuna
+
+    storage = f"sqlite:///{tmp_path / 'shared.db'}"
+    if existing:
+        optuna.storages.RDBStorage(storage)
+    env = {**os.environ, "PYTHONPATH": str(Path(ts.__file__).resolve().parents[1])}
+    procs = [subprocess.Popen(
+        [sys.executable, "-m", "trailersim.cli", "tune", str(EXAMPLES / "paper.toml"),
+         "--trials", "3", "--duration", "0.5", "--storage", storage, "--study-name", "s",
+         "--out", str(tmp_path / f"out{i}"), "-q"], env=env, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True) for i in range(2)]
+    outputs = [p.communicate(timeout=170) for p in procs]
+    for p, (_, err) in zip(procs, outputs):
+        assert p.returncode == 0 and "error" not in err and "Traceback" not in err, err
+    study = optuna.load_study(study_name="s", storage=storage)
+    finished = [t for t in study.trials if t.state.name in ("COMPLETE", "PRUNED")]
+    assert len(finished) == 3
+    assert sum(t.params == finished[0].params for t in finished) == 1  # the baseline once
+    for i in range(2):
+        with open(tmp_path / f"out{i}" / "trials.csv", newline="") as fh:
+            assert all(r["status"] != "surplus" for r in csv.DictReader(fh))

@@ -34,9 +34,12 @@ optimization" (TPE), NeurIPS 2011; Liu et al. 2020, eqs. 17–49.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
+import os
+import socket
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -406,6 +409,51 @@ def _sampler(seed: int, n_finished: int):
                                           multivariate=True, constraints_func=_constraints)
 
 
+@contextlib.contextmanager
+def _storage_lock(storage: str):
+    """Hold an exclusive lock on an SQLite storage's file while a process creates its tables
+    and the study, or enqueues the first trial: two processes starting together on a new file
+    would otherwise both create them ("UNIQUE constraint failed: alembic_version"). The lock is
+    ``flock`` on the database file itself, which SQLite's own (POSIX record) locks do not
+    touch. Other storages (a database server) and systems without ``fcntl``: no lock."""
+    head, _, rest = storage.partition(":///")
+    try:
+        import fcntl
+    except ImportError:
+        fcntl = None
+    if fcntl is None or head.split("+")[0] != "sqlite" or not rest or rest.startswith(":"):
+        yield
+        return
+    path = rest.split("?")[0]
+    with contextlib.ExitStack() as stack:
+        try:
+            fh = stack.enter_context(open(path, "ab"))  # empty: an empty SQLite database
+        except OSError:
+            fh = None  # Optuna names the problem
+        if fh is not None:
+            fcntl.flock(fh, fcntl.LOCK_EX)  # released when the file is closed
+        yield
+
+
+def _alive_elsewhere(trial) -> bool:
+    """Whether a RUNNING trial may still finish: not one that this machine's process ``pid``
+    left behind when it died (a kill, a Ctrl-C within Optuna's commit)."""
+    a = trial.user_attrs
+    if a.get("host") != socket.gethostname() or not isinstance(a.get("pid"), int):
+        return True  # another machine's, or not started yet
+    try:
+        os.kill(a["pid"], 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by another user
+        return True
+    return True
+
+
+class _Surplus(Exception):
+    """The trial is one more than the study needs: the other processes' trials complete it."""
+
+
 def open_study(storage: str, study_name: str, target: TuningTarget, seed: int = 0):
     """Create the study, or load it and check that it tunes the same target.
 
@@ -418,7 +466,7 @@ def open_study(storage: str, study_name: str, target: TuningTarget, seed: int = 
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # the callers report trials
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _storage_lock(storage):
             warnings.simplefilter("ignore")
             study = optuna.create_study(storage=storage, study_name=study_name,
                                         direction="minimize", load_if_exists=True,
@@ -502,12 +550,35 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
                             f"a limit of {stored:g} N m; give --max-torque {stored:g} or another "
                             "--study-name")
     start = space.current(target.base)
-    waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
-    if not _finished(study) and not waiting and space.within(start):
-        study.enqueue_trial(start)  # the first trial: the scenario's own gains (again, when
-        #                             the first attempt was interrupted)
+    state = optuna.trial.TrialState
+    with _storage_lock(storage):  # one process enqueues it
+        begun = study.get_trials(deepcopy=False, states=(state.COMPLETE, state.PRUNED,
+                                                         state.WAITING, state.RUNNING))
+        if not begun and space.within(start):
+            study.enqueue_trial(start)  # the first trial: the scenario's own gains (again,
+            #                             when the first attempt was interrupted)
 
     def objective(trial):
+        trial.set_user_attr("host", socket.gethostname())
+        trial.set_user_attr("pid", os.getpid())
+        # the study's budget, counted in the order trials were created: a trial with as many
+        # finished or running ones before it is one too many (two processes each starting the
+        # last one would otherwise both run it); a dead process's running trial is failed
+        ahead = 0
+        for t in study.get_trials(deepcopy=False, states=(state.COMPLETE, state.PRUNED,
+                                                          state.RUNNING)):
+            if t.number >= trial.number:
+                continue
+            if t.state == state.RUNNING and not _alive_elsewhere(t):
+                with contextlib.suppress(Exception):  # another process may fail it first
+                    study._storage.set_trial_state_values(t._trial_id, state.FAIL)
+                continue
+            ahead += 1
+        if ahead >= trials:
+            trial.set_user_attr("status", "surplus")
+            trial.set_user_attr("message", f"the study had its {trials} trials (finished or "
+                                "running in another process)")
+            raise _Surplus
         values = {g.name: trial.suggest_float(g.name, g.low, g.high, log=g.log)
                   for g in space.gains}
         ev = evaluate(target, values)
@@ -533,6 +604,8 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
             try:
                 study.optimize(objective, n_trials=1, catch=(),
                                callbacks=[lambda _study, trial: mine.append(trial)])
+            except _Surplus:
+                break
             except Exception as exc:
                 if _caused_by_ctrl_c(exc):  # Ctrl-C in Optuna's commit of the trial: Optuna
                     raise KeyboardInterrupt from None  # raises UnboundLocalError instead
@@ -576,6 +649,8 @@ def trials_rows(study) -> list[dict]:
     rows = []
     for t in study.trials:
         a = t.user_attrs
+        if a.get("status") == "surplus":  # created, never run: the study had its trials
+            continue
         dt = (t.datetime_complete - t.datetime_start).total_seconds() if (
             t.datetime_complete and t.datetime_start) else math.nan
         row = {"trial": t.number, "state": t.state.name.lower(),

@@ -299,10 +299,16 @@ def tune(path: Path, trials: int, storage: str | None, study_name: str | None, o
         paths = _write_outputs(out, result, target, study_name)
     except OSError as exc:
         _fail(f"--out {out}: writing the results failed ({exc}); choose another folder")
+    import optuna
+
     from trailersim.batch.tuning import _finished
 
+    running = len(result.study.get_trials(deepcopy=False,
+                                          states=(optuna.trial.TrialState.RUNNING,)))
+    elsewhere = f", {running} running in another process" if running else ""
     click.echo(f"\nran {result.ran} trials in {time.perf_counter() - t0:.1f} s (the study holds "
-               f"{len(_finished(result.study))}); wrote {', '.join(p.name for p in paths)} to "
+               f"{len(_finished(result.study))}{elsewhere}); wrote "
+               f"{', '.join(p.name for p in paths)} to "
                f"{out}/; the study is {study_name!r} in {storage}")
     if len(paths) < 2:
         sys.exit(1)
