@@ -110,15 +110,54 @@ def test_the_episode_indices_equal_those_of_simulate_with_the_policy_as_controll
     assert info["statistics"]["status"] == "ok" and info["statistics"]["length"] == 80
 
 
-def test_the_statistics_live_beside_gymnasiums_episode_record():
-    env = gym.wrappers.RecordEpisodeStatistics(gym.make("trailersim/Tracking-v0", duration=0.5))
+@pytest.mark.parametrize("env_id", trailersim.gym.ENV_IDS)
+def test_made_environments_record_the_episode_beside_the_statistics(env_id):
+    """gym.make wraps the environments in RecordEpisodeStatistics: ``info["episode"]`` at the
+    end, its return the sum of the rewards, as ``info["statistics"]["return"]`` (a float)."""
+    env = gym.make(env_id, duration=0.5)
     env.reset(seed=0)
+    total, steps = 0.0, 0
     while True:
-        _, _, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+        _, reward, term, trunc, info = env.step(np.zeros(env.action_space.shape,
+                                                         dtype=np.float32))
+        total, steps = total + reward, steps + 1
         if term or trunc:
             break
-    assert info["episode"]["l"] == info["statistics"]["length"] == 5
-    assert info["episode"]["r"] == pytest.approx(info["statistics"]["return"])
+        assert "episode" not in info
+    assert info["episode"]["l"] == info["statistics"]["length"] == steps == 5
+    assert type(info["statistics"]["return"]) is float
+    assert float(info["episode"]["r"]) == pytest.approx(total, rel=1e-12)
+    assert info["statistics"]["return"] == pytest.approx(total, rel=1e-12)
+
+
+@UNBOUNDED
+@pytest.mark.parametrize("env_id", trailersim.gym.ENV_IDS)
+def test_check_env_passes_on_the_made_environment(env_id):
+    """Gymnasium's check_env and, when installed, Stable-Baselines3's, on what gym.make returns
+    (SB3's looks for compute_reward on the outermost wrapper of a goal environment)."""
+    env = gym.make(env_id, duration=0.5)
+    check_env(env)
+    try:
+        from stable_baselines3.common.env_checker import check_env as sb3_check_env
+    except ImportError:
+        sb3_check_env = None
+    if sb3_check_env is not None:
+        sb3_check_env(gym.make(env_id, duration=0.5))
+
+
+def test_the_made_goal_environment_offers_compute_reward_as_sb3_calls_it():
+    """What SB3's check_env does with a goal environment (``_check_goal_env_compute_reward``),
+    here without SB3: the step's reward from ``env.compute_reward`` on the made environment,
+    alone and for a batch of two."""
+    env = gym.make("trailersim/Docking-v0", duration=0.5)
+    assert hasattr(env.unwrapped, "compute_reward") and hasattr(env, "compute_reward")
+    assert not hasattr(gym.make("trailersim/Tracking-v0", duration=0.5), "compute_reward")
+    env.reset(seed=0)
+    obs, reward, _, _, info = env.step(env.action_space.sample())
+    a, d = obs["achieved_goal"], obs["desired_goal"]
+    assert reward == env.compute_reward(a, d, info)
+    batch = env.compute_reward(np.array([a, a]), np.array([d, d]), np.array([info, info]))
+    assert batch.shape == (2,) and batch[0] == reward
 
 
 def test_torque_actions_run_as_a_torque_policy_through_simulate():

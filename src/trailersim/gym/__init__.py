@@ -33,6 +33,21 @@ __all__ = ["TrailerEnv", "TrackingEnv", "DockingEnv", "docking_scenario", "ENV_I
 #: The registered environments.
 ENV_IDS = ("trailersim/Tracking-v0", "trailersim/Docking-v0")
 
-for _id, _cls in zip(ENV_IDS, ("TrackingEnv", "DockingEnv")):
+
+
+def _statistics(entry_point: str) -> tuple:
+    """The episode statistics (``info["episode"]``: return ``r``, length ``l``, time ``t``)
+    every environment made by ``gymnasium.make`` records, outermost."""
+    from gymnasium.envs.registration import WrapperSpec
+
+    return (WrapperSpec(name="RecordEpisodeStatistics", entry_point=entry_point,
+                        kwargs={"buffer_length": 100, "stats_key": "episode"}),)
+
+
+for _id, _cls, _wrapper in zip(
+        ENV_IDS, ("TrackingEnv", "DockingEnv"),
+        ("gymnasium.wrappers:RecordEpisodeStatistics",
+         "trailersim.gym.wrappers:GoalEpisodeStatistics")):
     if _id not in gymnasium.registry:
-        gymnasium.register(id=_id, entry_point=f"trailersim.gym.tasks:{_cls}")
+        gymnasium.register(id=_id, entry_point=f"trailersim.gym.tasks:{_cls}",
+                           additional_wrappers=_statistics(_wrapper))
