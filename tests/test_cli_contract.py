@@ -374,3 +374,25 @@ def test_listed_qp_failures_are_bounded():
 
 def test_faults_have_no_dead_any_property():
     assert not hasattr(Faults, "any")
+
+
+@pytest.mark.parametrize("command,marker", [
+    (["paper", "--duration", "2"], "metrics.json"),
+    (["robustness", "--duration", "1", "--workers", "1"], "robustness.json"),
+])
+def test_sigint_in_a_real_process_is_one_line_130_nothing_posing_as_complete_and_reruns(
+        tmp_path, command, marker):
+    """Ctrl-C (SIGINT to a real process, inside its first simulation): exit 130 with one line,
+    no file that marks a complete output, and the same command then completes."""
+    from _helpers import interrupt_cli
+
+    out = tmp_path / "o"
+    code, stdout, err = interrupt_cli([*command, "--out", out], simulation=1)
+    assert code == 130, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]  # a progress bar's lines before it
+    assert lines[-1].startswith("trailersim: interrupted") and sum(
+        "interrupted" in ln or "rror" in ln for ln in lines) == 1, err
+    assert "Traceback" not in err and not (out / marker).exists()
+    again = CliRunner().invoke(main, [*command, "--out", str(out)])
+    assert again.exit_code == 0, again.output
+    assert (out / marker).is_file()
