@@ -11,7 +11,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["mpc_build", "mpc_build_train"]
+from trailersim.control._daqp_native import RES_FLAG, RES_ITER, quadprog
+
+__all__ = ["mpc_build", "mpc_build_train", "build", "mpc_solve", "mpc_solve_call", "FALLBACK_NONE",
+           "FALLBACK_SHIFTED", "FALLBACK_HOLD", "FALLBACKS", "FORCED_FAILURE"]
+
+#: The move taken (:meth:`LTVMPC.fallback_move <trailersim.control.mpc.LTVMPC.fallback_move>`):
+#: the QP's, the previous plan shifted by one sample, or ū held.
+FALLBACK_NONE, FALLBACK_SHIFTED, FALLBACK_HOLD = 0, 1, 2
+#: Their names in the records (``MPCStep.fallback``).
+FALLBACKS = ("", "shifted_plan", "hold")
+#: The status recorded for a solve treated as failed (``force_failure``).
+FORCED_FAILURE = -100
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -21,6 +32,63 @@ def _cumulative_bounds(Nc, m, umin, umax, ubar_prev, bl, bu):
         for i in range(m):
             bl[kk * m + i] = umin[i] - ubar_prev[i]
             bu[kk * m + i] = umax[i] - ubar_prev[i]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def mpc_solve(qp_ptrs, qp_result, z, sense, force, ubar, dubar, plan, plan_state, dlo, dhi, umin,
+              umax):
+    """Solve the QP built in place (DAQP's C entry, :mod:`trailersim.control._daqp_native`) and
+    apply the first move (eq. 28): ``ubar`` += Δū, in place, as
+    :meth:`LTVMPC.step_prepared <trailersim.control.mpc.LTVMPC.step_prepared>` does.
+
+    On DAQP's optimum (exit flag 1) the plan of Nc moves is kept (``plan``, ``plan_state = [first
+    row, rows left]``); otherwise (or with ``force``) the fallback: the previous plan shifted by
+    one sample, or Δū = 0 when none is left, clipped to the move bounds ``dlo``/``dhi`` and to
+    ``umin − ū``/``umax − ū`` (eq. 26). Returns ``(ok, flag, iterations, slack, fallback)``.
+    """
+    m = ubar.size
+    if force:
+        flag, iterations = FORCED_FAILURE, 0
+    else:
+        quadprog(qp_ptrs, sense)
+        ri = qp_result.view(np.int32)
+        flag, iterations = ri[RES_FLAG], ri[RES_ITER]
+        if flag == 1:
+            nc = plan.shape[0]
+            for r in range(nc):
+                for i in range(m):
+                    plan[r, i] = z[r * m + i]
+            plan_state[0] = 0
+            plan_state[1] = nc
+            for i in range(m):
+                dubar[i] = z[i]
+                ubar[i] = ubar[i] + z[i]
+            return True, flag, iterations, z[z.size - 1], FALLBACK_NONE
+    if plan_state[1] > 1:
+        plan_state[0] += 1
+        plan_state[1] -= 1
+        fallback = FALLBACK_SHIFTED
+        for i in range(m):
+            dubar[i] = plan[plan_state[0], i]
+    else:
+        plan_state[1] = 0
+        fallback = FALLBACK_HOLD
+        for i in range(m):
+            dubar[i] = 0.0
+    for i in range(m):
+        d = min(max(dubar[i], dlo[i]), dhi[i])
+        d = min(max(d, umin[i] - ubar[i]), umax[i] - ubar[i])
+        dubar[i] = d
+        ubar[i] = ubar[i] + d
+    return False, flag, iterations, 0.0, fallback
+
+
+@njit(cache=True, error_model="numpy")
+def mpc_solve_call(qp_ptrs, qp_result, z, sense, force, ubar, dubar, plan, plan_state, dlo, dhi,
+                   umin, umax):
+    """:func:`mpc_solve` called from Python."""
+    return mpc_solve(qp_ptrs, qp_result, z, sense, force, ubar, dubar, plan, plan_state, dlo,
+                     dhi, umin, umax)
 
 
 @njit(cache=True, error_model="numpy")
@@ -250,3 +318,16 @@ def mpc_build_train(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, 
     H[nz, nz] = 2.0 * rho
     f[nz] = 0.0
     _cumulative_bounds(Nc, m, umin, umax, ubar_prev, bl, bu)
+
+
+@njit(cache=True, error_model="numpy")
+def build(train, vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, H, f, bl, bu,
+          G, E):
+    """:func:`mpc_build` (the paper's vehicles: ``train`` None) or :func:`mpc_build_train`; a
+    caller compiled for one type of ``train`` compiles only its build."""
+    if train is None:
+        mpc_build(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, H, f, bl, bu,
+                  G, E)
+    else:
+        mpc_build_train(vr, w1r, qe, ubar_prev, n, m, Np, Nc, T, Qd, Rd, rho, umin, umax, H, f,
+                        bl, bu, G, E)

@@ -25,6 +25,7 @@ from trailersim.control.compiled import (
     SMC,
     CompiledPlan,
     DesiredLaw,
+    FusedRun,
     TorqueLayer,
     runs_own,
 )
@@ -125,8 +126,25 @@ class MPCPosture:
 
     def _check_k(self) -> None:
         if self.k >= self.n_mpc:
-            raise ControllerFailure("controller_failed", "MPCPosture: called past the run's "
-                                    f"{self.n_mpc} MPC steps (reset it for a new run)")
+            raise self.past_end()
+
+    def past_end(self) -> ControllerFailure:
+        """The failure of a call past the run's last MPC step."""
+        return ControllerFailure("controller_failed", "MPCPosture: called past the run's "
+                                 f"{self.n_mpc} MPC steps (reset it for a new run)")
+
+    @property
+    def max_failures(self) -> int:
+        """Failed solves in a row that end the run when exceeded: the shifted plan lasts
+        Nc − 1 samples, then ū is held."""
+        return self.settings.Nc + 5
+
+    def solver_failure(self, t: float, flag: int) -> ControllerFailure:
+        """The failure that ends the run after too many failed solves in a row."""
+        return ControllerFailure(
+            "solver_failed",
+            f"the QP solver failed {self.consecutive} times in a row (last flag {flag}) "
+            f"at t = {t:.2f} s; the fallback (shifted plan, then hold) cannot bridge longer")
 
     def _record(self, st, t: float) -> None:
         """Hold the step's ū, record it; too many failed solves in a row end the run."""
@@ -138,12 +156,33 @@ class MPCPosture:
         r["qp_slack"][k], r["qp_fallback"][k] = st.slack, st.fallback
         self.k += 1
         self.consecutive = 0 if st.ok else self.consecutive + 1
-        if self.consecutive > self.settings.Nc + 5:  # the shifted plan lasts Nc − 1, then hold
-            raise ControllerFailure(
-                "solver_failed",
-                f"the QP solver failed {self.consecutive} times in a row (last flag {st.status}) "
-                f"at t = {t:.2f} s; the fallback (shifted plan, then hold) cannot bridge "
-                "longer")
+        if self.consecutive > self.max_failures:
+            raise self.solver_failure(t, st.status)
+
+    def fused_run(self) -> FusedRun | None:
+        """The state and records of this controller as arrays a compiled run updates in place
+        (after :meth:`compiled_step`), or None when the QP has no C entry here."""
+        native = self.mpc.native_qp()
+        if native is None:
+            return None
+        self.ubar = np.array(self.ubar, dtype=float)
+        fails = np.zeros(self.n_mpc, dtype=np.bool_)
+        fails[[k for k in self.fails if 0 <= k < self.n_mpc]] = True
+        r = self._rec
+        return FusedRun(self, native, self.ubar, np.array([self.k, self.consecutive]), fails,
+                        r["dubar"], r["qp_ok"], r["qp_status"], r["qp_iterations"],
+                        r["qp_solve_time"], r["qp_slack"], np.zeros(self.n_mpc, np.int8))
+
+    def fused_done(self, run: FusedRun) -> None:
+        """Take back the state a compiled run has advanced (from this controller's step on)."""
+        from trailersim.control._mpc_kernels import FALLBACKS
+
+        k0 = self.k
+        self.k, self.consecutive = int(run.counters[0]), int(run.counters[1])
+        fb = self._rec["qp_fallback"]
+        for k in range(k0, self.k):
+            fb[k] = FALLBACKS[run.fallback[k]]
+        self.mpc.sync_plan()
 
     # ------------------------------------------------------------------ compiled forms
     def compiled_desired(self) -> DesiredLaw | None:

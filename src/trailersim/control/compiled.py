@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DesiredLaw", "TorqueLayer", "CompiledPlan", "torque_plan", "runs_own"]
+__all__ = ["DesiredLaw", "TorqueLayer", "CompiledPlan", "FusedRun", "torque_plan", "runs_own"]
 
 #: ``DesiredLaw.kind``
 EQ29, OFFSET, HELD = "eq29", "offset", "held"
@@ -86,6 +86,44 @@ class TorqueLayer:
     alpha: float = 0.0
     own_limit: np.ndarray | None = None
     own_rate: np.ndarray | None = None
+
+
+@dataclass
+class FusedRun:
+    """A fused MPC posture controller as the arrays a compiled run updates in place: the whole
+    run, its MPC steps included, in compiled calls (``MPCPosture.fused_run``).
+
+    Attributes
+    ----------
+    posture : object
+        The controller (its ``mpc`` workspace, ``max_failures``, ``solver_failure(t, flag)``,
+        ``past_end()``, ``fused_done(run)``).
+    qp : NativeQP
+        DAQP's C entry on the MPC's workspace (:mod:`trailersim.control._daqp_native`).
+    ubar : ndarray, (m,)
+        The held ū (the posture's own array).
+    counters : ndarray of int64, (2,)
+        ``[k, consecutive]``: the next MPC step, the failed solves in a row.
+    fails : ndarray of bool, (n_mpc,)
+        The steps at which the QP is treated as failed.
+    dubar, ok, status, iterations, solve_time, slack : ndarray
+        The per-step records (the posture's).
+    fallback : ndarray of int8, (n_mpc,)
+        The move taken at each step (``_mpc_kernels.FALLBACKS``).
+    """
+
+    posture: Any
+    qp: Any
+    ubar: np.ndarray
+    counters: np.ndarray
+    fails: np.ndarray
+    dubar: np.ndarray
+    ok: np.ndarray
+    status: np.ndarray
+    iterations: np.ndarray
+    solve_time: np.ndarray
+    slack: np.ndarray
+    fallback: np.ndarray
 
 
 @dataclass

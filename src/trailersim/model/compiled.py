@@ -27,8 +27,9 @@ from numba import njit
 from trailersim.model import _train_kernels as _tk
 
 __all__ = ["CompiledPlant", "compiled_plant_of", "workspace", "natural_trailer", "wrap", "TWO_PI",
-           "rk4_one", "force_one", "torque_one", "reduced_one", "project_one", "rk4_train",
-           "force_train", "torque_train", "reduced_train", "project_train"]
+           "rk4", "force", "torque", "reduced", "project", "rk4_one",
+           "force_one", "torque_one", "reduced_one", "project_one", "rk4_train", "force_train",
+           "torque_train", "reduced_train", "project_train"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -65,6 +66,12 @@ class CompiledPlant:
     n_q: int
     n_u: int
     n_tau: int
+
+    @property
+    def train_marker(self):
+        """What the compiled code is specialised on for this group: None for the one-trailer
+        closed forms, 0 for a train's equations (``rk4`` … ``torque`` below)."""
+        return None if self.group == "closed_form" else 0
 
 
 def compiled_plant_of(model, family: int, constants) -> CompiledPlant:
@@ -106,13 +113,12 @@ def wrap(a):
 
 # --------------------------------------------------------------------- one trailer (closed form)
 @njit(cache=True, inline="always", error_model="numpy")
-def _rhs_one(active, k, q0, q1, q2, q3, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
-    """Plant right-hand side (eqs. 3 and 9); writes [ẋ1, ẏ1, φ̇, θ̇, v̇, ẇ1, (ẇ2)] into out."""
+def _rhs_one(active, k, sphi, cphi, s, c, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
+    """Plant right-hand side (eqs. 3 and 9) from the sines and cosines of φ and of the hitch
+    angle φ − θ; writes [ẋ1, ẏ1, φ̇, θ̇, v̇, ẇ1, (ẇ2)] into out."""
     m0, A, Iphi, Ith, m1l, b, r, d = k[0], k[1], k[2], k[3], k[4], k[5], k[6], k[7]
-    s = math.sin(q2 - q3)
-    c = math.cos(q2 - q3)
-    out[0] = v * math.cos(q2)
-    out[1] = v * math.sin(q2)
+    out[0] = v * cphi
+    out[1] = v * sphi
     out[2] = w1
     if active:
         f0 = (t0 + t1) / r + m1l * w1 * w1 - A * c * w2 * w2 - d0
@@ -132,38 +138,72 @@ def _rhs_one(active, k, q0, q1, q2, q3, v, w1, w2, t0, t1, t2, d0, d1, d2, out):
         out[5] = f1 / Iphi
 
 
+#: Below this |δ| the sine and cosine of δ are their Taylor polynomials (to δ⁷ and δ⁸: the first
+#: term left out is below 1e-21 of the result, far under one rounding).
+_SMALL_TURN = 0.015625
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _turned(s, c, delta):
+    """``(sin(a + δ), cos(a + δ))`` from ``s = sin a``, ``c = cos a`` (angle addition)."""
+    if abs(delta) < _SMALL_TURN:
+        d2 = delta * delta
+        sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)))
+    else:
+        sd = math.sin(delta)
+        cd = math.cos(delta)
+    return s * cd + c * sd, c * cd - s * sd
+
+
 @njit(cache=True, error_model="numpy")
 def _rk4_one(active, k, x, tau, td, h, k1, k2, k3, k4, tmp):
-    """One RK4 step of the plant state x = [q; u] in place, τ and τd held."""
+    """One RK4 step of the plant state x = [q; u] in place, τ and τd held.
+
+    The four trigonometric functions of the step are those of φ and of the hitch angle φ − θ at
+    its start; each stage's angles are the start's turned by the stage's increment
+    (:func:`_turned`), not evaluated afresh (docs/model.md §10)."""
     n = x.size
-    w2 = x[6] if active else 0.0
     t0 = tau[0]
     t1 = tau[1]
     t2 = tau[2] if active else 0.0
     d0 = td[0]
     d1 = td[1]
     d2 = td[2] if active else 0.0
-    _rhs_one(active, k, x[0], x[1], x[2], x[3], x[4], x[5], w2, t0, t1, t2, d0, d1, d2, k1)
+    sphi = math.sin(x[2])
+    cphi = math.cos(x[2])
+    psi = x[2] - x[3]
+    spsi = math.sin(psi)
+    cpsi = math.cos(psi)
+    _rhs_one(active, k, sphi, cphi, spsi, cpsi, x[4], x[5], x[6] if active else 0.0, t0, t1, t2,
+             d0, d1, d2, k1)
     for i in range(n):
         tmp[i] = x[i] + 0.5 * h * k1[i]
-    _rhs_one(active, k, tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5],
-             tmp[6] if active else 0.0, t0, t1, t2, d0, d1, d2, k2)
+    sp, cp = _turned(sphi, cphi, 0.5 * h * k1[2])
+    ss, cs = _turned(spsi, cpsi, 0.5 * h * (k1[2] - k1[3]))
+    _rhs_one(active, k, sp, cp, ss, cs, tmp[4], tmp[5], tmp[6] if active else 0.0, t0, t1, t2,
+             d0, d1, d2, k2)
     for i in range(n):
         tmp[i] = x[i] + 0.5 * h * k2[i]
-    _rhs_one(active, k, tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5],
-             tmp[6] if active else 0.0, t0, t1, t2, d0, d1, d2, k3)
+    sp, cp = _turned(sphi, cphi, 0.5 * h * k2[2])
+    ss, cs = _turned(spsi, cpsi, 0.5 * h * (k2[2] - k2[3]))
+    _rhs_one(active, k, sp, cp, ss, cs, tmp[4], tmp[5], tmp[6] if active else 0.0, t0, t1, t2,
+             d0, d1, d2, k3)
     for i in range(n):
         tmp[i] = x[i] + h * k3[i]
-    _rhs_one(active, k, tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5],
-             tmp[6] if active else 0.0, t0, t1, t2, d0, d1, d2, k4)
+    sp, cp = _turned(sphi, cphi, h * k3[2])
+    ss, cs = _turned(spsi, cpsi, h * (k3[2] - k3[3]))
+    _rhs_one(active, k, sp, cp, ss, cs, tmp[4], tmp[5], tmp[6] if active else 0.0, t0, t1, t2,
+             d0, d1, d2, k4)
     for i in range(n):
         x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 # --------------------------------------------------------------------- the two groups
-# Each group is one set of functions of the same signatures; the compiled segment takes the set
-# of its plant's group (CompiledPlant.group), so a run compiles only its own group's equations.
-# ``fam`` selects within a group (the steered or the towed trailer).
+# Each group is one set of functions of the same signatures; the compiled segment is specialised
+# on its plant's group (``CompiledPlant.train_marker``: see ``rk4`` … ``torque`` at the end), so
+# a run compiles only its own group's equations. ``fam`` selects within a group (the steered or
+# the towed trailer).
 @njit(cache=True, inline="always", error_model="numpy")
 def rk4_one(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W):
     """One RK4 step of ``x = [q; u]`` in place (as :func:`~trailersim.model.rk4_step`), the
@@ -323,3 +363,52 @@ def natural_trailer(t, phir, vr, theta0, d):
         H = t[j + 1] - t[j]
         th[j + 1] = th[j] + H * vr[j] * math.sin(phir[j] - th[j]) / d
     return th
+
+
+# --------------------------------------------------------------------- by group (compiled only)
+# ``rk4(train, …)`` … ``torque(train, …)``: the one-trailer function when ``train`` is None, the
+# train's otherwise (``CompiledPlant.train_marker``). numba compiles a caller once per type of
+# ``train`` and drops the branch that type rules out, so a run compiles only its own group.
+@njit(cache=True, error_model="numpy")
+def rk4(train, fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W):
+    """:func:`rk4_one` (``train`` None) or :func:`rk4_train`."""
+    if train is None:
+        rk4_one(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W)
+    else:
+        rk4_train(fam, k, Nbar, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W)
+
+
+@njit(cache=True, error_model="numpy")
+def force(train, fam, k, x, nq, a, F, Mb, cu, W):
+    """:func:`force_one` (``train`` None) or :func:`force_train`."""
+    if train is None:
+        force_one(fam, k, x, nq, a, F, Mb, cu, W)
+    else:
+        force_train(fam, k, x, nq, a, F, Mb, cu, W)
+
+
+@njit(cache=True, error_model="numpy")
+def reduced(train, fam, k, x, nq, Mb, cu, W):
+    """:func:`reduced_one` (``train`` None) or :func:`reduced_train`."""
+    if train is None:
+        reduced_one(fam, k, x, nq, Mb, cu, W)
+    else:
+        reduced_train(fam, k, x, nq, Mb, cu, W)
+
+
+@njit(cache=True, error_model="numpy")
+def project(train, fam, k, x, taud, j, td):
+    """:func:`project_one` (``train`` None) or :func:`project_train`."""
+    if train is None:
+        project_one(fam, k, x, taud, j, td)
+    else:
+        project_train(fam, k, x, taud, j, td)
+
+
+@njit(cache=True, error_model="numpy")
+def torque(train, fam, k, Ninv, F, tau):
+    """:func:`torque_one` (``train`` None) or :func:`torque_train`."""
+    if train is None:
+        torque_one(fam, k, Ninv, F, tau)
+    else:
+        torque_train(fam, k, Ninv, F, tau)

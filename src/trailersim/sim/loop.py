@@ -75,8 +75,15 @@ def run(sc, controller, engine: str = "auto", progress=None) -> SimulationResult
         call = (lambda j: stepper.fused_step(plan.fused)) if plan.fused is not None else None
         check = (_velocity_check(rs.plant.n_u, type(outer).__name__) if plan.layer is not None
                  else _torque_check(rs.plant.n_tau, name))
+    whole = None
+    if plan is not None and plan.fused is not None and hasattr(time, "CLOCK_MONOTONIC"):
+        run_state = plan.fused.fused_run()
+        if run_state is not None:
+            def whole(j0, jstop):
+                return stepper.run_fused(run_state, steps_per_call, j0, jstop, skip_final)
     status, message, compute_time = drive(stepper, outer, steps_per_call, check, name,
-                                          skip_final=skip_final, call=call, progress=progress)
+                                          skip_final=skip_final, call=call, progress=progress,
+                                          whole=whole)
     n = stepper.last + 1
     try:
         if plan is None:
@@ -94,15 +101,22 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
     return run(sc, controller, "reference", progress)
 
 
+#: Plant steps a whole-run compiled call covers before returning to Python (its progress
+#: report, Ctrl-C): 10 s of the default plant step, a few milliseconds.
+WHOLE_CHUNK = 10_000
+
+
 def drive(stepper, outer, steps_per_call: int, check, name: str, *, skip_final: bool = False,
-          call=None, progress=None) -> tuple[str, str | None, float]:
+          call=None, progress=None, whole=None) -> tuple[str, str | None, float]:
     """Drive ``stepper`` with ``outer`` called every ``steps_per_call`` plant steps (the module
     docstring).
 
     ``check(cmd, t)`` validates a command (raising :class:`ControllerFailure`); ``call(j)``, if
     given, replaces observing and calling ``outer`` (a fused compiled step, checked by itself);
-    ``skip_final``: no call at the run's last sample once one was made. Returns the status, its
-    message (None: the stepper's own) and the compute time [s].
+    ``skip_final``: no call at the run's last sample once one was made; ``whole(j0, jstop)``, if
+    given, runs the controller and the plant together in compiled calls from ``j0`` towards
+    ``jstop`` and returns ``(end status or None, next sample)``. Returns the status, its message
+    (None: the stepper's own) and the compute time [s].
     """
     rs = stepper.rs
     N, t = rs.N, rs.t
@@ -110,7 +124,19 @@ def drive(stepper, outer, steps_per_call: int, check, name: str, *, skip_final: 
     start = time.perf_counter()
     j0, called, cmd, next_progress = 0, False, None, 0
     try:
-        while j0 < N:
+        while whole is not None and j0 < N:
+            if progress is not None:
+                progress(t[j0])
+            try:
+                end, j0 = whole(j0, min(j0 + WHOLE_CHUNK, N))
+            except ControllerFailure as exc:
+                status, message = exc.status, exc.message
+                break
+            if end is not None:
+                if end != Status.OK:
+                    status, message = end, None
+                break
+        while whole is None and j0 < N:
             final = j0 == N - 1
             if j0 % steps_per_call == 0 and not (final and skip_final and called):
                 try:

@@ -26,30 +26,25 @@ import math
 import numpy as np
 from numba import njit
 
-from trailersim.control._mpc_kernels import mpc_build, mpc_build_train
+from trailersim.control._mpc_kernels import build, mpc_build, mpc_build_train, mpc_solve
 from trailersim.model.compiled import (
-    force_one,
-    force_train,
-    project_one,
-    project_train,
-    reduced_one,
-    reduced_train,
-    rk4_one,
-    rk4_train,
-    torque_one,
-    torque_train,
+    force,
+    project,
+    reduced,
+    rk4,
+    torque,
     wrap,
 )
+from trailersim.sim.compiled._clock import monotonic
 
-__all__ = ["OK", "NAN", "DIVERGED", "LAW_EQ29", "LAW_OFFSET", "LAW_HELD", "LAYER_SMC",
-           "LAYER_DOB", "LAYER_NONE", "SEGMENTS", "run_segment_one", "run_segment_train",
-           "mpc_prepare", "mpc_prepare_train", "measure"]
+__all__ = ["OK", "NAN", "DIVERGED", "SOLVER_FAILED", "PAST_END", "LAW_EQ29", "LAW_OFFSET",
+           "LAW_HELD", "run_segment", "run_fused", "mpc_prepare", "mpc_prepare_train", "measure"]
 
-# status codes returned by run_segment
+# status codes returned by run_segment (and run_fused: the MPC's own two)
 OK, NAN, DIVERGED = 0, 1, 2
-# the desired-velocity laws and the torque layers (trailersim.control.compiled)
+SOLVER_FAILED, PAST_END = 3, 4
+# the desired-velocity laws (trailersim.control.compiled)
 LAW_EQ29, LAW_OFFSET, LAW_HELD = 0, 1, 2
-LAYER_SMC, LAYER_DOB, LAYER_NONE = 0, 1, 2
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -94,32 +89,25 @@ def measure(j, x, Q, U, NQ, NU, delay, nq, nu, xm):
 
 
 @njit(cache=True, error_model="numpy")
-def run_segment_one(head, j0, j1, tail):
-    """:func:`_segment` on the one-trailer vehicles' closed forms."""
-    return _segment(rk4_one, force_one, reduced_one, project_one, torque_one, head, j0, j1, tail)
-
-
-@njit(cache=True, error_model="numpy")
-def run_segment_train(head, j0, j1, tail):
-    """:func:`_segment` on the trains' equations."""
-    return _segment(rk4_train, force_train, reduced_train, project_train, torque_train, head, j0,
-                    j1, tail)
-
-
-@njit(inline="always", error_model="numpy")
-def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail):
+def run_segment(train, head, j0, j1, tail, smc, dob, pred):
     """Plant steps j0 … j1−1 (and the final sample if j1 − 1 == jlast) under the held command
-    ``held`` (module docstring), with the functions of the plant's group
-    (:mod:`trailersim.model.compiled`; inlined into each group's entry, so a run compiles only
-    its own group's equations).
+    ``held`` (module docstring).
+
+    The optional parts are arguments, None when absent, and numba compiles only the parts a
+    run has (it drops the branches their types rule out): ``train`` the plant's group (None: the
+    one-trailer closed forms, :mod:`trailersim.model.compiled`); ``smc`` the sliding-mode layer
+    ``(gphi, gsig, gk, ucdot_mode, known, antiwindup, integ, UC, UB, SURF)`` (None: the command
+    is a torque, applied at ``j0`` and held); ``dob`` the observer layer's ``(alpha, own_lim,
+    own_rate, own_prev, state, applied, EST, SAT)`` on top of it; ``pred`` the predictor's
+    ``(D, ring, psum)``.
 
     ``head``: ``(fp, kp, Nbar_p, fm, km, Nbar_m, Ninv_m, ws)``, the plant's compiled form, the
     controller's model's and their scratch arrays (:func:`trailersim.model.compiled.workspace`);
     ``tail``: the run's arrays and settings, in the order unpacked below. State updated in
     place: ``x = [q; u]``, ``integ`` (∫ε of the PI surfaces), ``tau_prev`` (the applied
-    torque), ``own_prev`` (the observer layer's last output), ``dob`` (``[τ̂d (n_u), x of the
-    last observed measurement, seen]``), ``applied`` (the layer's outputs, a ring of D + 1),
-    ``ring``/``psum`` (the predictor's steps, a ring of D, and their sum).
+    torque), ``own_prev`` (the observer layer's last output), the observer's ``state`` (``[τ̂d
+    (n_u), x of the last observed measurement, seen]``), ``applied`` (the layer's outputs, a
+    ring of D + 1), ``ring``/``psum`` (the predictor's steps, a ring of D, and their sum).
 
     Returns
     -------
@@ -127,20 +115,15 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
         |α_i − α_(i+1)| recorded in the segment (the jackknife check's screen).
     """
     fp, kp, Nbar_p, fm, km, Nbar_m, Ninv_m, ws = head
-    (jlast, h, x, held,
-     law, cos_min, umin, umax,
-     layer, gphi, gsig, gk, ucdot_mode, known, antiwindup, alpha, own_lim, own_rate,
-     integ, tau_prev, own_prev, dob, applied, D, ring, psum,
+    (jlast, h, x, held, law, cos_min, umin, umax, tau_prev,
      has_lim, tau_lim, has_rate, rate_lim, delay, NQ, NU,
-     q_ref, cs_ref, u_ref, udot_ref, taud,
-     Q, U, QE, TAU, UC, UB, SURF, EST, SAT, bound) = tail
+     q_ref, cs_ref, u_ref, udot_ref, taud, Q, U, QE, TAU, bound) = tail
     k1, k2, k3, k4, tmp, Mb, cu, rhs, W = ws
     nq = Q.shape[1]
     m = U.shape[1]
     nt = TAU.shape[1]
     nx = nq + m
     xm = np.empty(nx)  # measured
-    xc = np.empty(nx) if D > 0 else xm  # what the layer sees: measured, or predicted
     xp = np.empty(nx)  # the predictor's step
     mid = np.empty(nx)
     uc = np.zeros(m)
@@ -152,14 +135,18 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
     tau = np.zeros(max(nt, 3))
     out = np.zeros(m)  # the layer's output (before the actuator)
     td = np.zeros(max(m, 3))
-    est = dob[:m]
-    lag = D if D > 0 else 0
-    nring = applied.shape[0]
+    lag = 0
+    if pred is not None:
+        D, ring, psum = pred
+        lag = D
+        xc = np.empty(nx)  # what the layer sees: the measurement predicted over the delay
+    else:
+        xc = xm
     hitch = 0.0
     for j in range(j0, j1):
         # --- measurement: delayed, noisy (the true state is recorded in Q, U) -------------
         measure(j, x, Q, U, NQ, NU, delay, nq, m, xm)
-        if D > 0:
+        if pred is not None:
             for i in range(nx):
                 xc[i] = xm[i] + psum[i]
         # --- posture error (eq. 17) of the true state, for the record ---------------------
@@ -172,8 +159,9 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
         for i in range(2, nq):
             QE[j, i] = wrap(x[i] - q_ref[j, i])
         # --- the disturbance acting on the plant, in its reduced coordinates -------------
-        project(fp, kp, x, taud, j, td)
-        if layer != LAYER_NONE:
+        project(train, fp, kp, x, taud, j, td)
+        if smc is not None:
+            gphi, gsig, gk, ucdot_mode, known, antiwindup, integ, UC, UB, SURF = smc
             # --- desired velocities from the held command and their derivative -----------
             if law == LAW_EQ29:  # eq. 29, guarded (docs/model.md §10.7), u̇c by §10.2
                 ephi = wrap(xc[2] - q_ref[j, 2])
@@ -205,13 +193,15 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
                     uc[i] = held[i]
                     ucd[i] = 0.0
             # --- the disturbance observer (docs/model.md §14.1) ---------------------------
-            if layer == LAYER_DOB:
+            if dob is not None:
+                alpha, own_lim, own_rate, own_prev, state, applied, EST, SAT = dob
+                nring = applied.shape[0]
                 io = j - 1 - lag  # the call whose torque led to this measurement
                 if io >= -1:
-                    if dob[m + nx] > 0.0:
+                    if state[m + nx] > 0.0:
                         for i in range(nx):
-                            mid[i] = 0.5 * (dob[m + i] + xm[i])
-                        reduced(fm, km, mid, nq, Mb, cu, W)
+                            mid[i] = 0.5 * (state[m + i] + xm[i])
+                        reduced(train, fm, km, mid, nq, Mb, cu, W)
                         for i in range(m):
                             nt_i = 0.0
                             if io >= 0:
@@ -219,27 +209,28 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
                                     nt_i += Nbar_m[i, c2] * applied[io % nring, c2]
                             acc = 0.0
                             for c2 in range(m):
-                                acc += Mb[i, c2] * (xm[nq + c2] - dob[m + nq + c2])
+                                acc += Mb[i, c2] * (xm[nq + c2] - state[m + nq + c2])
                             implied = nt_i - cu[i] - acc / h
-                            est[i] = est[i] + alpha * (implied - est[i])
+                            state[i] = state[i] + alpha * (implied - state[i])
                     for i in range(nx):
-                        dob[m + i] = xm[i]
-                    dob[m + nx] = 1.0
+                        state[m + i] = xm[i]
+                    state[m + nx] = 1.0
             # --- the sliding-mode law (eq. 33) on what the layer sees ----------------------
             for i in range(m):
                 eps[i] = uc[i] - xc[nq + i]
                 s[i] = eps[i] + gphi[i] * integ[i]
                 a[i] = ucd[i] + gphi[i] * eps[i] + gsig[i] * math.tanh(s[i]) + gk[i] * s[i]
-            force(fm, km, xc, nq, a, F, Mb, cu, W)
-            if layer == LAYER_DOB:
+            force(train, fm, km, xc, nq, a, F, Mb, cu, W)
+            if dob is not None:
                 for i in range(m):
-                    F[i] += est[i]
+                    F[i] += dob[4][i]  # the observer's estimate τ̂d
             elif known:
                 for i in range(m):
                     F[i] += td[i]
-            torque_from_force(fm, km, Ninv_m, F, tau)
+            torque(train, fm, km, Ninv_m, F, tau)
             saturated = False
-            if layer == LAYER_DOB:  # its own limits (rate, then magnitude), anti-windup
+            if dob is not None:  # its own limits (rate, then magnitude), anti-windup
+                alpha, own_lim, own_rate, own_prev, state, applied, EST, SAT = dob
                 for i in range(nt):
                     v = min(max(tau[i], own_prev[i] - own_rate[i] * h),
                             own_prev[i] + own_rate[i] * h)
@@ -248,17 +239,17 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
                         saturated = True
                     tau[i] = v
                     own_prev[i] = v
-                    applied[j % nring, i] = v
+                    applied[j % applied.shape[0], i] = v
                 SAT[j] = 1.0 if saturated else 0.0
                 for i in range(m):
-                    EST[j, i] = est[i]
-            if D > 0:  # the predictor steps with the layer's output (before the actuator)
-                for i in range(nt):
+                    EST[j, i] = state[i]
+            if pred is not None:  # the predictor steps with the layer's output (before the
+                for i in range(nt):  # actuator)
                     out[i] = tau[i]
             bound_ = actuate(tau, tau_prev, nt, h, has_rate, rate_lim, has_lim, tau_lim)
-            if layer == LAYER_SMC:
+            if dob is None:
                 saturated = antiwindup and bound_
-                if antiwindup and D > 0:  # its own clip is the actuator's
+                if pred is not None and antiwindup:  # its own clip is the actuator's
                     for i in range(nt):
                         out[i] = tau[i]
             if not saturated:
@@ -276,7 +267,7 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
             else:
                 for i in range(nt):
                     tau[i] = tau_prev[i]
-            if D > 0:
+            if pred is not None:
                 for i in range(nt):
                     out[i] = tau[i]
         # --- records -------------------------------------------------------------------
@@ -291,12 +282,16 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
             if hv > hitch:
                 hitch = hv
         # --- the predictor: one step of the controller's model from what it saw ----------
-        if D > 0:
+        if pred is not None:
+            D, ring, psum = pred
             for i in range(nx):
                 xp[i] = xc[i]
             for i in range(m):
-                F[i] = est[i] if layer == LAYER_DOB else 0.0
-            rk4(fm, km, Nbar_m, xp, nq, out, F, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W)
+                F[i] = 0.0
+            if dob is not None:
+                for i in range(m):
+                    F[i] = dob[4][i]
+            rk4(train, fm, km, Nbar_m, xp, nq, out, F, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W)
             slot = j % D
             for i in range(nx):
                 delta = xp[i] - xc[i]
@@ -307,7 +302,7 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
         if j == jlast:
             return OK, j, hitch
         # --- plant ---------------------------------------------------------------------
-        rk4(fp, kp, Nbar_p, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W)
+        rk4(train, fp, kp, Nbar_p, x, nq, tau, td, h, k1, k2, k3, k4, tmp, Mb, cu, rhs, W)
         for i in range(nx):
             if not math.isfinite(x[i]):
                 return NAN, j, hitch
@@ -316,12 +311,81 @@ def _segment(rk4, force, reduced, project, torque_from_force, head, j0, j1, tail
     return OK, j1 - 1, hitch
 
 
-#: The compiled segment of each group of compiled plants (``CompiledPlant.group``).
-SEGMENTS = {"closed_form": run_segment_one, "train": run_segment_train}
+@njit(cache=True, error_model="numpy")
+def run_fused(train, head, j0, jstop, tail, smc, dob, mpc):
+    """The run from sample ``j0`` with the paper's MPC inside: at every MPC sample the
+    measurement, eq. 17, the QP (eq. 27), DAQP's C entry and the fallback (as
+    :meth:`MPCPosture.step <trailersim.control.cascade.MPCPosture.step>` on the compiled
+    workspace), then the segment to the next sample with ū held (:func:`run_segment`).
+
+    Returns to Python after the first segment that needs it: an end (NaN, divergence), a
+    hitch screen beyond ``jk`` (the exact jackknife check is Python's), a collision check due
+    (``due``: the last sample at which none is), the run's last sample, or ``jstop`` reached;
+    before a segment, when the solver failed too often (``SOLVER_FAILED``) or the MPC is past
+    its steps (``PAST_END``).
+
+    ``mpc``: ``(spc, skip_final, jk, due, settings, qp, state, records, clock)`` unpacked below.
+
+    Returns
+    -------
+    (status, start, last, hitch, flag) : the code, the start and last sample of the last
+        segment, its hitch screen, the last QP's exit flag.
+    """
+    (spc, skip_final, jk, due, Np, Nc, T, Qd, Rd, rho, umin, umax, H, f, bl, bu, G, E,
+     ptrs, result, z, sense, dlo, dhi,
+     ubar, counters, fails, called, plan, plan_state, dubar,
+     R_dubar, R_ok, R_status, R_iter, R_time, R_slack, R_fb, max_failures, clock_id, ts) = mpc
+    # what the measurement and the QP need of ``tail`` (its order: _segment's unpacking)
+    jlast, x, held, delay, NQ, NU = tail[0], tail[2], tail[3], tail[13], tail[14], tail[15]
+    q_ref, u_ref, Q, U = tail[16], tail[18], tail[21], tail[22]
+    N = jlast + 1
+    m = ubar.size
+    n_mpc = fails.size
+    qe = np.empty(m + 1)
+    flag = 1
+    while True:
+        final = j0 == N - 1
+        if j0 % spc == 0 and not (final and skip_final and called[0]):
+            k = counters[0]
+            if k >= n_mpc:
+                return PAST_END, j0, j0 - 1, 0.0, flag
+            t0 = monotonic(clock_id, ts)
+            _posture_error_inline(j0, x, Q, U, NQ, NU, delay, q_ref, qe)
+            build(train, u_ref[j0, 0], u_ref[j0, 1], qe, ubar, m + 1, m, Np, Nc, T, Qd, Rd, rho,
+                  umin, umax, H, f, bl, bu, G, E)
+            ok, flag, iterations, slack, fb = mpc_solve(ptrs, result, z, sense, fails[k], ubar,
+                                                        dubar, plan, plan_state, dlo, dhi, umin,
+                                                        umax)
+            for i in range(m):
+                R_dubar[k, i] = dubar[i]
+            R_ok[k] = ok
+            R_status[k] = flag
+            R_iter[k] = iterations
+            R_slack[k] = slack
+            R_fb[k] = fb
+            R_time[k] = monotonic(clock_id, ts) - t0
+            counters[0] = k + 1
+            counters[1] = 0 if ok else counters[1] + 1
+            called[0] = True
+            if counters[1] > max_failures:
+                return SOLVER_FAILED, j0, j0 - 1, 0.0, flag
+        for i in range(m):
+            held[i] = ubar[i]
+        j1 = N if final else min(j0 + spc, N - 1)
+        code, last, hitch = run_segment(train, head, j0, j1, tail, smc, dob, None)
+        if code != OK or hitch > jk or last >= due or last == jlast or j1 >= jstop:
+            return code, j0, last, hitch, flag
+        j0 = j1
 
 
 @njit(cache=True, error_model="numpy")
 def _posture_error(j, x, Q, U, NQ, NU, delay, q_ref, qe):
+    """:func:`_posture_error_inline`, called."""
+    _posture_error_inline(j, x, Q, U, NQ, NU, delay, q_ref, qe)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _posture_error_inline(j, x, Q, U, NQ, NU, delay, q_ref, qe):
     """The measured posture error at sample j (eq. 17), ``qe`` of n = n_u + 1 entries."""
     nq = Q.shape[1]
     m = U.shape[1]

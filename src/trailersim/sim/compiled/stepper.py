@@ -21,7 +21,6 @@ from trailersim.sim.stepper import Stepper
 __all__ = ["CompiledStepper", "compiled_plants"]
 
 _LAWS = {cc.EQ29: kn.LAW_EQ29, cc.OFFSET: kn.LAW_OFFSET, cc.HELD: kn.LAW_HELD}
-_LAYERS = {cc.SMC: kn.LAYER_SMC, cc.DOB: kn.LAYER_DOB}
 _CODES = {kn.NAN: Status.NAN, kn.DIVERGED: Status.DIVERGED}
 
 
@@ -68,48 +67,48 @@ class CompiledStepper(Stepper):
                                 "engine='reference'")
         self.law, self.layer, self.D = law, layer, int(predictor)
         self._ws_of, self._ws = None, None  # the fused MPC's workspace (fused_step)
+        self._fused_args = None  # (run, the fused kernel's mpc argument) of run_fused
         fl = sc.faults
         inf = np.full(m, np.inf)
+        self.UC, self.UB, self.SURF, self.EST = (np.empty((N, m)) for _ in range(4))
+        self.SAT = np.zeros(N)
+        self.held = np.zeros(max(m, nt))
+        D = self.D
+        self.psum = np.zeros(nq + m)
+        self.dob = np.zeros(m + nq + m + 1)
+        lawc, umin, umax = kn.LAW_HELD, -inf, inf
+        smc = dob = None  # the optional parts of the segment (kernels._segment)
         if layer is not None:
             gains = tuple(np.ascontiguousarray(g[:m], dtype=float) for g in layer.gains)
-            ucdot = cc.UCDOT_CODES[layer.ucdot]
-            lay = _LAYERS[layer.kind]
-            own_lim = inf if layer.own_limit is None else np.asarray(layer.own_limit, float)[:m]
-            own_rate = inf if layer.own_rate is None else np.asarray(layer.own_rate, float)[:m]
+            smc = (*gains, cc.UCDOT_CODES[layer.ucdot], bool(layer.known),
+                   bool(layer.antiwindup), np.zeros(m), self.UC, self.UB, self.SURF)
+            if layer.kind == cc.DOB:
+                own_lim = inf if layer.own_limit is None else np.asarray(layer.own_limit,
+                                                                          float)[:m]
+                own_rate = inf if layer.own_rate is None else np.asarray(layer.own_rate,
+                                                                         float)[:m]
+                dob = (float(layer.alpha), own_lim, own_rate, np.zeros(nt), self.dob,
+                       np.zeros((D + 1, nt)), self.EST, self.SAT)
+            elif layer.kind != cc.SMC:
+                raise SettingsError(f"the compiled engine has no torque layer {layer.kind!r}")
             lawc = _LAWS[law.kind]
             umin = -inf if law.umin is None else np.asarray(law.umin, float)
             umax = inf if law.umax is None else np.asarray(law.umax, float)
-        else:
-            gains, ucdot, lay = (np.zeros(m),) * 3, 2, kn.LAYER_NONE
-            own_lim = own_rate = inf
-            lawc, umin, umax = kn.LAW_HELD, -inf, inf
-        self.held = np.zeros(max(m, nt))
-        D = self.D
-        self.dob = np.zeros(m + nq + m + 1)
-        self.psum = np.zeros(nq + m)
-        ring = np.zeros((max(D, 1), nq + m))
-        applied = np.zeros((D + 1, nt))
-        self.UC, self.UB, self.SURF, self.EST = (np.empty((N, m)) for _ in range(4))
-        self.SAT = np.zeros(N)
+        self._smc, self._dob = smc, dob
+        self._pred = (D, np.zeros((D, nq + m)), self.psum) if D > 0 else None
         Q, U, QE, TAU = self.records
         cs_ref = _cos_sin(rs.q_ref)
         if pm.group != pp.group:
             raise SettingsError("the controller's model and the plant have different compiled "
                                 "dynamics: use engine='reference'")
-        self._segment = kn.SEGMENTS[pp.group]
+        self._train = pp.train_marker
         self._head = (pp.family, pp.k, pp.Nbar, pm.family, pm.k, pm.Nbar, pm.Nbar_inv,
                       workspace(pp))
         self._tail = (
-            N - 1, rs.h, self.x, self.held,
-            lawc, COS_MIN, umin, umax,
-            lay, *gains, ucdot, bool(layer.known) if layer else False,
-            bool(layer.antiwindup) if layer else False, float(layer.alpha) if layer else 0.0,
-            own_lim, own_rate,
-            np.zeros(m), np.zeros(nt), np.zeros(nt), self.dob, applied, D, ring, self.psum,
+            N - 1, rs.h, self.x, self.held, lawc, COS_MIN, umin, umax, np.zeros(nt),
             fl.torque_limit is not None, rs.tau_lim, fl.torque_rate_limit is not None,
             rs.rate_lim, rs.delay, rs.NQ, rs.NU, rs.q_ref, cs_ref, rs.u_ref, rs.udot_ref,
-            rs.tau_d_all, Q, U, QE, TAU, self.UC, self.UB, self.SURF, self.EST, self.SAT,
-            sc.divergence_bound)
+            rs.tau_d_all, Q, U, QE, TAU, sc.divergence_bound)
 
     def observation(self, j: int):
         """What the controller sees at sample ``j``; with a predictor, the state predicted over
@@ -132,9 +131,54 @@ class CompiledStepper(Stepper):
         else:
             c = np.asarray(command, dtype=float)
             self.held[: c.size] = c
-        code, last, hitch = self._segment(self._head, j0, j1, self._tail)
+        code, last, hitch = kn.run_segment(self._train, self._head, j0, j1, self._tail,
+                                           self._smc, self._dob, self._pred)
         self.tau = self.records[3][last].copy()
         return self.ends(j0, last, _CODES.get(code), hitch)
+
+    def run_fused(self, run, spc: int, j0: int, jstop: int,
+                  skip_final: bool) -> tuple[str | None, int]:
+        """The run from sample ``j0`` towards ``jstop`` with the fused MPC ``run`` (a
+        :class:`~trailersim.control.compiled.FusedRun`) inside the compiled call: its MPC steps
+        every ``spc`` plant steps, the segments in between. Returns the end status (or None) and
+        the next sample; the MPC's state and records are the posture's again on return. Raises the
+        posture's :class:`~trailersim.control.base.ControllerFailure` when it fails."""
+        rs = self.rs
+        args = self._fused_args
+        if args is None or args[0] is not run:
+            args = self._fused_args = (run, self._mpc_tuple(run, spc, skip_final))
+        mpc = args[1]
+        due = (rs.N if self.collision is None
+               else self._unchecked + self.COLLISION_BLOCK - 1)
+        mpc = mpc[:3] + (due,) + mpc[4:]
+        code, start, last, hitch, flag = kn.run_fused(self._train, self._head, j0, jstop,
+                                                      self._tail, self._smc, self._dob, mpc)
+        posture = run.posture
+        posture.fused_done(run)
+        if last >= 0:
+            self.tau = self.records[3][last].copy()
+        if code == kn.SOLVER_FAILED or code == kn.PAST_END:
+            self.last = start - 1
+            raise (posture.solver_failure(float(rs.t[start]), int(flag))
+                   if code == kn.SOLVER_FAILED else posture.past_end())
+        return self.ends(start, last, _CODES.get(code), hitch), last + 1
+
+    def _mpc_tuple(self, run, spc: int, skip_final: bool) -> tuple:
+        """The fused kernel's ``mpc`` argument (:func:`~trailersim.sim.compiled.kernels._fused`)
+        but for its collision slot, set per call."""
+        mpc = run.posture.mpc
+        ws = mpc.workspace()
+        s = mpc.settings
+        qp = run.qp
+        jk = self._jk if self._jk is not None else np.inf
+        return (int(spc), bool(skip_final), float(jk), 0, s.Np, s.Nc, s.T, ws["Qd"], ws["Rd"],
+                s.rho, ws["umin"], ws["umax"], ws["H"], ws["f"], ws["bl"], ws["bu"], ws["G"],
+                ws["E"],
+                qp.ptrs, qp.result, qp.x, qp.sense, ws["dlo"], ws["dhi"],
+                run.ubar, run.counters, run.fails, np.zeros(1, np.bool_), ws["plan"],
+                ws["plan_state"], ws["dubar"], run.dubar, run.ok, run.status, run.iterations,
+                run.solve_time, run.slack, run.fallback, int(run.posture.max_failures),
+                time.CLOCK_MONOTONIC, np.zeros(2, np.int64))
 
     def records_of_layer(self, n: int) -> dict:
         """The per-step records of the compiled torque layer, trimmed to ``n`` samples."""
