@@ -2,20 +2,26 @@
 
 Measured on the machine it runs on, in one run:
 
-- one MPC step (build + solve, the public ``LTVMPC.step`` of the product's fast path),
-  replayed over the 800 steps of the paper's active run: median and p99;
+- one MPC step (build + solve, the public ``LTVMPC.step``), replayed over the 800 steps of the
+  paper's active run: median and p99; and the same steps as the compiled run made them
+  (measurement, build, DAQP's C entry, fallback; the run's records), held to their floor:
+  DAQP alone on the same 800 QPs through its C entry (``qp_solve_us``,
+  :mod:`trailersim.bench.floors`);
 - one nonlinear MPC step (``NonlinearMPC``'s NLP at N = 15: packing, FATROP/IPOPT, reading the
   solution) on the same 800 states, warm-started from its own previous step: median, p99 and the
   ratio to the MPC step of the same run (``pip install '.[nmpc]'``);
 - the paper's experiment (active and passive, 80 s each, plant at 1 ms) as compute time —
   ``simulate`` twice, the reference cache emptied first so nothing is carried over — for the fast
-  engine and, once, for the readable reference engine (the ratio);
+  engine and, once, for the readable reference engine (the ratio); held to its floor, the
+  compiled plant alone over the same 2 × 80 s with the runs' torques replayed
+  (``plant_floor_ms``);
 - controllers on one engine (:mod:`trailersim.bench.controllers`): the 80-s lotus under the
   ``dob`` kind, a user's 10 Hz velocity law over the SMC and the ``nmpc`` kind, each as a ratio to
   the paper's cascade in the same run, the NMPC's share of its loop spent in the NLP, and the
   readable loop ÷ the compiled engine for ``dob``;
 - the CLI's wall time, ``trailersim paper`` in a fresh process with figures: cold (an empty
-  compilation cache: import, numba compilation, figures) and warm (cache filled);
+  compilation cache: import, numba compilation, figures) and warm (cache filled); and without
+  figures (``cold_start_s``, ``warm_start_s``: the first run's cost is the compilation);
 - batch throughput: closed-loop paper runs per second over a Monte Carlo batch on all cores;
 - the Gymnasium environment (``pip install 'trailersim[gym]'``): 10,000 steps of
   ``trailersim/Tracking-v0`` made by ``gymnasium.make`` (its wrappers included) on the fast
@@ -57,6 +63,9 @@ TARGETS = {
     "nmpc_step_us_p99": 2000.0,
     "mpc_step_train5_us_median": 60.0,
     "paper_compute_ms": 120.0,
+    "mpc_step_to_qp_solve": 1.5,  # the in-loop MPC step ÷ DAQP alone on the same QPs
+    "paper_to_plant_floor": 1.3,  # the paper experiment ÷ the plant alone, torques replayed
+    "cold_to_warm_start": 2.0,  # trailersim paper --no-figures, empty compilation cache ÷ warm
     # one engine: every controller at compiled speed (80-s lotus, ratios to the paper's cascade)
     "dob_ratio": 2.0,
     "user_law_ratio": 2.5,
@@ -241,11 +250,12 @@ def _train_runs(counts, repeats: int) -> dict:
     return out
 
 
-def _cli_time(out_dir: str, cache_dir: str) -> float:
+def _cli_time(out_dir: str, cache_dir: str, figures: bool = True) -> float:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, MPLBACKEND="Agg")
     exe = shutil.which("trailersim", path=os.path.dirname(sys.executable)) or "trailersim"
     t0 = time.perf_counter()
-    subprocess.run([exe, "paper", "--out", out_dir, "--force"], env=env, check=True,
+    subprocess.run([exe, "paper", "--out", out_dir, "--force"]
+                   + ([] if figures else ["--no-figures"]), env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
@@ -340,6 +350,19 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
                           "p99": float(np.percentile(steps, 99) * 1e6),
                           "n_steps": len(inputs)}
 
+    from trailersim.bench.floors import in_loop_mpc_step, plant_floor, qp_solve_floor
+
+    progress("floors: DAQP alone on the same QPs (C entry), the plant alone on the runs' torques")
+    out["qp_solve_us"] = qp_solve_floor(inputs, repeats=2 if quick else 5)
+    out["mpc_step_in_loop_us"] = in_loop_mpc_step(result)
+    if out["qp_solve_us"].get("available") and out["mpc_step_in_loop_us"].get("available"):
+        out["mpc_step_to_qp_solve"] = (out["mpc_step_in_loop_us"]["median"]
+                                       / out["qp_solve_us"]["median"])
+    floor = plant_floor(repeats=3 if quick else 7)
+    out["plant_floor"] = floor
+    if floor.get("available"):
+        out["plant_floor_ms"] = floor["ms"]
+
     progress("corridor MPC step: the 0.36 m aisle of examples/aisle_90.toml …")
     out["corridor_step_us"] = _corridor_steps(repeats=1 if quick else 3)
 
@@ -368,6 +391,8 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
     out["paper_compute_ms_all"] = [float(x * 1e3) for x in fast]
     out["paper_compute_reference_engine_ms"] = float(ref[0] * 1e3)
     out["engine_ratio"] = float(ref[0] / np.median(fast))
+    if "plant_floor_ms" in out:
+        out["paper_to_plant_floor"] = out["paper_compute_ms"] / out["plant_floor_ms"]
 
     progress("controllers on one engine: the 80-s lotus under paper, dob, a user's 10 Hz law, "
              "nmpc …")
@@ -385,6 +410,15 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
         out["cli_cold_s"] = cold
         out["cli_warm_s"] = float(np.median(warm))
         out["cli_cold_extra_s"] = cold - float(np.median(warm))
+        progress("first run: trailersim paper --no-figures, cold and warm …")
+        with tempfile.TemporaryDirectory() as tmp:
+            cache = os.path.join(tmp, "numba-cache")
+            cold = _cli_time(os.path.join(tmp, "cold"), cache, figures=False)
+            warm = [_cli_time(os.path.join(tmp, f"warm{i}"), cache, figures=False)
+                    for i in range(1 if quick else 3)]
+        out["cold_start_s"] = cold
+        out["warm_start_s"] = float(np.median(warm))
+        out["cold_to_warm_start"] = cold / out["warm_start_s"]
 
     workers = os.cpu_count() or 1
     n_runs = 8 * workers if quick else 50 * workers
@@ -448,6 +482,15 @@ def format_table(r: dict) -> str:
         TARGETS["mpc_step_us_median"])
     row("MPC step (build + solve), p99 [µs]", r["mpc_step_us"]["p99"], "",
         TARGETS["mpc_step_us_p99"])
+    qs, il = r.get("qp_solve_us", {}), r.get("mpc_step_in_loop_us", {})
+    if qs.get("available"):
+        row("floor: DAQP alone on the same QPs, median [µs]", qs["median"], "")
+        row("floor: DAQP alone on the same QPs, p99 [µs]", qs["p99"], "")
+    if il.get("available"):
+        row("MPC step inside the compiled run, median [µs]", il["median"], "")
+        row("MPC step inside the compiled run, p99 [µs]", il["p99"], "")
+        row("  ÷ DAQP alone, medians [×]", r.get("mpc_step_to_qp_solve"), "",
+            TARGETS["mpc_step_to_qp_solve"])
     cs = r.get("corridor_step_us")
     if cs:
         row("corridor MPC step (aisle_90), median [µs]", cs["median"], "",
@@ -470,6 +513,9 @@ def format_table(r: dict) -> str:
             TARGETS["mpc_step_train5_us_median"])
     row("paper experiment, both vehicles [ms]", r["paper_compute_ms"], "",
         TARGETS["paper_compute_ms"])
+    row("floor: the plant alone, torques replayed [ms]", r.get("plant_floor_ms"), "")
+    row("  paper experiment ÷ the plant floor [×]", r.get("paper_to_plant_floor"), "",
+        TARGETS["paper_to_plant_floor"])
     row("  same, reference engine [ms]", r["paper_compute_reference_engine_ms"], "")
     row("  fast ÷ reference engine speed-up [×]", r["engine_ratio"], "")
     co = r.get("controllers")
@@ -493,6 +539,10 @@ def format_table(r: dict) -> str:
     if "cli_warm_s" in r:
         row("trailersim paper, warm, with figures [s]", r["cli_warm_s"], "", TARGETS["cli_warm_s"])
         row("trailersim paper, cold (compilation) [s]", r["cli_cold_s"], "")
+    if "cold_start_s" in r:
+        row("trailersim paper --no-figures, cold [s]", r["cold_start_s"], "")
+        row("trailersim paper --no-figures, warm [s]", r["warm_start_s"], "")
+        row("  cold ÷ warm [×]", r["cold_to_warm_start"], "", TARGETS["cold_to_warm_start"])
     row(f"study of paper runs, runs/s ({r['batch']['workers']} processes)",
         r["batch_runs_per_s"], "")
     dk = r.get("study_runs_per_s", {}).get("dask", {})
