@@ -4,43 +4,90 @@ the sensor-noise draws, the initial state, and the records every run keeps."""
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
 from trailersim._validate import per_entry
 
-__all__ = ["RunSetup", "prepare", "reference_grid"]
+__all__ = ["RunSetup", "prepare", "reference_grid", "clear_reference_cache",
+           "REF_CACHE_MAX_ENTRIES", "REF_CACHE_MAX_BYTES"]
 
-_REF_CACHE: dict = {}
+#: Most references the cache keeps, and most bytes of their sampled arrays (an 80-s run at 1 ms
+#: holds about 7.7 MB); the least recently used one goes first when either bound is passed.
+REF_CACHE_MAX_ENTRIES = 16
+REF_CACHE_MAX_BYTES = 256 * 2**20
+
+_REF_CACHE: OrderedDict = OrderedDict()
+#: Reference plans made (cache misses) in this process, for tests and benchmarks.
+_REF_STATS = {"planned": 0, "reused": 0}
+
+
+def _reference_key(sc, t: np.ndarray):
+    """What the reference on the grid ``t`` depends on: the path, the hitch lengths, the planner,
+    the planned horizon (the run, plus the MPC's look-ahead when the hitch-angle limit reads the
+    future reference) and the grid. Not the seed, the disturbance, the faults or the gains: runs
+    that differ only in those share one plan. None when a part cannot be hashed."""
+    horizon = sc.duration
+    if sc.mpc.hitch_angle_limit is not None:
+        horizon += sc.mpc.Np * sc.mpc.T
+    key = (sc.path, sc.model.hitch_lengths, sc.planner, horizon, t.size, sc.plant_step)
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
 
 
 def reference_grid(sc, t: np.ndarray):
-    """The reference at the plant's time grid; cached per (path, d, planner, horizon, grid), since
-    the active and the passive run of an experiment share it.
+    """The reference at the plant's time grid, planned once per distinct path, hitch lengths,
+    planner, horizon and grid in this process and reused (the active and the passive run of an
+    experiment, every run of a study that sweeps seeds, disturbances, faults or gains).
+
+    The cache keeps at most :data:`REF_CACHE_MAX_ENTRIES` references and
+    :data:`REF_CACHE_MAX_BYTES` of their arrays, least recently used first out. A reused plan is
+    the same arrays the first run got, so a run gives the same numbers whether it planned its
+    reference or reused it.
 
     Returns ``(reference, q_ref (N, n_q), u_ref (N, n_u'), u_dot_ref (N, n_u'),
     trailer_refs (N, n_trailers, 2))``, the arrays read-only; n_u' = n_trailers + 2, the planned
     velocities (a model's inputs are the first n_u of them).
     """
-    try:
-        key = (sc.path, sc.model.hitch_lengths, sc.planner, sc.duration,
-               sc.mpc.hitch_angle_limit is not None, sc.mpc.Np * sc.mpc.T, t.size, sc.plant_step)
-        hash(key)
-    except TypeError:
-        key = None
+    key = _reference_key(sc, t)
     if key is not None and key in _REF_CACHE:
+        _REF_CACHE.move_to_end(key)
+        _REF_STATS["reused"] += 1
         return _REF_CACHE[key]
     ref = sc.make_reference()
+    _REF_STATS["planned"] += 1
     r = ref.at(t)
     arrays = (ref, *(np.ascontiguousarray(a) for a in (r.q, r.u, r.u_dot, r.points)))
     for a in arrays[1:]:
         a.setflags(write=False)
     if key is not None:
-        if len(_REF_CACHE) > 8:
-            _REF_CACHE.clear()
         _REF_CACHE[key] = arrays
+        _evict()
     return arrays
+
+
+def _nbytes(entry) -> int:
+    return sum(a.nbytes for a in entry[1:])
+
+
+def _evict() -> None:
+    """Drop the least recently used references until both bounds hold (the newest one stays,
+    however large)."""
+    total = sum(_nbytes(e) for e in _REF_CACHE.values())
+    while len(_REF_CACHE) > 1 and (len(_REF_CACHE) > REF_CACHE_MAX_ENTRIES
+                                   or total > REF_CACHE_MAX_BYTES):
+        _, old = _REF_CACHE.popitem(last=False)
+        total -= _nbytes(old)
+
+
+def clear_reference_cache() -> None:
+    """Forget every cached reference (the next run plans its own; benchmarks time the planner)."""
+    _REF_CACHE.clear()
 
 
 @dataclass
