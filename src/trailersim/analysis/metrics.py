@@ -32,8 +32,8 @@ import numpy as np
 
 from trailersim.model import wrap_angle
 
-__all__ = ["compute_metrics", "cart_metrics", "paper_indices", "path_offsets", "ERROR_KEYS",
-           "index_weights"]
+__all__ = ["compute_metrics", "cart_metrics", "paper_indices", "path_offsets", "PathOffsets",
+           "ERROR_KEYS", "index_weights"]
 
 ERROR_KEYS = ("x1", "y1", "phi", "x2", "y2", "theta", "v", "w1", "w2")
 
@@ -41,10 +41,24 @@ ERROR_KEYS = ("x1", "y1", "phi", "x2", "y2", "theta", "v", "w1", "w2")
 index_weights = {"position": 100.0, "angle": 10.0, "velocity": 100.0}
 
 
-def _trapz(y: np.ndarray, t: np.ndarray) -> float:
+def _trapz(y: np.ndarray, t: np.ndarray, dt: np.ndarray | None = None) -> float:
+    """The trapezoidal integral of ``y`` over ``t``; ``dt``: ``np.diff(t)``, if already
+    computed (a run's dozens of integrals share it)."""
     if y.size < 2:
         return 0.0
-    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * (np.diff(t) if dt is None else dt)))
+
+
+def _abs_max(a: np.ndarray) -> np.ndarray:
+    """``np.nanmax(np.abs(a), axis=0)`` of an (N, m) record, column by column (a reduction over
+    the first axis of a C-ordered array is about 20 times slower), NaN-aware only for a column
+    that holds a NaN (the records of a run that ends well hold none)."""
+    out = np.empty(a.shape[1])
+    for i in range(a.shape[1]):
+        col = np.abs(a[:, i])
+        m = col.max()
+        out[i] = np.nanmax(col) if np.isnan(m) else m
+    return out
 
 
 def _indices(areas: dict[str, float]) -> dict[str, float]:
@@ -81,9 +95,11 @@ def error_signals(result) -> dict[str, np.ndarray]:
     }
 
 
-def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray,
+def cart_metrics(result, late: np.ndarray, ref_path,
                  off_p: np.ndarray) -> tuple[list[dict], dict]:
     """Every cart of a train, measured (docs/trains.md), and the train.
+
+    ``ref_path``: the tractor's reference path, an (M, 2) polyline or its :class:`PathOffsets`.
 
     For cart i: ``off_tracking_m`` (the largest distance of K_i from the tractor's reference path
     after the transient, the swept-path tools' off-tracking), ``offset_range_m`` (the band its
@@ -98,9 +114,10 @@ def cart_metrics(result, late: np.ndarray, ref_path: np.ndarray,
     hitch = result.hitch_angles()
     hitch_ref = qr[:, 2:-1] - qr[:, 3:]
     gp, ga = index_weights["position"], index_weights["angle"]
+    measure = ref_path if isinstance(ref_path, PathOffsets) else PathOffsets(ref_path)
     out, offsets = [], [off_p]
     for i in range(K.shape[1]):
-        off = path_offsets(ref_path, K[late, i][::_OFFSET_STRIDE])
+        off = measure(K[late, i][::_OFFSET_STRIDE])
         offsets.append(off)
         ex, ey = K[:, i, 0] - Kr[:, i, 0], K[:, i, 1] - Kr[:, i, 1]
         eth = wrap_angle(q[:, 3 + i] - qr[:, 3 + i])
@@ -130,8 +147,9 @@ def paper_indices(result, e: dict | None = None) -> dict[str, dict[str, float]]:
     :func:`compute_metrics` (the Gymnasium environments report it at every episode's end)."""
     t = result.t
     e = error_signals(result) if e is None else e
-    signed = {k: abs(_trapz(e[k], t)) for k in ERROR_KEYS}
-    iae = {k: _trapz(np.abs(e[k]), t) for k in ERROR_KEYS}
+    dt = np.diff(t)
+    signed = {k: abs(_trapz(e[k], t, dt)) for k in ERROR_KEYS}
+    iae = {k: _trapz(np.abs(e[k]), t, dt) for k in ERROR_KEYS}
     return {"signed_area": _indices(signed), "iae": _indices(iae)}
 
 
@@ -150,29 +168,40 @@ def path_offsets(path_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
     ndarray, shape (N,)
         Distance to the nearest point of the polyline [m], signed by the side.
     """
-    from scipy.spatial import cKDTree
+    return PathOffsets(path_xy)(points)
 
-    path_xy = np.asarray(path_xy, dtype=float)
-    points = np.asarray(points, dtype=float)
-    tree = cKDTree(path_xy)
-    _, idx = tree.query(points)
-    best = np.full(points.shape[0], np.inf)
-    signed = np.zeros(points.shape[0])
-    # project on the two segments adjacent to the nearest vertex
-    for shift in (-1, 0):
-        i0 = np.clip(idx + shift, 0, path_xy.shape[0] - 2)
-        a, b = path_xy[i0], path_xy[i0 + 1]
-        ab = b - a
-        L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-        s = np.clip(np.einsum("ij,ij->i", points - a, ab) / L2, 0.0, 1.0)
-        foot = a + s[:, None] * ab
-        rel = points - foot
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        side = np.sign(ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0])
-        better = dist < best
-        best[better] = dist[better]
-        signed[better] = (side * dist)[better]
-    return signed
+
+class PathOffsets:
+    """:func:`path_offsets` from one polyline, its search tree built once for every set of
+    points measured against it (a run measures P, K and every cart of a train)."""
+
+    def __init__(self, path_xy: np.ndarray) -> None:
+        from scipy.spatial import cKDTree
+
+        self.path_xy = np.asarray(path_xy, dtype=float)
+        self.tree = cKDTree(self.path_xy)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        path_xy = self.path_xy
+        points = np.asarray(points, dtype=float)
+        _, idx = self.tree.query(points)
+        best = np.full(points.shape[0], np.inf)
+        signed = np.zeros(points.shape[0])
+        # project on the two segments adjacent to the nearest vertex
+        for shift in (-1, 0):
+            i0 = np.clip(idx + shift, 0, path_xy.shape[0] - 2)
+            a, b = path_xy[i0], path_xy[i0 + 1]
+            ab = b - a
+            L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+            s = np.clip(np.einsum("ij,ij->i", points - a, ab) / L2, 0.0, 1.0)
+            foot = a + s[:, None] * ab
+            rel = points - foot
+            dist = np.hypot(rel[:, 0], rel[:, 1])
+            side = np.sign(ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0])
+            better = dist < best
+            best[better] = dist[better]
+            signed[better] = (side * dist)[better]
+        return signed
 
 
 _OFFSET_STRIDE = 10
@@ -215,6 +244,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         ``transient_s``.
     """
     t = result.t
+    dt = np.diff(t)
     e = error_signals(result)
     indices = paper_indices(result, e)
     info = result.info
@@ -228,9 +258,10 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
     # error ~ (v 10 h)² / 8R, below 1e-6 m at the paper's speeds), measured every 10th sample
     k = _OFFSET_STRIDE
     ref_path = np.concatenate([result.q_ref[::k, :2], result.q_ref[-1:, :2]])
-    off_p = path_offsets(ref_path, result.q[late, :2][::k])
-    off_k = path_offsets(ref_path, result.trailer[late][::k])
-    train = cart_metrics(result, late, ref_path, off_p) if result.model.n_trailers > 1 else None
+    measure = PathOffsets(ref_path)
+    off_p = measure(result.q[late, :2][::k])
+    off_k = measure(result.trailer[late][::k])
+    train = cart_metrics(result, late, measure, off_p) if result.model.n_trailers > 1 else None
     both = np.concatenate([off_p, off_k])
     out = {
         "status": result.status,
@@ -246,15 +277,16 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         "swept_path_width_m": float(both.max() - both.min()) if both.size else 0.0,
         "max_trailer_offset_m": float(np.max(np.abs(off_k))) if off_k.size else 0.0,
         "max_tractor_offset_m": float(np.max(np.abs(off_p))) if off_p.size else 0.0,
-        "peak_torque_Nm": [float(x) for x in np.nanmax(np.abs(result.tau), axis=0)],
+        "peak_torque_Nm": [float(x) for x in _abs_max(result.tau)],
     }
     if train is not None:  # a train: every cart, and the train's band (P and every K_i)
         out["carts"], out["train"] = train
     if "uc" in info and info["uc"].shape == result.u.shape:  # a velocity-level controller
         eps = info["uc"] - result.u
         out["em_smc"] = {
-            "signed_area": 100.0 * sum(abs(_trapz(eps[:, i], t)) for i in range(eps.shape[1])),
-            "iae": 100.0 * sum(_trapz(np.abs(eps[:, i]), t) for i in range(eps.shape[1])),
+            "signed_area": 100.0 * sum(abs(_trapz(eps[:, i], t, dt))
+                                       for i in range(eps.shape[1])),
+            "iae": 100.0 * sum(_trapz(np.abs(eps[:, i]), t, dt) for i in range(eps.shape[1])),
         }
     for key in ("ubar", "dubar"):
         if info.get(key) is not None and np.size(info[key]):
@@ -284,8 +316,8 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         ey2 = result.trailer[:, 1] - result.natural_trailer[:, 1]
         eth = wrap_angle(result.q[:, 3] - result.natural_theta)
         nat = {}
-        for name, fn in (("signed_area", lambda y: abs(_trapz(y, t))),
-                         ("iae", lambda y: _trapz(np.abs(y), t))):
+        for name, fn in (("signed_area", lambda y: abs(_trapz(y, t, dt))),
+                         ("iae", lambda y: _trapz(np.abs(y), t, dt))):
             a = {"x2": fn(ex2), "y2": fn(ey2), "theta": fn(eth)}
             a["er"] = 100.0 * a["x2"] + 100.0 * a["y2"] + 10.0 * a["theta"]
             nat[name] = a
