@@ -88,3 +88,23 @@ def test_the_cache_keeps_its_bounds(planner_calls, monkeypatch):
     monkeypatch.setattr(setup, "REF_CACHE_MAX_BYTES", setup._nbytes(one))  # room for one
     run_study(study, engine="serial", progress=False)
     assert len(setup._REF_CACHE) == 1
+
+
+def test_rows_are_synced_in_batches_and_all_kept(tmp_path, monkeypatch):
+    from trailersim.batch import store
+
+    syncs = []
+    real_fsync = store.os.fsync
+    monkeypatch.setattr(store.os, "fsync", lambda fd: (syncs.append(fd), real_fsync(fd)))
+    monkeypatch.setattr(store, "SYNC_S", 3600.0)  # the row bound alone
+    with store._Recorder(tmp_path) as rec:
+        for i in range(2 * store.SYNC_ROWS + 7):
+            rec.write({"run": i, "run_id": f"id{i}", "status": "ok"}, [])
+        assert len(syncs) == 2
+        # written through before any sync: a killed study keeps every row
+        assert len(store.read_rows(tmp_path)) == 2 * store.SYNC_ROWS + 7
+    assert len(syncs) == 3  # the last partial batch when the study ends
+    monkeypatch.setattr(store, "SYNC_S", 0.0)  # the time bound alone: every row
+    with store._Recorder(tmp_path) as rec:
+        rec.write({"run": 0, "run_id": "again", "status": "ok"}, [])
+        assert len(syncs) == 4

@@ -1,11 +1,14 @@
 """The output folder of a study: the ``runs.jsonl`` resume store, and the tables.
 
-Every finished row is appended to ``out/runs.jsonl`` at once (flushed and fsynced); a rerun skips
-the runs found there, so an interrupted study resumes where it stopped. Without resume the new
-rows go to ``runs.jsonl.new``, which replaces ``runs.jsonl`` (atomically) only when every run has
-finished: interrupted, the old rows stay. At the end ``results.parquet``, ``results.csv`` and
-``summary.csv`` are written atomically. One study at a time writes a folder: it holds the lock
-file ``.lock`` (released when the study ends, or its process dies).
+Every finished row is appended to ``out/runs.jsonl`` at once and made durable in batches
+(fsynced every :data:`SYNC_ROWS` rows or :data:`SYNC_S` seconds, and when the study ends or is
+interrupted); a rerun skips the runs found there, so an interrupted study resumes where it stopped
+(a crash of the machine loses at most the last batch, whose runs a resume computes again).
+Without resume the new rows go to ``runs.jsonl.new``, which replaces ``runs.jsonl``
+(atomically) only when every run has finished: interrupted, the old rows stay. At the end
+``results.parquet``, ``results.csv`` and ``summary.csv`` are written atomically. One study at a
+time writes a folder: it holds the lock file ``.lock`` (released when the study ends, or its
+process dies).
 """
 
 from __future__ import annotations
@@ -13,13 +16,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 import warnings
 from pathlib import Path as FsPath
 
 from trailersim.batch.study import RunSpec, Study
 from trailersim.errors import OutputExistsError, StudyError, TrailersimWarning
 
-__all__ = ["read_rows", "RUNS_FILE", "LOCK_FILE", "TIMING_COLUMNS"]
+__all__ = ["read_rows", "RUNS_FILE", "LOCK_FILE", "TIMING_COLUMNS", "SYNC_ROWS", "SYNC_S"]
 
 #: Columns that hold wall times: they differ between runs of the same spec, nothing else does.
 TIMING_COLUMNS = ("compute_time_s", "qp.median_solve_us", "qp.p99_solve_us")
@@ -29,6 +33,10 @@ _HEAD = ("run", "run_id")
 _STATUS = ("status", "message")
 
 RUNS_FILE = "runs.jsonl"
+#: Rows written between two fsyncs of runs.jsonl at most, and seconds between them at most (one
+#: fsync per row cost a study of 1,000 short runs more than its simulations on a slow disk).
+SYNC_ROWS = 100
+SYNC_S = 1.0
 #: The lock file of an output folder (a dot file: not counted as content).
 LOCK_FILE = ".lock"
 
@@ -93,7 +101,8 @@ def _drop_torn_tail(path: FsPath, chunk: int = 1 << 16) -> None:
 
 
 class _Recorder:
-    """Appends each finished row to runs.jsonl, flushed and fsynced at once.
+    """Appends each finished row to runs.jsonl (written through at once, fsynced in batches: see
+    :data:`SYNC_ROWS`, :data:`SYNC_S`).
 
     With ``fresh``, the rows go to a new file, ``runs.jsonl.new``, which :meth:`commit` moves
     over runs.jsonl (atomically): the old rows are replaced only when the new ones exist."""
@@ -102,6 +111,8 @@ class _Recorder:
         self.path = None if out is None else FsPath(out) / RUNS_FILE
         self.fresh = fresh
         self.fh = None
+        self.pending = 0
+        self.synced = time.monotonic()
 
     @property
     def _target(self) -> FsPath:
@@ -130,11 +141,20 @@ class _Recorder:
         if self.fh is None:
             return
         self.fh.write(json.dumps({**row, "_inputs": list(input_names)}, allow_nan=True) + "\n")
-        self.fh.flush()
-        os.fsync(self.fh.fileno())
+        self.fh.flush()  # in the file at once: a killed study keeps the row
+        self.pending += 1
+        if self.pending >= SYNC_ROWS or time.monotonic() - self.synced >= SYNC_S:
+            self.sync()
+
+    def sync(self) -> None:
+        """Make the rows written so far durable (fsync)."""
+        if self.fh is not None and self.pending:
+            os.fsync(self.fh.fileno())
+        self.pending, self.synced = 0, time.monotonic()
 
     def __exit__(self, *exc):
         if self.fh is not None:
+            self.sync()
             self.fh.close()
 
 
