@@ -49,6 +49,12 @@ def _trapz(y: np.ndarray, t: np.ndarray, dt: np.ndarray | None = None) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * (np.diff(t) if dt is None else dt)))
 
 
+def _from(t: np.ndarray, start: float) -> slice:
+    """The samples at ``t >= start`` of a run's time grid (ascending), as a slice: indexing with
+    it is a view where the boolean mask would copy."""
+    return slice(int(np.searchsorted(t, start, side="left")), None)
+
+
 def _abs_max(a: np.ndarray) -> np.ndarray:
     """``np.nanmax(np.abs(a), axis=0)`` of an (N, m) record, column by column (a reduction over
     the first axis of a C-ordered array is about 20 times slower), NaN-aware only for a column
@@ -95,10 +101,11 @@ def error_signals(result) -> dict[str, np.ndarray]:
     }
 
 
-def cart_metrics(result, late: np.ndarray, ref_path,
+def cart_metrics(result, late, ref_path,
                  off_p: np.ndarray) -> tuple[list[dict], dict]:
     """Every cart of a train, measured (docs/trains.md), and the train.
 
+    ``late``: the samples after the transient (a slice or a boolean mask of the samples);
     ``ref_path``: the tractor's reference path, an (M, 2) polyline or its :class:`PathOffsets`.
 
     For cart i: ``off_tracking_m`` (the largest distance of K_i from the tractor's reference path
@@ -252,8 +259,8 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
     # skip it are taken over the whole run instead, and the result says so (not the last
     # sample only)
     short = not t[-1] > transient
-    late = t >= (0.0 if short else transient)
-    fw = t >= t[-1] - final_window
+    late = _from(t, 0.0 if short else transient)
+    fw = _from(t, t[-1] - final_window)
     # offsets from the reference path: the polyline through every 10th reference sample (chord
     # error ~ (v 10 h)² / 8R, below 1e-6 m at the paper's speeds), measured every 10th sample
     k = _OFFSET_STRIDE
@@ -290,7 +297,7 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         }
     for key in ("ubar", "dubar"):
         if info.get(key) is not None and np.size(info[key]):
-            out[f"max_abs_{key}"] = [float(x) for x in np.nanmax(np.abs(info[key]), axis=0)]
+            out[f"max_abs_{key}"] = [float(x) for x in _abs_max(info[key])]
     if "qp_ok" in info:  # the MPC's solver statistics
         sol = info["qp_solve_time"][np.isfinite(info["qp_solve_time"])]
         out["qp"] = {
