@@ -108,3 +108,55 @@ def test_rows_are_synced_in_batches_and_all_kept(tmp_path, monkeypatch):
     with store._Recorder(tmp_path) as rec:
         rec.write({"run": 0, "run_id": "again", "status": "ok"}, [])
         assert len(syncs) == 4
+
+
+# ------------------------------------------------------------------ the bench's Monte Carlo
+
+
+@pytest.mark.parametrize("field, value", [("n_runs", 0), ("n_runs", 10_001), ("n_runs", True),
+                                          ("n_runs", 2.0), ("workers", 0), ("repeats", 0)])
+def test_the_monte_carlo_refuses_bad_counts_naming_them(field, value):
+    from trailersim.bench.suite import monte_carlo
+    from trailersim.errors import SettingsError
+
+    with pytest.raises(SettingsError, match=rf"^{field} = {value!r} is invalid") as err:
+        monte_carlo(**{field: value})
+    assert "\n" not in str(err.value)
+
+
+def test_bench_mc_runs_out_of_range_is_one_line():
+    from click.testing import CliRunner
+
+    from trailersim.cli import main
+
+    res = CliRunner().invoke(main, ["bench", "--mc-only", "--mc-runs", "0"])
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert res.exit_code == 2 and len(lines) == 1 and "--mc-runs" in lines[0]
+
+
+def test_bench_mc_only_runs_that_figure_alone(tmp_path, monkeypatch):
+    import json
+
+    from click.testing import CliRunner
+
+    import trailersim.bench.suite as suite
+    from trailersim.cli import main
+
+    asked = []
+
+    def fake(n_runs, workers=2, repeats=5):
+        asked.append((n_runs, workers))
+        return {"wall_s": 3.0, "floor_s": 2.0, "ratio": 1.5, "simulate_ms": 40.0, "runs": n_runs,
+                "rows": n_runs, "ok": n_runs, "workers": workers, "cpu_s": 5.0,
+                "simulate_cpu_ms": 40.0, "cpu_ratio": 1.25, "run_in_worker_ms_median": 45.0,
+                "load_average_1min_at_start": 0.1}
+
+    monkeypatch.setattr(suite, "monte_carlo", fake)
+    monkeypatch.setattr(suite, "run_benchmarks", lambda **kw: pytest.fail("the whole suite ran"))
+    res = CliRunner().invoke(main, ["bench", "--mc-only", "--mc-runs", "50", "--json",
+                                    str(tmp_path / "b.json")])
+    assert res.exit_code == 0, res.output
+    assert asked == [(50, 2)]
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert data["mc50_s"] == 3.0 and data["mc50_floor_s"] == 2.0 and data["mc50_ratio"] == 1.5
+    assert "sweep ÷ floor: 1.50" in res.output
