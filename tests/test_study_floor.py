@@ -160,3 +160,18 @@ def test_bench_mc_only_runs_that_figure_alone(tmp_path, monkeypatch):
     data = json.loads((tmp_path / "b.json").read_text())
     assert data["mc50_s"] == 3.0 and data["mc50_floor_s"] == 2.0 and data["mc50_ratio"] == 1.5
     assert "sweep ÷ floor: 1.50" in res.output
+
+
+def test_the_probe_starts_every_worker_at_once():
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from trailersim.batch import engines
+
+    ex = ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=engines._worker_init)
+    try:
+        engines._probe(ex, 2)
+        assert len(ex._processes) == 2  # both started before the first run is submitted
+    finally:
+        ex.shutdown()

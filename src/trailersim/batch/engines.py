@@ -162,7 +162,7 @@ def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
             ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
             try:
                 if not alone:
-                    _probe(ex)
+                    _probe(ex, n)
                 futures = {ex.submit(func, todo[i]): i for i in batch}
                 for fut in as_completed(futures):
                     i = futures[fut]
@@ -184,12 +184,15 @@ def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
         queue, attempt = sorted(broken), attempt + 1
 
 
-def _probe(ex) -> None:
-    """Wait for the pool's workers to start; a pool that cannot start is a StudyError."""
+def _probe(ex, n: int = 1) -> None:
+    """Start the pool's ``n`` workers together and wait for them; a pool that cannot start is a
+    StudyError. (One probe would start one worker, and the next only with the first run: the
+    workers' start-up, an import and the compiled kernels loaded, one after the other.)"""
     from concurrent.futures.process import BrokenProcessPool
 
     try:
-        ex.submit(_worker_version).result()
+        for fut in [ex.submit(_worker_version) for _ in range(n)]:
+            fut.result()
     except BrokenProcessPool:
         raise StudyError(
             "the worker processes could not start; a script that runs a study must do so under "
