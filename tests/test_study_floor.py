@@ -116,7 +116,7 @@ def test_rows_are_synced_in_batches_and_all_kept(tmp_path, monkeypatch):
 @pytest.mark.parametrize("field, value", [("n_runs", 0), ("n_runs", 10_001), ("n_runs", True),
                                           ("n_runs", 2.0), ("workers", 0), ("repeats", 0)])
 def test_the_monte_carlo_refuses_bad_counts_naming_them(field, value):
-    from trailersim.bench.suite import monte_carlo
+    from trailersim.bench.monte_carlo import monte_carlo
     from trailersim.errors import SettingsError
 
     with pytest.raises(SettingsError, match=rf"^{field} = {value!r} is invalid") as err:
@@ -139,6 +139,7 @@ def test_bench_mc_only_runs_that_figure_alone(tmp_path, monkeypatch):
 
     from click.testing import CliRunner
 
+    import trailersim.bench.monte_carlo as mc
     import trailersim.bench.suite as suite
     from trailersim.cli import main
 
@@ -151,7 +152,7 @@ def test_bench_mc_only_runs_that_figure_alone(tmp_path, monkeypatch):
                 "simulate_cpu_ms": 40.0, "cpu_ratio": 1.25, "run_in_worker_ms_median": 45.0,
                 "load_average_1min_at_start": 0.1}
 
-    monkeypatch.setattr(suite, "monte_carlo", fake)
+    monkeypatch.setattr(mc, "monte_carlo", fake)
     monkeypatch.setattr(suite, "run_benchmarks", lambda **kw: pytest.fail("the whole suite ran"))
     res = CliRunner().invoke(main, ["bench", "--mc-only", "--mc-runs", "50", "--json",
                                     str(tmp_path / "b.json")])

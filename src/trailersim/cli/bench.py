@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from trailersim.bench.suite import MC_MAX_RUNS
+from trailersim.bench.monte_carlo import MC_MAX_RUNS
 from trailersim.cli.common import interrupted
 from trailersim.cli.types import SafePath, fail
 from trailersim.errors import TrailersimError
@@ -31,13 +31,8 @@ def bench(json_path: Path | None, quick: bool, no_peers: bool, no_cli: bool,
     Monte Carlo through trailersim sweep beside its floor, and the same MPC in cvxpy and do-mpc
     (install them with: pip install '.[bench]')."""
     from trailersim._atomic import atomic_write_json
-    from trailersim.bench.suite import (
-        _machine,
-        format_mc_table,
-        format_table,
-        monte_carlo_figures,
-        run_benchmarks,
-    )
+    from trailersim.bench.monte_carlo import format_mc_table, monte_carlo_figures
+    from trailersim.bench.suite import _machine, format_table, run_benchmarks
     from trailersim.output.write import prepare_out_file
 
     if json_path is not None:
