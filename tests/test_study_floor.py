@@ -172,7 +172,54 @@ def test_the_probe_starts_every_worker_at_once():
     ex = ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn"),
                              initializer=engines._worker_init)
     try:
-        engines._probe(ex, 2)
+        probes = engines._start_probes(ex, 2)
         assert len(ex._processes) == 2  # both started before the first run is submitted
+        engines._probe(probes)
     finally:
         ex.shutdown()
+
+
+@pytest.fixture
+def started_pools(monkeypatch):
+    """Every StartedPool that run_study makes, recorded."""
+    from trailersim.batch import engines
+
+    made = []
+
+    class Recorded(engines.StartedPool):
+        def __init__(self, workers):
+            super().__init__(workers)
+            made.append(self)
+
+    monkeypatch.setattr(engines, "StartedPool", Recorded)
+    return made
+
+
+def test_the_workers_start_before_the_study_is_expanded_and_run_it(started_pools):
+    study = study_from_dict(study_dict([{"field": "seed", "values": [0, 1, 2]}],
+                                       {"duration": 0.3}))
+    df = run_study(study, engine="processes", workers=2, progress=False)
+    serial = run_study(study, engine="serial", progress=False)
+    assert len(started_pools) == 1 and started_pools[0].taken
+    pd.testing.assert_frame_equal(_rows(df), _rows(serial))
+
+
+def test_a_started_pool_ends_when_the_study_is_refused(started_pools, tmp_path):
+    import multiprocessing
+
+    from trailersim.errors import OutputExistsError
+
+    (tmp_path / "other.txt").write_text("not a study")
+    study = study_from_dict(study_dict([{"field": "seed", "values": [0, 1]}], {"duration": 0.3}))
+    with pytest.raises(OutputExistsError):
+        run_study(study, engine="processes", workers=2, out=tmp_path, progress=False)
+    assert len(started_pools) == 1
+    assert not started_pools[0].executor._processes
+    assert not multiprocessing.active_children()
+
+
+def test_no_pool_is_started_ahead_for_a_resumed_study(started_pools, tmp_path):
+    study = study_from_dict(study_dict([{"field": "seed", "values": [0, 1]}], {"duration": 0.3}))
+    run_study(study, engine="serial", out=tmp_path, progress=False, plots=False)
+    again = run_study(study, engine="processes", out=tmp_path, progress=False, plots=False)
+    assert started_pools == [] and again.attrs["timing"]["computed"] == 0

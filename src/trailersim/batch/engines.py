@@ -24,7 +24,7 @@ from trailersim.errors import PathError, StudyError, TrailersimError
 from trailersim.files.scenario import scenario_from_dict
 
 __all__ = ["run_one", "run_serial", "run_processes", "run_dask", "check_scheduler", "ENGINES",
-           "CONNECT_TIMEOUT_S"]
+           "CONNECT_TIMEOUT_S", "StartedPool"]
 
 ENGINES = ("processes", "dask", "serial")
 
@@ -99,8 +99,9 @@ def _failed(spec: RunSpec, status: str, message: str) -> dict:
 # engines
 
 
-def run_serial(todo: list, workers=None, func=None) -> Iterator:
-    """Run ``func`` (default :func:`run_one`) on each item in this process, in order."""
+def run_serial(todo: list, workers=None, func=None, pool=None) -> Iterator:
+    """Run ``func`` (default :func:`run_one`) on each item in this process, in order
+    (``workers`` and ``pool`` are :func:`run_processes`'s, unused here)."""
     func = func or run_one
     for spec in todo:
         yield func(spec)
@@ -135,12 +136,43 @@ def _terminate(ex) -> None:
         p.join(timeout=5)
 
 
-def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
+class StartedPool:
+    """A spawn process pool whose ``workers`` are starting now, for :func:`run_processes` to take
+    later: their import and start-up run while the caller prepares the runs (expanding a study
+    of 1,000 runs takes about as long as starting the workers). :meth:`close` ends it if it was
+    never taken."""
+
+    def __init__(self, workers: int) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.workers = workers
+        self.executor = ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init)
+        self.probes = _start_probes(self.executor, workers)
+        self.taken = False
+
+    def take(self):
+        """``(executor, probes)``, once; the taker shuts the executor down."""
+        self.taken = True
+        return self.executor, self.probes
+
+    def close(self) -> None:
+        """End the workers of a pool that was never taken."""
+        if not self.taken:
+            self.taken = True
+            self.executor.shutdown(wait=True, cancel_futures=True)
+
+
+def run_processes(todo: list, workers: int, func=None, failed=None,
+                  pool: StartedPool | None = None) -> Iterator:
     """A spawn process pool running ``func`` (default :func:`run_one`) on each item of ``todo``.
 
     ``func`` must be importable by the workers (a module-level function); ``failed(item, status,
     message)`` makes the result of an item whose run raised or killed its worker (default: a row
-    of :func:`run_one`'s format). Results come in completion order.
+    of :func:`run_one`'s format); ``pool``: a :class:`StartedPool` to run on first (its workers
+    already starting). Results come in completion order.
 
     When a worker dies (segfault, out-of-memory kill) the pool is broken and every pending run
     with it: those runs are retried in a new pool, then each alone in its own, and only a run
@@ -159,10 +191,14 @@ def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
         broken = []
         for batch in batches:
             n = 1 if alone else max(1, min(workers, len(batch)))
-            ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
+            if pool is not None and not pool.taken and attempt == 0:
+                ex, probes = pool.take()
+            else:
+                ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
+                probes = None if alone else _start_probes(ex, n)
             try:
-                if not alone:
-                    _probe(ex, n)
+                if probes is not None:
+                    _probe(probes)
                 futures = {ex.submit(func, todo[i]): i for i in batch}
                 for fut in as_completed(futures):
                     i = futures[fut]
@@ -184,14 +220,20 @@ def run_processes(todo: list, workers: int, func=None, failed=None) -> Iterator:
         queue, attempt = sorted(broken), attempt + 1
 
 
-def _probe(ex, n: int = 1) -> None:
-    """Start the pool's ``n`` workers together and wait for them; a pool that cannot start is a
-    StudyError. (One probe would start one worker, and the next only with the first run: the
-    workers' start-up, an import and the compiled kernels loaded, one after the other.)"""
+def _start_probes(ex, n: int) -> list:
+    """Start the pool's ``n`` workers together: one probe each, submitted at once. (One probe
+    would start one worker, and the next only with the first run: the workers' start-up, an
+    import and the compiled kernels loaded, one after the other.)"""
+    return [ex.submit(_worker_version) for _ in range(n)]
+
+
+def _probe(probes: list) -> None:
+    """Wait for the probes of :func:`_start_probes`; a pool that cannot start is a
+    StudyError."""
     from concurrent.futures.process import BrokenProcessPool
 
     try:
-        for fut in [ex.submit(_worker_version) for _ in range(n)]:
+        for fut in probes:
             fut.result()
     except BrokenProcessPool:
         raise StudyError(

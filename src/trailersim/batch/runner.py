@@ -13,7 +13,7 @@ import warnings
 from pathlib import Path as FsPath
 
 from trailersim.batch import engines as _engines
-from trailersim.batch.store import _prepare_out, _Recorder, _table, _write_tables
+from trailersim.batch.store import RUNS_FILE, _prepare_out, _Recorder, _table, _write_tables
 from trailersim.batch.study import RunSpec, Study, expand, with_controller
 from trailersim.batch.summary import summarize
 from trailersim.errors import SettingsError, TrailersimWarning
@@ -97,6 +97,21 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
     workers = workers or cores
     if engine == "dask":
         _engines.check_scheduler(scheduler)  # a malformed or dead address fails here, at once
+    out = FsPath(out) if out is not None else None
+    pool = None
+    if engine == "processes" and (out is None or not resume or not (out / RUNS_FILE).is_file()):
+        # every run will be computed: the workers start while the study is expanded
+        pool = _engines.StartedPool(max(1, min(workers, study.run_count)))
+    try:
+        return _expand_and_run(study, engine, scheduler, out, resume, progress, workers, force,
+                               plots, controller, pool)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def _expand_and_run(study, engine, scheduler, out, resume, progress, workers, force, plots,
+                    controller, pool):
     specs = expand(study)
     if controller is not None:
         if engine != "serial":
@@ -113,11 +128,10 @@ def run_study(study: Study, engine: str | None = None, scheduler=None, out=None,
     unique: dict[str, RunSpec] = {}
     for s in specs:
         unique.setdefault(s.run_id, s)
-    out = FsPath(out) if out is not None else None
     rows, lock = _prepare_out(out, study, resume, force) if out is not None else ({}, None)
     try:
         return _run(study, engine, scheduler, out, resume, progress, workers, plots, specs,
-                    unique, rows)
+                    unique, rows, pool)
     finally:
         if lock is not None:
             lock.release()
@@ -127,7 +141,8 @@ def _existing_cluster(engine: str, scheduler) -> bool:
     return engine == "dask" and scheduler is not None and scheduler != "local"
 
 
-def _run(study, engine, scheduler, out, resume, progress, workers, plots, specs, unique, rows):
+def _run(study, engine, scheduler, out, resume, progress, workers, plots, specs, unique, rows,
+         pool=None):
     """The runs not in ``rows``, on the engine; then the table and the files."""
     todo = [s for rid, s in unique.items() if rid not in rows]
     reused = len(unique) - len(todo)
@@ -135,7 +150,8 @@ def _run(study, engine, scheduler, out, resume, progress, workers, plots, specs,
     t0 = time.perf_counter()
     computed = 0
     if todo:
-        runner = {"serial": _engines.run_serial, "processes": _engines.run_processes,
+        runner = {"serial": _engines.run_serial,
+                  "processes": lambda t, w: _engines.run_processes(t, w, pool=pool),
                   "dask": lambda t, w: _engines.run_dask(t, w, scheduler)}[engine]
         bar = _progress(len(unique), reused, progress, study.name)
         gen = runner(todo, workers)
