@@ -1,0 +1,52 @@
+"""A study's cost per run beyond the simulation: ``run_one`` (the scenario built from its dict, the
+simulation, the metrics, the row) against ``simulate`` of the same scenario, paired seed by seed,
+CPU time of this process (a shared machine inflates wall times more than CPU times).
+
+    PYTHONPATH=<tree>/src python benchmarks/study_overhead.py [--runs 40]
+
+Run it for two trees one after the other to compare them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=40, help="paired runs (2 to 1000)")
+    args = parser.parse_args()
+    if not 2 <= args.runs <= 1000:
+        parser.error(f"--runs {args.runs}: expected 2 to 1000")
+
+    import trailersim
+    from trailersim.batch import study_from_dict
+    from trailersim.batch.engines import run_one
+    from trailersim.batch.study import expand
+    from trailersim.files.scenario import scenario_from_dict
+
+    specs = expand(study_from_dict({"name": "overhead", "base": {}, "sweep": {
+        "mode": "grid", "axis": [{"field": "seed", "values": list(range(args.runs + 1))}]}}))
+    run_one(specs[0])  # compilation cache, reference cache
+    sim, one = [], []
+    for spec in specs[1:]:
+        scenario = scenario_from_dict(spec.scenario)
+        c0 = time.process_time()
+        trailersim.simulate(scenario)
+        sim.append(time.process_time() - c0)
+        c0 = time.process_time()
+        run_one(spec)
+        one.append(time.process_time() - c0)
+    sim, one = np.array(sim), np.array(one)
+    print(f"{trailersim.__file__}: load {os.getloadavg()[0]:.1f}; simulate "
+          f"{np.median(sim) * 1e3:.1f} ms, run_one {np.median(one) * 1e3:.1f} ms, beyond the "
+          f"simulation {np.median(one - sim) * 1e3:.1f} ms ({np.median(one / sim):.2f}x), "
+          f"median of {args.runs} pairs")
+
+
+if __name__ == "__main__":
+    main()
