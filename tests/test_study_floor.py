@@ -223,3 +223,17 @@ def test_no_pool_is_started_ahead_for_a_resumed_study(started_pools, tmp_path):
     run_study(study, engine="serial", out=tmp_path, progress=False, plots=False)
     again = run_study(study, engine="processes", out=tmp_path, progress=False, plots=False)
     assert started_pools == [] and again.attrs["timing"]["computed"] == 0
+
+
+def test_runs_sharing_a_plan_are_computed_together_whatever_the_axis_order(planner_calls,
+                                                                          monkeypatch):
+    # the path is the fastest axis: in index order every run would change the plan
+    monkeypatch.setattr(setup, "REF_CACHE_MAX_ENTRIES", 1)
+    scales = [1.0, 1.05, 1.1]
+    study = study_from_dict(study_dict(
+        [{"field": "seed", "values": [0, 1, 2]}, {"field": "path.scale", "values": scales}],
+        SHORT))
+    df = run_study(study, engine="serial", progress=False)
+    assert len(planner_calls) == 3  # one per path, not one per run
+    assert list(df["run"]) == list(range(9))  # the table in index order all the same
+    assert list(df["path.scale"]) == scales * 3

@@ -144,7 +144,9 @@ def _existing_cluster(engine: str, scheduler) -> bool:
 def _run(study, engine, scheduler, out, resume, progress, workers, plots, specs, unique, rows,
          pool=None):
     """The runs not in ``rows``, on the engine; then the table and the files."""
-    todo = [s for rid, s in unique.items() if rid not in rows]
+    # in the order of their reference plans, so that each worker plans a path once however the
+    # axes are ordered (the table is sorted by run index whatever the order of computation)
+    todo = sorted((s for rid, s in unique.items() if rid not in rows), key=_plan_order)
     reused = len(unique) - len(todo)
     workers = max(1, min(workers, len(todo)))  # no idle processes
     t0 = time.perf_counter()
@@ -193,6 +195,21 @@ def _run(study, engine, scheduler, out, resume, progress, workers, plots, specs,
 
             plot_study(df, study, out=out)
     return df
+
+
+#: The scenario keys a run's reference plan depends on (trailersim.sim.setup.reference_grid keys
+#: its cache on them): the order of computation groups the runs that share a plan.
+_PLAN_KEYS = ("vehicle", "params", "path", "planner", "duration", "plant_step")
+
+
+def _plan_order(spec: RunSpec) -> str:
+    """A sort key that puts the runs sharing a reference plan next to each other (an ordering
+    only: a run's numbers never depend on it)."""
+    sc = spec.scenario if isinstance(spec.scenario, dict) else {}
+    mpc = sc.get("mpc") if isinstance(sc.get("mpc"), dict) else {}
+    plan = {k: sc.get(k) for k in _PLAN_KEYS}
+    plan["mpc"] = {k: mpc.get(k) for k in ("Np", "T", "hitch_angle_limit")}
+    return json.dumps(plan, sort_keys=True, default=str)
 
 
 def _progress(total: int, done: int, enabled: bool, name: str):
