@@ -33,8 +33,8 @@ _HEAD = ("run", "run_id")
 _STATUS = ("status", "message")
 
 RUNS_FILE = "runs.jsonl"
-#: Rows written between two fsyncs of runs.jsonl at most, and seconds between them at most (one
-#: fsync per row cost a study of 1,000 short runs more than its simulations on a slow disk).
+#: Rows written between two fsyncs of runs.jsonl at most, and seconds between them at most (an
+#: fsync per row waited on the disk once per run).
 SYNC_ROWS = 100
 SYNC_S = 1.0
 #: The lock file of an output folder (a dot file: not counted as content).

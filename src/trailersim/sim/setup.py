@@ -20,8 +20,6 @@ REF_CACHE_MAX_ENTRIES = 16
 REF_CACHE_MAX_BYTES = 256 * 2**20
 
 _REF_CACHE: OrderedDict = OrderedDict()
-#: Reference plans made (cache misses) in this process, for tests and benchmarks.
-_REF_STATS = {"planned": 0, "reused": 0}
 
 
 def _reference_key(sc, t: np.ndarray):
@@ -57,10 +55,8 @@ def reference_grid(sc, t: np.ndarray):
     key = _reference_key(sc, t)
     if key is not None and key in _REF_CACHE:
         _REF_CACHE.move_to_end(key)
-        _REF_STATS["reused"] += 1
         return _REF_CACHE[key]
     ref = sc.make_reference()
-    _REF_STATS["planned"] += 1
     r = ref.at(t)
     arrays = (ref, *(np.ascontiguousarray(a) for a in (r.q, r.u, r.u_dot, r.points)))
     for a in arrays[1:]:
