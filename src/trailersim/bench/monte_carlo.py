@@ -33,8 +33,9 @@ def monte_carlo(n_runs: int = 1000, workers: int = 2, repeats: int = 5) -> dict:
     worker after its first run). Returns ``wall_s``, ``floor_s``, ``ratio`` (wall ÷ floor),
     ``simulate_ms``, ``runs``, ``rows``, ``ok`` (rows with status ok), ``workers``, the load
     average when the sweep began; ``cpu_s`` (the CPU time of the sweep's every process),
-    ``simulate_cpu_ms`` and ``cpu_ratio`` (``cpu_s`` ÷ ``runs`` × ``simulate_cpu_ms``: the
-    study's own overhead, which the other jobs of a shared machine do not inflate as much), and
+    ``simulate_cpu_ms`` and ``cpu_ratio`` (``cpu_s`` ÷ ``runs`` × ``simulate_cpu_ms``: a second
+    view of the study's own overhead; the other jobs of a shared machine inflate both views, in
+    different ways), and
     ``run_in_worker_ms_median`` (a row's ``compute_time_s``: simulation and metrics in a
     worker).
     """
@@ -70,10 +71,13 @@ def monte_carlo(n_runs: int = 1000, workers: int = 2, repeats: int = 5) -> dict:
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "trailersim.cli", "sweep", study, "--workers",
-                        str(workers), "--out", out_dir], env=env, check=True,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        done = subprocess.run([sys.executable, "-m", "trailersim.cli", "sweep", study,
+                               "--workers", str(workers), "--out", out_dir], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         wall = time.perf_counter() - t0
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or [""])[-1]
+            raise RuntimeError(f"the benchmark's sweep failed (exit {done.returncode}): {last}")
         r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         with open(os.path.join(out_dir, "runs.jsonl"), encoding="utf-8") as fh:
             rows = [json.loads(line) for line in fh if line.strip()]
@@ -83,8 +87,7 @@ def monte_carlo(n_runs: int = 1000, workers: int = 2, repeats: int = 5) -> dict:
     return {"wall_s": wall, "floor_s": floor, "ratio": wall / floor,
             "simulate_ms": simulate_s * 1e3, "runs": n_runs, "rows": len(rows),
             "ok": statuses.count("ok"), "workers": workers, "load_average_1min_at_start": load,
-            # on a shared machine the wall times measure the other jobs too; the CPU time of the
-            # sweep (every process) against n × one run's CPU time measures the study's own cost
+            # the CPU time of the sweep's every process against n × one run's CPU time
             "cpu_s": cpu, "simulate_cpu_ms": simulate_cpu * 1e3,
             "cpu_ratio": cpu / (n_runs * simulate_cpu),
             "run_in_worker_ms_median": float(np.median([row["compute_time_s"] for row in rows])
