@@ -23,6 +23,9 @@ Measured on the machine it runs on, in one run:
   compilation cache: import, numba compilation, figures) and warm (cache filled); and without
   figures (``cold_start_s``, ``warm_start_s``: the first run's cost is the compilation);
 - batch throughput: closed-loop paper runs per second over a Monte Carlo batch on all cores;
+- a Monte Carlo of 1,000 full paper runs through ``trailersim sweep --workers 2`` (``mc1000_s``)
+  beside its floor, 1,000 × one run's in-process ``simulate`` ÷ 2, and their ratio
+  (:mod:`trailersim.bench.monte_carlo`);
 - the Gymnasium environment (``pip install 'trailersim[gym]'``): 10,000 steps of
   ``trailersim/Tracking-v0`` made by ``gymnasium.make`` (its wrappers included) on the fast
   engine — one step holds the action 0.1 s, 100 plant steps of 1 ms with the sliding-mode layer —
@@ -52,6 +55,8 @@ import time
 
 import numpy as np
 
+from trailersim.bench.monte_carlo import MC_TARGET
+
 __all__ = ["run_benchmarks", "format_table", "TARGETS"]
 
 #: The targets of the fast core (docs/performance.md), for the table's verdict column.
@@ -77,6 +82,7 @@ TARGETS = {
     "ratio_isolated_do_mpc": 250.0,
     "ratio_interleaved_cvxpy": 40.0,
     "gym_10k_steps_s": 2.0,
+    "mc_ratio": MC_TARGET,  # a Monte Carlo through trailersim sweep ÷ its floor
 }
 
 
@@ -319,7 +325,7 @@ def gym_steps(n_steps: int = 10_000, repeats: int = 3) -> dict:
 
 
 def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
-                   progress=print) -> dict:
+                   progress=print, mc_runs: int | None = None) -> dict:
     """Run the suite; returns the dict written by ``trailersim bench --json``.
 
     Parameters
@@ -332,6 +338,10 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
         Time the command line in fresh processes.
     progress : callable
         Called with a line of text before each part.
+    mc_runs : int, optional
+        Runs of the Monte Carlo figure (:func:`trailersim.bench.monte_carlo.monte_carlo`, at most
+        :data:`~trailersim.bench.monte_carlo.MC_MAX_RUNS`; default
+        1,000, 100 with ``quick``).
     """
     from trailersim.bench.peers import compare_peers, mpc_inputs_from_result
     from trailersim.sim import Scenario, simulate
@@ -428,6 +438,10 @@ def run_benchmarks(quick: bool = False, peers: bool = True, cli: bool = True,
     out["study_runs_per_s"] = st
     out["batch_runs_per_s"] = st["processes"].get("runs_per_s")
     out["batch"] = {"runs": n_runs, "workers": workers}
+
+    from trailersim.bench.monte_carlo import monte_carlo_figures
+
+    out.update(monte_carlo_figures(mc_runs or (100 if quick else 1000), progress))
 
     progress("gym: 10,000 steps of trailersim/Tracking-v0 (fast engine) …")
     out["gym"] = gym_steps(repeats=1 if quick else 3)
@@ -548,6 +562,13 @@ def format_table(r: dict) -> str:
     dk = r.get("study_runs_per_s", {}).get("dask", {})
     if "runs_per_s" in dk:
         row(f"  same through Dask LocalCluster ({dk['workers']} workers)", dk["runs_per_s"], "")
+    mc = r.get("monte_carlo")
+    if mc:
+        n = mc["runs"]
+        row(f"Monte Carlo, {n} paper runs, sweep --workers 2 [s]", mc["wall_s"], "",
+            30.0 * n / 1000)
+        row(f"  floor: {n} × simulate ({mc['simulate_ms']:.0f} ms) ÷ 2 [s]", mc["floor_s"], "")
+        row("  sweep ÷ floor [×]", mc["ratio"], "", TARGETS["mc_ratio"])
     row("gym: 10,000 Tracking-v0 steps, CPU time [s]", r.get("gym_10k_steps_s"), "",
         TARGETS["gym_10k_steps_s"])
     row("  same, wall time [s]", r.get("gym_10k_steps_wall_s"), "")
