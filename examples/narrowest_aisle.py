@@ -14,8 +14,8 @@ from __future__ import annotations
 import sys
 
 import trailersim as ts
-from trailersim.experiments.aisles import REQUIRED_CLEARANCE, aisle_90
 from trailersim.analysis.clearance import site_clearance
+from trailersim.experiments.aisles import REQUIRED_CLEARANCE, aisle_90
 
 REQUIRED = REQUIRED_CLEARANCE
 CASES = (("passive", "paper"), ("active", "paper"), ("active", "corridor"))

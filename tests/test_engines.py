@@ -5,7 +5,6 @@ and the Gymnasium environments — the same runs to 1e-9, the same end at the sa
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from pathlib import Path
 
@@ -13,6 +12,7 @@ import numpy as np
 import pytest
 
 import trailersim as ts
+from trailersim.control.kanayama import Kanayama as _Kanayama
 from trailersim.control.registry import CONTROLLERS, ControllerSpec
 from trailersim.files.scenario import load_scenario
 from trailersim.model import ActiveVehicle, PassiveTrainVehicle, PassiveVehicle, TrainVehicle
@@ -117,23 +117,11 @@ def test_a_site_ends_both_engines_in_the_same_collision(kind):
     assert_same_run(fast, ref, f"{kind} in the aisle")
 
 
-class Kanayama:
-    """A user's 10 Hz velocity law (Kanayama et al. 1990) on the tractor's posture error."""
+class Kanayama(_Kanayama):
+    """A user's 10 Hz velocity law (Kanayama et al. 1990)."""
 
-    output = "velocity"
-    rate = 0.1
-
-    def reset(self, scenario):
-        self.m = scenario.model.n_u
-
-    def step(self, obs):
-        ex, ey, eth = obs.model.posture_error(obs.q, obs.ref.q)[:3]
-        vr, wr = obs.ref.u[0], obs.ref.u[1]
-        v = vr * math.cos(eth) - 1.0 * ex
-        w = wr - vr * (8.0 * ey + 3.0 * math.sin(eth))
-        out = np.array(obs.ref.u, dtype=float)
-        out[0], out[1] = v, w
-        return out
+    def __init__(self):
+        super().__init__(rate=0.1)
 
 
 class TorquePD:

@@ -17,41 +17,29 @@ medians are reported.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
+from trailersim.control.kanayama import Kanayama
+
 __all__ = ["controller_runs", "TimedLaw"]
 
 
-class TimedLaw:
-    """A user's velocity law (Kanayama et al., ICRA 1990, as examples/custom_controller.py) at
-    10 Hz, timing its own ``step`` (``own_time`` [s], summed since ``reset``)."""
+class TimedLaw(Kanayama):
+    """A user's velocity law (:class:`~trailersim.control.kanayama.Kanayama`) at 10 Hz, timing
+    its own ``step`` (``own_time`` [s], summed since ``reset``)."""
 
-    output = "velocity"
-    rate = 0.1
-
-    def __init__(self, kx=1.0, ky=25.0, kphi=10.0, ktheta=2.0):
-        self.kx, self.ky, self.kphi, self.ktheta = kx, ky, kphi, ktheta
+    def __init__(self):
+        super().__init__(rate=0.1)
 
     def reset(self, scenario):
-        self.n_u = scenario.model.n_u
+        super().reset(scenario)
         self.own_time = 0.0
 
     def step(self, obs):
         t0 = time.perf_counter()
-        q, qr, ur = obs.q, obs.ref.q, obs.ref.u
-        c, s = math.cos(q[2]), math.sin(q[2])
-        dx, dy = qr[0] - q[0], qr[1] - q[1]
-        xe, ye = c * dx + s * dy, -s * dx + c * dy
-        ephi = math.remainder(float(qr[2] - q[2]), 2.0 * math.pi)
-        vr, w1r = ur[0], ur[1]
-        cmd = [vr * math.cos(ephi) + self.kx * xe,
-               w1r + vr * (self.ky * ye + self.kphi * math.sin(ephi))]
-        if self.n_u == 3:
-            cmd.append(ur[2] + self.ktheta * math.remainder(float(qr[3] - q[3]), 2.0 * math.pi))
-        out = np.array(cmd)
+        out = super().step(obs)
         self.own_time += time.perf_counter() - t0
         return out
 
