@@ -112,7 +112,8 @@ def test_one_registration_adds_a_kind_to_files_compare_and_simulate(tmp_path):
 
     def build(scenario, settings):
         built.append(settings.gain)
-        return Cascade.paper(scenario.mpc, scenario.smc)  # the paper's, on the generic loop
+        spec = scenario.controller  # the paper's, on the generic loop
+        return Cascade.paper(spec.mpc, spec.smc)
 
     register_controller("probe", build, _HoldSettings, "a test kind")
     try:

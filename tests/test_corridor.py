@@ -26,8 +26,9 @@ def aisle():
 def test_without_a_site_the_corridor_mpc_is_the_papers():
     sc = ts.Scenario.paper(duration=3.0)
     # the same law on the same engine, to the last bit (the readable one: no fused MPC step)
-    paper = ts.simulate(sc, controller=Cascade.paper(sc.mpc, sc.smc), engine="reference")
-    corr = ts.simulate(sc, controller=Cascade(CorridorMPC(sc.mpc), SlidingModeTorque(sc.smc)),
+    spec = sc.controller
+    paper = ts.simulate(sc, controller=Cascade.paper(spec.mpc, spec.smc), engine="reference")
+    corr = ts.simulate(sc, controller=Cascade(CorridorMPC(spec.mpc), SlidingModeTorque(spec.smc)),
                        engine="reference")
     assert corr.status == paper.status == "ok"
     np.testing.assert_array_equal(corr.q, paper.q)
@@ -37,7 +38,7 @@ def test_without_a_site_the_corridor_mpc_is_the_papers():
 
 def test_disc_jacobian_matches_finite_differences(aisle):
     model = aisle.make_vehicle()
-    qp = CorridorQP(aisle.mpc, model=model)
+    qp = CorridorQP(aisle.controller.mpc, model=model)
     qp.configure(VehicleLayout.for_scenario(aisle), aisle.site, CorridorSettings())
     qr = np.array([[1.0, 0.2, 0.7, 0.4], [1.1, 0.3, 0.8, 0.5]])
     qe = np.array([[0.01, -0.02, 0.05, -0.1], [0.0, 0.03, -0.02, 0.2]])
@@ -99,10 +100,11 @@ def test_corridor_refuses_the_passive_vehicle_with_a_site(aisle):
 def test_compiled_rows_equal_the_numpy_rows(aisle):
     model = aisle.make_vehicle()
     qe, up = np.array([0.01, 0.03, 0.02, -0.05]), np.zeros(3)
-    future = aisle.make_reference().at(np.arange(1, aisle.mpc.Np + 1) * aisle.mpc.T + 8.5).q
+    mpc = aisle.controller.mpc
+    future = aisle.make_reference().at(np.arange(1, mpc.Np + 1) * mpc.T + 8.5).q
     rows = []
     for fast in (False, True):
-        qp = CorridorQP(aisle.mpc, model=model, fast=fast)
+        qp = CorridorQP(aisle.controller.mpc, model=model, fast=fast)
         qp.configure(VehicleLayout.for_scenario(aisle), aisle.site, CorridorSettings())
         qp.future = future
         st = qp.step(qe, up, 0.2, 0.4)

@@ -74,7 +74,8 @@ def test_observer_with_no_disturbance_estimates_zero_whatever_the_motion():
 def test_closed_loop_estimate_converges_to_the_projected_constant_disturbance():
     tau_d = (0.2, 0.05, 0.05)
     sc = ts.Scenario.paper(duration=3.0, disturbance=Constant(tau_d))
-    ctl = Cascade(MPCPosture(sc.mpc), DOBTorque(sc.smc, DOBSettings(bandwidth=20.0)))
+    spec = sc.controller
+    ctl = Cascade(MPCPosture(spec.mpc), DOBTorque(spec.smc, DOBSettings(bandwidth=20.0)))
     res = ts.simulate(sc, controller=ctl)
     assert res.ok
     est = res.info["tau_d_hat"]
@@ -95,9 +96,10 @@ def test_settings_are_validated_in_one_line(field, value):
 
 def test_anti_windup_keeps_the_command_within_the_limits_and_freezes_the_integral():
     sc = ts.Scenario.paper(duration=1.0, faults=Faults(torque_limit=0.5, torque_rate_limit=50.0))
-    layer = DOBTorque(sc.smc, DOBSettings())
-    res = ts.simulate(sc, controller=Cascade(MPCPosture(sc.mpc), layer), engine="reference")
-    fast = ts.simulate(sc, controller=Cascade(MPCPosture(sc.mpc), DOBTorque(sc.smc)))
+    layer = DOBTorque(sc.controller.smc, DOBSettings())
+    spec = sc.controller
+    res = ts.simulate(sc, controller=Cascade(MPCPosture(spec.mpc), layer), engine="reference")
+    fast = ts.simulate(sc, controller=Cascade(MPCPosture(spec.mpc), DOBTorque(spec.smc)))
     assert fast.engine == "fast"
     np.testing.assert_allclose(fast.tau, res.tau, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(fast.info["saturated"], res.info["saturated"])
@@ -131,17 +133,17 @@ def test_implied_accelerations_are_the_torque_map_at_rest():
 
 def test_limit_aware_mpc_leaves_an_unlimited_scenario_alone():
     sc = ts.Scenario.paper(duration=0.5)
-    post = LimitAwareMPC(sc.mpc, 0.5)
+    post = LimitAwareMPC(sc.controller.mpc, 0.5)
     post.reset(sc)
-    assert post.settings == sc.mpc
+    assert post.settings == sc.controller.mpc
     post.reset(sc.replace(faults=Faults(torque_limit=0.5)))
-    assert post.settings.dubar_max[2] < sc.mpc.dubar_max[2]
+    assert post.settings.dubar_max[2] < sc.controller.mpc.dubar_max[2]
 
 
 def test_predictor_without_delay_passes_through_and_predicts_the_delayed_state():
     sc = ts.Scenario.paper(duration=1.0)
-    a = ts.simulate(sc, controller=Cascade.paper(sc.mpc, sc.smc))
-    b = ts.simulate(sc, controller=Predicted(Cascade.paper(sc.mpc, sc.smc)))
+    a = ts.simulate(sc, controller=Cascade.paper(sc.controller.mpc, sc.controller.smc))
+    b = ts.simulate(sc, controller=Predicted(Cascade.paper(sc.controller.mpc, sc.controller.smc)))
     np.testing.assert_array_equal(a.q, b.q)
     # with a delay and an exact model (no disturbance), the prediction is the true state
     sc = ts.Scenario.paper(duration=1.0, disturbance=ts.disturbance.NoDisturbance(),

@@ -162,7 +162,7 @@ def test_a_users_controller_runs_the_same_in_both_engines(controller, vehicle):
 
 def test_the_default_and_the_papers_cascade_given_explicitly_run_alike():
     sc = ts.Scenario.paper(duration=2.0)
-    a, b = ts.simulate(sc), ts.simulate(sc, ts.Cascade.paper(sc.mpc, sc.smc))
+    a, b = ts.simulate(sc), ts.simulate(sc, ts.Cascade.paper(sc.controller.mpc, sc.controller.smc))
     assert a.engine == b.engine == "fast"
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.tau, b.tau)

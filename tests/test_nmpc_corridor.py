@@ -24,9 +24,10 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 def test_without_a_site_the_nlp_and_the_run_are_the_nmpcs():
     sc = ts.Scenario.paper(duration=1.0)
-    plain = ts.simulate(sc, controller=Cascade(NonlinearMPC(), SlidingModeTorque(sc.smc)))
+    smc = sc.controller.smc
+    plain = ts.simulate(sc, controller=Cascade(NonlinearMPC(), SlidingModeTorque(smc)))
     ctrl = NMPCCorridor()
-    site = ts.simulate(sc, controller=Cascade(ctrl, SlidingModeTorque(sc.smc)))
+    site = ts.simulate(sc, controller=Cascade(ctrl, SlidingModeTorque(sc.controller.smc)))
     assert not ctrl.problem.site and ctrl.problem.obstacles is None
     ref = NMPCProblem(NMPCSettings(), sc.make_vehicle())
     assert (ctrl.problem.nz, ctrl.problem.ng) == (ref.nz, ref.ng)

@@ -121,8 +121,9 @@ def test_actuator_limits_apply_to_any_controller():
 def test_the_default_controller_is_the_paper_cascade_on_either_engine():
     sc = Scenario.paper(duration=2.0)
     fast = simulate(sc)
-    explicit = simulate(sc, controller=ts.Cascade.paper(sc.mpc, sc.smc))
-    readable = simulate(sc, controller=ts.Cascade.paper(sc.mpc, sc.smc), engine="reference")
+    spec = sc.controller
+    explicit = simulate(sc, controller=ts.Cascade.paper(spec.mpc, spec.smc))
+    readable = simulate(sc, controller=ts.Cascade.paper(spec.mpc, spec.smc), engine="reference")
     assert fast.engine == explicit.engine == "fast" and readable.engine == "reference"
     for f in ("q", "u", "tau", "uc", "ubar", "dubar"):
         np.testing.assert_array_equal(getattr(explicit, f), getattr(fast, f))

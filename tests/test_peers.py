@@ -63,7 +63,7 @@ def test_reconstructed_inputs_reproduce_the_runs_moves(paper_run, steps):
     (bit-exact with the run's own QP build; the readable and compiled builds differ by ~1e-13)."""
     assert len(steps) == len(paper_run.dubar) == 50
     np.testing.assert_array_equal(steps[0][1], np.zeros(3))  # ū(−1) = 0
-    mpc = LTVMPC(paper_run.scenario.mpc, model="active")
+    mpc = LTVMPC(paper_run.scenario.controller.mpc, model="active")
     moves = np.array([mpc.step(*s).dubar for s in steps])
     np.testing.assert_allclose(moves, paper_run.dubar, rtol=0, atol=1e-12)
     # an off-by-one in the reconstruction is caught by the helper's own replay check

@@ -184,7 +184,7 @@ def test_the_choices_name_the_installed_qpsolvers_backends():
 
 def test_scenario_files_name_their_solver():
     """A file holds a name (checked like in Python); a callable is refused when writing."""
-    assert scenario_from_dict({"mpc": {"solver": "clarabel"}}).mpc.solver == "clarabel"
+    assert scenario_from_dict({"mpc": {"solver": "clarabel"}}).controller.mpc.solver == "clarabel"
     with pytest.raises(ScenarioFileError, match="mpc.solver: not a string"):
         scenario_from_dict({"mpc": {"solver": 1}})
     with pytest.raises(ScenarioFileError, match="mpc.solver.*'nope' is invalid"):

@@ -62,7 +62,7 @@ def test_grid_expansion_order_inputs_and_ids():
     assert [s.run_id for s in expand(load_study(EXAMPLES / "study_weights.toml"))] == [
         s.run_id for s in specs]  # stable
     built = scenario_from_dict(specs[5].scenario)
-    assert built.mpc.Q == (100.0,) * 4 and built.params.d == 0.5
+    assert built.controller.mpc.Q == (100.0,) * 4 and built.params.d == 0.5
     assert built.path == scenario_from_dict({}).path  # the rest is the base's (paper.toml)
 
 

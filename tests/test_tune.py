@@ -62,9 +62,10 @@ def test_search_spaces_hold_the_defaults_and_trials_stay_within_bounds(tmp_path)
     # apply puts every gain where the controller reads it
     values = {g.name: g.high for g in paper.gains}
     tuned = paper.apply(sc, values)
-    assert tuned.mpc.Q == (1e4,) * 4 and tuned.mpc.R == (1e2,) * 3
-    assert tuned.smc.surface_gain == (100.0,) * 3 and tuned.smc.reaching_gain == (100.0,) * 3
-    assert tuned.mpc.Np == sc.mpc.Np and tuned.smc.known_disturbance is False
+    mpc, smc = tuned.controller.mpc, tuned.controller.smc
+    assert mpc.Q == (1e4,) * 4 and mpc.R == (1e2,) * 3
+    assert smc.surface_gain == (100.0,) * 3 and smc.reaching_gain == (100.0,) * 3
+    assert mpc.Np == sc.controller.mpc.Np and smc.known_disturbance is False
     res = run_tuning(_target(), 12, _storage(tmp_path), seed=3)
     trials = res.study.trials
     assert len(trials) == 12
@@ -81,7 +82,8 @@ def test_dob_space_reaches_the_observer_bandwidth():
     assert dob.current(sc)["dob_bandwidth"] == 20.0
     values = {**dob.current(sc), "dob_bandwidth": 55.0, "smc_switching": 3.0}
     tuned = dob.apply(sc, values)
-    assert tuned.controller.settings.bandwidth == 55.0 and tuned.smc.switching_gain == (3.0,) * 3
+    spec = tuned.controller
+    assert spec.settings.bandwidth == 55.0 and spec.smc.switching_gain == (3.0,) * 3
 
 
 def test_interrupted_study_resumes_to_the_requested_total_with_the_same_trials(tmp_path,
@@ -179,12 +181,14 @@ def test_cli_writes_best_toml_that_reproduces_the_best_trial(tmp_path):
     feasible = [row for row in rows if row["state"] == "complete" and row["feasible"] == "True"]
     best = min(feasible, key=lambda row: float(row["value"]))
     sc = load_scenario(out / "best.toml")  # what trailersim run reads
-    assert sc.mpc.Q[1] == float(best["Q_ey"]) and sc.smc.switching_gain[0] == float(
+    spec = sc.controller
+    assert spec.mpc.Q[1] == float(best["Q_ey"]) and spec.smc.switching_gain[0] == float(
         best["smc_switching"])
     res = ts.simulate(sc)
     assert paper_indices(res)["iae"]["er"] == pytest.approx(float(best["value"]), rel=1e-12)
     # the rest of the file is the input's
-    assert sc.replace(mpc=ts.Scenario.paper().mpc, smc=ts.Scenario.paper().smc) == \
+    paper = ts.Scenario.paper().controller
+    assert sc.replace(mpc=paper.mpc, smc=paper.smc) == \
         ts.Scenario.paper(duration=DURATION)
     # the same command again: the study is complete, nothing runs, the files stay
     r2 = CliRunner().invoke(main, args)

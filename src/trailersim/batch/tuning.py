@@ -184,21 +184,23 @@ _PAPER_GAINS = (
 
 
 def _apply_paper(scenario, values: dict):
-    Q = list(scenario.mpc.Q)
+    spec = scenario.controller
+    Q = list(spec.mpc.Q)
     Q[:4] = [values[n] for n in _Q_NAMES]
-    R = list(scenario.mpc.R)
+    R = list(spec.mpc.R)
     R[:3] = [values[n] for n in _R_NAMES]
     return scenario.replace(
-        mpc=scenario.mpc.replace(Q=tuple(Q), R=tuple(R)),
-        smc=scenario.smc.replace(surface_gain=values["smc_surface"],
+        mpc=spec.mpc.replace(Q=tuple(Q), R=tuple(R)),
+        smc=spec.smc.replace(surface_gain=values["smc_surface"],
                                  switching_gain=values["smc_switching"],
                                  reaching_gain=values["smc_reaching"]))
 
 
 def _current_paper(scenario) -> dict:
-    out = dict(zip(_Q_NAMES, scenario.mpc.Q[:4]))
-    out.update(zip(_R_NAMES, scenario.mpc.R[:3]))
-    smc = scenario.smc  # one gain per kind: the first channel's (all equal by default)
+    spec = scenario.controller
+    out = dict(zip(_Q_NAMES, spec.mpc.Q[:4]))
+    out.update(zip(_R_NAMES, spec.mpc.R[:3]))
+    smc = spec.smc  # one gain per kind: the first channel's (all equal by default)
     out.update(smc_surface=smc.surface_gain[0], smc_switching=smc.switching_gain[0],
                smc_reaching=smc.reaching_gain[0])
     return {k: float(v) for k, v in out.items()}

@@ -376,7 +376,7 @@ def mpc_inputs_from_result(result, *, check: bool = True, tol: float = 1e-9) -> 
     """
     sc = result.scenario
     n, m = _dims(sc.vehicle)
-    steps_per_sample = round(sc.mpc.T / sc.plant_step)
+    steps_per_sample = round(sc.controller.mpc.T / sc.plant_step)
     out: list[MPCInput] = []
     for k in range(len(result.dubar)):
         j = k * steps_per_sample
@@ -390,7 +390,7 @@ def mpc_inputs_from_result(result, *, check: bool = True, tol: float = 1e-9) -> 
             float(result.u_ref[j, 1]),
         ))
     if check:
-        mpc = LTVMPC(sc.mpc, model=sc.vehicle)
+        mpc = LTVMPC(sc.controller.mpc, model=sc.vehicle)
         for k, inp in enumerate(out):
             err = float(np.max(np.abs(mpc.step(*inp).dubar - result.dubar[k, :m])))
             if not err <= tol:

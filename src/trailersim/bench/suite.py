@@ -146,7 +146,7 @@ def _corridor_steps(repeats: int = 3) -> dict:
     sc = aisle_90(0.36, "active", "corridor")
     res = simulate(sc)
     inputs = mpc_inputs_from_result(res, check=False)
-    s = sc.mpc
+    s = sc.controller.mpc
     ref_q = np.asarray(res.scenario.make_reference().at(
         np.arange(len(inputs) + s.Np + 1) * s.T).q, dtype=float)
     per_step = np.empty((repeats, len(inputs)))

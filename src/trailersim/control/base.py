@@ -32,7 +32,7 @@ import numpy as np
 from trailersim.errors import SettingsError
 
 __all__ = ["OUTPUTS", "Controller", "ControllerFailure", "Observation", "ReferenceSample",
-           "check_controller", "check_methods"]
+           "check_controller", "check_methods", "calls_in_run"]
 
 #: The kinds of command a controller may return.
 OUTPUTS = ("velocity", "torque")
@@ -119,6 +119,14 @@ class ControllerFailure(Exception):
         super().__init__(message)
         self.status = status
         self.message = message
+
+
+def calls_in_run(scenario, rate: float) -> int:
+    """How many times a controller of ``rate`` [s] is called in a run of ``scenario``: at
+    t = 0, rate, 2 rate, … before the run's last sample, the last call covering what is left
+    when ``rate`` does not divide the run (``ceil(n_steps / steps per call)``)."""
+    per_call = max(int(round(rate / scenario.plant_step)), 1)
+    return -(-scenario.n_steps // per_call)
 
 
 def check_methods(controller) -> None:

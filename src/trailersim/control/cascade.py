@@ -14,11 +14,9 @@ The equations as implemented: docs/model.md §5-7.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from trailersim.control.base import ControllerFailure, Observation
+from trailersim.control.base import ControllerFailure, Observation, calls_in_run
 from trailersim.control.compiled import (
     EQ29,
     HELD,
@@ -84,7 +82,7 @@ class MPCPosture:
         model = scenario.make_vehicle(scenario.controller_params())
         self.mpc = LTVMPC(s, model=model)
         self.m = model.n_u
-        self.n_mpc = int(math.floor(scenario.duration / s.T + 1e-9))
+        self.n_mpc = calls_in_run(scenario, s.T)
         self.fails = mpc_failure_steps(scenario, self.n_mpc, self._fail_at)
         self.ubar = np.zeros(self.m)  # ū(−1) = 0
         self.k = 0
@@ -331,10 +329,7 @@ class Cascade:
         self.posture.reset(scenario)
         self.torque.reset(scenario)
         self._steps_per_call = check_controller(self.posture, scenario.plant_step)
-        # no plan at the final sample, the run's last: duration rounded down to whole MPC samples
-        T = scenario.mpc.T
-        self._last = int(math.floor(scenario.duration / T + 1e-9)) * int(
-            round(T / scenario.plant_step))
+        self._last = scenario.n_steps  # no plan at the run's last sample
         self._j = 0
         self._held = None
         self._desired = getattr(self.posture, "desired", None)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trailersim._validate import checked_replace, finite_real, real_array
-from trailersim.control.base import ControllerFailure, Observation
+from trailersim.control.base import ControllerFailure, Observation, calls_in_run
 from trailersim.errors import PathError, SettingsError
 
 __all__ = ["NMPCSettings", "NonlinearMPC", "reference_preview", "MAX_HORIZON", "NMPC_SOLVERS",
@@ -291,7 +291,7 @@ class NonlinearMPC:
         self.problem = self._problems[key]
         self.problem.reset()
         self.m = model.n_u
-        self.n_steps = int(math.floor(scenario.duration / s.T + 1e-9))
+        self.n_steps = calls_in_run(scenario, s.T)
         self.fails = mpc_failure_steps(scenario, self.n_steps, self._fail_at)
         self._lo = np.asarray(s.ubar_min[: self.m])
         self._hi = np.asarray(s.ubar_max[: self.m])

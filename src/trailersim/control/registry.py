@@ -1,11 +1,16 @@
 """Controllers by name: the registry behind ``[controller] kind = ...`` in scenario files.
 
 A *kind* is a name, a settings dataclass (its fields are the keys of the ``[controller]`` table,
-validated like every other section) and a builder ``build(scenario, settings) -> controller``
-(any controller of :mod:`trailersim.control.base`; ``None`` means the paper's controller, which
-:func:`trailersim.simulate` runs on the fast engine). Built in:
+validated like every other section), the paper's layers it builds on (``layers``: its LTV-MPC's
+settings :class:`~trailersim.control.mpc.MPCSettings`, the ``[mpc]`` table, and its sliding-mode
+law's :class:`~trailersim.control.smc.SMCSettings`, the ``[smc]`` table) and a builder
+``build(scenario, settings) -> controller`` (any controller of :mod:`trailersim.control.base`).
+A :class:`ControllerSpec` holds all of a controller's settings: ``kind``, ``settings``, and
+``mpc`` / ``smc`` for the kinds built on those layers; a builder reads them from
+``scenario.controller``. Built in:
 
-- ``"paper"``: the paper's cascade, MPC (``scenario.mpc``) over SMC (``scenario.smc``); no settings;
+- ``"paper"``: the paper's cascade, the LTV-MPC (``spec.mpc``) over the SMC (``spec.smc``); no
+  further settings;
 - ``"dob"``: the same MPC over the sliding-mode law with the disturbance estimated by an observer
   (:class:`~trailersim.control.dob.DOBTorque`), designed with the scenario's actuator limits
   (anti-windup; the MPC's moves bounded by the implied accelerations,
@@ -14,8 +19,10 @@ validated like every other section) and a builder ``build(scenario, settings) ->
 - ``"corridor"``: the MPC with the site's obstacles as softened constraints on the predicted
   bodies (:class:`~trailersim.control.corridor.CorridorMPC`, docs/corridors.md) over the SMC;
 - ``"nmpc"``, ``"nmpc_corridor"``: the nonlinear MPC (docs/nmpc.md), without and with the site's
-  obstacles as constraints (:class:`~trailersim.control.nmpc_corridor.NMPCCorridor`);
-- ``"hitch_cascade"``: the passive trailer's reversing cascade.
+  obstacles as constraints (:class:`~trailersim.control.nmpc_corridor.NMPCCorridor`), over the
+  SMC (``spec.smc``; no ``mpc``: the NLP's horizon and weights are its own settings);
+- ``"hitch_cascade"``: the passive trailer's reversing cascade, its velocities tracked by the
+  SMC (``spec.smc``; no ``mpc``).
 
 Another module adds a kind with one call::
 
@@ -29,10 +36,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from trailersim.control.mpc_settings import MPCSettings
+from trailersim.control.smc import SMCSettings
 from trailersim.errors import SettingsError
 
-__all__ = ["ControllerKind", "ControllerSpec", "CONTROLLERS", "register_controller",
+__all__ = ["ControllerKind", "ControllerSpec", "CONTROLLERS", "LAYERS", "register_controller",
            "controller_from_spec"]
+
+#: The paper's layers a kind may build on: the spec's field -> its settings class.
+LAYERS = {"mpc": MPCSettings, "smc": SMCSettings}
 
 
 @dataclass(frozen=True)
@@ -46,6 +58,9 @@ class ControllerKind:
     #: ``applies(model) -> bool``: the vehicles the kind is made for (None: any); what
     #: ``trailersim compare`` runs by default.
     applies: Callable[[Any], bool] | None = None
+    #: The paper's layers the kind builds on (keys of :data:`LAYERS`): the spec's ``mpc`` and
+    #: ``smc`` it reads.
+    layers: tuple[str, ...] = ("mpc", "smc")
 
     def applies_to(self, model) -> bool:
         """The kind is made for ``model`` (a :class:`~trailersim.model.VehicleModel`)."""
@@ -57,8 +72,8 @@ CONTROLLERS: dict[str, ControllerKind] = {}
 
 
 def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: type | None = None,
-                        description: str = "", applies: Callable[[Any], bool] | None = None
-                        ) -> ControllerKind:
+                        description: str = "", applies: Callable[[Any], bool] | None = None,
+                        layers: tuple[str, ...] = ("mpc", "smc")) -> ControllerKind:
     """Register (or replace) a controller kind.
 
     Parameters
@@ -67,7 +82,9 @@ def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: t
         The name written in scenario files and in ``trailersim compare --controllers``
         (letters, digits, ``_``, ``-``).
     build : callable
-        ``build(scenario, settings) -> controller`` (None: the paper's default controller).
+        ``build(scenario, settings) -> controller``; the layers' settings are
+        ``scenario.controller.mpc`` and ``.smc``. A builder that returns None gets the paper's
+        cascade with them.
     settings : dataclass type, optional
         The kind's settings (a frozen dataclass whose defaults build a valid instance; its fields
         are the keys of the ``[controller]`` table). None: the kind takes no settings.
@@ -76,6 +93,10 @@ def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: t
     applies : callable, optional
         ``applies(model) -> bool``: the vehicles the kind is made for (default: any); the
         others are left out of ``trailersim compare`` unless named.
+    layers : tuple of str
+        The paper's layers the kind builds on, of ``("mpc", "smc")`` (default both): its spec
+        carries their settings (the ``[mpc]`` and ``[smc]`` tables of a file); a kind without one
+        refuses it in its spec and ignores the scenario's ``mpc=`` / ``smc=``.
     """
     if not (isinstance(kind, str) and kind and kind.replace("_", "").replace("-", "").isalnum()):
         raise SettingsError(f"controller kind = {kind!r} is invalid: give a name of letters, "
@@ -89,31 +110,62 @@ def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: t
     if applies is not None and not callable(applies):
         raise SettingsError(f"controller kind {kind!r}: applies = {applies!r} is invalid: give a "
                             "callable applies(model) -> bool or None")
-    entry = ControllerKind(kind, build, settings, description, applies)
+    if isinstance(layers, str) or not all(isinstance(x, str) and x in LAYERS
+                                          for x in tuple(layers)):
+        raise SettingsError(f"controller kind {kind!r}: layers = {layers!r} is invalid: give a "
+                            f"tuple of {tuple(LAYERS)}")
+    entry = ControllerKind(kind, build, settings, description, applies, tuple(layers))
     CONTROLLERS[kind] = entry
     return entry
 
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """Which controller a scenario runs: a registered ``kind`` and its ``settings``.
+    """Which controller a scenario runs, with all its settings.
 
     Attributes
     ----------
     kind : str
         A key of :data:`CONTROLLERS` (default ``"paper"``).
     settings : dataclass instance or None
-        The kind's settings; None: its defaults.
+        The kind's own settings (the ``[controller]`` keys); None: its defaults.
+    mpc : MPCSettings or None
+        The settings of the paper's LTV-MPC (eqs. 17-29; ``[mpc]``), for a kind built on it
+        (``paper``, ``dob``, ``corridor``). None: not given — in a scenario, the scenario's
+        (its ``mpc=``, its file's ``[mpc]``, or the controller's it replaces in
+        :meth:`Scenario.replace <trailersim.Scenario.replace>`), the paper's (Section 6)
+        otherwise; a scenario's controller always holds them. Must be None for a kind without it.
+    smc : SMCSettings or None
+        The settings of the paper's sliding-mode law (eqs. 30-45; ``[smc]``), for a kind built
+        on it (every built-in kind), None as for ``mpc``.
+
+    Examples
+    --------
+    >>> from trailersim.control.mpc import MPCSettings
+    >>> ControllerSpec("dob", mpc=MPCSettings(Np=10)).mpc.Np
+    10
     """
 
     kind: str = "paper"
     settings: Any = None
+    mpc: MPCSettings | None = None
+    smc: SMCSettings | None = None
 
     def __post_init__(self) -> None:
         entry = CONTROLLERS.get(self.kind) if isinstance(self.kind, str) else None
         if entry is None:
             raise SettingsError(f"ControllerSpec.kind = {self.kind!r} is invalid: choose one of "
                                 f"{tuple(CONTROLLERS)}")
+        for name, cls in LAYERS.items():
+            value = getattr(self, name)
+            if name not in entry.layers:
+                if value is not None:
+                    raise SettingsError(
+                        f"ControllerSpec.{name} = {value!r} is invalid: the controller "
+                        f"{self.kind!r} has no {_LAYER_NAMES[name]}; leave it None")
+            elif value is not None and not isinstance(value, cls):
+                raise SettingsError(f"ControllerSpec.{name} = {value!r} is invalid: give "
+                                    f"{cls.__name__} (or None: the paper's)")
         if entry.settings is None:
             if self.settings is not None:
                 raise SettingsError(f"ControllerSpec.settings = {self.settings!r} is invalid: "
@@ -130,16 +182,49 @@ class ControllerSpec:
         """A modified copy (validated)."""
         return dataclasses.replace(self, **changes)
 
+    @property
+    def layers(self) -> tuple[str, ...]:
+        """The paper's layers this kind builds on (of ``"mpc"``, ``"smc"``)."""
+        return CONTROLLERS[self.kind].layers
 
-def controller_from_spec(spec: ControllerSpec, scenario):
-    """The controller ``spec`` names, built for ``scenario`` (None: the paper's default)."""
+    def resolved(self, given: ControllerSpec | None = None, **layers) -> ControllerSpec:
+        """This spec with every layer it builds on set: from ``layers`` (``mpc=``, ``smc=``, not
+        None), else its own, else ``given``'s (a spec it replaces), else the paper's defaults.
+        A layer the kind does not build on is ignored (the ``nmpc`` kind has no LTV-MPC)."""
+        changes = {}
+        for name in self.layers:
+            value = layers.get(name)
+            if value is None:
+                value = getattr(self, name)
+            if value is None and given is not None:
+                value = getattr(given, name, None)
+            if value is None:
+                value = LAYERS[name]()
+            if value is not getattr(self, name):
+                changes[name] = value
+        return self.replace(**changes) if changes else self
+
+
+_LAYER_NAMES = {"mpc": "LTV-MPC of the paper (its settings are its kind's own)",
+                "smc": "sliding-mode torque layer of the paper"}
+
+
+def controller_from_spec(spec: ControllerSpec, scenario, **options):
+    """The controller ``spec`` names, built for ``scenario`` (whose controller becomes ``spec``
+    when it is another). ``options`` go to the kind's builder as keywords (the paper's takes
+    ``fail_at``, MPC steps whose QP is treated as failed)."""
     if not isinstance(spec, ControllerSpec):
         raise SettingsError(f"controller spec = {spec!r} is invalid: give a ControllerSpec")
-    return CONTROLLERS[spec.kind].build(scenario, spec.settings)
+    if scenario.controller != spec:
+        scenario = scenario.replace(controller=spec)
+    return CONTROLLERS[spec.kind].build(scenario, spec.settings, **options)
 
 
-def _build_paper(scenario, settings):
-    return None  # simulate's default: the paper's cascade, on the fast engine when it can
+def _build_paper(scenario, settings, fail_at=()):
+    from trailersim.control.cascade import Cascade
+
+    spec = scenario.controller
+    return Cascade.paper(spec.mpc, spec.smc, fail_at=fail_at)
 
 
 def _build_dob(scenario, settings):
@@ -147,9 +232,10 @@ def _build_dob(scenario, settings):
     from trailersim.control.cascade import Cascade, MPCPosture
     from trailersim.control.dob import DOBTorque
 
-    posture = (LimitAwareMPC(scenario.mpc, settings.move_margin) if settings.know_limits
-               else MPCPosture(scenario.mpc))
-    cascade = Cascade(posture, DOBTorque(scenario.smc, settings))
+    spec = scenario.controller
+    posture = (LimitAwareMPC(spec.mpc, settings.move_margin) if settings.know_limits
+               else MPCPosture(spec.mpc))
+    cascade = Cascade(posture, DOBTorque(spec.smc, settings))
     return Predicted(cascade, delay=None if settings.know_delay else 0.0)
 
 
@@ -157,21 +243,22 @@ def _build_nmpc(scenario, settings):
     from trailersim.control.cascade import Cascade, SlidingModeTorque
     from trailersim.control.nmpc import NonlinearMPC
 
-    return Cascade(NonlinearMPC(settings), SlidingModeTorque(scenario.smc))
+    return Cascade(NonlinearMPC(settings), SlidingModeTorque(scenario.controller.smc))
 
 
 def _build_corridor(scenario, settings):
     from trailersim.control.cascade import Cascade, SlidingModeTorque
     from trailersim.control.corridor import CorridorMPC
 
-    return Cascade(CorridorMPC(scenario.mpc, settings), SlidingModeTorque(scenario.smc))
+    spec = scenario.controller
+    return Cascade(CorridorMPC(spec.mpc, settings), SlidingModeTorque(spec.smc))
 
 
 def _build_nmpc_corridor(scenario, settings):
     from trailersim.control.cascade import Cascade, SlidingModeTorque
     from trailersim.control.nmpc_corridor import NMPCCorridor
 
-    return Cascade(NMPCCorridor(settings), SlidingModeTorque(scenario.smc))
+    return Cascade(NMPCCorridor(settings), SlidingModeTorque(scenario.controller.smc))
 
 
 def _build_hitch_cascade(scenario, settings):
@@ -194,7 +281,7 @@ def _register_builtins() -> None:
                         "limits' accelerations in the MPC and a delay predictor")
     register_controller("nmpc", _build_nmpc, NMPCSettings,
                         "nonlinear MPC on the exact kinematics (CasADi; docs/nmpc.md) over the "
-                        "paper's SMC", applies=lambda m: m.n_trailers == 1)
+                        "paper's SMC", applies=lambda m: m.n_trailers == 1, layers=("smc",))
     register_controller("corridor", _build_corridor, CorridorSettings,
                         "the paper's MPC with the site's obstacles as softened half-planes on the "
                         "predicted bodies (docs/corridors.md) over the paper's SMC",
@@ -202,11 +289,13 @@ def _register_builtins() -> None:
     register_controller("nmpc_corridor", _build_nmpc_corridor, NMPCCorridorSettings,
                         "the nonlinear MPC with the site's obstacles as softened half-planes on "
                         "the predicted body discs (docs/nmpc.md §9) over the paper's SMC",
-                        applies=lambda m: m.steered_trailer and m.n_trailers == 1)
+                        applies=lambda m: m.steered_trailer and m.n_trailers == 1,
+                        layers=("smc",))
     register_controller("hitch_cascade", _build_hitch_cascade, HitchCascadeSettings,
                         "the passive trailer's reversing cascade (Evestedt et al. 2016; "
                         "docs/reversing.md)",
-                        applies=lambda m: not m.steered_trailer and m.n_trailers == 1)
+                        applies=lambda m: not m.steered_trailer and m.n_trailers == 1,
+                        layers=("smc",))
 
 
 _register_builtins()

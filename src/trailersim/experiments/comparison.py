@@ -2,7 +2,8 @@
 
 Every registered controller kind (:data:`trailersim.control.registry.CONTROLLERS`) runs the same
 scenario; the kind the scenario names in its ``[controller]`` table runs with the settings given
-there, every other kind with its defaults. One row per kind (:data:`COLUMNS`): status, the error
+there, every other kind with its defaults and the scenario's MPC and SMC settings where it builds
+on them. One row per kind (:data:`COLUMNS`): status, the error
 indices of eqs. 48–49 (IAE ef, er, em), the swept-path width, the largest torque, the
 final-window RMS distances of P and K, and the posture layer's solve time per step (median and
 99th percentile, from the controller's ``info()["solve_time"]`` or, for the MPC,
@@ -95,7 +96,9 @@ def compare_controllers(scenario, kinds=None, progress=None) -> list[tuple[dict,
     Parameters
     ----------
     scenario : Scenario
-        Its ``controller`` names the kind whose settings are used; the others take defaults.
+        Its ``controller`` names the kind whose settings are used; the others take their
+        defaults, with the scenario's MPC and SMC settings where they build on them
+        (:meth:`Scenario.replace <trailersim.Scenario.replace>` keeps them).
     kinds : list of str, optional
         Registered kinds (default: every kind made for the scenario's vehicle,
         ``ControllerKind.applies_to``); a kind not made for it is refused before any run.

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trailersim.control.mpc_settings import MPCSettings
 from trailersim.control.registry import ControllerSpec
 from trailersim.paths import FigureEight, Lotus
 from trailersim.sim import Scenario, simulate
@@ -128,8 +129,9 @@ def run_case(case: Case) -> dict:
     rmsP = float(np.sqrt(np.mean(eP[fw] ** 2)))
     rmsK = float(np.sqrt(np.mean(eK[fw] ** 2)))
     m = res.ubar.shape[1]
-    lo = np.asarray(sc.mpc.ubar_min[:m]) - 1e-9
-    hi = np.asarray(sc.mpc.ubar_max[:m]) + 1e-9
+    mpc = sc.controller.mpc if sc.controller.mpc is not None else MPCSettings()
+    lo = np.asarray(mpc.ubar_min[:m]) - 1e-9
+    hi = np.asarray(mpc.ubar_max[:m]) + 1e-9
     violations = int(np.sum(np.any((res.ubar < lo) | (res.ubar > hi), axis=1)))
     lim = sc.faults.torque_limit
     sat = float(np.mean(np.any(np.abs(res.tau) >= np.asarray(lim[:m]) - 1e-12, axis=1))) \

@@ -50,6 +50,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from trailersim import paths as _paths
+from trailersim.control.registry import LAYERS
 from trailersim.errors import ParameterError, PathError, ScenarioFileError, SettingsError
 from trailersim.files.inputs import read_site_file, read_toml, read_waypoints_csv
 from trailersim.files.schema import (
@@ -62,6 +63,7 @@ from trailersim.files.schema import (
     _init_fields,
     _object_error,
     _role,
+    _scenario_layer,
     _scenario_model,
     _show,
     _strip_optional,
@@ -200,7 +202,7 @@ def _build(cls, values: dict, source: str, key: str):
     """Build dataclass ``cls`` from validated ``values``; every problem collected."""
     problems, kwargs = [], {}
     hints = _hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    names = {f.name for f in _init_fields(cls)}
     for name, value in values.items():
         sub = f"{key}{name}" if not key or key.endswith(".") else f"{key}.{name}"
         try:
@@ -411,7 +413,10 @@ def _dataclass_to_dict(obj, key: str) -> dict:
     out = {}
     hints = _hints(type(obj))
     for f in _init_fields(type(obj)):
-        value = getattr(obj, f.name)
+        if isinstance(obj, Scenario) and f.name in LAYERS:
+            value = _scenario_layer(obj, f.name)
+        else:
+            value = getattr(obj, f.name)
         if value is None:
             if _has_default(f) and _default_of(f) is not None:
                 raise ScenarioFileError(

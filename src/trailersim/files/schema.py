@@ -38,7 +38,7 @@ from pydantic_core import PydanticCustomError
 
 from trailersim import paths as _paths
 from trailersim.control.mpc import MPCSettings
-from trailersim.control.registry import CONTROLLERS, ControllerSpec
+from trailersim.control.registry import CONTROLLERS, LAYERS, ControllerSpec
 from trailersim.errors import ScenarioFileError
 from trailersim.geometry import VehicleGeometry
 from trailersim.geometry.site import OBSTACLE_KINDS, ON_COLLISION, Site
@@ -282,11 +282,37 @@ def _role(tp) -> str:
 
 @functools.cache
 def _hints(cls) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls)
+    if cls is Scenario:  # the [mpc] and [smc] tables: the controller's layers, folded into it
+        hints.update(LAYERS)
+    return hints
+
+
+def _layer_field(name: str, tp: type) -> dataclasses.Field:
+    f = dataclasses.field(default_factory=tp)
+    f.name, f.type = name, tp
+    return f
+
+
+#: The scenario's constructor-only arguments that a file writes as tables of their own (after
+#: ``initial_velocity``, where the fields were): the settings of the paper's layers, which the
+#: scenario folds into ``controller``.
+_SCENARIO_LAYERS = tuple(_layer_field(name, tp) for name, tp in LAYERS.items())
 
 
 def _init_fields(cls) -> list[dataclasses.Field]:
-    return [f for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")]
+    fields = [f for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")]
+    if cls is Scenario:
+        at = [f.name for f in fields].index("initial_velocity") + 1
+        fields[at:at] = _SCENARIO_LAYERS
+    return fields
+
+
+def _scenario_layer(scenario, name: str):
+    """The settings of the layer ``name`` (``"mpc"``, ``"smc"``) a file writes for
+    ``scenario``: its controller's, or the paper's defaults when the kind has none."""
+    value = getattr(scenario.controller, name)
+    return value if value is not None else LAYERS[name]()
 
 
 def _has_default(f: dataclasses.Field) -> bool:

@@ -8,8 +8,8 @@ at 1 ms that is 100 plant steps. The action is
 
 - ``action="velocity"`` (default): the desired velocities ``uc`` (``[v, w1, w2]`` active,
   ``[v, w1]`` passive), normalised to ``[−1, 1]`` by :attr:`TrailerEnv.velocity_bounds`, tracked
-  at the plant rate by the paper's sliding-mode torque layer (eq. 33, ``scenario.smc``) — the
-  cascade of Fig. 4 with the agent in the MPC's place;
+  at the plant rate by the paper's sliding-mode torque layer (eq. 33,
+  ``scenario.controller.smc``) — the cascade of Fig. 4 with the agent in the MPC's place;
 - ``action="torque"``: the torques (``[τr, τl, τm]`` / ``[τr, τl]``), normalised by
   :attr:`TrailerEnv.torque_bounds`, applied through the actuator's limits (``scenario.faults``).
 
@@ -37,7 +37,9 @@ import numpy as np
 from trailersim._validate import per_entry
 from trailersim.control.cascade import SlidingModeTorque
 from trailersim.control.compiled import HELD, DesiredLaw
+from trailersim.control.mpc_settings import MPCSettings
 from trailersim.control.policy import PolicyController, command_from_action
+from trailersim.control.smc import SMCSettings
 from trailersim.errors import SettingsError
 from trailersim.sim.result import Status
 from trailersim.sim.scenario import Scenario
@@ -185,7 +187,8 @@ class TrailerEnv(gym.Env):
         (eq. 26): the largest command the paper's posture controller can give
         (``max_t |u_r| + max(|ū_min|, |ū_max|)``) [m/s, rad/s, ...]."""
         ur = np.abs(rs.plant.reference_inputs(rs.u_ref)).max(axis=0)
-        ub = np.maximum(np.abs(sc.mpc.ubar_min), np.abs(sc.mpc.ubar_max))
+        mpc = sc.controller.mpc if sc.controller.mpc is not None else MPCSettings()
+        ub = np.maximum(np.abs(mpc.ubar_min), np.abs(mpc.ubar_max))
         ub = np.concatenate([ub, np.full(max(0, ur.size - ub.size), ub[-1])])[: ur.size]
         return ur + ub
 
@@ -222,7 +225,7 @@ class TrailerEnv(gym.Env):
         self._smt = None
         layer = None
         if self.action_kind == "velocity":  # the agent's uc held, tracked by eq. 33 (u̇c = 0)
-            self._smt = SlidingModeTorque(sc.smc)
+            self._smt = SlidingModeTorque(sc.controller.smc or SMCSettings())
             self._smt.reset(sc)
             zero = np.zeros(sc.model.n_u)
             layer = lambda obs, cmd: self._smt.track(obs, cmd, zero)  # noqa: E731

@@ -41,16 +41,18 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
     controller : object, optional
         Any controller of the protocol (:class:`~trailersim.control.base.Controller`: ``rate``,
         ``output``, ``reset(scenario)``, ``step(obs)``). A ``"velocity"`` controller is tracked
-        by the scenario's torque layer (the paper's SMC with ``scenario.smc``); a ``"torque"``
-        controller is applied directly. Default: the paper's controller,
-        ``Cascade(MPCPosture(scenario.mpc), SlidingModeTorque(scenario.smc))``, or the kind
-        ``scenario.controller`` names (:mod:`trailersim.control.registry`).
+        by the scenario's torque layer (the paper's SMC with ``scenario.controller.smc``); a
+        ``"torque"`` controller is applied directly. Default: the kind ``scenario.controller``
+        names, built with its settings (:mod:`trailersim.control.registry`); for the default
+        ``"paper"`` kind, ``Cascade.paper(spec.mpc, spec.smc)``.
     engine : {"auto", "fast", "reference"}
         "auto": "fast" (compiled) when the vehicle has compiled dynamics, else "reference"
         (readable). "fast" refuses a vehicle without them.
     fail_mpc_at : set of int, optional
-        MPC step indices at which the QP is treated as failed (with the default controller), in
-        addition to ``scenario.faults.qp_failures``, to exercise the fallback.
+        MPC step indices at which the QP is treated as failed, in addition to
+        ``scenario.faults.qp_failures``, to exercise the fallback: an option of the scenario's
+        ``"paper"`` kind, passed to its builder (``MPCPosture(fail_at=...)``); refused with
+        another controller.
     progress : callable, optional
         ``progress(t, duration)``, called with the simulated time reached, at most about twice a
         second of wall time (and once at the end): for a progress bar on long runs.
@@ -73,8 +75,8 @@ def simulate(scenario: Scenario, controller=None, *, engine: str = "auto",
     if not isinstance(engine, str) or engine not in ENGINES:
         raise SettingsError(f"engine = {engine!r} is invalid: choose one of {ENGINES}")
     if controller is not None and fail_mpc_at:
-        raise SettingsError("fail_mpc_at applies to the default controller only: give "
-                            "MPCPosture(fail_at=...) to your cascade instead")
+        raise SettingsError(f"fail_mpc_at = {set(fail_mpc_at)} is invalid with a controller "
+                            "given: give MPCPosture(fail_at=...) to your cascade instead")
     beyond = scenario.past_path_end
     note = ""
     if beyond > 1e-9:
@@ -120,19 +122,22 @@ def _run(scenario, controller, engine, fail_mpc_at, progress):
     from trailersim.control.base import check_methods
     from trailersim.control.cascade import Cascade, SlidingModeTorque
     from trailersim.control.registry import controller_from_spec
+    from trailersim.control.smc import SMCSettings
     from trailersim.sim import loop
 
-    if controller is None:  # the scenario's own kind (None again for the paper's)
-        controller = controller_from_spec(scenario.controller, scenario)
-        if controller is not None and fail_mpc_at:
-            raise SettingsError("fail_mpc_at applies to the paper's controller only: the "
-                                f"scenario's controller is {scenario.controller.kind!r}")
-    if controller is None:
-        controller = Cascade.paper(scenario.mpc, scenario.smc, fail_at=fail_mpc_at or ())
-    else:
-        check_methods(controller)  # before a reset is called on it (a user's object)
+    spec = scenario.controller
+    if controller is None:  # the scenario's own kind, built with its settings
+        if fail_mpc_at and spec.kind != "paper":
+            raise SettingsError(f"fail_mpc_at = {set(fail_mpc_at)} is invalid: it is an option "
+                                f"of the 'paper' controller, and the scenario's is {spec.kind!r}")
+        options = {"fail_at": set(fail_mpc_at)} if fail_mpc_at else {}
+        controller = controller_from_spec(spec, scenario, **options)
+        if controller is None:  # a kind whose builder defers to the paper's cascade
+            controller = Cascade.paper(spec.mpc, spec.smc)
+    check_methods(controller)  # before a reset is called on it (a user's object)
     if getattr(controller, "output", None) == "velocity":
-        controller = Cascade(controller, SlidingModeTorque(scenario.smc))
+        smc = spec.smc if spec.smc is not None else SMCSettings()
+        controller = Cascade(controller, SlidingModeTorque(smc))
     try:
         return loop.run(scenario, controller, engine, progress)
     except Exception as exc:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import InitVar, dataclass, field
 
 import numpy as np
 
-from trailersim._validate import as_real, checked_replace
+from trailersim._validate import as_real
 from trailersim.control.mpc import MPCSettings
 from trailersim.control.registry import ControllerSpec
 from trailersim.control.smc import SMCSettings
@@ -76,24 +78,31 @@ class Scenario:
     planner : {"paper", "exact"}
         Reference planner: eq. 14, or the exact same-path planner.
     duration : float
-        Simulated time [s] (paper: 80); at least one MPC sample, and rounded down to a whole
-        number of MPC samples (``mpc.T``).
+        Simulated time [s] (paper: 80), rounded down to a whole number of plant steps
+        (:attr:`n_steps`); whatever the controller, the run's grid is ``t = 0, h, …, n_steps h``
+        with ``h = plant_step``. A controller with a rate is called every ``rate`` from t = 0;
+        when its rate does not divide the run, the last call covers the part left.
     initial_error : tuple of 4 floats
         ``qe(0) = [ex, ey, ephi, etheta]`` in the reference frame [m, m, rad, rad]
         (paper: [−0.4, −0.2, π/5, π/20]).
     initial_velocity : {"reference", "rest"}
         ``u(0)``: the reference velocities at t = 0, or zero (docs/model.md §10.6).
-    mpc : MPCSettings
-        Posture controller settings (paper defaults).
-    smc : SMCSettings
-        Torque controller settings (paper defaults, disturbance unknown).
+    mpc : MPCSettings, optional
+        Constructor argument only: the settings of the paper's LTV-MPC, folded into
+        ``controller`` (its ``controller.mpc``) when its kind builds on that MPC, ignored when it
+        does not (``nmpc``). Reading ``scenario.mpc`` is deprecated: it is
+        ``scenario.controller.mpc``.
+    smc : SMCSettings, optional
+        Constructor argument only: the settings of the paper's sliding-mode torque law, folded
+        into ``controller`` (``controller.smc``) likewise. Reading ``scenario.smc`` is
+        deprecated: it is ``scenario.controller.smc``.
     disturbance : Disturbance
         The disturbance ``τd(t)`` (default: eq. 47).
     seed : int
         Seed of every random draw of the run (disturbance noise).
     plant_step : float
-        Step of the plant integrator and rate of the SMC [s] (default 1 ms); ``mpc.T`` must be an
-        integer multiple of it.
+        Step of the plant integrator and of the run's grid, the rate of the SMC [s] (default
+        1 ms); the MPC's ``controller.mpc.T`` must be an integer multiple of it.
     divergence_bound : float
         The run stops as diverged when the distance of P from its reference exceeds this [m].
     jackknife_angle : float
@@ -116,8 +125,11 @@ class Scenario:
         default.
     controller : ControllerSpec
         The controller a run takes when :func:`~trailersim.simulate` is given none: a registered
-        kind and its settings (:mod:`trailersim.control.registry`; ``[controller]`` in scenario
-        files). Default ``"paper"``: the paper's cascade with ``mpc`` and ``smc``.
+        kind and all its settings — its own, and the MPC's and the SMC's for the kinds built on
+        them (:mod:`trailersim.control.registry`; ``[controller]``, ``[mpc]`` and ``[smc]`` in
+        scenario files). Default ``"paper"``: the paper's cascade with the paper's settings.
+        A velocity controller given to :func:`~trailersim.simulate` is tracked by the SMC of
+        ``controller.smc``.
     """
 
     vehicle: str | VehicleModel = "active"
@@ -127,8 +139,8 @@ class Scenario:
     duration: float = 80.0
     initial_error: tuple[float, ...] = PAPER_INITIAL_ERROR
     initial_velocity: str = "reference"
-    mpc: MPCSettings = field(default_factory=MPCSettings)
-    smc: SMCSettings = field(default_factory=SMCSettings)
+    mpc: InitVar[MPCSettings | None] = None
+    smc: InitVar[SMCSettings | None] = None
     disturbance: Disturbance = field(default_factory=PaperDisturbance)
     seed: int = 0
     plant_step: float = 1e-3
@@ -140,11 +152,16 @@ class Scenario:
     site: Site | None = None
     controller: ControllerSpec = field(default_factory=ControllerSpec)
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, mpc: MPCSettings | None, smc: SMCSettings | None) -> None:
         if not isinstance(self.controller, ControllerSpec):
             raise SettingsError(
                 f"Scenario.controller = {self.controller!r} is invalid: must be a "
                 "trailersim.control.registry.ControllerSpec")
+        if mpc is not None and not isinstance(mpc, MPCSettings):
+            raise SettingsError(f"Scenario.mpc = {mpc!r} is invalid: must be MPCSettings")
+        if smc is not None and not isinstance(smc, SMCSettings):
+            raise SettingsError(f"Scenario.smc = {smc!r} is invalid: must be SMCSettings")
+        object.__setattr__(self, "controller", self.controller.resolved(mpc=mpc, smc=smc))
         if not isinstance(self.faults, Faults):
             raise SettingsError(f"Scenario.faults = {self.faults!r} is invalid: must be Faults")
         if self.geometry is not None and not isinstance(self.geometry, VehicleGeometry):
@@ -167,10 +184,6 @@ class Scenario:
                 f"Scenario.model_params = {self.model_params!r} is invalid: must be None or a "
                 "VehicleParams"
             )
-        if not isinstance(self.mpc, MPCSettings):
-            raise SettingsError(f"Scenario.mpc = {self.mpc!r} is invalid: must be MPCSettings")
-        if not isinstance(self.smc, SMCSettings):
-            raise SettingsError(f"Scenario.smc = {self.smc!r} is invalid: must be SMCSettings")
         if not isinstance(self.disturbance, Disturbance):
             raise SettingsError(
                 f"Scenario.disturbance = {self.disturbance!r} is invalid: must be a Disturbance"
@@ -182,10 +195,10 @@ class Scenario:
         object.__setattr__(self, "duration", _number("duration", self.duration, positive=True))
         h = _number("plant_step", self.plant_step, positive=True)
         object.__setattr__(self, "plant_step", h)
-        if self.duration < self.mpc.T:
+        if self.duration / h < 1 - 1e-9:
             raise SettingsError(
                 f"Scenario.duration = {self.duration:g} s is invalid: it must be at least one "
-                f"MPC sample (mpc.T = {self.mpc.T:g} s)"
+                f"plant step (plant_step = {h:g} s)"
             )
         samples = self.duration / h
         if samples > MAX_SAMPLES:
@@ -194,12 +207,13 @@ class Scenario:
                 f"{samples:.3g} samples exceed the limit of {MAX_SAMPLES:.0e} (every sample is "
                 "recorded); shorten the run or split it"
             )
-        ratio = self.mpc.T / h
+        mpc_T = self.controller.mpc.T if self.controller.mpc is not None else h
+        ratio = mpc_T / h
         if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * ratio or (
             round(ratio) < 1
         ):
             raise SettingsError(
-                f"Scenario.plant_step = {h} is invalid: the MPC sample time T = {self.mpc.T} s "
+                f"Scenario.plant_step = {h} is invalid: the MPC sample time T = {mpc_T} s "
                 "must be an integer multiple of it (e.g. 1e-3 or 5e-4)"
             )
         object.__setattr__(
@@ -286,7 +300,19 @@ class Scenario:
 
     def replace(self, **changes) -> Scenario:
         """A modified copy (validated); unknown fields are refused. With a model instance as the
-        vehicle, new ``params`` go into the model, and a new model brings its own ``params``."""
+        vehicle, new ``params`` go into the model, and a new model brings its own ``params``.
+        ``mpc`` / ``smc`` are folded into the controller (as in the constructor); a new
+        ``controller`` keeps the scenario's MPC and SMC settings where it gives none (its
+        ``mpc`` / ``smc`` None, as ``ControllerSpec("dob")``)."""
+        valid = {f.name for f in dataclasses.fields(self) if f.init} | {"mpc", "smc"}
+        unknown = sorted(set(changes) - valid)
+        if unknown:
+            raise SettingsError(
+                f"Scenario has no field {unknown[0]!r}; valid fields: {sorted(valid)}")
+        changes.setdefault("mpc", None)
+        changes.setdefault("smc", None)
+        if isinstance(changes.get("controller"), ControllerSpec):
+            changes["controller"] = changes["controller"].resolved(self.controller)
         if "params" in changes and not isinstance(changes["params"], VehicleParams):
             raise SettingsError(
                 f"Scenario.params = {changes['params']!r} is invalid: must be a VehicleParams")
@@ -295,7 +321,14 @@ class Scenario:
         elif "params" in changes and "vehicle" not in changes and isinstance(
                 self.vehicle, VehicleModel) and isinstance(changes["params"], VehicleParams):
             changes["vehicle"] = self.vehicle.with_params(changes["params"])
-        return checked_replace(self, changes)
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def n_steps(self) -> int:
+        """Plant steps of the run: ``duration`` rounded down to whole ``plant_step`` s (the grid
+        has ``n_steps + 1`` samples, t = 0 … ``n_steps * plant_step``), whatever the
+        controller."""
+        return int(math.floor(self.duration / self.plant_step + 1e-9))
 
     @property
     def model(self) -> VehicleModel:
@@ -337,9 +370,27 @@ class Scenario:
         look-ahead when the hitch-angle limit needs future reference values); a train's plans
         every cart (:class:`~trailersim.reference.train.TrainReference`)."""
         horizon = self.duration
-        if self.mpc.hitch_angle_limit is not None:
-            horizon += self.mpc.Np * self.mpc.T
+        mpc = self.controller.mpc
+        if mpc is not None and mpc.hitch_angle_limit is not None:
+            horizon += mpc.Np * mpc.T
         lengths = self.model.hitch_lengths
         if len(lengths) > 1:
             return TrainReference(self.path, lengths, planner=self.planner, duration=horizon)
         return ReferenceTrajectory(self.path, self.params, planner=self.planner, duration=horizon)
+
+
+def _deprecated_layer(name: str, cls: type):
+    def view(self):
+        warnings.warn(f"Scenario.{name} is deprecated: a controller's settings live with its "
+                      f"kind, read scenario.controller.{name}", DeprecationWarning, stacklevel=2)
+        value = getattr(self.controller, name)
+        return value if value is not None else cls()
+
+    view.__doc__ = (f"Deprecated: ``controller.{name}`` (the paper's defaults when the kind has "
+                    f"none); give ``{name}=`` to the constructor or to :meth:`Scenario.replace`.")
+    return property(view)
+
+
+# After the dataclass is made, so that the constructor arguments keep their place and default.
+Scenario.mpc = _deprecated_layer("mpc", MPCSettings)
+Scenario.smc = _deprecated_layer("smc", SMCSettings)

@@ -24,8 +24,10 @@ def reference_grid(sc, t: np.ndarray):
     velocities (a model's inputs are the first n_u of them).
     """
     try:
-        key = (sc.path, sc.model.hitch_lengths, sc.planner, sc.duration,
-               sc.mpc.hitch_angle_limit is not None, sc.mpc.Np * sc.mpc.T, t.size, sc.plant_step)
+        mpc = sc.controller.mpc
+        look = mpc is not None and mpc.hitch_angle_limit is not None
+        key = (sc.path, sc.model.hitch_lengths, sc.planner, sc.duration, look,
+               mpc.Np * mpc.T if look else 0.0, t.size, sc.plant_step)
         hash(key)
     except TypeError:
         key = None
@@ -50,9 +52,7 @@ class RunSetup:
     plant: object  # the plant's VehicleModel
     model: object  # the controller's VehicleModel (model mismatch, scaled masses)
     h: float  # plant step [s]
-    steps_per_sample: int  # plant steps per MPC sample (T / h)
-    n_mpc: int  # MPC samples in the run
-    N: int  # samples recorded, t = 0 … n_mpc T
+    N: int  # samples recorded, t = 0 … sc.n_steps h
     t: np.ndarray
     reference: object
     q_ref: np.ndarray
@@ -133,10 +133,7 @@ def prepare(sc) -> RunSetup:
     model = sc.make_vehicle(sc.controller_params())
     m, nq = plant.n_u, plant.n_q
     h = sc.plant_step
-    T = sc.mpc.T
-    steps_per_sample = int(round(T / h))
-    n_mpc = int(math.floor(sc.duration / T + 1e-9))
-    N = n_mpc * steps_per_sample + 1
+    N = sc.n_steps + 1  # the scenario's grid, whatever the controller's rate
     t = np.arange(N) * h
     ref, q_ref, u_ref, udot_ref, trailer_refs = reference_grid(sc, t)
     tau_d_all = np.ascontiguousarray(sc.disturbance.sample(t, sc.seed))
@@ -153,5 +150,5 @@ def prepare(sc) -> RunSetup:
     x0[:nq] = plant.from_posture_error(q_ref[0], per_entry(sc.initial_error, nq))  # §10.6
     x0[nq:] = plant.reference_inputs(u_ref[0]) if sc.initial_velocity == "reference" else 0.0
     tau_lim, rate_lim = fl.torque_limits(plant.n_tau)
-    return RunSetup(plant, model, h, steps_per_sample, n_mpc, N, t, ref, q_ref, u_ref, udot_ref,
+    return RunSetup(plant, model, h, N, t, ref, q_ref, u_ref, udot_ref,
                     trailer_refs, tau_d_all, NQ, NU, delay, x0, tau_lim, rate_lim)
