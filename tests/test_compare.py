@@ -43,7 +43,9 @@ def test_builtin_kinds_and_the_default():
     assert list(CONTROLLERS)[:2] == ["paper", "dob"]
     sc = ts.Scenario.paper()
     assert sc.controller == ControllerSpec("paper") and sc.controller.settings is None
-    assert controller_from_spec(sc.controller, sc) is None  # the fast engine's default
+    built = controller_from_spec(sc.controller, sc)  # the paper's cascade, built by its kind
+    spec = sc.controller
+    assert built.posture.settings is spec.mpc and built.torque.settings is spec.smc
     dob = ControllerSpec("dob")
     assert dob.settings == DOBSettings()
     assert ts.simulate(sc.replace(duration=0.5, controller=dob)).engine == "fast"

@@ -164,7 +164,7 @@ def test_the_example_files_read_as_before():
     assert paper == ts.Scenario.paper()
     assert scenario_id(paper) == "1fe52be28f3b04d4"  # the id of trailersim before the move
     dob = load_scenario(EXAMPLES / "dob.toml")
-    assert dob.controller == ControllerSpec("dob", DOBSettings(bandwidth=20.0)).resolved()
+    assert dob.controller == ControllerSpec("dob", DOBSettings(bandwidth=20.0))
     assert dob.controller.mpc == MPCSettings() and dob.controller.smc == SMCSettings()
     assert scenario_id(dob) == "3c0a1db88c00ac30"
 

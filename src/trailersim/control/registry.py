@@ -119,7 +119,7 @@ def register_controller(kind: str, build: Callable[[Any, Any], Any], settings: t
     return entry
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ControllerSpec:
     """Which controller a scenario runs, with all its settings.
 
@@ -138,6 +138,9 @@ class ControllerSpec:
     smc : SMCSettings or None
         The settings of the paper's sliding-mode law (eqs. 30-45; ``[smc]``), for a kind built
         on it (every built-in kind), None as for ``mpc``.
+
+    Two specs are equal when they run the same controller: a layer left None counts as the
+    paper's settings (``ControllerSpec("paper") == Scenario().controller``).
 
     Examples
     --------
@@ -181,6 +184,18 @@ class ControllerSpec:
     def replace(self, **changes) -> ControllerSpec:
         """A modified copy (validated)."""
         return dataclasses.replace(self, **changes)
+
+    def _key(self) -> tuple:
+        r = self.resolved()
+        return (r.kind, r.settings, r.mpc, r.smc)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, ControllerSpec):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @property
     def layers(self) -> tuple[str, ...]:
