@@ -57,12 +57,11 @@ class CollisionCheck:
         placed = self.layout.place(q, self._names)
         hit = np.zeros(q.shape[0], dtype=bool)
         per = []
-        for name in self._names:
+        names = self._names
+        if q.shape[0] > 1:  # an outline whose box over the block is clear is clear at every step
+            names = [n for n, clear in zip(names, self._block_clear(placed)) if not clear]
+        for name in names:
             corners = placed[name]
-            if q.shape[0] > 1:  # the hull of the outline over the block clear: every step clear
-                hull = shapely.convex_hull(shapely.multipoints(corners.reshape(-1, 2)))
-                if not shapely.intersects(hull, self._union):
-                    continue
             polys = shapely.polygons(corners)
             h = shapely.intersects(polys, self._union)
             if h.any():  # touching only is not an overlap
@@ -70,6 +69,31 @@ class CollisionCheck:
             hit |= h
             per.append((name, polys, h))
         return hit, per
+
+    def _block_clear(self, placed: dict) -> np.ndarray:
+        """For each outline, whether it is clear of the obstacles at every sample of the block:
+        the rectangle bounding all its corners over the block, in the frame of its first edge
+        at the first sample (the outline barely turns in a block, so the box is tight), contains
+        every sampled outline; a box that does not meet an obstacle's interior proves them all
+        clear (vectorised: one box per outline, one query)."""
+        import shapely
+
+        boxes = []
+        for name in self._names:
+            c = placed[name]  # (samples, corners, 2)
+            e = c[0, 1] - c[0, 0]
+            e = e / max(float(np.hypot(e[0], e[1])), 1e-12)
+            nrm = np.array([-e[1], e[0]])
+            pts = c.reshape(-1, 2)
+            a, b = pts @ e, pts @ nrm
+            a0, a1, b0, b1 = a.min(), a.max(), b.min(), b.max()
+            boxes.append([a0 * e + b0 * nrm, a1 * e + b0 * nrm, a1 * e + b1 * nrm,
+                          a0 * e + b1 * nrm])
+        polys = shapely.polygons(np.asarray(boxes))
+        meets = shapely.intersects(polys, self._union)
+        if meets.any():  # touching only is not an overlap
+            meets[meets] = ~shapely.touches(polys[meets], self._union)
+        return ~meets
 
     def first(self, Q: np.ndarray, lo: int, hi: int) -> int:
         """The first sample j in ``[lo, hi)`` of the configurations ``Q`` at which an outline
