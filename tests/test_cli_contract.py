@@ -17,11 +17,11 @@ import trailersim.experiments.paper as paper_mod
 import trailersim.experiments.robustness as robustness_mod
 import trailersim.sim as simulation_mod
 from trailersim.cli import main
-from trailersim.control.mpc import LTVMPC
 from trailersim.errors import SettingsError
 from trailersim.output.write import MANIFEST
-from trailersim.sim import Scenario, simulate
+from trailersim.sim import Scenario, loop, simulate
 from trailersim.sim import disturbance as dist
+from trailersim.sim.compiled import CompiledStepper
 from trailersim.sim.faults import MAX_LISTED_QP_FAILURES, Faults
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -205,22 +205,23 @@ def test_interrupted_run_while_writing_can_be_rerun(tmp_path, monkeypatch):
 
 def test_interrupted_run_simulation_exits_130_keeping_the_completed_part(tmp_path, monkeypatch):
     calls = {"n": 0}
-    real = LTVMPC.step_prepared
+    real = CompiledStepper.run_fused
 
-    def interrupt_at_3(self, *a, **k):
+    def interrupt_at_3(self, *a, **k):  # Ctrl-C at the 3th MPC sample: one sample per call
         calls["n"] += 1
         if calls["n"] == 3:
             raise KeyboardInterrupt
         return real(self, *a, **k)
 
-    monkeypatch.setattr(LTVMPC, "step_prepared", interrupt_at_3)
+    monkeypatch.setattr(loop, "WHOLE_CHUNK", 100)
+    monkeypatch.setattr(CompiledStepper, "run_fused", interrupt_at_3)
     out = tmp_path / "o"
     args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "1", "--no-figures"]
     result = invoke(args)
     assert result.exit_code == 130, result.output
     assert json.loads((out / "metrics.json").read_text())["status"] == "interrupted"
     assert "trailersim: interrupted; the completed part of the run is kept" in result.output
-    monkeypatch.setattr(LTVMPC, "step_prepared", real)
+    monkeypatch.setattr(CompiledStepper, "run_fused", real)
     assert invoke(args).exit_code == 0
 
 

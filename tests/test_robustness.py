@@ -11,7 +11,6 @@ from click.testing import CliRunner
 
 from trailersim import _atomic as tio
 from trailersim.cli import main
-from trailersim.control.mpc import LTVMPC
 from trailersim.experiments.robustness import (
     CONVERGED_K_M,
     CONVERGED_P_M,
@@ -19,7 +18,8 @@ from trailersim.experiments.robustness import (
     default_cases,
     run_case,
 )
-from trailersim.sim import Scenario, simulate
+from trailersim.sim import Scenario, loop, simulate
+from trailersim.sim.compiled import CompiledStepper
 from trailersim.sim.faults import Faults
 
 
@@ -128,15 +128,16 @@ def test_atomic_writer_leaves_old_file_on_interruption(tmp_path, monkeypatch):
 
 def test_interrupted_simulation_keeps_the_completed_part(monkeypatch):
     calls = {"n": 0}
-    real = LTVMPC.step_prepared
+    real = CompiledStepper.run_fused
 
-    def interrupt_at_20(self, *a, **k):
+    def interrupt_at_20(self, *a, **k):  # Ctrl-C at the 20th MPC sample: one sample per call
         calls["n"] += 1
         if calls["n"] == 20:
             raise KeyboardInterrupt
         return real(self, *a, **k)
 
-    monkeypatch.setattr(LTVMPC, "step_prepared", interrupt_at_20)
+    monkeypatch.setattr(loop, "WHOLE_CHUNK", 100)
+    monkeypatch.setattr(CompiledStepper, "run_fused", interrupt_at_20)
     res = simulate(Scenario.paper(duration=5.0))
     assert res.status == "interrupted" and "interrupted" in res.message
     assert res.t[-1] == pytest.approx(1.899, abs=1e-9)  # 19 segments of 100 plant steps done
