@@ -11,6 +11,7 @@ at most :data:`MAX_INPUT_BYTES` are read from a file, and a TOML document nests 
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import re
 import tomllib
@@ -41,6 +42,8 @@ def _read_text(path: FsPath, where: str, what: str, encoding: str = "utf-8",
 
     ``OSError`` is left to the caller (its message depends on the file's role)."""
     limit = MAX_INPUT_BYTES if limit is None else limit
+    if "\x00" in str(path):  # a name no file can have (a file's value; open raises ValueError)
+        raise OSError(errno.EINVAL, "embedded null byte", str(path))
     with open(path, "rb") as fh:
         data = fh.read(limit + 1)
     if len(data) > limit:
