@@ -3,7 +3,8 @@ lists, controller settings of every registered kind, site files (GeoJSON, CSV) a
 tables, ``trailersim tune`` files and arguments, run in-process through ``trailersim.cli:main``;
 every one must exit with status 2 and print one line, ``trailersim: error: …``, without a
 traceback — before any work (the entry points of the work raise if they are reached, so an input
-that is accepted fails the test).
+that is accepted fails the test). And the Python door of the gym: ``gymnasium.make`` with one bad
+keyword argument raises a one-line error naming it and its value, before the run is prepared.
 
 Every input is bad by construction: one key of a valid file replaced by a value of the wrong
 type, an out-of-set name, NaN, an unknown key, or a TOML syntax error; an argument list of valid
@@ -41,8 +42,8 @@ from _helpers import leaf_paths
 from trailersim.cli import main
 from trailersim.files import scenario_to_dict
 
-#: Examples per test (the suite's total is their sum: 3,000 of the older surface, 1,300 of the
-#: newer).
+#: Examples per test (the suite's total is their sum: 3,000 of the older surface, 1,600 of the
+#: newer: the gym's keyword arguments through ``gymnasium.make``, the rest through the CLI).
 N_SCENARIO_FILES = 1200
 N_STUDY_FILES = 600
 N_ARGUMENT_LISTS = 1200
@@ -50,6 +51,7 @@ N_CONTROLLER_FILES = 400
 N_SITE_INPUTS = 450
 N_TUNE_ARGUMENTS = 300
 N_TUNE_FILES = 150
+N_GYM_KWARGS = 300
 
 COUNTS: dict[str, int] = {}
 
@@ -342,7 +344,7 @@ def test_bad_argument_lists_are_refused_in_one_line(work_dir, args):
 
 
 # --------------------------------------------------------------------------------------------
-# the newer surface: controller specs by kind, site files, tune
+# the newer surface: controller specs by kind, site files, tune, the gym's keyword arguments
 
 
 def _with_controller(kind: str) -> dict:
@@ -687,14 +689,118 @@ def test_bad_tune_files_are_refused_in_one_line(work_dir, text):
     _count("tune files")
 
 
+# --------------------------------------------------------------------------------------------
+# the gym's keyword arguments (the Python door: a one-line exception, before the run is prepared)
+
+_NUMBER_BAD = [float("nan"), float("inf"), float("-inf"), "x", "1", True, None, [1.0], {"a": 1}]
+_VECTOR_BAD = ["x", True, 1.0, [1.0, 1.0], [0.0, 1.0, 1.0], [-1.0, 1.0, 1.0],
+               [1.0, 1.0, float("nan")], [1.0, float("inf"), 1.0], ["1", "1", "1"],
+               [[1.0, 1.0, 1.0]], {"a": 1}, [True, True, True]]
+GYM_BAD = {
+    "action": ["zz", "", "Velocity", 1, None, ["velocity"]],
+    "action_period": [0, -0.1, 0.1005, 0.0999, "0.1", True, float("nan"), float("inf"), None,
+                      [0.1]],
+    "duration": [0, -1.0, "x", float("nan"), float("inf"), 1e300, True, [1.0]],
+    "initial_noise": [-1.0, "0.1", True, float("nan"), float("inf"), [0.1, 0.1], "x", {"a": 1},
+                      [[0.1] * 4] * 2, [0.1, 0.1, 0.1, -0.1], [False] * 4],
+    "randomize_seed": ["no", "True", 1, 0, None, 0.5, [True]],
+    "engine": ["zz", "", "Fast", 1, None, ["auto"]],
+    "velocity_bounds": _VECTOR_BAD,
+    "torque_bounds": _VECTOR_BAD,
+    "failure_penalty": _NUMBER_BAD,
+    "render_mode": ["zz", "", "rgb", "RGB_ARRAY"],
+    "scenario": [1, 1.5, True, ["x"], "no-such.toml"],
+}
+GYM_TASK_BAD = {
+    "trailersim/Tracking-v0": {"effort_weight": [-1.0, *_NUMBER_BAD]},
+    "trailersim/Docking-v0": {
+        "reward_weights": ["x", True, [1.0, 1.0], [1.0, 1.0, 1.0, float("nan")],
+                           [-1.0, 1.0, 1.0, 1.0], ["1", "1", "1", "1"], {"a": 1}],
+        "reward_power": [0, -1.0, 3.0, *_NUMBER_BAD],
+        "goal_tolerance": ["x", True, [0.05], [0.0, 0.1], [float("nan"), 0.1], [-0.05, 0.1],
+                           ["0.05", "0.1"]],
+        "divergence_bound": [0, -1.0, *_NUMBER_BAD]},
+}
+
+
+class Prepared(AssertionError):
+    """The environment prepared its run: the keyword arguments were accepted, or checked late."""
+
+
+def gym_kwargs() -> st.SearchStrategy:
+    """An environment id and keyword arguments of ``gymnasium.make`` with one bad one: a value
+    of the wrong type, size or range, or an unknown keyword; the others valid, in any number."""
+    good = {"action": "torque", "action_period": 0.2, "duration": 2.0, "initial_noise": 0.0,
+            "randomize_seed": False, "engine": "reference", "failure_penalty": 5.0}
+
+    def for_env(env_id):
+        table = {**GYM_BAD, **GYM_TASK_BAD[env_id]}
+        bad = st.one_of(st.sampled_from(sorted(table)).flatmap(
+            lambda k: st.sampled_from(table[k]).map(lambda v: (k, v))),
+            NAME.map(lambda n: ("zz_" + n, 1)))
+        others = st.sets(st.sampled_from(sorted(good)), max_size=3)
+        return st.tuples(bad, others).map(lambda t: (env_id, t[0], {
+            **{k: good[k] for k in sorted(t[1]) if k != t[0][0]}, t[0][0]: t[0][1]}))
+
+    return st.sampled_from(sorted(GYM_TASK_BAD)).flatmap(for_env)
+
+
+@pytest.fixture(scope="module")
+def unprepared():
+    """``trailersim.gym`` with the run's preparation (the reference, the plant) forbidden."""
+    gymnasium = pytest.importorskip("gymnasium")
+    import trailersim.gym.core as core
+
+    def forbidden(*a, **k):
+        raise Prepared("the run was prepared: the keyword arguments were not refused up front")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(core, "prepare", forbidden)
+        yield gymnasium
+
+
+def test_the_gym_kwargs_of_the_fuzz_are_valid(unprepared):
+    for env_id in sorted(GYM_TASK_BAD):
+        with pytest.raises(Prepared):
+            unprepared.make(env_id, action="torque", action_period=0.2, duration=2.0,
+                            initial_noise=0.0, randomize_seed=False, engine="reference",
+                            failure_penalty=5.0, velocity_bounds=[1.0, 1.0, 1.0],
+                            torque_bounds=[1.0, 1.0, 1.0], render_mode="rgb_array")
+
+
+@fuzz(N_GYM_KWARGS)
+@given(gym_kwargs())
+@pytest.mark.filterwarnings("ignore:.*render_mode")  # gymnasium's word on a bad render_mode
+def test_bad_gym_kwargs_are_refused_in_one_line_naming_the_field(unprepared, case):
+    from trailersim.errors import TrailersimError
+
+    env_id, (key, value), kwargs = case
+    try:
+        unprepared.make(env_id, **kwargs)
+    except Prepared:
+        raise AssertionError(f"{env_id} {key} = {value!r}: prepared before it was refused"
+                             ) from None
+    except (TrailersimError, TypeError) as exc:
+        message = str(exc)
+        assert isinstance(exc, TrailersimError) or key.startswith("zz_"), (key, value, exc)
+        assert "\n" not in message, (key, value, message)
+        assert key in message or (key == "scenario" and str(value) in message), (key, value,
+                                                                                  message)
+        assert repr(value) in message or (key == "scenario" and str(value) in message), (
+            key, value, message)
+    else:
+        raise AssertionError(f"{env_id} {key} = {value!r}: accepted")
+    _count("gym keyword arguments")
+
+
 def test_the_fuzz_ran_at_least_a_thousand_inputs():
     """Runs last in this module (pytest keeps the file's order): the fuzz tests above together
     generated at least 1,000 inputs of the older surface and 1,000 of the newer through the
-    command line, every one refused in one line."""
+    command line (besides the gym's keyword arguments), every one refused in one line."""
     older = {"scenario files", "study files", "argument lists"}
     newer = {"controller settings", "site inputs", "tune arguments", "tune files"}
-    if set(COUNTS) != older | newer:
+    if set(COUNTS) != older | newer | {"gym keyword arguments"}:
         pytest.skip("the fuzz tests did not all run in this session")
-    print(f"\nfuzzed the CLI: {COUNTS} = {sum(COUNTS.values())} inputs")
+    print(f"\nfuzzed the CLI and the gym: {COUNTS} = {sum(COUNTS.values())} inputs")
     assert sum(COUNTS[k] for k in older) >= 1000
     assert sum(COUNTS[k] for k in newer) >= 1000

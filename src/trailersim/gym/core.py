@@ -34,7 +34,7 @@ import os
 import gymnasium as gym
 import numpy as np
 
-from trailersim._validate import per_entry
+from trailersim._validate import finite_real, per_entry, real_array
 from trailersim.control.cascade import SlidingModeTorque
 from trailersim.control.compiled import HELD, DesiredLaw
 from trailersim.control.policy import PolicyController, command_from_action
@@ -123,14 +123,15 @@ class TrailerEnv(gym.Env):
         if not (math.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
             raise SettingsError(f"action_period = {action_period!r} s is invalid: give a positive "
                                 f"multiple of the plant step {h:g} s")
+        noise = real_array(initial_noise)  # (None for a str or a bool, as for other types)
         try:
-            noise = np.broadcast_to(np.asarray(initial_noise, dtype=float), (model.n_q,)).copy()
-        except (TypeError, ValueError):  # not numbers, or not one or n_q of them
-            noise = np.full(model.n_q, np.nan)
-        if not np.all(np.isfinite(noise)) or np.any(noise < 0):
+            noise = np.broadcast_to(noise, (model.n_q,)).copy() if noise is not None else None
+        except ValueError:  # not one or n_q numbers
+            noise = None
+        if noise is None or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise SettingsError(f"initial_noise = {initial_noise!r} is invalid: give one or "
                                 f"{model.n_q} finite numbers >= 0 ([m, m, rad, rad])")
-        if not (isinstance(failure_penalty, (int, float)) and math.isfinite(failure_penalty)):
+        if not finite_real(failure_penalty):
             raise SettingsError(f"failure_penalty = {failure_penalty!r} is invalid: give a "
                                 "finite number")
         self.base_scenario, self.action_kind, self.render_mode = base, action, render_mode
@@ -140,18 +141,20 @@ class TrailerEnv(gym.Env):
                                 "False")
         self.initial_noise, self.randomize_seed = noise.copy(), bool(randomize_seed)
         self.failure_penalty = float(failure_penalty)
-        rs = prepare(base)
+        given_velocity = self._bounds("velocity_bounds", velocity_bounds, model.n_u)
+        given_torque = self._bounds("torque_bounds", torque_bounds, model.n_tau)
+        rs = prepare(base)  # (the reference: the first expensive step, after every check)
         fast_ok = rs.plant.compiled_plant() is not None and rs.model.compiled_plant() is not None
         if engine == "fast" and not fast_ok:
             raise SettingsError(f"engine = 'fast' cannot run the vehicle {base.vehicle_name!r}: it "
                                 "has no compiled dynamics (use engine='auto' or 'reference')")
         self.engine = "fast" if fast_ok and engine != "reference" else "reference"
-        self.velocity_bounds = self._bounds("velocity_bounds", velocity_bounds, model.n_u,
-                                            self.default_velocity_bounds(base, rs))
+        self.velocity_bounds = (given_velocity if given_velocity is not None
+                                else self.default_velocity_bounds(base, rs))
         tl = base.faults.torque_limit
-        self.torque_bounds = self._bounds(
-            "torque_bounds", torque_bounds, model.n_tau,
-            np.asarray(tl[: model.n_tau]) if tl else np.full(model.n_tau, DEFAULT_TORQUE_BOUND))
+        self.torque_bounds = given_torque if given_torque is not None else (
+            np.asarray(tl[: model.n_tau], dtype=float) if tl
+            else np.full(model.n_tau, DEFAULT_TORQUE_BOUND))
         n_act = model.n_u if action == "velocity" else model.n_tau
         self.action_space = gym.spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
         self.scale = self.velocity_bounds if action == "velocity" else self.torque_bounds
@@ -190,14 +193,12 @@ class TrailerEnv(gym.Env):
         return ur + ub
 
     @staticmethod
-    def _bounds(name: str, value, n: int, default: np.ndarray) -> np.ndarray:
+    def _bounds(name: str, value, n: int) -> np.ndarray | None:
+        """``value`` checked as ``n`` command scales (None: not given, the default applies)."""
         if value is None:
-            return np.asarray(default, dtype=float)
-        try:
-            v = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            v = np.full(n + 1, np.nan)
-        if v.shape != (n,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+            return None
+        v = real_array(value)
+        if v is None or v.shape != (n,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise SettingsError(f"{name} = {value!r} is invalid: give {n} finite numbers > 0 "
                                 "(the command of action 1, one per channel)")
         return v

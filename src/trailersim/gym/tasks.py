@@ -12,6 +12,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
+from trailersim._validate import finite_real, real_array
 from trailersim.control.policy import tracking_observation
 from trailersim.errors import SettingsError
 from trailersim.gym.core import TrailerEnv, load
@@ -45,11 +46,10 @@ class TrackingEnv(TrailerEnv):
     """
 
     def __init__(self, scenario=None, *, effort_weight: float = 0.01, **kwargs) -> None:
-        super().__init__(scenario, **kwargs)
-        if not (isinstance(effort_weight, (int, float)) and math.isfinite(effort_weight)
-                and effort_weight >= 0):
+        if not (finite_real(effort_weight) and effort_weight >= 0):
             raise SettingsError(f"effort_weight = {effort_weight!r} is invalid: give a finite "
                                 "number >= 0")
+        super().__init__(scenario, **kwargs)
         self.effort_weight = float(effort_weight)
         sc = self.base_scenario
         m = sc.model
@@ -124,20 +124,23 @@ class DockingEnv(TrailerEnv):
     def __init__(self, scenario=None, *, reward_weights=(1.0, 1.0, 0.1, 0.1),
                  reward_power: float = 0.5, goal_tolerance=(0.05, 0.1),
                  divergence_bound: float = 1000.0, **kwargs) -> None:
+        w = real_array(reward_weights)
+        if w is None or w.shape != (4,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise SettingsError(f"reward_weights = {reward_weights!r} is invalid: give 4 finite "
+                                "numbers >= 0 (x2, y2, cos θ, sin θ)")
+        tol = real_array(goal_tolerance)
+        if tol is None or tol.shape != (2,) or not np.all(np.isfinite(tol)) or np.any(tol <= 0):
+            raise SettingsError(f"goal_tolerance = {goal_tolerance!r} is invalid: give 2 numbers "
+                                "> 0 (distance [m], heading [rad])")
+        if not (finite_real(reward_power) and 0 < reward_power <= 2):
+            raise SettingsError(f"reward_power = {reward_power!r} is invalid: give a number in "
+                                "(0, 2]")
+        if not (finite_real(divergence_bound) and divergence_bound > 0):
+            raise SettingsError(f"divergence_bound = {divergence_bound!r} is invalid: give a "
+                                "finite distance > 0 [m]")
         sc = docking_scenario() if scenario is None else load(scenario)
         sc = sc.replace(divergence_bound=max(sc.divergence_bound, float(divergence_bound)))
         super().__init__(sc, **kwargs)
-        w = np.asarray(reward_weights, dtype=float)
-        if w.shape != (4,) or not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise SettingsError(f"reward_weights = {reward_weights!r} is invalid: give 4 finite "
-                                "numbers >= 0 (x2, y2, cos θ, sin θ)")
-        tol = np.asarray(goal_tolerance, dtype=float)
-        if tol.shape != (2,) or not np.all(np.isfinite(tol)) or np.any(tol <= 0):
-            raise SettingsError(f"goal_tolerance = {goal_tolerance!r} is invalid: give 2 numbers "
-                                "> 0 (distance [m], heading [rad])")
-        if not (isinstance(reward_power, (int, float)) and 0 < reward_power <= 2):
-            raise SettingsError(f"reward_power = {reward_power!r} is invalid: give a number in "
-                                "(0, 2]")
         self.reward_weights, self.reward_power, self.goal_tolerance = w, float(reward_power), tol
         m = self.base_scenario.model
         n_obs = 2 + 2 * (m.n_q - 2) + m.n_u
