@@ -51,9 +51,12 @@ def check_compiled_qp_build(model, seed: int, draws: int) -> None:
 
 #: Run ``trailersim`` with ``simulate`` wrapped to print ``trailersim-test: simulating N`` on
 #: stderr once the N-th simulation of the process is inside its loop (its first progress report
-#: past t = 0, after about 0.5 s of wall time): the moment :func:`interrupt_cli` sends SIGINT.
+#: past t = 0, after about 0.5 s of wall time), and the animation's frames wrapped to print
+#: ``trailersim-test: frame N`` before the N-th is drawn: the moments :func:`interrupt_cli`
+#: sends SIGINT at.
 _MARKED_CLI = """
 import sys
+import trailersim.plotting.animation as _animation
 import trailersim.sim as _sim
 _real, _count = _sim.simulate, [0]
 def simulate(scenario, *args, progress=None, **kw):
@@ -67,27 +70,43 @@ def simulate(scenario, *args, progress=None, **kw):
             progress(t, total)
     return _real(scenario, *args, progress=marked, **kw)
 _sim.simulate = simulate
+_frame, _frames = _animation._Scene.frame, [0]
+def frame(self, t):
+    _frames[0] += 1
+    print(f"trailersim-test: frame {_frames[0]}", file=sys.stderr, flush=True)
+    return _frame(self, t)
+_animation._Scene.frame = frame
 from trailersim.cli import main
 main(sys.argv[1:], prog_name="trailersim")
 """
 
 
-def interrupt_cli(args, simulation: int, cwd=None, timeout: float = 120.0):
-    """Run ``trailersim ARGS`` in a subprocess and send it SIGINT while its ``simulation``-th
-    simulation runs (1 = the first); ``(returncode, stdout, stderr)``, bounded by ``timeout``
-    seconds. The marker lines are removed from stderr."""
+def interrupt_cli(args, simulation: int | None = None, cwd=None, timeout: float = 120.0, *,
+                  frame: int | None = None, when=None, group: bool = False):
+    """Run ``trailersim ARGS`` in a subprocess and send it SIGINT at one moment: while its
+    ``simulation``-th simulation runs (1 = the first), before its ``frame``-th animation frame
+    is drawn, or once ``when()`` (polled every 20 ms) is true. ``group``: to every process of
+    its group (the command in a session of its own), as Ctrl-C in a terminal does, its ffmpeg
+    and worker processes included; else to the command alone. ``(returncode, stdout, stderr)``,
+    bounded by ``timeout`` seconds. The marker lines are removed from stderr."""
+    import contextlib
     import os
     import signal
     import subprocess
     import sys
     import threading
+    import time
     from pathlib import Path
 
+    if sum(x is not None for x in (simulation, frame, when)) != 1:
+        raise ValueError("give one of simulation, frame, when")
     src = Path(__file__).resolve().parents[1] / "src"
     env = {**os.environ, "PYTHONPATH": str(src), "MPLBACKEND": "Agg"}
     proc = subprocess.Popen([sys.executable, "-c", _MARKED_CLI, *map(str, args)], env=env,
-                            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    marker = f"trailersim-test: simulating {simulation}\n"
+                            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=group)
+    marker = (f"trailersim-test: simulating {simulation}\n" if simulation is not None
+              else f"trailersim-test: frame {frame}\n")
     lines, seen = [], threading.Event()
 
     def read_stderr():
@@ -99,9 +118,18 @@ def interrupt_cli(args, simulation: int, cwd=None, timeout: float = 120.0):
     reader = threading.Thread(target=read_stderr, daemon=True)
     reader.start()
     try:
-        if not seen.wait(timeout):
-            raise AssertionError(f"simulation {simulation} never started: {''.join(lines)}")
-        proc.send_signal(signal.SIGINT)
+        if when is None:
+            ready = seen.wait(timeout)
+        else:
+            deadline = time.monotonic() + timeout
+            while not (ready := when()) and proc.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+        if not ready or proc.poll() is not None:
+            raise AssertionError(f"the moment never came (exit {proc.poll()}): {''.join(lines)}")
+        if group:
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGINT)
         proc.wait(timeout)  # (its stdout, a table at most, fits in the pipe)
         out = proc.stdout.read()
         reader.join(timeout)
@@ -109,5 +137,8 @@ def interrupt_cli(args, simulation: int, cwd=None, timeout: float = 120.0):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        if group:  # what the command left of its group (none, if it ended its children)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
     err = "".join(ln for ln in lines if not ln.startswith("trailersim-test: "))
     return proc.returncode, out, err

@@ -396,3 +396,79 @@ def test_sigint_in_a_real_process_is_one_line_130_nothing_posing_as_complete_and
     again = CliRunner().invoke(main, [*command, "--out", str(out)])
     assert again.exit_code == 0, again.output
     assert (out / marker).is_file()
+
+
+def _interrupted_once(err: str) -> None:
+    """Ctrl-C's one line: the last of stderr (a progress bar's lines may come before it), the
+    only one that speaks of an interruption or an error, and no traceback."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert lines and lines[-1].startswith("trailersim: interrupted"), err
+    assert sum("interrupted" in ln or "rror" in ln for ln in lines) == 1, err
+    assert "Traceback" not in err, err
+
+
+def test_sigint_in_a_real_sweep_is_one_line_130_no_tables_and_the_rerun_resumes(tmp_path):
+    """Ctrl-C (to the whole process group, as a terminal sends it: the workers too) once the
+    first run is recorded: exit 130 with one line; the finished rows are kept in runs.jsonl,
+    and no table (results.parquet, results.csv, summary.csv) poses as the study's; the same
+    command then reuses them and computes the rest."""
+    from _helpers import interrupt_cli
+    from trailersim.batch import read_rows
+
+    study = tmp_path / "s.toml"
+    study.write_text('base = {duration = 10.0}\n[sweep]\n[[sweep.axis]]\nfield = "seed"\n'
+                     "values = [0, 1, 2]\n")
+    out = tmp_path / "o"
+    command = ["sweep", study, "--out", out, "--workers", "1", "--no-plots"]
+    rows = out / "runs.jsonl"
+    code, _, err = interrupt_cli(command, when=lambda: rows.is_file() and rows.read_bytes(),
+                                 group=True)
+    assert code == 130, err
+    _interrupted_once(err)
+    kept = read_rows(out)
+    assert 1 <= len(kept) < 3, kept
+    assert not any((out / n).exists() for n in ("results.parquet", "results.csv",
+                                                "summary.csv"))
+    again = CliRunner().invoke(main, [str(a) for a in command])
+    assert again.exit_code == 0, again.output
+    assert f"{3 - len(kept)} runs computed" in again.output
+    assert f"{len(kept)} reused" in again.output
+    import pandas as pd
+
+    table = pd.read_parquet(out / "results.parquet")
+    assert sorted(table["seed"]) == [0, 1, 2] and (table["status"] == "ok").all()
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    """A run folder of ``trailersim run`` (4 s of the paper's scenario, 40 frames at 10 fps)."""
+    out = tmp_path_factory.mktemp("animate") / "run"
+    result = CliRunner().invoke(main, ["run", str(Path(__file__).resolve().parents[1]
+                                                  / "examples" / "paper.toml"),
+                                       "--duration", "4", "--no-figures", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+@pytest.mark.parametrize("frame", [1, 25])
+def test_sigint_in_a_real_animate_is_one_line_130_no_animation_and_the_rerun_completes(
+        run_folder, frame):
+    """Ctrl-C (to the process group: ffmpeg too) before a frame is drawn: exit 130 with one
+    line; no animation (MP4, GIF or their temporary files) is left, and the folder's manifest
+    is as before; the same command then writes both."""
+    from _helpers import interrupt_cli
+    from trailersim.plotting.animation import ANIMATION_FILES
+
+    for name in ANIMATION_FILES:  # (from the other moment's rerun)
+        (run_folder / name).unlink(missing_ok=True)
+    before = sorted(p.name for p in run_folder.iterdir())
+    manifest = (run_folder / MANIFEST).read_bytes()
+    code, _, err = interrupt_cli(["animate", run_folder], frame=frame, group=True)
+    assert code == 130, err
+    _interrupted_once(err)
+    assert sorted(p.name for p in run_folder.iterdir()) == before
+    assert (run_folder / MANIFEST).read_bytes() == manifest
+    again = CliRunner().invoke(main, ["animate", str(run_folder)])
+    assert again.exit_code == 0, again.output
+    assert all((run_folder / name).stat().st_size > 0 for name in ANIMATION_FILES)
+    assert set(ANIMATION_FILES) <= set(json.loads((run_folder / MANIFEST).read_text())["files"])

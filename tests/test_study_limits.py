@@ -227,7 +227,8 @@ def test_ctrl_c_on_a_local_dask_cluster_is_quiet(tmp_path):
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 130, err
         assert "Traceback" not in err and " - WARNING - " not in err, err
-        assert err.rstrip().splitlines()[-1].startswith("interrupted; the finished runs")
+        assert err.rstrip().splitlines()[-1].startswith(
+            "trailersim: interrupted; the finished runs")
         _, alive = psutil.wait_procs(children, timeout=10)
         assert alive == []
     finally:

@@ -222,11 +222,11 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
         except KeyboardInterrupt as exc:
             what = "terminated" if isinstance(exc, Terminated) else "interrupted"
             if no_resume:
-                click.echo(f"\n{what}; {out}/runs.jsonl is unchanged (--no-resume replaces it "
-                           "only when every run has finished)", err=True)
+                click.echo(f"\ntrailersim: {what}; {out}/runs.jsonl is unchanged (--no-resume "
+                           "replaces it only when every run has finished)", err=True)
             else:
-                click.echo(f"\n{what}; the finished runs are in {out}/runs.jsonl: run the same "
-                           "command again to resume", err=True)
+                click.echo(f"\ntrailersim: {what}; the finished runs are in {out}/runs.jsonl: "
+                           "run the same command again to resume", err=True)
             sys.exit(143 if isinstance(exc, Terminated) else 130)
     timing = df.attrs.get("timing", {})
     click.echo(format_summary(df, study))
