@@ -421,8 +421,8 @@ def test_sigint_in_a_real_sweep_is_one_line_130_no_tables_and_the_rerun_resumes(
     out = tmp_path / "o"
     command = ["sweep", study, "--out", out, "--workers", "1", "--no-plots"]
     rows = out / "runs.jsonl"
-    code, _, err = interrupt_cli(command, when=lambda: rows.is_file() and rows.read_bytes(),
-                                 group=True)
+    recorded = lambda: rows.is_file() and b"\n" in rows.read_bytes()  # noqa: E731 (a row)
+    code, _, err = interrupt_cli(command, when=recorded, group=True)
     assert code == 130, err
     _interrupted_once(err)
     kept = read_rows(out)
