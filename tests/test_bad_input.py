@@ -944,19 +944,22 @@ SCENARIO_FIELDS = {
         st.sampled_from([None, PAPER.replace(m1=2.0)]),
     ),
     "path": (_NOT_SETTINGS, st.just(paths.Circle(radius=2.0, speed=0.2))),
+    # None: the controller's own (its kind's defaults), valid
     "mpc": (
-        st.one_of(_NOT_SETTINGS, st.just(trailersim.SMCSettings())),
-        st.just(trailersim.MPCSettings(Np=10)),
+        st.one_of(_NOT_SETTINGS.filter(lambda v: v is not None),
+                  st.just(trailersim.SMCSettings())),
+        st.one_of(st.just(trailersim.MPCSettings(Np=10)), st.none()),
     ),
     "smc": (
-        st.one_of(_NOT_SETTINGS, st.just(trailersim.MPCSettings())),
-        st.just(trailersim.SMCSettings(known_disturbance=True)),
+        st.one_of(_NOT_SETTINGS.filter(lambda v: v is not None),
+                  st.just(trailersim.MPCSettings())),
+        st.one_of(st.just(trailersim.SMCSettings(known_disturbance=True)), st.none()),
     ),
     "disturbance": (st.one_of(_NOT_SETTINGS, st.just(dist.Constant)), A_DISTURBANCE),
     "faults": (st.one_of(_NOT_SETTINGS, st.just(Faults)), st.just(Faults(measurement_delay=0.01))),
-    # at least one MPC sample (mpc.T = 0.1 s), at most 2e7 plant steps (2e4 s at 1 ms)
+    # at least one plant step (1 ms), at most 2e7 plant steps (2e4 s at 1 ms)
     "duration": (
-        st.one_of(BAD_POSITIVE, st.floats(1e-3, 0.0999), st.floats(2.001e4, 1e308)),
+        st.one_of(BAD_POSITIVE, st.floats(1e-7, 0.000999), st.floats(2.001e4, 1e308)),
         st.one_of(st.floats(0.1, 1e4), st.integers(1, 10_000), st.just(np.float64(80.0))),
     ),
     "divergence_bound": (BAD_POSITIVE, POSITIVE),
@@ -1372,7 +1375,7 @@ def test_reference_engine_reports_nan_like_the_fast_engine():
     [
         "out-with-nul",
         "duration-1e308",
-        "duration-below-one-sample",
+        "duration-below-one-plant-step",
         "out-below-a-file",
     ],
 )
@@ -1382,7 +1385,7 @@ def test_cli_impossible_values_are_usage_errors(tmp_path, case):
     out, duration = {
         "out-with-nul": (str(tmp_path / "a\x00b"), "0.2"),  # ValueError: embedded null byte
         "duration-1e308": (str(tmp_path / "h"), "1e308"),  # OverflowError in simulate
-        "duration-below-one-sample": (str(tmp_path / "s"), "0.05"),  # ran one sample, "ok"
+        "duration-below-one-plant-step": (str(tmp_path / "s"), "0.0005"),
         "out-below-a-file": (str(blocker / "sub"), "0.2"),
     }[case]
     assert_cli_error(invoke(["paper", "--out", out, "--duration", duration, "--no-figures"]))

@@ -95,14 +95,14 @@ def test_no_message_says_numberss(tmp_path):
 # -- 6: robustness --duration -----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("value", ["0.05", "nan", "inf", "1e300", "-1", "0"])
+@pytest.mark.parametrize("value", ["0.0005", "nan", "inf", "1e300", "-1", "0"])
 def test_robustness_refuses_a_bad_duration_in_one_line(tmp_path, no_work, value):
     line = one_line_error(invoke(["robustness", "--out", tmp_path / "r", "--duration", value]))
     assert "--duration" in line and (value in line or f"{float(value):g}" in line)
     assert not (tmp_path / "r").exists()
 
 
-@pytest.mark.parametrize("value", ["nan", "inf", "1e300", "0.05"])
+@pytest.mark.parametrize("value", ["nan", "inf", "1e300", "0.0005"])
 def test_paper_refuses_a_bad_duration_in_one_line(tmp_path, no_work, value):
     line = one_line_error(invoke(["paper", "--out", tmp_path / "p", "--duration", value]))
     assert "--duration" in line

@@ -259,7 +259,7 @@ def test_bad_study_files_are_refused_in_one_line(work_dir, text):
 # --------------------------------------------------------------------------------------------
 # bad argument lists: valid options and one bad one
 
-BAD_SECONDS = st.sampled_from(["0", "-1", "x", "", "nan", "inf", "-inf", "1e400", "0.05",
+BAD_SECONDS = st.sampled_from(["0", "-1", "x", "", "nan", "inf", "-inf", "1e400", "0.0005",
                                "1e300", "1,5", "--"])
 CLICK_BAD_SECONDS = st.sampled_from(["0", "-1", "x", "", "-inf", "1,5", "1e400"])
 BAD_COUNT = st.sampled_from(["0", "-3", "x", "1.5", "", "1e3"])
@@ -641,7 +641,7 @@ def tune_argument_lists(root: Path) -> st.SearchStrategy:
         st.sampled_from(["0", "-1", "nan", "inf", "-inf", "x", "", "1e400", "0x10"]).map(
             lambda v: ["--max-torque", v]),
         st.sampled_from(["-1", "x", "1.5", "", str(2**31), "nan"]).map(lambda v: ["--seed", v]),
-        st.sampled_from(["0", "-1", "x", "", "-inf", "nan", "inf", "1e300", "0.05"]).map(
+        st.sampled_from(["0", "-1", "x", "", "-inf", "nan", "inf", "1e300", "0.0005"]).map(
             lambda v: ["--duration", v]),
         st.one_of(bad_out(root), st.sampled_from([str(files["other-run"]),
                                                   str(files["other-tune"])])).map(
