@@ -98,8 +98,9 @@ def run_segment(train, head, j0, j1, tail, smc, dob, pred):
     one-trailer closed forms, :mod:`trailersim.model.compiled`); ``smc`` the sliding-mode layer
     ``(gphi, gsig, gk, ucdot_mode, known, antiwindup, integ, UC, UB, SURF)`` (None: the command
     is a torque, applied at ``j0`` and held); ``dob`` the observer layer's ``(alpha, own_lim,
-    own_rate, own_prev, state, applied, EST, SAT)`` on top of it; ``pred`` the predictor's
-    ``(D, ring, psum)``.
+    own_rate, own_prev, state, applied, EST, SAT)`` on top of it. The predictor's
+    ``pred = (D, ring, psum)`` is always given (``D = 0``: none), a branch rather than a variant:
+    its code is small, and every variant is a compilation of its own.
 
     ``head``: ``(fp, kp, Nbar_p, fm, km, Nbar_m, Ninv_m, ws)``, the plant's compiled form, the
     controller's model's and their scratch arrays (:func:`trailersim.model.compiled.workspace`);
@@ -135,18 +136,15 @@ def run_segment(train, head, j0, j1, tail, smc, dob, pred):
     tau = np.zeros(max(nt, 3))
     out = np.zeros(m)  # the layer's output (before the actuator)
     td = np.zeros(max(m, 3))
-    lag = 0
-    if pred is not None:
-        D, ring, psum = pred
-        lag = D
-        xc = np.empty(nx)  # what the layer sees: the measurement predicted over the delay
-    else:
-        xc = xm
+    D, ring, psum = pred
+    lag = D if D > 0 else 0
+    # what the layer sees: the measurement, or the measurement predicted over the delay
+    xc = np.empty(nx) if D > 0 else xm
     hitch = 0.0
     for j in range(j0, j1):
         # --- measurement: delayed, noisy (the true state is recorded in Q, U) -------------
         measure(j, x, Q, U, NQ, NU, delay, nq, m, xm)
-        if pred is not None:
+        if D > 0:
             for i in range(nx):
                 xc[i] = xm[i] + psum[i]
         # --- posture error (eq. 17) of the true state, for the record ---------------------
@@ -243,13 +241,13 @@ def run_segment(train, head, j0, j1, tail, smc, dob, pred):
                 SAT[j] = 1.0 if saturated else 0.0
                 for i in range(m):
                     EST[j, i] = state[i]
-            if pred is not None:  # the predictor steps with the layer's output (before the
+            if D > 0:  # the predictor steps with the layer's output (before the
                 for i in range(nt):  # actuator)
                     out[i] = tau[i]
             bound_ = actuate(tau, tau_prev, nt, h, has_rate, rate_lim, has_lim, tau_lim)
             if dob is None:
                 saturated = antiwindup and bound_
-                if pred is not None and antiwindup:  # its own clip is the actuator's
+                if D > 0 and antiwindup:  # its own clip is the actuator's
                     for i in range(nt):
                         out[i] = tau[i]
             if not saturated:
@@ -267,7 +265,7 @@ def run_segment(train, head, j0, j1, tail, smc, dob, pred):
             else:
                 for i in range(nt):
                     tau[i] = tau_prev[i]
-            if pred is not None:
+            if D > 0:
                 for i in range(nt):
                     out[i] = tau[i]
         # --- records -------------------------------------------------------------------
@@ -282,8 +280,7 @@ def run_segment(train, head, j0, j1, tail, smc, dob, pred):
             if hv > hitch:
                 hitch = hv
         # --- the predictor: one step of the controller's model from what it saw ----------
-        if pred is not None:
-            D, ring, psum = pred
+        if D > 0:
             for i in range(nx):
                 xp[i] = xc[i]
             for i in range(m):
@@ -312,7 +309,7 @@ def run_segment(train, head, j0, j1, tail, smc, dob, pred):
 
 
 @njit(cache=True, error_model="numpy")
-def run_fused(train, head, j0, jstop, tail, smc, dob, mpc):
+def run_fused(train, head, j0, jstop, tail, smc, dob, pred, mpc):
     """The run from sample ``j0`` with the paper's MPC inside: at every MPC sample the
     measurement, eq. 17, the QP (eq. 27), DAQP's C entry and the fallback (as
     :meth:`MPCPosture.step <trailersim.control.cascade.MPCPosture.step>` on the compiled
@@ -372,7 +369,7 @@ def run_fused(train, head, j0, jstop, tail, smc, dob, mpc):
         for i in range(m):
             held[i] = ubar[i]
         j1 = N if final else min(j0 + spc, N - 1)
-        code, last, hitch = run_segment(train, head, j0, j1, tail, smc, dob, None)
+        code, last, hitch = run_segment(train, head, j0, j1, tail, smc, dob, pred)
         if code != OK or hitch > jk or last >= due or last == jlast or j1 >= jstop:
             return code, j0, last, hitch, flag
         j0 = j1

@@ -95,7 +95,9 @@ class CompiledStepper(Stepper):
             umin = -inf if law.umin is None else np.asarray(law.umin, float)
             umax = inf if law.umax is None else np.asarray(law.umax, float)
         self._smc, self._dob = smc, dob
-        self._pred = (D, np.zeros((D, nq + m)), self.psum) if D > 0 else None
+        # the predictor's (steps, ring, sum): always there, D = 0 without one (a branch, not a
+        # variant of its own: the code is small, the compilations are not)
+        self._pred = (D, np.zeros((max(D, 1), nq + m)), self.psum)
         Q, U, QE, TAU = self.records
         cs_ref = _cos_sin(rs.q_ref)
         if pm.group != pp.group:
@@ -152,7 +154,8 @@ class CompiledStepper(Stepper):
                else self._unchecked + self.COLLISION_BLOCK - 1)
         mpc = mpc[:3] + (due,) + mpc[4:]
         code, start, last, hitch, flag = kn.run_fused(self._train, self._head, j0, jstop,
-                                                      self._tail, self._smc, self._dob, mpc)
+                                                      self._tail, self._smc, self._dob,
+                                                      self._pred, mpc)
         posture = run.posture
         posture.fused_done(run)
         if last >= 0:
