@@ -65,7 +65,10 @@ class MPCPosture:
     ``output = "velocity"``, ``rate = settings.T``. :meth:`info` holds the per-step records:
     ``ubar`` (every plant step at which :meth:`desired` was called), ``t_mpc``, ``dubar``,
     ``qp_ok``, ``qp_status``, ``qp_iterations``, ``qp_solve_time``, ``qp_slack``, ``qp_fallback``.
-    More than ``Nc + 5`` failed solves in a row end the run (status ``"solver_failed"``).
+    ``qp_solve_time`` is the step's wall time: the QP's build and solve and the fallback, and on
+    the compiled engine's whole run (:meth:`fused_run`) the measurement too, timed inside the
+    compiled code. More than ``Nc + 5`` failed solves in a row end the run (status
+    ``"solver_failed"``).
     """
 
     output = "velocity"
