@@ -60,7 +60,7 @@ def _voidptr(typingctx, addr):
     return types.voidptr(types.intp), codegen
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def quadprog(ptrs, sense):
     """``daqp_quadprog(result, problem, settings)`` on the structs at ``ptrs`` (a
     :class:`NativeQP`'s ``ptrs``), the constraints' states ``sense`` zeroed first (as

@@ -34,7 +34,7 @@ def _cumulative_bounds(Nc, m, umin, umax, ubar_prev, bl, bu):
             bu[kk * m + i] = umax[i] - ubar_prev[i]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def mpc_solve(qp_ptrs, qp_result, z, sense, force, ubar, dubar, plan, plan_state, dlo, dhi, umin,
               umax):
     """Solve the QP built in place (DAQP's C entry, :mod:`trailersim.control._daqp_native`) and

@@ -20,7 +20,7 @@ def _address(typingctx, arr):
     return types.voidptr(arr), codegen
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def monotonic(clock_id, ts):
     """The clock ``clock_id`` (Python's ``time.CLOCK_MONOTONIC``) in seconds; ``ts`` is two int64
     of scratch (the C ``timespec``)."""

@@ -347,7 +347,7 @@ def run_fused(train, head, j0, jstop, tail, smc, dob, pred, mpc):
             if k >= n_mpc:
                 return PAST_END, j0, j0 - 1, 0.0, flag
             t0 = monotonic(clock_id, ts)
-            _posture_error_inline(j0, x, Q, U, NQ, NU, delay, q_ref, qe)
+            _posture_error(j0, x, Q, U, NQ, NU, delay, q_ref, qe)
             build(train, u_ref[j0, 0], u_ref[j0, 1], qe, ubar, m + 1, m, Np, Nc, T, Qd, Rd, rho,
                   umin, umax, H, f, bl, bu, G, E)
             ok, flag, iterations, slack, fb = mpc_solve(ptrs, result, z, sense, fails[k], ubar,
@@ -377,12 +377,6 @@ def run_fused(train, head, j0, jstop, tail, smc, dob, pred, mpc):
 
 @njit(cache=True, error_model="numpy")
 def _posture_error(j, x, Q, U, NQ, NU, delay, q_ref, qe):
-    """:func:`_posture_error_inline`, called."""
-    _posture_error_inline(j, x, Q, U, NQ, NU, delay, q_ref, qe)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _posture_error_inline(j, x, Q, U, NQ, NU, delay, q_ref, qe):
     """The measured posture error at sample j (eq. 17), ``qe`` of n = n_u + 1 entries."""
     nq = Q.shape[1]
     m = U.shape[1]
