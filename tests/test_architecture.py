@@ -30,7 +30,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "trailersim"
 #: "leaves" are the loose top-level modules; the package itself (``trailersim/__init__.py``, the
 #: public names) stands above every room.
 ROOMS = ("leaves", "model", "paths", "geometry", "reference", "control", "analysis", "sim",
-         "plotting", "files", "batch", "experiments", "output", "gym", "bridges", "bench", "cli")
+         "planning", "plotting", "files", "batch", "experiments", "output", "gym", "bridges",
+         "bench", "cli")
 #: The one upward import allowed: (module, the function it is in, the module it imports).
 ALLOWANCE = ("trailersim.sim.result", "plot", "trailersim.plotting")
 #: Loose modules at the top of the package (besides its ``__init__``).

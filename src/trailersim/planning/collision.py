@@ -1,0 +1,190 @@
+"""The planner's collision check: every outline of every body against the site, with its margin.
+
+Three stages (docs/planning.md §3), each exact or conservative:
+
+1. **A distance field** of the site on a grid (``scipy.ndimage.distance_transform_edt``), made a
+   lower bound of the true distance: a cell counts as occupied when its centre is within
+   ``h/√2`` of an obstacle, so every obstacle point lies in an occupied cell, and the distance
+   from a point to the nearest occupied centre, less ``h √2``, is at most its distance to the
+   site. A body whose bounding circle stays farther than its radius plus the margin is clear
+   without further work;
+2. **points along the edges of each body's hull** (its body and wheels, 1 cm apart) against the
+   same field: an obstacle that crosses an edge is within half the spacing of a point on it, so
+   a hull whose edge points all keep the margin plus that keeps the margin (an obstacle smaller
+   than a body, which could lie inside it clear of its edges, turns this stage off). A point
+   whose bound is more than the field's error (2 h √2) below the margin is surely within it: a
+   conflict without more work;
+3. **the exact outlines** (bodies and wheels, :class:`~trailersim.geometry.VehicleLayout`) of the
+   remaining samples as shapely polygons, tested against the obstacles grown by the margin
+   (an STRtree query).
+
+The search's own allowance for what happens between samples (``buffer``) is added to the
+margin in both stages.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from trailersim.geometry import VehicleLayout
+
+__all__ = ["SiteChecker"]
+
+
+class SiteChecker:
+    """Clearance tests of configurations against a site.
+
+    Parameters
+    ----------
+    site : Site or None
+        The obstacles and their margin.
+    layout : VehicleLayout
+        The bodies and their outlines.
+    extent : tuple (xmin, ymin, xmax, ymax)
+        The region every body's origin must stay in [m].
+    buffer : float
+        Added to the site's margin [m] (the allowance between samples).
+    resolution : float
+        Cell of the distance field [m].
+    """
+
+    #: Spacing of the points along the outlines' edges [m].
+    SPACING = 0.01
+
+    def __init__(self, site, layout: VehicleLayout, extent, buffer: float = 0.0,
+                 resolution: float = 0.01) -> None:
+        import shapely
+        from scipy import ndimage
+
+        self.layout = layout
+        self.extent = tuple(float(v) for v in extent)
+        self.margin = float(site.margin) if site is not None else 0.0
+        self.clear = self.margin + float(buffer)
+        obstacles = site.geometries() if site is not None else []
+        self._union = shapely.union_all(obstacles) if obstacles else None
+        grown = [o.buffer(self.clear, quad_segs=4) if self.clear > 0 else o for o in obstacles]
+        self._tree = shapely.STRtree(grown) if grown else None
+        # per body: its outlines, the bounding circle about a centre, and points along the
+        # outlines' edges at most ``spacing`` apart
+        local = layout.local_outlines()
+        self._bodies = {}
+        sizes = []
+        for body in layout.bodies:
+            names = [n for n, (b, _) in local.items() if b == body]
+            pts = np.vstack([local[n][1] for n in names])
+            centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+            radius = float(np.max(np.hypot(*(pts - centre).T)))
+            edge_pts = []
+            hull = np.asarray(shapely.MultiPoint(pts).convex_hull.exterior.coords)[:-1]
+            for corners in (hull,):
+                for a, b in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+                    k = max(int(math.ceil(np.hypot(*(b - a)) / self.SPACING)), 1)
+                    edge_pts.append(a + np.linspace(0.0, 1.0, k, endpoint=False)[:, None]
+                                    * (b - a))
+            self._bodies[body] = (names, centre, radius, np.vstack(edge_pts))
+            sizes.append(2.0 * radius)
+        # an obstacle smaller than a body could lie inside it, clear of its edges: then the
+        # edge points prove nothing and every near sample is checked exactly
+        self._edges_suffice = all(
+            max(b[2] - b[0], b[3] - b[1]) >= max(sizes)
+            for b in (o.bounds for o in obstacles))
+        # the distance field
+        x0, y0, x1, y1 = self.extent
+        pad = 2.0 * max(v[2] for v in self._bodies.values()) + self.clear + 0.1
+        h = float(resolution)
+        self.h = h
+        self._origin = np.array([x0 - pad, y0 - pad])
+        nx = int(math.ceil((x1 - x0 + 2 * pad) / h)) + 1
+        ny = int(math.ceil((y1 - y0 + 2 * pad) / h)) + 1
+        self._shape = (nx, ny)
+        if self._union is None:
+            self._field = np.full((nx, ny), np.inf)
+        else:
+            gx = self._origin[0] + h * np.arange(nx)
+            gy = self._origin[1] + h * np.arange(ny)
+            X, Y = np.meshgrid(gx, gy, indexing="ij")
+            occupied = shapely.contains_xy(self._union.buffer(h / math.sqrt(2.0), quad_segs=4),
+                                           X, Y)
+            if occupied.any():
+                self._field = ndimage.distance_transform_edt(~occupied) * h - h * math.sqrt(2.0)
+            else:
+                self._field = np.full((nx, ny), np.inf)
+        # the field's error: the true distance is within 2 h sqrt(2) above the bound
+        self._slack = 2.0 * h * math.sqrt(2.0)
+
+    # ---------------------------------------------------------------------------------------
+
+    def distance_bound(self, xy: np.ndarray) -> np.ndarray:
+        """A lower bound of the distance of points ``xy`` (..., 2) to the site [m]."""
+        ij = np.rint((np.asarray(xy) - self._origin) / self.h).astype(np.int64)
+        i = np.clip(ij[..., 0], 0, self._shape[0] - 1)
+        j = np.clip(ij[..., 1], 0, self._shape[1] - 1)
+        return self._field[i, j]
+
+    def inside_extent(self, q: np.ndarray) -> np.ndarray:
+        """Every body's origin inside the extent, per configuration of ``q`` (n, 3 + N)."""
+        x0, y0, x1, y1 = self.extent
+        ok = np.ones(q.shape[0], dtype=bool)
+        for o, _ in self.layout.frames(q).values():
+            ok &= (o[:, 0] >= x0) & (o[:, 0] <= x1) & (o[:, 1] >= y0) & (o[:, 1] <= y1)
+        return ok
+
+    def free(self, q: np.ndarray) -> bool:
+        """True when every outline at every configuration of ``q`` (n, 3 + N) keeps the margin
+        (plus the buffer) from every obstacle and every body stays in the extent."""
+        q = np.asarray(q, dtype=float)
+        return bool(self.free_segments(q, np.zeros(q.shape[0], dtype=np.int64), 1)[0])
+
+    def free_segments(self, q: np.ndarray, seg: np.ndarray, n_seg: int) -> np.ndarray:
+        """:meth:`free` of each segment of ``q`` at once: ``seg`` (n,) numbers the segment of
+        each configuration (0 … n_seg − 1); returns a boolean per segment."""
+        import shapely
+
+        ok = np.ones(n_seg, dtype=bool)
+        x0, y0, x1, y1 = self.extent
+        frames = self.layout.frames(q)
+        for o, _ in frames.values():
+            out = (o[:, 0] < x0) | (o[:, 0] > x1) | (o[:, 1] < y0) | (o[:, 1] > y1)
+            ok[seg[out]] = False
+        if self._tree is None:
+            return ok
+        exact = []
+        for body, (body_names, centre, radius, edges) in self._bodies.items():
+            o, ang = frames[body]
+            c, s = np.cos(ang), np.sin(ang)
+            cx = o[:, 0] + c * centre[0] - s * centre[1]
+            cy = o[:, 1] + s * centre[0] + c * centre[1]
+            near = np.flatnonzero((self.distance_bound(np.stack([cx, cy], -1))
+                                   < radius + self.clear) & ok[seg])
+            if near.size and self._edges_suffice:
+                cn, sn, on = c[near, None], s[near, None], o[near]
+                ex = on[:, 0, None] + cn * edges[:, 0] - sn * edges[:, 1]
+                ey = on[:, 1, None] + sn * edges[:, 0] + cn * edges[:, 1]
+                bound = self.distance_bound(np.stack([ex, ey], -1)).min(axis=1)
+                ok[seg[near[bound + self._slack < self.clear]]] = False  # surely too near
+                near = near[(bound < self.clear + 0.5 * self.SPACING) & ok[seg[near]]]
+            if near.size:
+                exact.append((body_names, near))
+        for body_names, near in exact:
+            near = near[ok[seg[near]]]
+            if not near.size:
+                continue
+            placed = self.layout.place(q[near], body_names)
+            polys = shapely.polygons(np.concatenate([placed[n] for n in body_names], axis=0))
+            hits = self._tree.query(polys, predicate="intersects")[0]
+            if hits.size:
+                ok[seg[near[hits % near.size]]] = False
+        return ok
+
+    def clearance(self, q: np.ndarray) -> float:
+        """The smallest distance of any outline at ``q`` (n, 3 + N) to the site [m] (inf
+        without obstacles), measured exactly on the polygons."""
+        import shapely
+
+        if self._union is None:
+            return math.inf
+        placed = self.layout.place(np.asarray(q, dtype=float))
+        polys = shapely.polygons(np.concatenate(list(placed.values()), axis=0))
+        return float(shapely.distance(polys, self._union).min())

@@ -1,0 +1,312 @@
+"""The search: hybrid A* over route primitives, forwards and in reverse, with shots to the goal.
+
+States are P's position, the tractor's heading on a lattice of ``heading_bins`` directions
+(every primitive turns by a whole number of them), the gear of the last primitive and, for a
+passive trailer, its hitch angle. A state is kept per cell of ``position_resolution`` (and of
+``hitch_resolution``) and heading: the cheapest to reach it (hybrid A*, Dolgov et al. 2010).
+Expansions try every primitive in both gears; a change of gear pays ``cusp_cost``, reverse
+metres ``reverse_cost`` each. The cost-to-go is the grid distance of
+:class:`~trailersim.planning.heuristic.GridHeuristic`, weighted by ``heuristic_weight``.
+
+**Shots.** From a popped state within ``shot_distance`` of the goal (by the heuristic), the
+search tries to reach the goal pose *exactly* with one corner (the lines through the state and
+the goal along their headings meet) or two (through an intermediate heading of the lattice), in
+either gear, each the same corner curve as the primitives; the first clear one ends the search
+(as Reeds–Shepp shots do in Dolgov's planner, with the route's own curves).
+
+The search stops at the goal (a shot, or a state within the goal tolerance), when the queue is
+empty (``no_path``), at ``max_nodes`` states (``no_path``, reported as capped) or at the time
+limit (``timeout``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from trailersim.model import wrap_angle
+from trailersim.planning.primitives import Primitive, along, corner_shape, hitch_along
+
+__all__ = ["SearchProblem", "SearchResult", "search"]
+
+
+@dataclass
+class SearchProblem:
+    """What :func:`search` needs (built by :func:`trailersim.planning.plan`)."""
+
+    start: np.ndarray          # [x, y, phi] of P and the tractor heading
+    start_hitch: float
+    goal: np.ndarray
+    goal_hitch: float
+    settings: object           # PlannerSettings
+    checker: object            # SiteChecker
+    heuristic: object          # GridHeuristic
+    d: float                   # hitch length [m]
+    steered: bool              # the trailer has a hitch motor
+    jackknife: float           # the planning limit on |hitch| [rad]
+    tolerance: tuple           # (metres, radians)
+    deadline: float            # time.perf_counter() at which to stop
+
+
+@dataclass
+class SearchResult:
+    status: str
+    message: str
+    primitives: list = field(default_factory=list)   # [(Primitive, start pose [x, y, phi])]
+    stats: dict = field(default_factory=dict)
+
+
+class _Expander:
+    """Placing primitives at a state: the configurations along them, their checks. The lattice's
+    primitives are stacked once in the frame of the state (P at the origin, the tractor along
+    +x), so one expansion places and checks all of them in a few array operations."""
+
+    def __init__(self, prob: SearchProblem, prims: list[Primitive]) -> None:
+        self.p = prob
+        self.prims = prims
+        xy, phi, seg = [], [], []
+        for i, prim in enumerate(prims):
+            sign = 1.0 if prim.gear > 0 else -1.0  # the motion frame turned to the tractor's
+            xy.append(sign * prim.xy[1:])
+            phi.append(prim.psi[1:])
+            seg.append(np.full(prim.xy.shape[0] - 1, i))
+        self.xy, self.phi = np.vstack(xy), np.concatenate(phi)
+        self.seg = np.concatenate(seg)
+        self.last = np.cumsum([p.xy.shape[0] - 1 for p in prims]) - 1
+        self.first = np.concatenate([[0], self.last[:-1] + 1])
+        n = max(p.xy.shape[0] for p in prims)
+        self.kappa = np.zeros((len(prims), n))
+        self.ds = np.zeros((len(prims), n))
+        for i, prim in enumerate(prims):
+            self.kappa[i, : prim.kappa.size] = prim.kappa
+            self.ds[i, : prim.ds.size] = prim.ds
+        self.gear = np.array([p.gear for p in prims])
+        if prob.steered:
+            self.beta = np.concatenate([hitch_along(p.kappa[1:], p.ds[1:], p.gear, prob.d, True)
+                                        for p in prims])
+
+    def _passive_hitch(self, beta0: float) -> np.ndarray:
+        """The passive hitch along every primitive (RK4 across them at once), stacked."""
+        d, g = self.p.d, self.gear
+        b = np.full(len(self.prims), float(beta0))
+        out = np.empty(self.kappa.shape)
+        out[:, 0] = b
+        for i in range(1, self.kappa.shape[1]):
+            h, k0, k1 = self.ds[:, i], self.kappa[:, i - 1], self.kappa[:, i]
+            km = 0.5 * (k0 + k1)
+            f1 = k0 - g * np.sin(b) / d
+            f2 = km - g * np.sin(b + 0.5 * h * f1) / d
+            f3 = km - g * np.sin(b + 0.5 * h * f2) / d
+            f4 = k1 - g * np.sin(b + h * f3) / d
+            b = out[:, i] = b + h * (f1 + 2.0 * f2 + 2.0 * f3 + f4) / 6.0
+        return np.concatenate([out[i, 1: p.xy.shape[0]] for i, p in enumerate(self.prims)])
+
+    def expand(self, pose, beta0: float):
+        """``[(primitive, (x, y, phi, beta))]`` for every clear primitive from ``pose``."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        x = pose[0] + c * self.xy[:, 0] - s * self.xy[:, 1]
+        y = pose[1] + s * self.xy[:, 0] + c * self.xy[:, 1]
+        phi = pose[2] + self.phi
+        beta = self.beta if self.p.steered else self._passive_hitch(beta0)
+        q = np.column_stack([x, y, phi, phi - beta])
+        ok = self.p.checker.free_segments(q, self.seg, len(self.prims))
+        if not self.p.steered:
+            worst = np.maximum.reduceat(np.abs(beta), self.first)
+            ok &= worst <= self.p.jackknife
+        return [(self.prims[i], (q[j, 0], q[j, 1], q[j, 2], float(beta[j])))
+                for i, j in zip(np.flatnonzero(ok), self.last[ok], strict=True)]
+
+    def configurations(self, prim: Primitive, pose, beta0: float):
+        """``(q (n, 4), beta (n,))`` along ``prim`` from ``pose = [x, y, phi]``."""
+        psi = pose[2] + (0.0 if prim.gear > 0 else math.pi)
+        xy, phi, kappa = along(prim, np.array([pose[0], pose[1], psi]))
+        beta = hitch_along(kappa, prim.ds, prim.gear, self.p.d, self.p.steered, beta0)
+        q = np.column_stack([xy, phi, phi - beta])
+        return q, beta
+
+    def clear(self, prim: Primitive, pose, beta0: float):
+        """The end state's ``(x, y, phi, beta)`` when ``prim`` is feasible from ``pose``, else
+        None."""
+        q, beta = self.configurations(prim, pose, beta0)
+        if not self.p.steered and np.max(np.abs(beta)) > self.p.jackknife:
+            return None
+        if not self.p.checker.free(q[1:]):
+            return None
+        return q[-1, 0], q[-1, 1], q[-1, 2], float(beta[-1])
+
+
+def _lattice(settings) -> list[Primitive]:
+    step = 2.0 * math.pi / settings.heading_bins
+    turns = [0] + [s * k for k in settings.turns for s in (1, -1)]
+    return [Primitive.make(k * step, settings.straight, g, settings.min_radius,
+                           settings.transition_length)
+            for g in (1.0, -1.0) for k in turns]
+
+
+def _solve2(u, v, r):
+    """``(a, b)`` with ``a u + b v = r`` (2-vectors; u, v not parallel)."""
+    det = u[0] * v[1] - u[1] * v[0]
+    return (r[0] * v[1] - r[1] * v[0]) / det, (u[0] * r[1] - u[1] * r[0]) / det
+
+
+def _shots(prob: SearchProblem, ex: _Expander, pose, beta0: float, last_gear) -> list | None:
+    """A clear chain of primitives from ``pose`` ending exactly at the goal, or None."""
+    st = prob.settings
+    step = 2.0 * math.pi / st.heading_bins
+    gx, gy, gphi = prob.goal
+    smin = st.straight
+    cands = []
+    for gear in (1.0, -1.0):
+        turn_back = 0.0 if gear > 0 else math.pi
+        psi_m, psi_g = pose[2] + turn_back, gphi + turn_back
+        um = np.array([math.cos(psi_m), math.sin(psi_m)])
+        ug = np.array([math.cos(psi_g), math.sin(psi_g)])
+        rel = np.array([gx - pose[0], gy - pose[1]])
+        extra = st.cusp_cost if (last_gear is not None and gear != last_gear) else 0.0
+        w = 1.0 if gear > 0 else st.reverse_cost
+
+        def corner(delta):
+            return corner_shape(delta, st.min_radius, st.transition_length).setback
+
+        delta = float(wrap_angle(psi_g - psi_m))
+        if abs(delta) < 1e-9:
+            along_ = float(rel @ um)
+            if abs(um[0] * rel[1] - um[1] * rel[0]) < 1e-9 and along_ > smin:
+                cands.append((w * along_ + extra, [(0.0, along_, gear)]))
+        elif abs(delta) < 0.9 * math.pi:
+            a, c = _solve2(um, ug, rel)
+            e = corner(delta)
+            if a >= e - 1e-12 and c >= e + smin:
+                chain = ([(0.0, a - e, gear)] if a - e > 1e-6 else []) + [(delta, c - e, gear)]
+                cands.append((w * (a + c) + extra, chain))
+        for k in range(1, st.heading_bins):
+            psi_1 = psi_m + k * step
+            d1 = float(wrap_angle(psi_1 - psi_m))
+            d2 = float(wrap_angle(psi_g - psi_1))
+            if abs(d1) >= 0.9 * math.pi or abs(d2) >= 0.9 * math.pi or abs(d2) < 1e-6:
+                continue
+            e1, e2 = corner(d1), corner(d2)
+            u1 = np.array([math.cos(psi_1), math.sin(psi_1)])
+            for a0 in (0.0, 0.25, 0.5):
+                b, c = _solve2(u1, ug, rel - (a0 + e1) * um)
+                if b >= e1 + e2 + smin and c >= e2 + smin:
+                    chain = (([(0.0, a0, gear)] if a0 > 0 else [])
+                             + [(d1, b - e1 - e2, gear), (d2, c - e2, gear)])
+                    cands.append((w * (a0 + e1 + b + c) + extra + st.turn_cost
+                                  * (abs(d1) + abs(d2)), chain))
+    cands.sort(key=lambda c: c[0])
+    for _, chain in cands[: st.shots_per_state]:
+        out, cur, beta = [], np.array(pose, dtype=float), beta0
+        for delta, s, gear in chain:
+            prim = Primitive.make(delta, s, gear, st.min_radius, st.transition_length)
+            end = ex.clear(prim, cur, beta)
+            if end is None:
+                break
+            out.append((prim, cur))
+            cur, beta = np.array(end[:3]), end[3]
+        else:
+            if prob.steered or abs(wrap_angle(beta - prob.goal_hitch)) <= prob.tolerance[1]:
+                return out
+    return None
+
+
+def search(prob: SearchProblem) -> SearchResult:
+    """Run the search (see the module's text)."""
+    st = prob.settings
+    t0 = time.perf_counter()
+    prims = _lattice(st)
+    ex = _Expander(prob, prims)
+    step = 2.0 * math.pi / st.heading_bins
+    h0 = prob.heuristic(prob.start[0], prob.start[1])
+    stats = {"expanded": 0, "generated": 0, "shots_tried": 0,
+             "heuristic_blocked_cells": prob.heuristic.blocked_cells, "capped": False}
+    if not math.isfinite(h0):
+        return SearchResult("no_path", "the goal cannot be reached from the start: P's free "
+                            "space (the heuristic's grid) does not connect them", stats=stats)
+    # node arrays: pose, beta, cost, parent, primitive
+    poses = [np.array(prob.start, dtype=float)]
+    betas = [float(prob.start_hitch)]
+    costs = [0.0]
+    parents = [-1]
+    via: list = [None]
+    gears: list = [None]
+    best: dict = {}
+    heap = [(st.heuristic_weight * h0, 0, 0)]
+    counter = 1
+    phi0 = prob.start[2]
+
+    def key(x, y, phi, gear, beta):
+        k = (round(x / st.position_resolution), round(y / st.position_resolution),
+             round((phi - phi0) / step) % st.heading_bins, gear)
+        return k if prob.steered else k + (round(beta / st.hitch_resolution),)
+
+    def chain(i, tail=()):
+        out = []
+        while parents[i] >= 0:
+            out.append((via[i], poses[parents[i]]))
+            i = parents[i]
+        return out[::-1] + list(tail)
+
+    def at_goal(x, y, phi, beta):
+        tol_m, tol_a = prob.tolerance
+        gx, gy, gphi = prob.goal
+        return (math.hypot(x - gx, y - gy) <= tol_m and abs(wrap_angle(phi - gphi)) <= tol_a
+                and (prob.steered or abs(wrap_angle(beta - prob.goal_hitch)) <= tol_a))
+
+    while heap:
+        if time.perf_counter() > prob.deadline:
+            stats["search_time_s"] = time.perf_counter() - t0
+            return SearchResult("timeout", f"no route found within the time limit "
+                                f"({stats['expanded']} states expanded)", stats=stats)
+        _, _, i = heapq.heappop(heap)
+        pose, beta, g = poses[i], betas[i], costs[i]
+        k = key(pose[0], pose[1], pose[2], gears[i], beta)
+        if k in best and best[k] < g - 1e-9:
+            continue
+        stats["expanded"] += 1
+        h = prob.heuristic(pose[0], pose[1])
+        if h <= st.shot_distance and (h <= 1.0 or stats["expanded"] % st.shot_every == 1):
+            stats["shots_tried"] += 1
+            found = _shots(prob, ex, pose, beta, gears[i])
+            if found is not None:
+                stats["search_time_s"] = time.perf_counter() - t0
+                return SearchResult("ok", "reached the goal exactly (a shot)", chain(i, found),
+                                    stats)
+        for prim, (x, y, phi, b) in ex.expand(pose, beta):
+            gear = prim.gear
+            cost = (g + prim.length * (1.0 if gear > 0 else st.reverse_cost)
+                    + st.turn_cost * abs(prim.delta)
+                    + (st.cusp_cost if gears[i] is not None and gear != gears[i] else 0.0))
+            kk = key(x, y, phi, gear, b)
+            if kk in best and best[kk] <= cost + 1e-9:
+                continue
+            hh = prob.heuristic(x, y)
+            if not math.isfinite(hh):
+                continue
+            best[kk] = cost
+            poses.append(np.array([x, y, phi]))
+            betas.append(b)
+            costs.append(cost)
+            parents.append(i)
+            via.append(prim)
+            gears.append(gear)
+            j = len(poses) - 1
+            stats["generated"] += 1
+            if at_goal(x, y, phi, b):
+                stats["search_time_s"] = time.perf_counter() - t0
+                return SearchResult("ok", "reached the goal within its tolerance", chain(j),
+                                    stats)
+            if len(poses) >= st.max_nodes:
+                stats["capped"] = True
+                stats["search_time_s"] = time.perf_counter() - t0
+                return SearchResult("no_path", f"no route found within the node cap "
+                                    f"({st.max_nodes} states)", stats=stats)
+            heapq.heappush(heap, (cost + st.heuristic_weight * hh, counter, j))
+            counter += 1
+    stats["search_time_s"] = time.perf_counter() - t0
+    return SearchResult("no_path", f"no route exists on the lattice: every reachable state "
+                        f"was expanded ({stats['expanded']})", stats=stats)
