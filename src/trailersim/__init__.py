@@ -39,6 +39,7 @@ from trailersim.geometry import VehicleGeometry, vehicle_outlines
 from trailersim.geometry.site import Obstacle, Site
 from trailersim.model import ActiveVehicle, PassiveVehicle, VehicleModel, register_vehicle, rk4_step
 from trailersim.model.params import VehicleParams
+from trailersim.planning import Plan, PlannerSettings, plan
 from trailersim.reference import ReferenceState, ReferenceTrajectory
 from trailersim.sim import Scenario, SimulationResult, Status, simulate
 from trailersim.sim.faults import Faults
@@ -106,6 +107,9 @@ __all__ = [
     "Scenario",
     "SimulationResult",
     "simulate",
+    "plan",
+    "Plan",
+    "PlannerSettings",
     "Faults",
     "TrailersimError",
     "TrailersimWarning",

@@ -1,6 +1,6 @@
 """The ``trailersim`` command line: the group, and one module per command (``cli.paper``,
 ``cli.robustness``, ``cli.bench``, ``cli.study`` — run and sweep —, ``cli.view`` — animate and
-report —, ``cli.export``, ``cli.compare``, ``cli.tune``).
+report —, ``cli.export``, ``cli.compare``, ``cli.tune``, ``cli.plan``).
 
 Bad input is reported in one line, ``trailersim: error: …``, without a traceback, with exit
 status 2, before any work (the output folder included: it is created and proved writable first);
@@ -30,6 +30,7 @@ def _register_commands() -> None:
     from trailersim.cli.compare import compare
     from trailersim.cli.export import export
     from trailersim.cli.paper import paper
+    from trailersim.cli.plan import plan
     from trailersim.cli.robustness import robustness
     from trailersim.cli.study import run, sweep
     from trailersim.cli.tune import tune
@@ -45,6 +46,7 @@ def _register_commands() -> None:
     main.add_command(export)
     main.add_command(compare)
     main.add_command(tune)
+    main.add_command(plan)
 
 
 _register_commands()

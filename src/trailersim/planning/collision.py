@@ -6,7 +6,9 @@ Three stages (docs/planning.md §3), each exact or conservative:
    lower bound of the true distance: a cell counts as occupied when its centre is within
    ``h/√2`` of an obstacle, so every obstacle point lies in an occupied cell, and the distance
    from a point to the nearest occupied centre, less ``h √2``, is at most its distance to the
-   site. A body whose bounding circle stays farther than its radius plus the margin is clear
+   site; within :attr:`SiteChecker.NEAR` of the site the nodes hold their exact distance
+   (shapely), less ``h/√2``, the farthest a point is from its node (the distance is
+   1-Lipschitz). A body whose bounding circle stays farther than its radius plus the margin is clear
    without further work;
 2. **points along the edges of each body's hull** (its body and wheels, 1 cm apart) against the
    same field: an obstacle that crosses an edge is within half the spacing of a point on it, so
@@ -30,7 +32,7 @@ import numpy as np
 
 from trailersim.geometry import VehicleLayout
 
-__all__ = ["SiteChecker"]
+__all__ = ["SiteChecker", "min_clearance"]
 
 
 class SiteChecker:
@@ -48,13 +50,17 @@ class SiteChecker:
         Added to the site's margin [m] (the allowance between samples).
     resolution : float
         Cell of the distance field [m].
+    compiled : bool
+        Run the field's stages compiled (``planning._kernels``) or in NumPy (the same tests).
     """
 
     #: Spacing of the points along the outlines' edges [m].
     SPACING = 0.01
+    #: Within this bound of the site [m] the field holds the nodes' exact distances.
+    NEAR = 0.15
 
     def __init__(self, site, layout: VehicleLayout, extent, buffer: float = 0.0,
-                 resolution: float = 0.01) -> None:
+                 resolution: float = 0.01, compiled: bool = True) -> None:
         import shapely
         from scipy import ndimage
 
@@ -109,10 +115,25 @@ class SiteChecker:
                                            X, Y)
             if occupied.any():
                 self._field = ndimage.distance_transform_edt(~occupied) * h - h * math.sqrt(2.0)
+                # near the site, the exact distance of the nodes: the bound loses only the
+                # distance from a point to its node
+                band = np.flatnonzero(self._field.ravel() < self.NEAR)
+                exact = shapely.distance(shapely.points(X.ravel()[band], Y.ravel()[band]),
+                                         self._union)
+                self._field.ravel()[band] = exact - h / math.sqrt(2.0)
             else:
                 self._field = np.full((nx, ny), np.inf)
-        # the field's error: the true distance is within 2 h sqrt(2) above the bound
-        self._slack = 2.0 * h * math.sqrt(2.0)
+        # the field's error within NEAR of the site: the true distance is at most h sqrt(2)
+        # above the bound (farther, more, but no conflict is decided there)
+        self._slack = h * math.sqrt(2.0)
+        self.compiled = bool(compiled)
+        bodies = list(self._bodies.values())
+        n_edges = np.array([len(b[3]) for b in bodies], dtype=np.int64)
+        edges = np.zeros((len(bodies), int(n_edges.max()), 2))
+        for k, b in enumerate(bodies):
+            edges[k, : n_edges[k]] = b[3]
+        self._packed = (np.array([b[1] for b in bodies]), np.array([b[2] for b in bodies]),
+                        edges, n_edges)
 
     # ---------------------------------------------------------------------------------------
 
@@ -151,6 +172,38 @@ class SiteChecker:
         if self._tree is None:
             return ok
         exact = []
+        if self.compiled:
+            from trailersim.planning._kernels import classify
+
+            bodies = list(self._bodies)
+            origins = np.stack([frames[b][0] for b in bodies])
+            angles = np.stack([frames[b][1] for b in bodies])
+            status = classify(self._field, self._origin[0], self._origin[1], self.h, origins,
+                              angles, *self._packed, self.clear, self.SPACING, self._slack,
+                              self._edges_suffice)
+            for k in range(len(bodies)):
+                ok[seg[status[k] == 2]] = False
+            for k, body in enumerate(bodies):
+                near = np.flatnonzero(status[k] == 1)
+                if near.size:
+                    exact.append((self._bodies[body][0], near))
+        else:
+            exact = self._near_readable(frames, seg, ok)
+        for body_names, near in exact:
+            near = near[ok[seg[near]]]
+            if not near.size:
+                continue
+            placed = self.layout.place(q[near], body_names)
+            polys = shapely.polygons(np.concatenate([placed[n] for n in body_names], axis=0))
+            hits = self._tree.query(polys, predicate="intersects")[0]
+            if hits.size:
+                ok[seg[near[hits % near.size]]] = False
+        return ok
+
+    def _near_readable(self, frames, seg, ok) -> list:
+        """The field's stages in NumPy (the twin of ``_kernels.classify``): marks the surely
+        conflicting segments in ``ok``; returns the samples of each body to check exactly."""
+        exact = []
         for body, (body_names, centre, radius, edges) in self._bodies.items():
             o, ang = frames[body]
             c, s = np.cos(ang), np.sin(ang)
@@ -167,24 +220,23 @@ class SiteChecker:
                 near = near[(bound < self.clear + 0.5 * self.SPACING) & ok[seg[near]]]
             if near.size:
                 exact.append((body_names, near))
-        for body_names, near in exact:
-            near = near[ok[seg[near]]]
-            if not near.size:
-                continue
-            placed = self.layout.place(q[near], body_names)
-            polys = shapely.polygons(np.concatenate([placed[n] for n in body_names], axis=0))
-            hits = self._tree.query(polys, predicate="intersects")[0]
-            if hits.size:
-                ok[seg[near[hits % near.size]]] = False
-        return ok
+        return exact
 
     def clearance(self, q: np.ndarray) -> float:
-        """The smallest distance of any outline at ``q`` (n, 3 + N) to the site [m] (inf
-        without obstacles), measured exactly on the polygons."""
-        import shapely
+        """:func:`min_clearance` of ``q`` against this checker's site."""
+        return min_clearance(self._union, self.layout, q)
 
-        if self._union is None:
-            return math.inf
-        placed = self.layout.place(np.asarray(q, dtype=float))
-        polys = shapely.polygons(np.concatenate(list(placed.values()), axis=0))
-        return float(shapely.distance(polys, self._union).min())
+
+def min_clearance(site, layout: VehicleLayout, q: np.ndarray) -> float:
+    """The smallest distance of any outline at configurations ``q`` (n, 3 + N) to ``site`` (a
+    :class:`~trailersim.geometry.site.Site`, or the union of its obstacles) [m], measured
+    exactly on the polygons (shapely); inf without obstacles."""
+    import shapely
+
+    if site is not None and not isinstance(site, shapely.Geometry):
+        site = shapely.union_all(site.geometries()) if site.obstacles else None
+    if site is None:
+        return math.inf
+    placed = layout.place(np.asarray(q, dtype=float))
+    polys = shapely.polygons(np.concatenate(list(placed.values()), axis=0))
+    return float(shapely.distance(polys, site).min())

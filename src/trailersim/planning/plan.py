@@ -19,7 +19,7 @@ from trailersim.errors import SettingsError
 from trailersim.geometry import VehicleLayout
 from trailersim.model import wrap_angle
 from trailersim.paths import Route
-from trailersim.planning.collision import SiteChecker
+from trailersim.planning.collision import SiteChecker, min_clearance
 from trailersim.planning.heuristic import GridHeuristic
 from trailersim.planning.primitives import SAMPLE_SPACING, hitch_along
 from trailersim.planning.search import SearchProblem, search
@@ -172,7 +172,8 @@ class Execution:
     def to_dict(self) -> dict:
         return {"status": self.status, "final_position_error_m": self.final_position_error_m,
                 "final_heading_error_rad": self.final_heading_error_rad,
-                "min_clearance_m": self.min_clearance_m}
+                "min_clearance_m": (self.min_clearance_m if math.isfinite(self.min_clearance_m)
+                                    else None)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -262,9 +263,7 @@ class Plan:
         sc = self.scenario()
         res = simulate(sc, engine=engine)
         q = np.asarray(res.q)[-1]
-        checker = SiteChecker(sc.site, VehicleLayout.for_scenario(sc), _extent(sc, self.start,
-                                                                             self.goal))
-        clearance = checker.clearance(np.asarray(res.q)[::10])
+        clearance = min_clearance(sc.site, VehicleLayout.for_scenario(sc), np.asarray(res.q)[::10])
         return Execution(str(res.status), float(math.hypot(q[0] - self.goal[0],
                                                            q[1] - self.goal[1])),
                          float(wrap_angle(q[2] - self.goal[2])), clearance, res)
@@ -455,7 +454,7 @@ def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
                     np.zeros(0), empty, scenario, st)
     route = _route(found.primitives, start, st)
     times, q = route_configurations(route, d, steered, start_hitch)
-    clearance = SiteChecker(scenario.site, layout, extent).clearance(q)
+    clearance = min_clearance(scenario.site, layout, q)
     status, message = "ok", found.message
     if scenario.site is not None and clearance < scenario.site.margin:
         status = "no_path"

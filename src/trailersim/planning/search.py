@@ -91,18 +91,9 @@ class _Expander:
 
     def _passive_hitch(self, beta0: float) -> np.ndarray:
         """The passive hitch along every primitive (RK4 across them at once), stacked."""
-        d, g = self.p.d, self.gear
-        b = np.full(len(self.prims), float(beta0))
-        out = np.empty(self.kappa.shape)
-        out[:, 0] = b
-        for i in range(1, self.kappa.shape[1]):
-            h, k0, k1 = self.ds[:, i], self.kappa[:, i - 1], self.kappa[:, i]
-            km = 0.5 * (k0 + k1)
-            f1 = k0 - g * np.sin(b) / d
-            f2 = km - g * np.sin(b + 0.5 * h * f1) / d
-            f3 = km - g * np.sin(b + 0.5 * h * f2) / d
-            f4 = k1 - g * np.sin(b + h * f3) / d
-            b = out[:, i] = b + h * (f1 + 2.0 * f2 + 2.0 * f3 + f4) / 6.0
+        from trailersim.planning._kernels import passive_hitch
+
+        out = passive_hitch(self.kappa, self.ds, self.gear, self.p.d, float(beta0))
         return np.concatenate([out[i, 1: p.xy.shape[0]] for i, p in enumerate(self.prims)])
 
     def expand(self, pose, beta0: float):
@@ -221,7 +212,14 @@ def search(prob: SearchProblem) -> SearchResult:
     prims = _lattice(st)
     ex = _Expander(prob, prims)
     step = 2.0 * math.pi / st.heading_bins
-    h0 = prob.heuristic(prob.start[0], prob.start[1])
+    R = st.min_radius
+    gphi = float(prob.goal[2])
+
+    def heuristic(x, y, phi):
+        # the grid distance, and the arc a turn of the heading needs at min_radius (either gear)
+        return max(prob.heuristic(x, y), R * abs(wrap_angle(phi - gphi)))
+
+    h0 = heuristic(*prob.start)
     stats = {"expanded": 0, "generated": 0, "shots_tried": 0,
              "heuristic_blocked_cells": prob.heuristic.blocked_cells, "capped": False}
     if not math.isfinite(h0):
@@ -268,7 +266,7 @@ def search(prob: SearchProblem) -> SearchResult:
         if k in best and best[k] < g - 1e-9:
             continue
         stats["expanded"] += 1
-        h = prob.heuristic(pose[0], pose[1])
+        h = heuristic(*pose)
         if h <= st.shot_distance and (h <= 1.0 or stats["expanded"] % st.shot_every == 1):
             stats["shots_tried"] += 1
             found = _shots(prob, ex, pose, beta, gears[i])
@@ -284,7 +282,7 @@ def search(prob: SearchProblem) -> SearchResult:
             kk = key(x, y, phi, gear, b)
             if kk in best and best[kk] <= cost + 1e-9:
                 continue
-            hh = prob.heuristic(x, y)
+            hh = heuristic(x, y, phi)
             if not math.isfinite(hh):
                 continue
             best[kk] = cost

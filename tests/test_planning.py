@@ -1,0 +1,218 @@
+"""The planner (docs/planning.md): routes to a goal through a site, checked independently of the
+planner's own bookkeeping, driven closed loop, written to files and read back."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+from click.testing import CliRunner
+
+import trailersim as ts
+from trailersim.cli import main
+from trailersim.errors import SettingsError
+from trailersim.files import load_scenario
+from trailersim.files.plan import load_plan_file
+from trailersim.geometry import vehicle_outlines
+from trailersim.geometry.site import Site
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _box(name, x0, y0, x1, y1, kind="wall"):
+    return {"name": name, "kind": kind, "polygon": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]}
+
+
+@pytest.fixture(scope="module")
+def bay():
+    sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal.toml")
+    return sc, req, ts.plan(sc, **req)
+
+
+def _independent_clearance(plan, scenario):
+    """The smallest distance of any outline at the planned configurations to any obstacle,
+    with shapely on the geometry module's outlines (not the planner's checker)."""
+    q = plan.configurations
+    placed = vehicle_outlines(q, scenario.params.d, scenario.vehicle_geometry)
+    polys = shapely.polygons(np.concatenate(list(placed.values())))
+    return min(float(shapely.distance(polys, o.geometry).min()) for o in scenario.site.obstacles)
+
+
+def test_bay_reversal_plan_is_ok_and_its_bodies_keep_the_margin(bay):
+    sc, req, plan = bay
+    assert plan.status == "ok", plan.message
+    assert plan.planning_time_s <= req["time_limit"]
+    assert plan.cusps >= 1 and plan.length_m > 1.0
+    # the route is driven into the bay in reverse, and ends at the goal exactly
+    assert plan.route.directions[-1] == "reverse"
+    end = plan.route.evaluate(plan.route.duration)[0]
+    assert np.hypot(*(end - plan.goal[:2])) < 1e-9
+    assert abs(ts.model.wrap_angle(plan.route.heading(plan.route.duration) - plan.goal[2])) < 1e-9
+    # sampled every 5 mm of route; the bodies never come nearer than the margin
+    assert np.max(np.hypot(*np.diff(plan.configurations[:, :2], axis=0).T)) <= 0.0051
+    clearance = _independent_clearance(plan, sc)
+    assert clearance >= sc.site.margin
+    assert clearance == pytest.approx(plan.min_clearance_m, abs=1e-9)
+
+
+def test_planned_trailer_is_the_reference_planners(bay):
+    """The planner places a steered trailer at eq. 14's angle: the same as the package's paper
+    planner on the route (a second implementation), through the cusp."""
+    sc, _, plan = bay
+    ref = plan.scenario().make_reference()
+    theta_ref = ref.at(plan.times[1:-1]).q[:, 3]
+    err = ts.model.wrap_angle(plan.configurations[1:-1, 3] - theta_ref)
+    assert np.max(np.abs(err)) < 1e-4
+
+
+def test_bay_reversal_executed_closed_loop_reaches_the_goal(bay):
+    sc, _, plan = bay
+    ran = plan.execute()
+    assert ran.status == "ok"
+    assert ran.final_position_error_m < 0.05
+    assert abs(ran.final_heading_error_rad) < math.radians(5)
+    assert ran.min_clearance_m >= 0.01
+
+
+def test_turnaround_at_the_closed_end_of_an_aisle():
+    sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
+    plan = ts.plan(sc, **req)
+    assert plan.status == "ok", plan.message
+    assert plan.cusps >= 1
+    assert _independent_clearance(plan, sc) >= sc.site.margin
+    ran = plan.execute()
+    assert ran.status == "ok" and ran.final_position_error_m < 0.05
+    assert abs(ran.final_heading_error_rad) < math.radians(5) and ran.min_clearance_m >= 0.01
+
+
+def test_passive_plan_obeys_the_trailer_constraint_and_the_hitch_limit():
+    """A passive trailer's planned heading satisfies its no-slip constraint along the route,
+    dθ/dσ = sin(φ − θ)/d (checked by finite differences), within the planning hitch limit."""
+    site = Site(obstacles=[_box("north", -0.5, 1.5, 3.5, 1.6), _box("south", -0.5, -1.6, 3.5,
+                                                                     -1.5)], margin=0.01)
+    sc = ts.Scenario(vehicle="passive", site=site)
+    plan = ts.plan(sc, start=[0.0, 0.0, 0.0], goal=[2.5, 0.8, 0.0], time_limit=10)
+    assert plan.status == "ok", plan.message
+    q, d = plan.configurations, sc.params.d
+    beta = ts.model.wrap_angle(q[:, 2] - q[:, 3])
+    assert np.max(np.abs(beta)) <= plan.settings.hitch_limit
+    sigma = np.cumsum(np.r_[0.0, np.hypot(*np.diff(q[:, :2], axis=0).T)]
+                      * np.r_[1.0, plan.route.direction(plan.times[1:])])
+    dtheta = np.diff(q[:, 3]) / np.diff(sigma)
+    mid = np.sin(0.5 * (beta[1:] + beta[:-1])) / d
+    np.testing.assert_allclose(dtheta, mid, atol=2e-3)
+    assert plan.scenario().controller.kind == "paper"  # forwards only
+    assert _independent_clearance(plan, sc) >= sc.site.margin
+
+
+def test_an_enclosed_goal_gives_no_path_within_the_limit():
+    """The goal lies in a pen walled on every side (a polygon with a hole)."""
+    pen = {"name": "pen", "kind": "wall",
+           "polygon": [[2.0, 0.0], [3.4, 0.0], [3.4, 1.4], [2.0, 1.4]],
+           "holes": [[[2.1, 0.1], [3.3, 0.1], [3.3, 1.3], [2.1, 1.3]]]}
+    site = Site(obstacles=[_box("south", -1.0, -1.0, 4.0, -0.9), _box("north", -1.0, 1.9, 4.0,
+                                                                      2.0), pen])
+    sc = ts.Scenario(vehicle="active", site=site)
+    plan = ts.plan(sc, start=[0.0, 0.5, 0.0], goal=[2.7, 0.7, 0.0], time_limit=5)
+    assert plan.status == "no_path" and plan.route is None
+    assert plan.planning_time_s < 5
+    with pytest.raises(SettingsError, match="no route"):
+        plan.scenario()
+
+
+def test_a_hard_problem_stops_at_the_time_limit():
+    sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
+    plan = ts.plan(sc, **{**req, "time_limit": 0.2})
+    assert plan.status == "timeout"
+    assert plan.planning_time_s < 0.2 + 0.5
+
+
+@pytest.mark.parametrize(("change", "match"), [
+    ({"start": [2.95, 0.0, 0.0]}, r"start = .*overlaps wall 'end wall'"),
+    ({"goal": [9.0, 0.0, 0.0]}, r"goal = .*outside the site's extent"),
+    ({"start": [1.0, 0.0]}, r"start = \[1.0, 0.0\] is invalid: give three finite numbers"),
+    ({"goal": [1.0, float("nan"), 0.0]}, r"goal = .* is invalid: give three finite numbers"),
+    ({"time_limit": 0.0}, r"time_limit = 0.0 is invalid: give a finite number of seconds > 0"),
+    ({"time_limit": -1}, r"time_limit = -1 is invalid"),
+    ({"goal_tolerance": [0.0, 0.1]}, r"goal_tolerance"),
+])
+def test_bad_requests_are_refused_in_one_line_before_any_search(change, match):
+    sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
+    with pytest.raises(SettingsError, match=match) as err:
+        ts.plan(sc, **{**req, **change})
+    assert "\n" not in str(err.value)
+
+
+DOCK = """
+vehicle = "active"
+
+[plan]
+start = [0.0, 0.0, 0.0]
+goal = [1.2, -0.9, 1.5707963267948966]
+time_limit = 10
+
+[site]
+margin = 0.01
+
+[[site.obstacles]]
+name = "yard"
+kind = "wall"
+polygon = [[-0.8, -1.6], [2.6, -1.6], [2.6, 0.9], [-0.8, 0.9]]
+holes = [[[-0.7, -1.5], [2.5, -1.5], [2.5, 0.8], [-0.7, 0.8]]]
+"""
+
+
+def test_cli_plan_writes_a_planned_scenario_that_runs_the_same(tmp_path):
+    src = tmp_path / "dock.toml"
+    src.write_text(DOCK)
+    out = tmp_path / "dock"
+    r = CliRunner().invoke(main, ["plan", str(src), "--out", str(out), "--run"])
+    assert r.exit_code == 0, r.output
+    data = json.loads((out / "plan.json").read_text())
+    assert data["status"] == "ok" and data["route"]["directions"][-1] == "reverse"
+    assert data["executed"]["status"] == "ok"
+    assert data["executed"]["final_position_error_m"] < 0.05
+    assert data["executed"]["min_clearance_m"] >= 0.01
+    assert (out / "plan.png").stat().st_size > 0 and (out / "run" / "metrics.json").is_file()
+    # planned.toml read back gives the same run as the plan's own scenario
+    sc, req = load_plan_file(src)
+    plan = ts.plan(sc, **req)
+    a = ts.simulate(load_scenario(out / "planned.toml"))
+    b = ts.simulate(plan.scenario())
+    assert a.status == b.status == "ok"
+    np.testing.assert_allclose(a.q, b.q, atol=1e-9, rtol=0)
+
+
+def test_cli_plan_exit_codes(tmp_path):
+    text = (EXAMPLES / "plan_turnaround.toml").read_text()
+    wall = tmp_path / "wall.toml"
+    wall.write_text(text.replace("start = [2.0, 0.0, 0.0]", "start = [2.95, 0.0, 0.0]"))
+    r = CliRunner().invoke(main, ["plan", str(wall), "--out", str(tmp_path / "a")])
+    assert r.exit_code == 2
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and "overlaps wall 'end wall'" in lines[0] and "start" in lines[0]
+    zero = tmp_path / "zero.toml"
+    zero.write_text(text.replace("time_limit = 10.0", "time_limit = 0"))
+    r = CliRunner().invoke(main, ["plan", str(zero), "--out", str(tmp_path / "b")])
+    assert r.exit_code == 2 and "time_limit = 0 is invalid" in r.output
+    assert len(r.output.strip().splitlines()) == 1
+    typo = tmp_path / "typo.toml"
+    typo.write_text(text.replace("time_limit = 10.0", "time_limt = 10.0"))
+    r = CliRunner().invoke(main, ["plan", str(typo), "--out", str(tmp_path / "c")])
+    assert r.exit_code == 2 and "did you mean 'time_limit'" in r.output
+    enclosed = tmp_path / "enclosed.toml"
+    end_wall = "polygon = [[3.0, -0.50], [3.1, -0.50], [3.1, 0.50], [3.0, 0.50]]"
+    assert end_wall in text
+    enclosed.write_text(text.replace(end_wall, end_wall + '\n\n[[site.obstacles]]\nname = '
+                                     '"gate"\nkind = "wall"\npolygon = [[2.0, -0.50], '
+                                     '[2.1, -0.50], [2.1, 0.50], [2.0, 0.50]]')
+                        .replace("goal = [1.5, 0.0, 3.141592653589793]",
+                                 "goal = [2.75, 0.0, 0.0]")
+                        .replace("start = [2.0, 0.0, 0.0]", "start = [1.0, 0.0, 0.0]"))
+    r = CliRunner().invoke(main, ["plan", str(enclosed), "--out", str(tmp_path / "d")])
+    assert r.exit_code == 1, r.output
+    assert json.loads((tmp_path / "d" / "plan.json").read_text())["status"] == "no_path"
