@@ -105,7 +105,7 @@ def test_passive_plan_obeys_the_trailer_constraint_and_the_hitch_limit():
     dtheta = np.diff(q[:, 3]) / np.diff(sigma)
     mid = np.sin(0.5 * (beta[1:] + beta[:-1])) / d
     np.testing.assert_allclose(dtheta, mid, atol=2e-3)
-    assert plan.scenario().controller.kind == "paper"  # forwards only
+    assert plan.scenario().controller.kind == "paper"
     assert _independent_clearance(plan, sc) >= sc.site.margin
 
 

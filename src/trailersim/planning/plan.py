@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from trailersim._validate import as_real, checked_replace
-from trailersim.control.registry import ControllerSpec
 from trailersim.errors import SettingsError
 from trailersim.geometry import VehicleLayout
 from trailersim.model import wrap_angle
@@ -233,9 +232,10 @@ class Plan:
     def scenario(self) -> Scenario:
         """A scenario that tracks the route: the base scenario with the route as its path, the
         paper's reference planner (eq. 14 through the cusps), no disturbance, the start as the
-        initial state, and a controller that works in the route's gears: the paper's cascade
-        for a steered trailer, and for a passive one too unless the route reverses, where
-        ``hitch_cascade`` (docs/reversing.md) keeps its trailer from folding.
+        initial state, at rest, and the base scenario's controller (by default the paper's
+        cascade, which tracks P in both gears: a steered trailer then holds eq. 14's hitch, as
+        planned, and a passive one follows its constraint from the planned start, as planned;
+        docs/planning.md §5 says why not ``hitch_cascade``).
 
         Raises
         ------
@@ -245,16 +245,12 @@ class Plan:
         if self.route is None:
             raise SettingsError(f"Plan.scenario(): the plan has no route (status "
                                 f"{self.status!r}: {self.message})")
-        reverses = any(d == "reverse" for d in (self.route.directions or ()))
-        kind = "hitch_cascade" if (not self.steered and reverses) else "paper"
-        keep = (self.base.controller if self.base.controller.kind == kind
-                else ControllerSpec(kind))
         e_theta = float(wrap_angle(-self.start_hitch))  # the reference starts straight
         return self.base.replace(path=self.route, planner="paper",
                                  duration=float(self.route.duration),
                                  initial_error=(0.0, 0.0, 0.0, e_theta),
                                  initial_velocity="rest", disturbance=NoDisturbance(),
-                                 controller=keep)
+                                 controller=self.base.controller)
 
     def execute(self, engine: str = "auto") -> Execution:
         """Drive :meth:`scenario` closed loop (:func:`trailersim.simulate`) and measure the end."""

@@ -1,0 +1,65 @@
+"""Every ``examples/plan_*.toml`` planned and executed for the active and the passive vehicle:
+the measured table of docs/planning.md.
+
+    python examples/plan_table.py                 # about a minute on the 2-core machine
+    python examples/plan_table.py --time-limit 5
+
+Each plan runs in this one process, so the first pays the one-off costs (the compiled kernels
+loaded from numba's cache, the corner shapes); the table gives every call's own wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+from pathlib import Path
+
+import trailersim as ts
+from trailersim.files.plan import load_plan_file
+
+EXAMPLES = Path(__file__).resolve().parent
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--time-limit", type=float, default=None,
+                    help="override the files' time_limit [s]")
+    args = ap.parse_args()
+    files = sorted(EXAMPLES.glob("plan_*.toml"))
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.2f} at the start")
+    print("| problem | vehicle | plan | time [s] | length [m] | cusps | planned clearance [m] "
+          "| executed | final error [mm, deg] | executed clearance [m] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    times: dict[str, list] = {"active": [], "passive": []}
+    ok: dict[str, int] = {"active": 0, "passive": 0}
+    for path in files:
+        scenario, request = load_plan_file(path)
+        if args.time_limit is not None:
+            request["time_limit"] = args.time_limit
+        for vehicle in ("active", "passive"):
+            plan = ts.plan(scenario.replace(vehicle=vehicle), **request)
+            times[vehicle].append(plan.planning_time_s)
+            cells = [path.stem.removeprefix("plan_"), vehicle, plan.status,
+                     f"{plan.planning_time_s:.2f}"]
+            if plan.status == "ok":
+                ok[vehicle] += 1
+                ran = plan.execute()
+                cells += [f"{plan.length_m:.2f}", str(plan.cusps), f"{plan.min_clearance_m:.3f}",
+                          ran.status, f"{1000 * ran.final_position_error_m:.1f}, "
+                          f"{math.degrees(ran.final_heading_error_rad):.2f}",
+                          f"{ran.min_clearance_m:.3f}"]
+            else:
+                cells += ["–"] * 6
+            print("| " + " | ".join(cells) + " |", flush=True)
+    for vehicle in ("active", "passive"):
+        print(f"{vehicle}: {ok[vehicle]} of {len(files)} planned; median planning time "
+              f"{statistics.median(times[vehicle]):.2f} s")
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+
+
+if __name__ == "__main__":
+    main()
