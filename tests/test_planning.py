@@ -216,3 +216,59 @@ def test_cli_plan_exit_codes(tmp_path):
     r = CliRunner().invoke(main, ["plan", str(enclosed), "--out", str(tmp_path / "d")])
     assert r.exit_code == 1, r.output
     assert json.loads((tmp_path / "d" / "plan.json").read_text())["status"] == "no_path"
+
+
+def test_a_train_of_two_reverses_into_a_bay():
+    sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal_train.toml")
+    assert sc.model.n_trailers == 2
+    plan = ts.plan(sc, **req)
+    assert plan.status == "ok", plan.message
+    assert plan.configurations.shape[1] == 5 and plan.cusps >= 1
+    q = plan.configurations
+    placed = vehicle_outlines(q, sc.model.hitch_lengths, sc.vehicle_geometry)
+    polys = shapely.polygons(np.concatenate(list(placed.values())))
+    assert min(float(shapely.distance(polys, o.geometry).min())
+               for o in sc.site.obstacles) >= sc.site.margin
+    ran = plan.execute()
+    assert ran.status == "ok" and ran.final_position_error_m < 0.05
+    assert abs(ran.final_heading_error_rad) < math.radians(5) and ran.min_clearance_m >= 0.01
+
+
+def test_the_compiled_stages_match_their_readable_twins():
+    """The numba kernels against the NumPy forms: the passive hitch of a train along the
+    lattice, and the site check's verdicts on random configurations near the walls."""
+    from trailersim.geometry import VehicleLayout
+    from trailersim.planning._kernels import passive_hitch
+    from trailersim.planning.collision import SiteChecker
+    from trailersim.planning.primitives import Primitive, hitch_along
+
+    d = np.array([0.4, 0.3])
+    prims = [Primitive.make(k * math.pi / 8, 0.1, g, 0.4, 0.2) for g in (1.0, -1.0)
+             for k in (0, 1, -2, 4)]
+    L = max(p.xy.shape[0] for p in prims)
+    kappa, ds = np.zeros((len(prims), L)), np.zeros((len(prims), L))
+    for i, p in enumerate(prims):
+        kappa[i, : p.kappa.size], ds[i, : p.ds.size] = p.kappa, p.ds
+    beta0 = np.array([0.2, -0.1])
+    fast = passive_hitch(kappa, ds, np.array([p.gear for p in prims]), d, beta0)
+    for i, p in enumerate(prims):
+        slow = hitch_along(p.kappa, p.ds, p.gear, d, False, beta0)
+        np.testing.assert_allclose(fast[i, : p.kappa.size], slow, atol=1e-12)
+    sc, _ = load_plan_file(EXAMPLES / "plan_turnaround.toml")
+    layout = VehicleLayout.for_scenario(sc)
+    rng = np.random.default_rng(0)
+    q = np.column_stack([rng.uniform(0.0, 3.0, 400), rng.uniform(-0.45, 0.45, 400),
+                         rng.uniform(-np.pi, np.pi, 400)])
+    q = np.column_stack([q, q[:, 2] + rng.uniform(-0.5, 0.5, 400)])
+    seg = np.arange(400)
+    kw = {"site": sc.site, "layout": layout, "extent": sc.site.bounds(), "buffer": 0.005}
+    a = SiteChecker(**kw, compiled=True).free_segments(q, seg, 400)
+    b = SiteChecker(**kw, compiled=False).free_segments(q, seg, 400)
+    np.testing.assert_array_equal(a, b)
+    placed = layout.place(q)
+    union = shapely.union_all(sc.site.geometries())
+    dist = np.min([shapely.distance(shapely.polygons(c), union) for c in placed.values()], axis=0)
+    exact = dist >= 0.015
+    inside = SiteChecker(**kw).inside_extent(q)
+    np.testing.assert_array_equal(a, exact & inside)
+    assert 50 < a.sum() < 350  # both verdicts occur

@@ -54,22 +54,39 @@ def classify(field, ox, oy, h, origins, angles, centres, radii, edges, n_edges, 
 
 
 @njit(cache=True, error_model="numpy")
+def _rate(psi, k, g, d, out):
+    nu = 1.0
+    prev = g * k
+    for j in range(psi.size):
+        turn = nu * math.sin(psi[j]) / d[j]
+        out[j] = g * (prev - turn)
+        prev = turn
+        nu *= math.cos(psi[j])
+
+
+@njit(cache=True, error_model="numpy")
 def passive_hitch(kappa, ds, gear, d, beta0):
-    """The passive hitch angle along every primitive (rows), RK4 on the samples:
-    dβ/ds = κ − g sin β / d (``primitives.hitch_along``)."""
+    """The passive hitch angles along every primitive (rows), RK4 on the samples, shape
+    (P, L, N) (``primitives.hitch_along``, its twin)."""
     P, L = kappa.shape
-    out = np.empty((P, L))
+    N = d.size
+    out = np.empty((P, L, N))
+    f1, f2, f3, f4 = np.empty(N), np.empty(N), np.empty(N), np.empty(N)
+    tmp = np.empty(N)
     for p in range(P):
-        b = beta0
+        b = beta0.copy()
         out[p, 0] = b
         g = gear[p]
         for i in range(1, L):
             hh, k0, k1 = ds[p, i], kappa[p, i - 1], kappa[p, i]
             km = 0.5 * (k0 + k1)
-            f1 = k0 - g * math.sin(b) / d
-            f2 = km - g * math.sin(b + 0.5 * hh * f1) / d
-            f3 = km - g * math.sin(b + 0.5 * hh * f2) / d
-            f4 = k1 - g * math.sin(b + hh * f3) / d
+            _rate(b, k0, g, d, f1)
+            tmp[:] = b + 0.5 * hh * f1
+            _rate(tmp, km, g, d, f2)
+            tmp[:] = b + 0.5 * hh * f2
+            _rate(tmp, km, g, d, f3)
+            tmp[:] = b + hh * f3
+            _rate(tmp, k1, g, d, f4)
             b = b + hh * (f1 + 2.0 * f2 + 2.0 * f3 + f4) / 6.0
             out[p, i] = b
     return out

@@ -14,14 +14,15 @@ Three stages (docs/planning.md §3), each exact or conservative:
    same field: an obstacle that crosses an edge is within half the spacing of a point on it, so
    a hull whose edge points all keep the margin plus that keeps the margin (an obstacle smaller
    than a body, which could lie inside it clear of its edges, turns this stage off). A point
-   whose bound is more than the field's error (2 h √2) below the margin is surely within it: a
-   conflict without more work;
+   whose bound is more than the field's error (h √2 near the site) below the margin is surely
+   within it: a conflict without more work;
 3. **the exact outlines** (bodies and wheels, :class:`~trailersim.geometry.VehicleLayout`) of the
-   remaining samples as shapely polygons, tested against the obstacles grown by the margin
-   (an STRtree query).
+   remaining samples as shapely polygons: first each body's hull, then, for the hulls within
+   the margin of an obstacle, the outlines themselves (STRtree ``dwithin`` queries, exact).
 
-The search's own allowance for what happens between samples (``buffer``) is added to the
-margin in both stages.
+The verdict is exact: a configuration passes if and only if every outline keeps the margin plus
+the search's allowance for what happens between samples (``buffer``) and every body's origin is
+in the extent (tests/test_planning.py checks it against shapely's distances).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import numpy as np
 
 from trailersim.geometry import VehicleLayout
 
-__all__ = ["SiteChecker", "min_clearance"]
+__all__ = ["SiteChecker", "min_clearance", "point_distances"]
 
 
 class SiteChecker:
@@ -70,12 +71,12 @@ class SiteChecker:
         self.clear = self.margin + float(buffer)
         obstacles = site.geometries() if site is not None else []
         self._union = shapely.union_all(obstacles) if obstacles else None
-        grown = [o.buffer(self.clear, quad_segs=4) if self.clear > 0 else o for o in obstacles]
-        self._tree = shapely.STRtree(grown) if grown else None
+        self._tree = shapely.STRtree(obstacles) if obstacles else None
         # per body: its outlines, the bounding circle about a centre, and points along the
         # outlines' edges at most ``spacing`` apart
         local = layout.local_outlines()
         self._bodies = {}
+        self._hulls = {}
         sizes = []
         for body in layout.bodies:
             names = [n for n, (b, _) in local.items() if b == body]
@@ -90,6 +91,7 @@ class SiteChecker:
                     edge_pts.append(a + np.linspace(0.0, 1.0, k, endpoint=False)[:, None]
                                     * (b - a))
             self._bodies[body] = (names, centre, radius, np.vstack(edge_pts))
+            self._hulls[body] = hull
             sizes.append(2.0 * radius)
         # an obstacle smaller than a body could lie inside it, clear of its edges: then the
         # edge points prove nothing and every near sample is checked exactly
@@ -118,8 +120,7 @@ class SiteChecker:
                 # near the site, the exact distance of the nodes: the bound loses only the
                 # distance from a point to its node
                 band = np.flatnonzero(self._field.ravel() < self.NEAR)
-                exact = shapely.distance(shapely.points(X.ravel()[band], Y.ravel()[band]),
-                                         self._union)
+                exact = point_distances(X.ravel()[band], Y.ravel()[band], obstacles, self._union)
                 self._field.ravel()[band] = exact - h / math.sqrt(2.0)
             else:
                 self._field = np.full((nx, ny), np.inf)
@@ -186,25 +187,43 @@ class SiteChecker:
             for k, body in enumerate(bodies):
                 near = np.flatnonzero(status[k] == 1)
                 if near.size:
-                    exact.append((self._bodies[body][0], near))
+                    exact.append((body, near))
         else:
             exact = self._near_readable(frames, seg, ok)
-        for body_names, near in exact:
+        for body, near in exact:
             near = near[ok[seg[near]]]
             if not near.size:
                 continue
+            # the body's hull first (it holds the body and its wheels): clear, they are clear
+            o, ang = frames[body]
+            hull = self._hulls[body]
+            c, s = np.cos(ang[near])[:, None], np.sin(ang[near])[:, None]
+            hx = o[near, 0, None] + c * hull[:, 0] - s * hull[:, 1]
+            hy = o[near, 1, None] + s * hull[:, 0] + c * hull[:, 1]
+            hits = self._query(shapely.polygons(np.stack([hx, hy], -1)))
+            near = near[np.unique(hits)]
+            if not near.size:
+                continue
+            body_names = self._bodies[body][0]
             placed = self.layout.place(q[near], body_names)
             polys = shapely.polygons(np.concatenate([placed[n] for n in body_names], axis=0))
-            hits = self._tree.query(polys, predicate="intersects")[0]
+            hits = self._query(polys)
             if hits.size:
                 ok[seg[near[hits % near.size]]] = False
         return ok
+
+    def _query(self, polys) -> np.ndarray:
+        """The indices of ``polys`` nearer than the margin plus buffer to an obstacle (or
+        overlapping one)."""
+        if self.clear > 0:
+            return self._tree.query(polys, predicate="dwithin", distance=self.clear)[0]
+        return self._tree.query(polys, predicate="intersects")[0]
 
     def _near_readable(self, frames, seg, ok) -> list:
         """The field's stages in NumPy (the twin of ``_kernels.classify``): marks the surely
         conflicting segments in ``ok``; returns the samples of each body to check exactly."""
         exact = []
-        for body, (body_names, centre, radius, edges) in self._bodies.items():
+        for body, (_, centre, radius, edges) in self._bodies.items():
             o, ang = frames[body]
             c, s = np.cos(ang), np.sin(ang)
             cx = o[:, 0] + c * centre[0] - s * centre[1]
@@ -219,12 +238,34 @@ class SiteChecker:
                 ok[seg[near[bound + self._slack < self.clear]]] = False  # surely too near
                 near = near[(bound < self.clear + 0.5 * self.SPACING) & ok[seg[near]]]
             if near.size:
-                exact.append((body_names, near))
+                exact.append((body, near))
         return exact
 
     def clearance(self, q: np.ndarray) -> float:
         """:func:`min_clearance` of ``q`` against this checker's site."""
         return min_clearance(self._union, self.layout, q)
+
+
+def point_distances(x: np.ndarray, y: np.ndarray, obstacles, union) -> np.ndarray:
+    """The exact distance of the points ``(x, y)`` to the union of ``obstacles`` (0 inside):
+    the nearest of their rings' segments, in NumPy for a site of few edges, else by shapely."""
+    import shapely
+
+    rings = [np.asarray(r.coords) for o in obstacles for r in (o.exterior, *o.interiors)]
+    a = np.concatenate([r[:-1] for r in rings])
+    b = np.concatenate([r[1:] for r in rings])
+    if len(a) > 256:
+        return shapely.distance(shapely.points(x, y), union)
+    out = np.full(x.shape, np.inf)
+    ab = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    for start in range(0, x.size, 8192):
+        px, py = x[start:start + 8192, None], y[start:start + 8192, None]
+        t = np.clip(((px - a[:, 0]) * ab[:, 0] + (py - a[:, 1]) * ab[:, 1]) / L2, 0.0, 1.0)
+        dx, dy = px - (a[:, 0] + t * ab[:, 0]), py - (a[:, 1] + t * ab[:, 1])
+        out[start:start + 8192] = np.sqrt(dx * dx + dy * dy).min(axis=1)
+    out[shapely.contains_xy(union, x, y)] = 0.0
+    return out
 
 
 def min_clearance(site, layout: VehicleLayout, q: np.ndarray) -> float:

@@ -48,8 +48,10 @@ class GridHeuristic:
         X, Y = np.meshgrid(gx, gy, indexing="ij")
         blocked = np.zeros((nx, ny), dtype=bool)
         if site is not None and site.obstacles:
+            from trailersim.planning.collision import point_distances
+
             union = shapely.union_all(site.geometries())
-            dist = shapely.distance(shapely.points(X.ravel(), Y.ravel()), union).reshape(nx, ny)
+            dist = point_distances(X.ravel(), Y.ravel(), site.geometries(), union).reshape(nx, ny)
             blocked = dist < reach - h / math.sqrt(2.0)
         gi = self._cell(np.asarray(goal, dtype=float))
         blocked[gi] = False

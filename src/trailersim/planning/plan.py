@@ -72,7 +72,7 @@ class PlannerSettings:
     shots_per_state : int
         Most shot candidates checked per state.
     shot_every : int
-        Beyond 1 m of the goal, shots are tried from every ``shot_every``-th state expanded.
+        Shots are tried from every ``shot_every``-th state expanded (the first included).
     max_nodes : int
         Most states the search creates (its memory bound).
     hitch_limit : float
@@ -199,13 +199,13 @@ class Plan:
         The search's own statistics (states expanded and generated, shots tried, ...).
     start, goal : ndarray, shape (3,)
         ``[x, y, phi]`` of P and the tractor heading [m, m, rad].
-    start_hitch, goal_hitch : float
-        The hitch angles φ − θ asked [rad].
+    start_hitch, goal_hitch : ndarray, shape (N,)
+        The hitch angles asked, φ − θ_1, θ_1 − θ_2, … [rad].
     times : ndarray, shape (n,)
         Times along the route at which :attr:`configurations` are given [s].
-    configurations : ndarray, shape (n, 4)
-        The planned ``q = [x1, y1, φ, θ]`` along the route (P on the route; the trailer as
-        the primitives place it, docs/planning.md §2).
+    configurations : ndarray, shape (n, 3 + N)
+        The planned ``q = [x1, y1, φ, θ_1 … θ_N]`` along the route (P on the route; the carts
+        as the primitives place them, docs/planning.md §2).
     """
 
     status: str
@@ -218,8 +218,8 @@ class Plan:
     stats: dict
     start: np.ndarray
     goal: np.ndarray
-    start_hitch: float
-    goal_hitch: float
+    start_hitch: np.ndarray
+    goal_hitch: np.ndarray
     times: np.ndarray
     configurations: np.ndarray
     base: Scenario = field(repr=False)
@@ -245,10 +245,11 @@ class Plan:
         if self.route is None:
             raise SettingsError(f"Plan.scenario(): the plan has no route (status "
                                 f"{self.status!r}: {self.message})")
-        e_theta = float(wrap_angle(-self.start_hitch))  # the reference starts straight
+        # the reference starts straight: the start's hitches as initial heading errors
+        e_theta = tuple(float(v) for v in wrap_angle(-np.cumsum(self.start_hitch)))
         return self.base.replace(path=self.route, planner="paper",
                                  duration=float(self.route.duration),
-                                 initial_error=(0.0, 0.0, 0.0, e_theta),
+                                 initial_error=(0.0, 0.0, 0.0, *e_theta),
                                  initial_velocity="rest", disturbance=NoDisturbance(),
                                  controller=self.base.controller)
 
@@ -279,7 +280,8 @@ class Plan:
                 "min_clearance_m": (None if not math.isfinite(self.min_clearance_m)
                                     else self.min_clearance_m),
                 "start": self.start.tolist(), "goal": self.goal.tolist(),
-                "start_hitch": self.start_hitch, "goal_hitch": self.goal_hitch,
+                "start_hitch": self.start_hitch.tolist(),
+                "goal_hitch": self.goal_hitch.tolist(),
                 "vehicle": self.base.vehicle_name if hasattr(self.base, "vehicle_name")
                 else str(self.base.vehicle),
                 "stats": self.stats, "route": route}
@@ -305,12 +307,19 @@ def _pose(name: str, value) -> np.ndarray:
     return np.array(vals, dtype=float)
 
 
-def _angle(name: str, value, limit: float) -> float:
-    v = as_real(value)
-    if v is None or not math.isfinite(v) or abs(v) >= limit:
-        raise SettingsError(f"plan: {name} = {_short(value)} is invalid: give a hitch angle "
-                            f"phi - theta [rad] of magnitude below {limit:.4g}")
-    return float(v)
+def _angles(name: str, value, n: int, limit: float) -> np.ndarray:
+    """``n`` hitch angles: one number (every cart's) or one per cart."""
+    if np.ndim(value) == 0:
+        value = [value] * n
+    try:
+        vals = [as_real(v) for v in value] if len(value) == n else None
+    except TypeError:
+        vals = None
+    if vals is None or any(v is None or not math.isfinite(v) or abs(v) >= limit for v in vals):
+        raise SettingsError(f"plan: {name} = {_short(value)} is invalid: give {n} hitch "
+                            f"angle(s) phi - theta_1, theta_1 - theta_2, ... [rad], each of "
+                            f"magnitude below {limit:.4g}")
+    return np.array(vals, dtype=float)
 
 
 def _extent(scenario, start, goal):
@@ -347,8 +356,8 @@ def _pose_clear(name: str, checker: SiteChecker, q: np.ndarray, site) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
-         goal_hitch: float = 0.0, goal_tolerance=(0.02, 0.035), time_limit: float = 10.0,
+def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
+         goal_hitch=0.0, goal_tolerance=(0.02, 0.035), time_limit: float = 10.0,
          settings: PlannerSettings | None = None) -> Plan:
     """Plan a collision-free route from ``start`` to ``goal`` through ``scenario``'s site.
 
@@ -359,9 +368,10 @@ def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
         margin, and everything of the run that tracks the plan (:meth:`Plan.scenario`).
     start, goal : array_like, shape (3,)
         ``[x, y, phi]``: P [m] and the tractor heading [rad].
-    start_hitch, goal_hitch : float
-        Hitch angles φ − θ [rad] (default straight). A steered trailer's route reaches the goal
-        straight (eq. 14 on the final straight), so ``goal_hitch`` must be 0 for it.
+    start_hitch, goal_hitch : float or sequence of float
+        Hitch angles φ − θ_1, θ_1 − θ_2, … [rad], one per cart (a number: every cart's; default
+        straight). A steered train's route reaches the goal straight (eq. 14 on the final
+        straight), so ``goal_hitch`` must be 0 for it.
     goal_tolerance : (float, float)
         Position [m] and angle [rad] within which a state of the search counts as the goal (a
         shot reaches it exactly).
@@ -380,7 +390,7 @@ def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
         One line naming the field, the value and the fix, before any search: poses that are
         not three finite numbers, a start or goal whose bodies overlap the site (or keep less
         than its margin), a goal outside the site's extent, a non-positive time limit, a
-        vehicle the planner does not handle (a train).
+        steered vehicle asked to end with its hitches bent.
     """
     t0 = time.perf_counter()
     if not isinstance(scenario, Scenario):
@@ -396,17 +406,14 @@ def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
                             "finite number of seconds > 0")
     start, goal = _pose("start", start), _pose("goal", goal)
     model = scenario.model
-    if model.n_trailers != 1:
-        raise SettingsError(f"plan: the vehicle {scenario.vehicle_name!r} has "
-                            f"{model.n_trailers} trailers: the planner plans one-trailer "
-                            "vehicles (give trailers = 1)")
+    n = model.n_trailers
     steered = bool(model.steered_trailer)
     limit = min(st.hitch_limit, scenario.jackknife_angle)
-    start_hitch = _angle("start_hitch", start_hitch, limit)
-    goal_hitch = _angle("goal_hitch", goal_hitch, limit)
-    if steered and goal_hitch != 0.0:
-        raise SettingsError(f"plan: goal_hitch = {goal_hitch!r} is invalid for a steered "
-                            "trailer: its route ends on a straight, where eq. 14 holds the "
+    start_hitch = _angles("start_hitch", start_hitch, n, limit)
+    goal_hitch = _angles("goal_hitch", goal_hitch, n, limit)
+    if steered and np.any(goal_hitch != 0.0):
+        raise SettingsError(f"plan: goal_hitch = {goal_hitch.tolist()} is invalid for steered "
+                            "carts: the route ends on a straight, where eq. 14 holds every "
                             "hitch at 0 (give 0)")
     try:
         tol = tuple(float(as_real(v)) for v in goal_tolerance)
@@ -415,11 +422,11 @@ def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
     if len(tol) != 2 or not all(math.isfinite(v) and v > 0 for v in tol):
         raise SettingsError(f"plan: goal_tolerance = {_short(goal_tolerance)} is invalid: give "
                             "[metres, radians], both finite and > 0")
-    d = float(model.hitch_lengths[0])
-    if st.min_radius <= d / 2:
+    d = np.array(model.hitch_lengths, dtype=float)
+    if st.min_radius <= d.max() / 2:
         raise SettingsError(f"PlannerSettings.min_radius = {st.min_radius:g} m is invalid for "
-                            f"this vehicle: eq. 14 needs a turning radius above d/2 = {d / 2:g} "
-                            "m")
+                            "this vehicle: eq. 14 needs a turning radius above d/2 = "
+                            f"{d.max() / 2:g} m")
     extent = _extent(scenario, start, goal)
     x0, y0, x1, y1 = extent
     for name, p in (("start", start), ("goal", goal)):
@@ -429,8 +436,8 @@ def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
                 f"x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m: give a pose inside it")
     layout = VehicleLayout.for_scenario(scenario)
     checker = SiteChecker(scenario.site, layout, extent, buffer=st.buffer)
-    q_start = np.array([*start, start[2] - start_hitch])
-    q_goal = np.array([*goal, goal[2] - goal_hitch])
+    q_start = np.array([*start, *(start[2] - np.cumsum(start_hitch))])
+    q_goal = np.array([*goal, *(goal[2] - np.cumsum(goal_hitch))])
     _pose_clear("start", checker, q_start, scenario.site)
     _pose_clear("goal", checker, q_goal, scenario.site)
 
@@ -443,7 +450,7 @@ def plan(scenario: Scenario, start, goal, *, start_hitch: float = 0.0,
                             heuristic=heuristic, d=d, steered=steered, jackknife=jackknife,
                             tolerance=tol, deadline=t0 + tl)
     found = search(problem)
-    empty = np.zeros((0, 4))
+    empty = np.zeros((0, 3 + n))
     if found.status != "ok":
         return Plan(found.status, found.message, None, time.perf_counter() - t0, 0.0, 0,
                     math.nan, found.stats, start, goal, start_hitch, goal_hitch,
@@ -492,12 +499,13 @@ def _route(chain, start: np.ndarray, st: PlannerSettings) -> Route:
                  transition_length=st.transition_length)
 
 
-def route_configurations(route: Route, d: float, steered: bool, start_hitch: float = 0.0,
+def route_configurations(route: Route, d, steered: bool, start_hitch=0.0,
                          spacing: float = SAMPLE_SPACING / 2):
     """The planned configurations along ``route``: P on it, the tractor on its heading, the
-    trailer as docs/planning.md §2 places it (eq. 14's hitch for a steered trailer, the no-slip
-    constraint integrated from ``start_hitch`` for a passive one), at most ``spacing`` metres
-    of route apart. Returns ``(times (n,), q (n, 4))``."""
+    carts as docs/planning.md §2 places them (eq. 14's hitches for steered carts, the no-slip
+    constraints integrated from ``start_hitch`` for passive ones), at most ``spacing`` metres
+    of route apart. ``d``: the hitch lengths. Returns ``(times (n,), q (n, 3 + N))``."""
+    dd = np.atleast_1d(np.asarray(d, dtype=float))
     n = max(int(math.ceil(route.length / spacing)), 2) + 1
     t_dense = np.linspace(0.0, float(route.duration), 20 * n)
     s_dense = route.arc_length(t_dense)
@@ -509,12 +517,11 @@ def route_configurations(route: Route, d: float, steered: bool, start_hitch: flo
     kappa = route.curvature(t)
     ds = np.concatenate([[0.0], np.diff(route.arc_length(t))])
     if steered:
-        beta = np.arcsin(np.clip(d * gear * kappa / 2.0, -1.0, 1.0))  # eq. 14
-    else:
-        beta = np.empty(n)
-        beta[0] = start_hitch
-        b = start_hitch
-        for i in range(1, n):  # per stretch in its gear (the gear of the leg being driven)
-            seg = hitch_along(kappa[i - 1:i + 1], ds[i - 1:i + 1], float(gear[i]), d, False, b)
-            b = beta[i] = seg[-1]
-    return t, np.column_stack([xy, phi, phi - beta])
+        psi = hitch_along(kappa, ds, gear, dd, True)
+    else:  # sample by sample, each step in the gear of the leg being driven
+        psi = np.empty((n, dd.size))
+        psi[0] = np.broadcast_to(np.asarray(start_hitch, dtype=float), dd.shape)
+        for i in range(1, n):
+            psi[i] = hitch_along(kappa[i - 1:i + 1], ds[i - 1:i + 1], gear[i], dd, False,
+                                 psi[i - 1])[-1]
+    return t, np.column_stack([xy, phi, phi[:, None] - np.cumsum(psi, axis=1)])

@@ -19,6 +19,9 @@ The vehicle along a primitive, from the geometry of P's path (docs/planning.md �
   distance P runs along the tractor's heading (eq. 3 with ``v = dσ/dt``), i.e. per metre of path
   ``dβ/ds = κ − g sin β / d``: it settles forwards and folds up in reverse. It is integrated from
   the hitch angle at the primitive's start (RK4 on the samples).
+
+A train (docs/model.md §13) the same way, cart by cart: steered carts at eq. 14 generalised
+(§13.5), passive ones by their recursion (dθ_i/dσ = ν_{i−1} sin ψ_i / d_i, ν_i = ν_{i−1} cos ψ_i).
 """
 
 from __future__ import annotations
@@ -156,33 +159,53 @@ def along(prim: Primitive, pose: np.ndarray):
     return np.stack([x, y], axis=-1), phi, prim.kappa
 
 
-def hitch_along(kappa: np.ndarray, ds: np.ndarray, gear: float, d: float, steered: bool,
-                beta0: float = 0.0) -> np.ndarray:
-    """The hitch angle β = φ − θ [rad] at the samples of a primitive (see the module's text).
+def hitch_along(kappa: np.ndarray, ds: np.ndarray, gear, d, steered: bool,
+                beta0=0.0) -> np.ndarray:
+    """The hitch angles at the samples of a primitive (see the module's text): ψ_1 = φ − θ_1,
+    ψ_i = θ_{i−1} − θ_i for a train (docs/model.md §13).
 
     Parameters
     ----------
     kappa, ds : ndarray, shape (n,)
         Signed curvature of P's motion [1/m] and arc length from the previous sample [m].
-    gear : float
+    gear : float or ndarray, shape (n,)
         +1 forwards, −1 reverse.
-    d : float
-        Hitch length P → K [m].
+    d : float or sequence of float
+        Hitch lengths d_1 … d_N [m].
     steered : bool
-        The trailer is steered by a hitch motor (eq. 14's angle) or passive (its constraint).
-    beta0 : float
-        The passive trailer's hitch angle at the first sample [rad].
+        The carts are steered by hitch motors (eq. 14 generalised, model.md §13.5: β_j =
+        arcsin(d_j c / 2), ψ_1 = β_1, ψ_i = β_{i−1} + β_i) or passive (their constraints).
+    beta0 : float or sequence of float
+        The passive hitch angles at the first sample [rad].
+
+    Returns
+    -------
+    ndarray, shape (n,) for one trailer (d a number), else (n, N)
     """
+    single = np.ndim(d) == 0
+    dd = np.atleast_1d(np.asarray(d, dtype=float))
+    g = np.broadcast_to(np.asarray(gear, dtype=float), kappa.shape)
     if steered:
-        return np.arcsin(np.clip(d * gear * kappa / 2.0, -1.0, 1.0))
-    out = np.empty(kappa.shape)
-    b = out[0] = beta0
+        beta = np.arcsin(np.clip(dd[None, :] * (g * kappa)[:, None] / 2.0, -1.0, 1.0))
+        out = beta.copy()
+        out[:, 1:] += beta[:, :-1]
+        return out[:, 0] if single else out
+    out = np.empty((kappa.size, dd.size))
+    b = out[0] = np.broadcast_to(np.asarray(beta0, dtype=float), dd.shape)
+
+    def rate(psi, k, gi):
+        # per metre of P's path: the first hitch turns with the tractor, each next one with
+        # the cart ahead (theta_i' = nu_{i-1} sin psi_i / d_i along the tractor's heading)
+        turn = np.sin(psi) / dd * np.concatenate([[1.0], np.cumprod(np.cos(psi))[:-1]])
+        ahead = np.concatenate([[gi * k], turn[:-1]])
+        return gi * (ahead - turn)
+
     for i in range(1, kappa.size):
-        h, k0, k1 = ds[i], kappa[i - 1], kappa[i]
+        h, k0, k1, gi = ds[i], kappa[i - 1], kappa[i], g[i]
         km = 0.5 * (k0 + k1)
-        f1 = k0 - gear * math.sin(b) / d
-        f2 = km - gear * math.sin(b + 0.5 * h * f1) / d
-        f3 = km - gear * math.sin(b + 0.5 * h * f2) / d
-        f4 = k1 - gear * math.sin(b + h * f3) / d
+        f1 = rate(b, k0, gi)
+        f2 = rate(b + 0.5 * h * f1, km, gi)
+        f3 = rate(b + 0.5 * h * f2, km, gi)
+        f4 = rate(b + h * f3, k1, gi)
         b = out[i] = b + h * (f1 + 2.0 * f2 + 2.0 * f3 + f4) / 6.0
-    return out
+    return out[:, 0] if single else out

@@ -39,13 +39,13 @@ class SearchProblem:
     """What :func:`search` needs (built by :func:`trailersim.planning.plan`)."""
 
     start: np.ndarray          # [x, y, phi] of P and the tractor heading
-    start_hitch: float
+    start_hitch: np.ndarray    # (N,) hitch angles [rad]
     goal: np.ndarray
-    goal_hitch: float
+    goal_hitch: np.ndarray
     settings: object           # PlannerSettings
     checker: object            # SiteChecker
     heuristic: object          # GridHeuristic
-    d: float                   # hitch length [m]
+    d: np.ndarray              # (N,) hitch lengths [m]
     steered: bool              # the trailer has a hitch motor
     jackknife: float           # the planning limit on |hitch| [rad]
     tolerance: tuple           # (metres, radians)
@@ -86,40 +86,41 @@ class _Expander:
             self.ds[i, : prim.ds.size] = prim.ds
         self.gear = np.array([p.gear for p in prims])
         if prob.steered:
-            self.beta = np.concatenate([hitch_along(p.kappa[1:], p.ds[1:], p.gear, prob.d, True)
-                                        for p in prims])
+            self.beta = np.concatenate([hitch_along(p.kappa[1:], p.ds[1:], p.gear, prob.d,
+                                                    True) for p in prims])
 
-    def _passive_hitch(self, beta0: float) -> np.ndarray:
+    def _passive_hitch(self, beta0: np.ndarray) -> np.ndarray:
         """The passive hitch along every primitive (RK4 across them at once), stacked."""
         from trailersim.planning._kernels import passive_hitch
 
-        out = passive_hitch(self.kappa, self.ds, self.gear, self.p.d, float(beta0))
+        out = passive_hitch(self.kappa, self.ds, self.gear, self.p.d,
+                            np.asarray(beta0, dtype=float))
         return np.concatenate([out[i, 1: p.xy.shape[0]] for i, p in enumerate(self.prims)])
 
-    def expand(self, pose, beta0: float):
-        """``[(primitive, (x, y, phi, beta))]`` for every clear primitive from ``pose``."""
+    def expand(self, pose, beta0: np.ndarray):
+        """``[(primitive, (x, y, phi, hitches))]`` for every clear primitive from ``pose``."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         x = pose[0] + c * self.xy[:, 0] - s * self.xy[:, 1]
         y = pose[1] + s * self.xy[:, 0] + c * self.xy[:, 1]
         phi = pose[2] + self.phi
         beta = self.beta if self.p.steered else self._passive_hitch(beta0)
-        q = np.column_stack([x, y, phi, phi - beta])
+        q = np.column_stack([x, y, phi, phi[:, None] - np.cumsum(beta, axis=1)])
         ok = self.p.checker.free_segments(q, self.seg, len(self.prims))
         if not self.p.steered:
-            worst = np.maximum.reduceat(np.abs(beta), self.first)
+            worst = np.maximum.reduceat(np.abs(beta).max(axis=1), self.first)
             ok &= worst <= self.p.jackknife
-        return [(self.prims[i], (q[j, 0], q[j, 1], q[j, 2], float(beta[j])))
+        return [(self.prims[i], (q[j, 0], q[j, 1], q[j, 2], beta[j].copy()))
                 for i, j in zip(np.flatnonzero(ok), self.last[ok], strict=True)]
 
-    def configurations(self, prim: Primitive, pose, beta0: float):
-        """``(q (n, 4), beta (n,))`` along ``prim`` from ``pose = [x, y, phi]``."""
+    def configurations(self, prim: Primitive, pose, beta0):
+        """``(q (n, 3 + N), hitches (n, N))`` along ``prim`` from ``pose = [x, y, phi]``."""
         psi = pose[2] + (0.0 if prim.gear > 0 else math.pi)
         xy, phi, kappa = along(prim, np.array([pose[0], pose[1], psi]))
         beta = hitch_along(kappa, prim.ds, prim.gear, self.p.d, self.p.steered, beta0)
-        q = np.column_stack([xy, phi, phi - beta])
+        q = np.column_stack([xy, phi, phi[:, None] - np.cumsum(beta, axis=1)])
         return q, beta
 
-    def clear(self, prim: Primitive, pose, beta0: float):
+    def clear(self, prim: Primitive, pose, beta0):
         """The end state's ``(x, y, phi, beta)`` when ``prim`` is feasible from ``pose``, else
         None."""
         q, beta = self.configurations(prim, pose, beta0)
@@ -127,7 +128,7 @@ class _Expander:
             return None
         if not self.p.checker.free(q[1:]):
             return None
-        return q[-1, 0], q[-1, 1], q[-1, 2], float(beta[-1])
+        return q[-1, 0], q[-1, 1], q[-1, 2], beta[-1].copy()
 
 
 def _lattice(settings) -> list[Primitive]:
@@ -144,7 +145,7 @@ def _solve2(u, v, r):
     return (r[0] * v[1] - r[1] * v[0]) / det, (u[0] * r[1] - u[1] * r[0]) / det
 
 
-def _shots(prob: SearchProblem, ex: _Expander, pose, beta0: float, last_gear) -> list | None:
+def _shots(prob: SearchProblem, ex: _Expander, pose, beta0, last_gear) -> list | None:
     """A clear chain of primitives from ``pose`` ending exactly at the goal, or None."""
     st = prob.settings
     step = 2.0 * math.pi / st.heading_bins
@@ -200,7 +201,8 @@ def _shots(prob: SearchProblem, ex: _Expander, pose, beta0: float, last_gear) ->
             out.append((prim, cur))
             cur, beta = np.array(end[:3]), end[3]
         else:
-            if prob.steered or abs(wrap_angle(beta - prob.goal_hitch)) <= prob.tolerance[1]:
+            if prob.steered or np.all(np.abs(wrap_angle(beta - prob.goal_hitch))
+                                      <= prob.tolerance[1]):
                 return out
     return None
 
@@ -227,7 +229,7 @@ def search(prob: SearchProblem) -> SearchResult:
                             "space (the heuristic's grid) does not connect them", stats=stats)
     # node arrays: pose, beta, cost, parent, primitive
     poses = [np.array(prob.start, dtype=float)]
-    betas = [float(prob.start_hitch)]
+    betas = [np.asarray(prob.start_hitch, dtype=float)]
     costs = [0.0]
     parents = [-1]
     via: list = [None]
@@ -240,7 +242,7 @@ def search(prob: SearchProblem) -> SearchResult:
     def key(x, y, phi, gear, beta):
         k = (round(x / st.position_resolution), round(y / st.position_resolution),
              round((phi - phi0) / step) % st.heading_bins, gear)
-        return k if prob.steered else k + (round(beta / st.hitch_resolution),)
+        return k if prob.steered else k + tuple(round(b / st.hitch_resolution) for b in beta)
 
     def chain(i, tail=()):
         out = []
@@ -253,7 +255,8 @@ def search(prob: SearchProblem) -> SearchResult:
         tol_m, tol_a = prob.tolerance
         gx, gy, gphi = prob.goal
         return (math.hypot(x - gx, y - gy) <= tol_m and abs(wrap_angle(phi - gphi)) <= tol_a
-                and (prob.steered or abs(wrap_angle(beta - prob.goal_hitch)) <= tol_a))
+                and (prob.steered or bool(np.all(np.abs(wrap_angle(beta - prob.goal_hitch))
+                                                 <= tol_a))))
 
     while heap:
         if time.perf_counter() > prob.deadline:
@@ -267,7 +270,7 @@ def search(prob: SearchProblem) -> SearchResult:
             continue
         stats["expanded"] += 1
         h = heuristic(*pose)
-        if h <= st.shot_distance and (h <= 1.0 or stats["expanded"] % st.shot_every == 1):
+        if h <= st.shot_distance and stats["expanded"] % st.shot_every == 1:
             stats["shots_tried"] += 1
             found = _shots(prob, ex, pose, beta, gears[i])
             if found is not None:
