@@ -19,6 +19,7 @@ from pathlib import Path
 
 import trailersim as ts
 from trailersim.files.plan import load_plan_file
+from trailersim.model import with_trailers
 
 EXAMPLES = Path(__file__).resolve().parent
 
@@ -40,10 +41,13 @@ def main() -> None:
         scenario, request = load_plan_file(path)
         if args.time_limit is not None:
             request["time_limit"] = args.time_limit
+        n = scenario.model.n_trailers
         for vehicle in ("active", "passive"):
-            plan = ts.plan(scenario.replace(vehicle=vehicle), **request)
+            kind = with_trailers(vehicle, n) if n > 1 else vehicle
+            plan = ts.plan(scenario.replace(vehicle=kind), **request)
             times[vehicle].append(plan.planning_time_s)
-            cells = [path.stem.removeprefix("plan_"), vehicle, plan.status,
+            cells = [path.stem.removeprefix("plan_"), vehicle + (f" ×{n}" if n > 1 else ""),
+                     plan.status,
                      f"{plan.planning_time_s:.2f}"]
             if plan.status == "ok":
                 ok[vehicle] += 1
