@@ -55,7 +55,8 @@ def _trailer_on_path(states, d: float, radius: float) -> np.ndarray:
 
 def ompl_plan(scenario, start, goal, time_limit: float, seed: int,
               settings: PlannerSettings | None = None):
-    """(solved, seconds to the first valid solution, its length) of OMPL's RRTConnect."""
+    """(solved, seconds to the first valid solution, its length, solutions refused because
+    eq. 14's trailer on them is not clear) of OMPL's RRTConnect."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -89,6 +90,7 @@ def ompl_plan(scenario, start, goal, time_limit: float, seed: int,
     ss.setStartAndGoalStates(s, g)
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
     t0 = time.perf_counter()
+    refused = 0
     while (left := time_limit - (time.perf_counter() - t0)) > 0:
         if not (ss.solve(left) and ss.haveExactSolutionPath()):
             break
@@ -98,9 +100,10 @@ def ompl_plan(scenario, start, goal, time_limit: float, seed: int,
         q = _trailer_on_path([path.getState(i) for i in range(path.getStateCount())], d,
                              radius)
         if checker.free(q):  # the trailer where eq. 14 puts it on the path: a valid solution
-            return True, time.perf_counter() - t0, length
+            return True, time.perf_counter() - t0, length, refused
+        refused += 1
         ss.clear()  # a route the trailer cannot follow: search again in the time left
-    return False, time.perf_counter() - t0, math.nan
+    return False, time.perf_counter() - t0, math.nan, refused
 
 
 def main() -> None:
@@ -111,8 +114,8 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.2f} at the start; time limit {args.time_limit:g} s")
     print("| problem | ours: plan | ours: time [s] | ours: length [m] | OMPL RRTConnect: solved "
-          "| OMPL: median time [s] | OMPL: median length [m] |")
-    print("|---|---|---|---|---|---|---|")
+          "| OMPL: median time [s] | OMPL: median length [m] | OMPL: solutions refused |")
+    print("|---|---|---|---|---|---|---|---|")
     totals = {"ours": 0, "ompl": 0, "ompl_runs": 0}
     for name in PROBLEMS:
         scenario, request = load_plan_file(EXAMPLES / f"plan_{name}.toml")
@@ -127,7 +130,8 @@ def main() -> None:
         med_t = statistics.median(r[1] for r in solved) if solved else math.nan
         med_l = statistics.median(r[2] for r in solved) if solved else math.nan
         print(f"| {name} | {ours.status} | {ours.planning_time_s:.2f} | {ours.length_m:.2f} | "
-              f"{len(solved)}/{len(runs)} | {med_t:.2f} | {med_l:.2f} |", flush=True)
+              f"{len(solved)}/{len(runs)} | {med_t:.2f} | {med_l:.2f} | "
+              f"{sum(r[3] for r in runs)} |", flush=True)
     print(f"success: ours {totals['ours']}/{len(PROBLEMS)}, OMPL {totals['ompl']}/"
           f"{totals['ompl_runs']}; load average {os.getloadavg()[0]:.2f} at the end")
 

@@ -36,7 +36,7 @@ def plot_plan(site, route_xy, gears, outlines, start, goal, title: str = "", ax=
     from matplotlib.collections import PolyCollection
 
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 5.5))
+        fig, ax = plt.subplots(figsize=(8, 5))
     else:
         fig = ax.figure
     if site is not None:
@@ -64,7 +64,8 @@ def plot_plan(site, route_xy, gears, outlines, start, goal, title: str = "", ax=
     ax.set_ylabel("y [m]")
     if title:
         ax.set_title(title)
-    ax.legend(loc="best", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    fig.tight_layout()
     return fig
 
 
