@@ -272,3 +272,11 @@ def test_the_compiled_stages_match_their_readable_twins():
     inside = SiteChecker(**kw).inside_extent(q)
     np.testing.assert_array_equal(a, exact & inside)
     assert 50 < a.sum() < 350  # both verdicts occur
+
+
+def test_trailersim_run_refuses_a_plan_file_in_one_line(tmp_path):
+    r = CliRunner().invoke(main, ["run", str(EXAMPLES / "plan_turnaround.toml"), "--out",
+                                  str(tmp_path / "o")])
+    assert r.exit_code == 2
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and "trailersim plan" in lines[0]

@@ -187,6 +187,10 @@ def scenario_from_dict(mapping: Mapping, source: str = "<dict>", base_dir=None,
     if not isinstance(mapping, Mapping):
         raise ScenarioFileError(f"{source}: (scenario): not a table (got {_show(mapping)}; "
                                 "expected a table of keys)")
+    if "plan" in mapping and not _prefix:  # a plan file (trailersim.files.plan)
+        raise ScenarioFileError(f"{source}: plan: a [plan] table asks for a route to be planned, "
+                                f"not run: plan it with `trailersim plan {source}` and run the "
+                                "planned.toml it writes")
     data = _resolve_files(dict(mapping), base_dir, source, _prefix)
     root = _scenario_model()
     try:
