@@ -116,7 +116,13 @@ class _Expander:
         """``(q (n, 3 + N), hitches (n, N))`` along ``prim`` from ``pose = [x, y, phi]``."""
         psi = pose[2] + (0.0 if prim.gear > 0 else math.pi)
         xy, phi, kappa = along(prim, np.array([pose[0], pose[1], psi]))
-        beta = hitch_along(kappa, prim.ds, prim.gear, self.p.d, self.p.steered, beta0)
+        if self.p.steered:
+            beta = hitch_along(kappa, prim.ds, prim.gear, self.p.d, True)
+        else:
+            from trailersim.planning._kernels import passive_hitch
+
+            beta = passive_hitch(kappa[None], prim.ds[None], np.array([prim.gear]), self.p.d,
+                                 np.asarray(beta0, dtype=float))[0]
         q = np.column_stack([xy, phi, phi[:, None] - np.cumsum(beta, axis=1)])
         return q, beta
 
