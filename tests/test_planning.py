@@ -139,6 +139,8 @@ def test_a_hard_problem_stops_at_the_time_limit():
     ({"time_limit": 0.0}, r"time_limit = 0.0 is invalid: give a finite number of seconds > 0"),
     ({"time_limit": -1}, r"time_limit = -1 is invalid"),
     ({"goal_tolerance": [0.0, 0.1]}, r"goal_tolerance"),
+    ({"start_hitch": [0.1, 0.2]}, r"start_hitch = \[0.1, 0.2\] is invalid: give 1 hitch"),
+    ({"goal_hitch": 0.2}, r"goal_hitch = \[0.2\] is invalid for steered carts"),
 ])
 def test_bad_requests_are_refused_in_one_line_before_any_search(change, match):
     sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
@@ -280,3 +282,16 @@ def test_trailersim_run_refuses_a_plan_file_in_one_line(tmp_path):
     assert r.exit_code == 2
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and "trailersim plan" in lines[0]
+
+
+def test_the_node_cap_bounds_the_search_and_the_plan_serialises(tmp_path):
+    sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
+    capped = ts.plan(sc, **req, settings=ts.PlannerSettings(max_nodes=50))
+    assert capped.status == "no_path" and capped.stats["capped"]
+    assert capped.stats["generated"] <= 50 and "node cap" in capped.message
+    data = json.loads(capped.to_json())
+    assert data["status"] == "no_path" and data["route"] is None
+    with pytest.raises(SettingsError, match="PlannerSettings.max_nodes = 0 is invalid"):
+        ts.PlannerSettings(max_nodes=0)
+    with pytest.raises(SettingsError, match="PlannerSettings.turns"):
+        ts.PlannerSettings(turns=(9,))
