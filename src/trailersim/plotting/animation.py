@@ -352,6 +352,33 @@ def _temp(path: Path) -> Path:
     return Path(tmp)
 
 
+@contextlib.contextmanager
+def _interrupt_between_frames():
+    """Ctrl-C while a frame is drawn takes effect once the frame is done (``check()`` raises the
+    KeyboardInterrupt): matplotlib's drawing code turns an interrupt raised inside it into an
+    unrelated error ("Invalid bounding box"). Only in the main thread (signals are delivered
+    there); elsewhere ``check`` does nothing."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: None
+        return
+    pending: list[int] = []
+
+    def check() -> None:
+        if pending:
+            pending.clear()
+            raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    try:
+        yield check
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    check()  # one that came after the last frame's check
+
+
 def render(tracks, mp4, gif=None, fps: float = 10.0) -> list[Path]:
     """Render ``tracks`` to the MP4 file ``mp4`` (and the GIF ``gif``), atomically.
 
@@ -382,10 +409,16 @@ def render(tracks, mp4, gif=None, fps: float = 10.0) -> list[Path]:
             output_params=["-preset", "veryfast", "-movflags", "+faststart"])
         writer.send(None)
         try:
-            for t in _frame_times(tracks, fps):
-                writer.send(scene.frame(float(t)))
-        finally:
-            writer.close()
+            with _interrupt_between_frames() as check:
+                for t in _frame_times(tracks, fps):
+                    frame = scene.frame(float(t))
+                    check()
+                    writer.send(frame)
+        except BaseException:  # Ctrl-C or a failure: the writer's own complaint (no frame
+            with contextlib.suppress(Exception):  # written yet) must not replace it
+                writer.close()
+            raise
+        writer.close()
         os.replace(tmp, mp4)
         written.append(mp4)
         if gif is not None:
