@@ -51,11 +51,12 @@ def check_compiled_qp_build(model, seed: int, draws: int) -> None:
 
 #: Run ``trailersim`` with ``simulate`` wrapped to print ``trailersim-test: simulating N`` on
 #: stderr once the N-th simulation of the process is inside its loop (its first progress report
-#: past t = 0, after about 0.5 s of wall time), and the animation's frames wrapped to print
-#: ``trailersim-test: frame N`` before the N-th is drawn: the moments :func:`interrupt_cli`
-#: sends SIGINT at.
+#: past t = 0) and then wait there (a fast run would otherwise end before the signal lands), and
+#: the animation's frames wrapped to print ``trailersim-test: frame N`` before the N-th is
+#: drawn: the moments :func:`interrupt_cli` sends SIGINT at.
 _MARKED_CLI = """
 import sys
+import time
 import trailersim.plotting.animation as _animation
 import trailersim.sim as _sim
 _real, _count = _sim.simulate, [0]
@@ -66,6 +67,7 @@ def simulate(scenario, *args, progress=None, **kw):
         if t > 0 and not told:
             told.append(1)
             print(f"trailersim-test: simulating {n}", file=sys.stderr, flush=True)
+            time.sleep(30)  # inside the run's loop, until the signal
         if progress is not None:
             progress(t, total)
     return _real(scenario, *args, progress=marked, **kw)

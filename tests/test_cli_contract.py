@@ -417,8 +417,10 @@ def test_sigint_in_a_real_sweep_is_one_line_130_no_tables_and_the_rerun_resumes(
     from trailersim.batch import read_rows
 
     study = tmp_path / "s.toml"
-    study.write_text('base = {duration = 10.0}\n[sweep]\n[[sweep.axis]]\nfield = "seed"\n'
-                     "values = [0, 1, 2]\n")
+    # enough runs that the signal lands before the last (a 20-s run takes some 15 ms)
+    n = 300
+    study.write_text('base = {duration = 20.0}\n[sweep]\n[[sweep.axis]]\nfield = "seed"\n'
+                     f"low = 0\nhigh = {n - 1}\ninteger = true\n")
     out = tmp_path / "o"
     command = ["sweep", study, "--out", out, "--workers", "1", "--no-plots"]
     rows = out / "runs.jsonl"
@@ -427,17 +429,17 @@ def test_sigint_in_a_real_sweep_is_one_line_130_no_tables_and_the_rerun_resumes(
     assert code == 130, err
     _interrupted_once(err)
     kept = read_rows(out)
-    assert 1 <= len(kept) < 3, kept
+    assert 1 <= len(kept) < n, len(kept)
     assert not any((out / n).exists() for n in ("results.parquet", "results.csv",
                                                 "summary.csv"))
     again = CliRunner().invoke(main, [str(a) for a in command])
     assert again.exit_code == 0, again.output
-    assert f"{3 - len(kept)} runs computed" in again.output
+    assert f"{n - len(kept)} runs computed" in again.output
     assert f"{len(kept)} reused" in again.output
     import pandas as pd
 
     table = pd.read_parquet(out / "results.parquet")
-    assert sorted(table["seed"]) == [0, 1, 2] and (table["status"] == "ok").all()
+    assert sorted(table["seed"]) == list(range(n)) and (table["status"] == "ok").all()
 
 
 @pytest.fixture(scope="module")

@@ -101,9 +101,11 @@ def run_loop(sc, controller, progress=None) -> SimulationResult:
     return run(sc, controller, "reference", progress)
 
 
-#: Plant steps a whole-run compiled call covers before returning to Python (its progress
-#: report, Ctrl-C): 10 s of the default plant step, a few milliseconds.
+#: Plant steps a whole-run compiled call covers before returning to Python (Ctrl-C): 10 s of the
+#: default plant step, a few milliseconds; with a progress report, :data:`PROGRESS_CHUNK`.
 WHOLE_CHUNK = 10_000
+#: The same when a progress callback is given: it is called every simulated second.
+PROGRESS_CHUNK = 1_000
 
 
 def drive(stepper, outer, steps_per_call: int, check, name: str, *, skip_final: bool = False,
@@ -123,12 +125,13 @@ def drive(stepper, outer, steps_per_call: int, check, name: str, *, skip_final: 
     status, message = Status.OK, "completed"
     start = time.perf_counter()
     j0, called, cmd, next_progress = 0, False, None, 0
+    chunk = WHOLE_CHUNK if progress is None else min(WHOLE_CHUNK, PROGRESS_CHUNK)
     try:
         while whole is not None and j0 < N:
             if progress is not None:
                 progress(t[j0])
             try:
-                end, j0 = whole(j0, min(j0 + WHOLE_CHUNK, N))
+                end, j0 = whole(j0, min(j0 + chunk, N))
             except ControllerFailure as exc:
                 status, message = exc.status, exc.message
                 break
