@@ -119,6 +119,8 @@ def run_case(case: Case) -> dict:
     except Exception as exc:  # a refused scenario is a finding too
         row.update(status="error", message=f"{type(exc).__name__}: {exc}", converged=False)
         return row
+    if res.status == "interrupted":  # Ctrl-C reached the simulation: stop the grid here
+        raise KeyboardInterrupt
     t = res.t
     eP = np.hypot(res.q[:, 0] - res.q_ref[:, 0], res.q[:, 1] - res.q_ref[:, 1])
     eK = np.hypot(res.trailer[:, 0] - res.trailer_ref[:, 0],

@@ -170,11 +170,11 @@ def drive(stepper, outer, steps_per_call: int, check, name: str, *, skip_final: 
                     status, message = end, None
                 break
             j0 = j1
+        if progress is not None:  # (a Ctrl-C during the last report is one during the run)
+            progress(t[max(stepper.last, 0)], final=True)
     except KeyboardInterrupt:
         status, message = Status.INTERRUPTED, None
     compute_time = time.perf_counter() - start
-    if progress is not None:
-        progress(t[max(stepper.last, 0)], final=True)
     return status, message, compute_time
 
 
