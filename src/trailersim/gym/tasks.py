@@ -174,7 +174,10 @@ class DockingEnv(TrailerEnv):
         remaining_steps`` minus ``failure_penalty``; any leading shape (``info`` a dict, or one
         dict per goal pair)."""
         d = np.abs(np.asarray(achieved_goal, dtype=float) - np.asarray(desired_goal, dtype=float))
-        r = -np.power(d @ self.reward_weights, self.reward_power)
+        # one sum in a fixed order, so a batch gives each pair the reward its step gave (a
+        # matrix product sums in a BLAS-chosen order and differs in the last bit)
+        weighted = sum(d[..., k] * w for k, w in enumerate(self.reward_weights))
+        r = -np.power(weighted, self.reward_power)
         infos = [info] if isinstance(info, dict) else list(np.ravel(info))
         failed = np.array([bool(i.get("failed", False)) for i in infos], dtype=float)
         left = np.array([float(i.get("remaining_steps", 0)) for i in infos])
