@@ -21,6 +21,14 @@ from trailersim.geometry import vehicle_outlines
 from trailersim.geometry.site import Site
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+# the wall-clock limit of searches whose assertions are about the plan, not its speed: a loaded
+# machine (or a cold compilation cache, whose compiling counts against the limit) must not turn
+# them into timeouts; their bound is the node cap, their speed benchmarks/plan_table.py's figure
+NOT_TIMED = 600.0
+
+
+def _untimed(req):
+    return {**req, "time_limit": NOT_TIMED}
 
 
 def _box(name, x0, y0, x1, y1, kind="wall"):
@@ -30,7 +38,7 @@ def _box(name, x0, y0, x1, y1, kind="wall"):
 @pytest.fixture(scope="module")
 def bay():
     sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal.toml")
-    return sc, req, ts.plan(sc, **req)
+    return sc, req, ts.plan(sc, **_untimed(req))
 
 
 def _independent_clearance(plan, scenario):
@@ -45,7 +53,7 @@ def _independent_clearance(plan, scenario):
 def test_bay_reversal_plan_is_ok_and_its_bodies_keep_the_margin(bay):
     sc, req, plan = bay
     assert plan.status == "ok", plan.message
-    assert plan.planning_time_s <= req["time_limit"]
+    assert plan.planning_time_s <= NOT_TIMED
     assert plan.cusps >= 1 and plan.length_m > 1.0
     # the route is driven into the bay in reverse, and ends at the goal exactly
     assert plan.route.directions[-1] == "reverse"
@@ -80,7 +88,7 @@ def test_bay_reversal_executed_closed_loop_reaches_the_goal(bay):
 
 def test_turnaround_at_the_closed_end_of_an_aisle():
     sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
-    plan = ts.plan(sc, **req)
+    plan = ts.plan(sc, **_untimed(req))
     assert plan.status == "ok", plan.message
     assert plan.cusps >= 1
     assert _independent_clearance(plan, sc) >= sc.site.margin
@@ -95,7 +103,7 @@ def test_passive_plan_obeys_the_trailer_constraint_and_the_hitch_limit():
     site = Site(obstacles=[_box("north", -0.5, 1.5, 3.5, 1.6), _box("south", -0.5, -1.6, 3.5,
                                                                      -1.5)], margin=0.01)
     sc = ts.Scenario(vehicle="passive", site=site)
-    plan = ts.plan(sc, start=[0.0, 0.0, 0.0], goal=[2.5, 0.8, 0.0], time_limit=10)
+    plan = ts.plan(sc, start=[0.0, 0.0, 0.0], goal=[2.5, 0.8, 0.0], time_limit=NOT_TIMED)
     assert plan.status == "ok", plan.message
     q, d = plan.configurations, sc.params.d
     beta = ts.model.wrap_angle(q[:, 2] - q[:, 3])
@@ -117,9 +125,9 @@ def test_an_enclosed_goal_gives_no_path_within_the_limit():
     site = Site(obstacles=[_box("south", -1.0, -1.0, 4.0, -0.9), _box("north", -1.0, 1.9, 4.0,
                                                                       2.0), pen])
     sc = ts.Scenario(vehicle="active", site=site)
-    plan = ts.plan(sc, start=[0.0, 0.5, 0.0], goal=[2.7, 0.7, 0.0], time_limit=5)
+    plan = ts.plan(sc, start=[0.0, 0.5, 0.0], goal=[2.7, 0.7, 0.0], time_limit=NOT_TIMED)
+    # "no_path", not "timeout": the search ran out of states, not of time
     assert plan.status == "no_path" and plan.route is None
-    assert plan.planning_time_s < 5
     with pytest.raises(SettingsError, match="no route"):
         plan.scenario()
 
@@ -155,7 +163,7 @@ vehicle = "active"
 [plan]
 start = [0.5, 0.0, 0.0]
 goal = [0.0, -0.8, 1.5707963267948966]
-time_limit = 10
+time_limit = 600
 
 [site]
 margin = 0.01
@@ -182,7 +190,7 @@ def test_cli_plan_writes_a_planned_scenario_that_runs_the_same(tmp_path):
     assert (out / "plan.png").stat().st_size > 0 and (out / "run" / "metrics.json").is_file()
     # planned.toml read back gives the same run as the plan's own scenario
     sc, req = load_plan_file(src)
-    plan = ts.plan(sc, **req)
+    plan = ts.plan(sc, **_untimed(req))
     a = ts.simulate(load_scenario(out / "planned.toml"))
     b = ts.simulate(plan.scenario())
     assert a.status == b.status == "ok"
@@ -223,7 +231,7 @@ def test_cli_plan_exit_codes(tmp_path):
 def test_a_train_of_two_reverses_into_a_bay():
     sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal_train.toml")
     assert sc.model.n_trailers == 2
-    plan = ts.plan(sc, **req)
+    plan = ts.plan(sc, **_untimed(req))
     assert plan.status == "ok", plan.message
     assert plan.configurations.shape[1] == 5 and plan.cusps >= 1
     q = plan.configurations
