@@ -32,15 +32,27 @@ class CollisionCheck:
         With at least one obstacle.
     """
 
-    def __init__(self, layout: VehicleLayout, site) -> None:
+    def __init__(self, layout: VehicleLayout, site, compiled: bool = True) -> None:
         import shapely
 
+        self.compiled = compiled
         self.layout = layout
         self.site = site
         self._geoms = site.geometries()
         self._union = shapely.union_all(self._geoms)
         shapely.prepare(self._union)
-        self._names = tuple(layout.local_outlines())
+        local = layout.local_outlines()
+        self._names = tuple(local)
+        # every outline's corners in its body's frame, stacked, and the body each belongs to:
+        # a block's outlines are placed by one array expression instead of one per outline
+        bodies = layout.bodies
+        self._local = np.stack([c for _, c in local.values()])  # (K, 4, 2)
+        self._body = np.array([bodies.index(b) for b, _ in local.values()])
+        self._d = np.asarray(layout.hitch_lengths, dtype=float)
+        if compiled:  # looked up once: a per-block import costs as much as the block
+            from trailersim.sim.compiled.outlines import place_block
+
+            self._place_block = place_block
 
     @classmethod
     def for_scenario(cls, sc) -> CollisionCheck | None:
@@ -51,45 +63,66 @@ class CollisionCheck:
             return None
         return cls(VehicleLayout.for_scenario(sc), site)
 
+    def _corners(self, q: np.ndarray) -> np.ndarray:
+        """Every outline's corners at configurations ``q`` (S, 3 + N), world frame: (S, K, 4, 2)
+        (as :meth:`~trailersim.geometry.VehicleLayout.place`, the same arithmetic)."""
+        frames = self.layout.frames(q)
+        bodies = self.layout.bodies
+        o = np.stack([frames[b][0] for b in bodies], axis=1)[:, self._body]  # (S, K, 2)
+        ang = np.stack([frames[b][1] for b in bodies], axis=1)[:, self._body]  # (S, K)
+        c, s = np.cos(ang)[..., None], np.sin(ang)[..., None]
+        lx, ly = self._local[..., 0], self._local[..., 1]
+        x = o[..., 0, None] + c * lx - s * ly
+        y = o[..., 1, None] + s * lx + c * ly
+        return np.stack([x, y], axis=-1)
+
     def _hits(self, q: np.ndarray) -> tuple[np.ndarray, list]:
         import shapely
 
-        placed = self.layout.place(q, self._names)
+        if self.compiled:
+            q = np.ascontiguousarray(q, dtype=float)
+            corners = np.empty((q.shape[0], len(self._names), 4, 2))
+            boxes = np.empty((len(self._names), 4, 2))
+            self._place_block(q, self._d, self._local, self._body, corners, boxes)
+        else:
+            corners = self._corners(q)
+            boxes = self._block_boxes(corners)
         hit = np.zeros(q.shape[0], dtype=bool)
         per = []
-        names = self._names
+        rows = range(len(self._names))
         if q.shape[0] > 1:  # an outline whose box over the block is clear is clear at every step
-            names = [n for n, clear in zip(names, self._block_clear(placed)) if not clear]
-        for name in names:
-            corners = placed[name]
-            polys = shapely.polygons(corners)
+            rows = np.flatnonzero(~self._clear(boxes))
+        for k in rows:
+            polys = shapely.polygons(corners[:, k])
             h = shapely.intersects(polys, self._union)
             if h.any():  # touching only is not an overlap
                 h[h] = ~shapely.touches(polys[h], self._union)
             hit |= h
-            per.append((name, polys, h))
+            per.append((self._names[k], polys, h))
         return hit, per
 
-    def _block_clear(self, placed: dict) -> np.ndarray:
-        """For each outline, whether it is clear of the obstacles at every sample of the block:
-        the rectangle bounding all its corners over the block, in the frame of its first edge
-        at the first sample (the outline barely turns in a block, so the box is tight), contains
-        every sampled outline; a box that does not meet an obstacle's interior proves them all
-        clear (vectorised: one box per outline, one query)."""
+    @staticmethod
+    def _block_boxes(corners: np.ndarray) -> np.ndarray:
+        """For each outline, the rectangle (K, 4, 2) bounding all its corners over the block
+        (``corners`` (S, K, 4, 2)), in the frame of its first edge at the first sample: the
+        outline barely turns in a block, so the box is tight, and it contains every sampled
+        outline."""
+        e = corners[0, :, 1] - corners[0, :, 0]  # (K, 2)
+        e = e / np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-12)[:, None]
+        nrm = np.stack([-e[:, 1], e[:, 0]], axis=-1)
+        a = corners[..., 0] * e[:, 0, None] + corners[..., 1] * e[:, 1, None]  # (S, K, 4)
+        b = corners[..., 0] * nrm[:, 0, None] + corners[..., 1] * nrm[:, 1, None]
+        a0, a1 = a.min(axis=(0, 2))[:, None], a.max(axis=(0, 2))[:, None]
+        b0, b1 = b.min(axis=(0, 2))[:, None], b.max(axis=(0, 2))[:, None]
+        return np.stack([a0 * e + b0 * nrm, a1 * e + b0 * nrm, a1 * e + b1 * nrm,
+                         a0 * e + b1 * nrm], axis=1)
+
+    def _clear(self, boxes: np.ndarray) -> np.ndarray:
+        """Whether each box meets no obstacle's interior (then its outline is clear at every
+        sample of the block): one query."""
         import shapely
 
-        boxes = []
-        for name in self._names:
-            c = placed[name]  # (samples, corners, 2)
-            e = c[0, 1] - c[0, 0]
-            e = e / max(float(np.hypot(e[0], e[1])), 1e-12)
-            nrm = np.array([-e[1], e[0]])
-            pts = c.reshape(-1, 2)
-            a, b = pts @ e, pts @ nrm
-            a0, a1, b0, b1 = a.min(), a.max(), b.min(), b.max()
-            boxes.append([a0 * e + b0 * nrm, a1 * e + b0 * nrm, a1 * e + b1 * nrm,
-                          a0 * e + b1 * nrm])
-        polys = shapely.polygons(np.asarray(boxes))
+        polys = shapely.polygons(boxes)
         meets = shapely.intersects(polys, self._union)
         if meets.any():  # touching only is not an overlap
             meets[meets] = ~shapely.touches(polys[meets], self._union)
