@@ -215,7 +215,7 @@ _OFFSET_STRIDE = 10
 
 
 def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
-                    swept: bool = True) -> dict:
+                    swept: bool = True, swept_path=None) -> dict:
     """Metrics of one run.
 
     Parameters
@@ -234,6 +234,9 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         :func:`trailersim.analysis.swept.swept_path`, with the band widths after the transient too;
         about 0.3 s for the paper's run) and, when the scenario has a site, its clearance
         (``site``, :mod:`trailersim.analysis.clearance`).
+    swept_path : SweptPath, optional
+        The run's swept-path analysis (:func:`trailersim.analysis.swept.swept_path` with its
+        defaults) when the caller has it already (computed otherwise).
 
     Returns
     -------
@@ -331,11 +334,11 @@ def compute_metrics(result, transient: float = 20.0, final_window: float = 10.0,
         nat["final_window_rms_theta"] = float(np.sqrt(np.mean(eth[fw] ** 2)))
         out["natural"] = nat
     if swept:
-        _add_swept(out, result, 0.0 if short else float(transient))
+        _add_swept(out, result, 0.0 if short else float(transient), swept_path)
     return out
 
 
-def _add_swept(out: dict, result, start: float) -> None:
+def _add_swept(out: dict, result, start: float, sp=None) -> None:
     """The ``swept`` and ``site`` entries (docs/swept_path.md §4); a note instead when the run's
     configurations are not all finite (a run ended by NaN)."""
     if not np.all(np.isfinite(result.q)) or result.t.size < 2:
@@ -344,7 +347,7 @@ def _add_swept(out: dict, result, start: float) -> None:
         return
     from trailersim.analysis.swept import swept_path
 
-    sp = swept_path(result)
+    sp = swept_path(result) if sp is None else sp
     out["swept"] = m = sp.metrics()
     late = sp.widths_from(start) if start > 0 else (sp.width, sp.body_width)
     for prefix, w in zip(("", "body_"), late):

@@ -1,5 +1,6 @@
 """Reading input files from disk: TOML documents, waypoint CSVs and site layouts (CSV, GeoJSON),
-as bytes checked and parsed.
+as bytes checked and parsed; and the same checks for documents given as bytes (an upload to
+``trailersim studio``: :func:`loads_toml`, :func:`loads_json`).
 
 The only module of :mod:`trailersim.files` that opens files. Values are parsed as data (TOML,
 numbers), never evaluated. Problems are :class:`~trailersim.errors.ScenarioFileError` lines naming
@@ -21,8 +22,8 @@ import numpy as np
 
 from trailersim.errors import ScenarioFileError
 
-__all__ = ["read_toml", "read_waypoints_csv", "read_site_file", "MAX_INPUT_BYTES",
-           "MAX_NESTING", "MAX_SITE_FILE_BYTES"]
+__all__ = ["read_toml", "loads_toml", "loads_json", "read_waypoints_csv", "read_site_file",
+           "MAX_INPUT_BYTES", "MAX_NESTING", "MAX_SITE_FILE_BYTES"]
 
 #: Largest input file read [bytes] (64 MiB): scenario, study and waypoint files are far smaller.
 MAX_INPUT_BYTES = 64 * 1024 * 1024
@@ -33,6 +34,22 @@ MAX_NESTING = 32
 #: (compact GeoJSON, closed rings, every coordinate to 17 digits: at most 52 bytes a point, one
 #: more point a ring, 1.3 kB an obstacle's name and kind; 83 MB in all).
 MAX_SITE_FILE_BYTES = 128 * 1024 * 1024
+
+
+def _limit_and_decode(data: bytes, limit: int, where: str, what: str,
+                      encoding: str = "utf-8") -> str:
+    """``data`` decoded, refused when longer than ``limit`` bytes or not ``encoding``: the checks
+    every input gets, from a file or from an upload."""
+    if len(data) > limit:
+        raise ScenarioFileError(
+            f"{where}: larger than {limit / (1024 * 1024):g} MiB (got more than "
+            f"{limit} bytes; expected {what}: is it the right file?)")
+    try:
+        return data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise ScenarioFileError(
+            f"{where}: not UTF-8 text: byte 0x{data[exc.start]:02x} at offset {exc.start} "
+            f"(expected {what} in UTF-8; convert it, e.g. iconv -f latin1 -t utf-8)") from None
 
 
 def _read_text(path: FsPath, where: str, what: str, encoding: str = "utf-8",
@@ -46,16 +63,7 @@ def _read_text(path: FsPath, where: str, what: str, encoding: str = "utf-8",
         raise OSError(errno.EINVAL, "embedded null byte", str(path))
     with open(path, "rb") as fh:
         data = fh.read(limit + 1)
-    if len(data) > limit:
-        raise ScenarioFileError(
-            f"{where}: larger than {limit / (1024 * 1024):g} MiB (got more than "
-            f"{limit} bytes; expected {what}: is it the right file?)")
-    try:
-        return data.decode(encoding)
-    except UnicodeDecodeError as exc:
-        raise ScenarioFileError(
-            f"{where}: not UTF-8 text: byte 0x{data[exc.start]:02x} at offset {exc.start} "
-            f"(expected {what} in UTF-8; convert it, e.g. iconv -f latin1 -t utf-8)") from None
+    return _limit_and_decode(data, limit, where, what, encoding)
 
 
 def _depth(obj) -> int:
@@ -90,21 +98,61 @@ def read_toml(path) -> dict:
         raise ScenarioFileError(f"{path}: no such file") from None
     except OSError as exc:
         raise ScenarioFileError(f"{path}: cannot be read: {exc}") from None
+    return _parse_toml(text, str(path))
+
+
+def loads_toml(data: bytes, source: str) -> dict:
+    """Parse a TOML document given as bytes (an upload), with the checks and limits of
+    :func:`read_toml`: at most :data:`MAX_INPUT_BYTES`, UTF-8, nested at most
+    :data:`MAX_NESTING` deep; ``source`` names it in the one-line errors.
+
+    Raises
+    ------
+    ScenarioFileError
+    """
+    return _parse_toml(_limit_and_decode(bytes(data), MAX_INPUT_BYTES, source, "a TOML file"),
+                       source)
+
+
+def loads_json(data: bytes, source: str):
+    """Parse a JSON document given as bytes with the limits of a scenario file (at most
+    :data:`MAX_INPUT_BYTES`, UTF-8, nested at most :data:`MAX_NESTING` deep): the form in which
+    a page sends a scenario's fields. Parsed as data, never evaluated.
+
+    Raises
+    ------
+    ScenarioFileError
+    """
+    text = _limit_and_decode(bytes(data), MAX_INPUT_BYTES, source, "a JSON document")
+    try:
+        doc, deep = json.loads(text), False
+    except RecursionError:
+        doc, deep = None, True
+    except ValueError as exc:
+        raise ScenarioFileError(f"{source}: not JSON ({exc}; expected a JSON document)") from None
+    if deep or _depth(doc) > MAX_NESTING:
+        raise ScenarioFileError(
+            f"{source}: tables and arrays nested too deeply (got more than {MAX_NESTING} levels; "
+            f"expected at most {MAX_NESTING})")
+    return doc
+
+
+def _parse_toml(text: str, where: str) -> dict:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         msg = str(exc)
         m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
-        where = f"line {m.group(1)}" if m else "end of file"
-        raise ScenarioFileError(f"{path}: {where}: invalid TOML: {msg}") from None
+        at = f"line {m.group(1)}" if m else "end of file"
+        raise ScenarioFileError(f"{where}: {at}: invalid TOML: {msg}") from None
     except ValueError as exc:  # an integer of more than 4300 digits
-        raise ScenarioFileError(f"{path}: invalid TOML: {exc} (expected numbers of at most "
+        raise ScenarioFileError(f"{where}: invalid TOML: {exc} (expected numbers of at most "
                                 "4300 digits)") from None
     except RecursionError:
         data = None
     if data is None or _depth(data) > MAX_NESTING:
         raise ScenarioFileError(
-            f"{path}: tables and arrays nested too deeply (got more than {MAX_NESTING} levels; "
+            f"{where}: tables and arrays nested too deeply (got more than {MAX_NESTING} levels; "
             f"expected at most {MAX_NESTING})")
     return data
 

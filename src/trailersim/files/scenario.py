@@ -52,7 +52,7 @@ from pydantic import ValidationError
 from trailersim import paths as _paths
 from trailersim.control.registry import LAYERS
 from trailersim.errors import ParameterError, PathError, ScenarioFileError, SettingsError
-from trailersim.files.inputs import read_site_file, read_toml, read_waypoints_csv
+from trailersim.files.inputs import loads_toml, read_site_file, read_toml, read_waypoints_csv
 from trailersim.files.schema import (
     _KIND_OF_CLASS,
     DISTURBANCE_KINDS,
@@ -78,6 +78,9 @@ from trailersim.sim import disturbance as _dist
 __all__ = [
     "load_scenario",
     "load_scenario_dict",
+    "loads_scenario_dict",
+    "check_self_contained",
+    "FILE_KEYS",
     "scenario_from_dict",
     "scenario_to_dict",
     "dump_scenario",
@@ -145,6 +148,48 @@ def load_scenario_dict(path) -> dict:
     data = _resolve_files(read_toml(path), path.parent, str(path))
     scenario_from_dict(data, source=str(path))  # validate
     return data
+
+
+#: The keys of a scenario file that name other files (read relative to the file).
+FILE_KEYS = (("path", "csv"), ("site", "csv"), ("site", "geojson"))
+
+
+def check_self_contained(data, source: str) -> None:
+    """Refuse a scenario's content that names other files (``path.csv``, ``site.csv``,
+    ``site.geojson``): content that comes without a folder (an upload, a page's edit) has none to
+    read them from, and reading a file it names would read the server's files.
+
+    Raises
+    ------
+    ScenarioFileError
+    """
+    if not isinstance(data, Mapping):
+        return  # scenario_from_dict says what is wrong with it
+    for table, key in FILE_KEYS:
+        section = data.get(table)
+        if isinstance(section, Mapping) and key in section:
+            inline = "points = [[x, y], ...]" if table == "path" else "[[site.obstacles]] tables"
+            raise ScenarioFileError(
+                f"{source}: {table}.{key}: names a file (got {_show(section[key])}); a scenario "
+                f"given without its folder reads no other file (expected {inline} inline, or "
+                "the file given on the command line)")
+
+
+def loads_scenario_dict(data: bytes, source: str) -> dict:
+    """The content of a scenario file given as bytes (an upload), read with the limits of a file
+    (:func:`~trailersim.files.inputs.loads_toml`) and checked as a file is: the self-contained
+    dict :func:`load_scenario_dict` gives. It may name no other file
+    (:func:`check_self_contained`).
+
+    Raises
+    ------
+    ScenarioFileError
+    """
+    doc = loads_toml(data, source)
+    check_self_contained(doc, source)
+    doc = _resolve_files(doc, None, source)  # a single [disturbance] table as a list
+    scenario_from_dict(doc, source=source)  # validate
+    return doc
 
 
 def load_scenario(path) -> Scenario:
