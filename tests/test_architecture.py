@@ -31,7 +31,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "trailersim"
 #: public names) stands above every room.
 ROOMS = ("leaves", "model", "paths", "geometry", "reference", "control", "analysis", "sim",
          "planning", "plotting", "files", "batch", "experiments", "output", "gym", "bridges",
-         "bench", "cli")
+         "bench", "studio", "cli")
 #: The one upward import allowed: (module, the function it is in, the module it imports).
 ALLOWANCE = ("trailersim.sim.result", "plot", "trailersim.plotting")
 #: Loose modules at the top of the package (besides its ``__init__``).

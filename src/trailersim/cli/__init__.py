@@ -1,6 +1,6 @@
 """The ``trailersim`` command line: the group, and one module per command (``cli.paper``,
 ``cli.robustness``, ``cli.bench``, ``cli.study`` — run and sweep —, ``cli.view`` — animate and
-report —, ``cli.export``, ``cli.compare``, ``cli.tune``, ``cli.plan``).
+report —, ``cli.export``, ``cli.compare``, ``cli.tune``, ``cli.plan``, ``cli.studio``).
 
 Bad input is reported in one line, ``trailersim: error: …``, without a traceback, with exit
 status 2, before any work (the output folder included: it is created and proved writable first);
@@ -32,6 +32,7 @@ def _register_commands() -> None:
     from trailersim.cli.paper import paper
     from trailersim.cli.plan import plan
     from trailersim.cli.robustness import robustness
+    from trailersim.cli.studio import studio
     from trailersim.cli.study import run, sweep
     from trailersim.cli.tune import tune
     from trailersim.cli.view import animate, report
@@ -47,6 +48,7 @@ def _register_commands() -> None:
     main.add_command(compare)
     main.add_command(tune)
     main.add_command(plan)
+    main.add_command(studio)
 
 
 _register_commands()

@@ -155,14 +155,9 @@ FILE_KEYS = (("path", "csv"), ("site", "csv"), ("site", "geojson"))
 
 
 def check_self_contained(data, source: str) -> None:
-    """Refuse a scenario's content that names other files (``path.csv``, ``site.csv``,
-    ``site.geojson``): content that comes without a folder (an upload, a page's edit) has none to
-    read them from, and reading a file it names would read the server's files.
-
-    Raises
-    ------
-    ScenarioFileError
-    """
+    """Refuse (:class:`ScenarioFileError`) content that names other files (:data:`FILE_KEYS`):
+    content without a folder (an upload, a page's edit) has none to read them from, and reading a
+    file it names would read the server's files."""
     if not isinstance(data, Mapping):
         return  # scenario_from_dict says what is wrong with it
     for table, key in FILE_KEYS:
@@ -177,14 +172,9 @@ def check_self_contained(data, source: str) -> None:
 
 def loads_scenario_dict(data: bytes, source: str) -> dict:
     """The content of a scenario file given as bytes (an upload), read with the limits of a file
-    (:func:`~trailersim.files.inputs.loads_toml`) and checked as a file is: the self-contained
-    dict :func:`load_scenario_dict` gives. It may name no other file
-    (:func:`check_self_contained`).
-
-    Raises
-    ------
-    ScenarioFileError
-    """
+    (:func:`~trailersim.files.inputs.loads_toml`) and checked as a file is, as
+    :func:`load_scenario_dict` gives it; it may name no other file (:func:`check_self_contained`).
+    Raises :class:`ScenarioFileError`."""
     doc = loads_toml(data, source)
     check_self_contained(doc, source)
     doc = _resolve_files(doc, None, source)  # a single [disturbance] table as a list
