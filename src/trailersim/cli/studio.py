@@ -141,10 +141,15 @@ def studio(scenario_path: Path | None, port: int, host: str, no_browser: bool,
     config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off",
                             timeout_graceful_shutdown=5)
     server = uvicorn.Server(config)
-    click.echo(f"trailersim studio: {url} ({name}{f'; saves into {folder}' if folder else ''}"
-               "); Ctrl-C stops it")
-    if not no_browser:
-        threading.Thread(target=_open_when_started, args=(server, url), daemon=True).start()
+    line = (f"trailersim studio: {url} ({name}{f'; saves into {folder}' if folder else ''}); "
+            "Ctrl-C stops it")
+    threading.Thread(target=_when_started, args=(server, line, None if no_browser else url),
+                     daemon=True).start()
+    import warnings
+
+    # a Ctrl-C before the server's loop runs its first step leaves its coroutine unawaited
+    warnings.filterwarnings("ignore", message="coroutine .* was never awaited",
+                            category=RuntimeWarning)
     try:
         server.run(sockets=[sock])
     except KeyboardInterrupt:
@@ -155,12 +160,17 @@ def studio(scenario_path: Path | None, port: int, host: str, no_browser: bool,
     sys.exit(0)
 
 
-def _open_when_started(server, url: str) -> None:
+def _when_started(server, line: str, url: str | None) -> None:
+    """Once the server serves: say where (the line a script waits for), and open the page."""
     import time
     import webbrowser
 
-    for _ in range(600):
+    for _ in range(1200):
         if server.started:
-            webbrowser.open(url)
+            click.echo(line)
+            if url is not None:
+                webbrowser.open(url)
+            return
+        if server.should_exit:
             return
         time.sleep(0.05)
