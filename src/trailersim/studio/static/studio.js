@@ -618,9 +618,15 @@ function setVehicle() {
 
 async function save() {
   const name = $("save-name").value.trim() || S.name;
-  let doc = await call("/api/save", {name, scenario: clone(S.scenario)});
-  if (doc.exists && window.confirm(`${name} exists in the save folder: replace it?`)) {
-    doc = await call("/api/save", {name, scenario: clone(S.scenario), overwrite: true});
+  setBusy(+1);
+  let doc;
+  try {
+    doc = await call("/api/save", {name, scenario: clone(S.scenario)});
+    if (doc.exists && window.confirm(`${name} exists in the save folder: replace it?`)) {
+      doc = await call("/api/save", {name, scenario: clone(S.scenario), overwrite: true});
+    }
+  } finally {
+    setBusy(-1);
   }
   if (doc.error) return showError(doc.error);
   showError(null);
@@ -643,13 +649,19 @@ async function load(ev) {
   if (!file) return;
   const limit = (S.info.limits && S.info.limits.max_input_bytes) || 64 * 1024 * 1024;
   // at most one byte more than a scenario file may hold: the server's reader says it is too large
-  const bytes = await file.slice(0, limit + 1).arrayBuffer();
-  const url = `/api/load?session=${encodeURIComponent(S.session)}&name=${encodeURIComponent(file.name)}`;
-  let doc = await post(url, bytes, true);
-  if (doc.expired) {
-    await newSession();
-    doc = await post(url.replace(/session=[^&]*/, `session=${encodeURIComponent(S.session)}`),
-                     bytes, true);
+  setBusy(+1);  // (the page is not settled while it reads and sends the file)
+  let doc;
+  try {
+    const bytes = await file.slice(0, limit + 1).arrayBuffer();
+    const url = () => `/api/load?session=${encodeURIComponent(S.session)}&name=${
+      encodeURIComponent(file.name)}`;
+    doc = await post(url(), bytes, true);
+    if (doc.expired) {
+      await newSession();
+      doc = await post(url(), bytes, true);
+    }
+  } finally {
+    setBusy(-1);
   }
   if (doc.error) return showError(doc.error);
   showError(null);
@@ -675,8 +687,15 @@ async function planToHere() {
   const generation = ++S.generation;
   $("plan-result").textContent = "planning…";
   const limit = (S.info.limits && S.info.limits.max_plan_seconds) || 10;
-  const doc = await call("/api/plan", {generation, name: S.name, scenario: clone(S.scenario),
-                                       goal, time_limit: Math.min(5, limit)});
+  setBusy(+1);
+  let doc;
+  try {
+    doc = await call("/api/plan", {generation, name: S.name, scenario: clone(S.scenario),
+                                   goal, time_limit: Math.min(5, limit)});
+  } finally {
+    setBusy(-1);
+  }
+  S.answered = Math.max(S.answered, generation);
   if (doc.superseded || doc.generation !== S.generation) {
     $("plan-result").textContent = "plan dropped: the scenario was edited meanwhile";
     return;
