@@ -29,8 +29,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("starlette")
-pytest.importorskip("httpx")
+if os.environ.get("CI") != "true":  # in the test extra: required in CI
+    pytest.importorskip("starlette")
+    pytest.importorskip("httpx")
 
 from starlette.testclient import TestClient  # noqa: E402
 

@@ -103,10 +103,11 @@ async def _json_request(request: Request):
     if not _is(request, "application/json"):
         return None, None, _error("the request is not JSON (expected Content-Type: "
                                   "application/json)", 415)
+    body = await _body(request)
     try:
-        doc = loads_json(await _body(request), "request")
+        doc = loads_json(body, "request")
     except ScenarioFileError as exc:
-        return None, None, _error(exc.problems, 413 if "larger than" in str(exc) else 400)
+        return None, None, _error(exc.problems, 413 if len(body) > MAX_INPUT_BYTES else 400)
     if not isinstance(doc, dict):
         return None, None, _error("request: not a JSON object (expected {session, ...})", 400)
     session = request.app.state.sessions.get(doc.get("session"))
