@@ -32,8 +32,8 @@ import re
 from pathlib import Path
 
 from starlette.applications import Starlette
+from starlette.datastructures import Headers
 from starlette.middleware import Middleware
-from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.requests import Request
 from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Route
@@ -49,7 +49,7 @@ STATIC = Path(__file__).with_name("static")
 #: The names a browser on this machine gives a server bound to the loopback interface (the
 #: ``Host`` header is checked against them: a page of another site that renames itself to
 #: 127.0.0.1 — DNS rebinding — is refused).
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1", "[::1]")
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 #: The page may load only what this server serves; it evaluates no text (no eval).
 _CSP = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
         "img-src 'self' data: blob:; connect-src 'self'; object-src 'none'; base-uri 'none'; "
@@ -58,6 +58,29 @@ _HEADERS = {"Content-Security-Policy": _CSP, "X-Content-Type-Options": "nosniff"
             "Referrer-Policy": "no-referrer", "Cache-Control": "no-store"}
 #: A name under which a scenario is saved: one plain file name ending in .toml.
 _SAVE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._ -]{0,99}\.toml")
+
+
+class _HostCheck:
+    """Refuse (400) a request whose ``Host`` header names none of ``hosts`` (``"*"``: any);
+    the port and an IPv6 address's brackets are not part of the name."""
+
+    def __init__(self, app, hosts) -> None:
+        self.app, self.hosts = app, {h.lower() for h in hosts}
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] == "http" and "*" not in self.hosts:
+            from urllib.parse import urlsplit
+
+            try:
+                name = urlsplit("//" + Headers(scope=scope).get("host", "")).hostname
+            except ValueError:
+                name = None
+            if name not in self.hosts:
+                response = Response("Invalid host header", status_code=400,
+                                    media_type="text/plain")
+                await response(scope, receive, send)
+                return
+        await self.app(scope, receive, send)
 
 
 def _plotly_js() -> Path:
@@ -240,7 +263,8 @@ async def _load(request: Request) -> Response:
     import anyio.to_thread
 
     try:
-        scenario = await anyio.to_thread.run_sync(loads_scenario_dict, data, name)
+        scenario = await anyio.to_thread.run_sync(loads_scenario_dict, data, name,
+                                                  limiter=request.app.state.sessions.limiter)
     except ScenarioFileError as exc:
         return _error(exc.problems, 413 if len(data) > MAX_INPUT_BYTES else 422)
     return _ok({"scenario": scenario, "name": name})
@@ -308,7 +332,7 @@ def create_app(initial: dict, name: str = "scenario.toml", *, save_dir=None,
         Route("/api/plan", _plan_route, methods=["POST"]),
         Route("/api/load", _load, methods=["POST"]),
         Route("/api/save", _save, methods=["POST"]),
-    ], middleware=[Middleware(TrustedHostMiddleware, allowed_hosts=list(hosts))])
+    ], middleware=[Middleware(_HostCheck, hosts=tuple(hosts))])
     app.state.initial = initial
     app.state.name = name
     app.state.save_dir = None if save_dir is None else Path(save_dir)
