@@ -25,6 +25,8 @@ const S = {
 const $ = (id) => document.getElementById(id);
 const gd = () => $("plot");
 const clone = (x) => JSON.parse(JSON.stringify(x));
+// plotly reads a few HTML tags in its labels: names from a file are shown as text, never as tags
+const esc = (x) => String(x).replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
 
 function fmt(v, digits = 4) {
   if (typeof v === "number") {
@@ -378,7 +380,7 @@ function drawScene() {
     if (r.conflicts && r.conflicts.length) {
       traces.push({x: r.conflicts.map((c) => c.x_m), y: r.conflicts.map((c) => c.y_m),
                    mode: "markers", name: "conflict", marker: {symbol: "x", size: 11,
-                   color: "#d00000"}, text: r.conflicts.map((c) => `${c.outline} × ${c.obstacle}`),
+                   color: "#d00000"}, text: r.conflicts.map((c) => esc(`${c.outline} × ${c.obstacle}`)),
                    hoverinfo: "text"});
     }
     const cl = r.clearance;
@@ -387,7 +389,7 @@ function drawScene() {
                    y: [cl.vehicle_point[1], cl.site_point[1]], mode: "lines+markers",
                    name: "smallest clearance", line: {color: "#ff7f0e", width: 2},
                    marker: {size: 6, color: "#ff7f0e"},
-                   text: [`${fmt(cl.value_m * 100, 3)} cm at t = ${fmt(cl.t_s)} s`, cl.obstacle],
+                   text: [`${fmt(cl.value_m * 100, 3)} cm at t = ${fmt(cl.t_s)} s`, esc(cl.obstacle)],
                    hoverinfo: "text"});
     }
     const bodies = bodiesAt(S.frame);
@@ -405,7 +407,7 @@ function drawScene() {
   }
   const corners = [[], [], []];
   obstacles().forEach((o) => (o.polygon || []).forEach((q, j) => {
-    corners[0].push(q[0]); corners[1].push(q[1]); corners[2].push(`${o.name}, corner ${j}`);
+    corners[0].push(q[0]); corners[1].push(q[1]); corners[2].push(esc(`${o.name}, corner ${j}`));
   }));
   if (corners[0].length) {
     traces.push({x: corners[0], y: corners[1], mode: "markers", name: "site corners",
