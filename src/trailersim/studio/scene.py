@@ -129,8 +129,9 @@ def _vertices(geom) -> int:
 
 
 def _drawable(geoms: dict) -> dict:
-    """The geometries simplified for drawing until they hold at most
-    :data:`MAX_ENVELOPE_VERTICES` vertices together (tolerance from 0.5 mm, quadrupled)."""
+    """The geometries as polygons (:func:`_polygons`), simplified for drawing until they hold at
+    most :data:`MAX_ENVELOPE_VERTICES` vertices together (the tolerance from 0.5 mm, quadrupled
+    each time), and the tolerance used [m]."""
     tol = 5e-4
     out = {k: g.simplify(tol) for k, g in geoms.items()}
     while sum(_vertices(g) for g in out.values()) > MAX_ENVELOPE_VERTICES and tol < 1e3:
@@ -293,8 +294,9 @@ def plan_scene(data, goal, time_limit: float = 5.0, source: str = "scenario",
         ref = scenario.make_reference()
         s0 = ref.at(0.0)
         start = [float(s0.x), float(s0.y), float(s0.phi)]
-        theta = np.atleast_1d(np.asarray(getattr(s0, "thetas", None) if hasattr(s0, "thetas")
-                                         else s0.theta, dtype=float))
+        # every cart's heading (a train's reference state has them as ``thetas``)
+        theta = np.atleast_1d(np.asarray(s0.thetas if hasattr(s0, "thetas") else s0.theta,
+                                         dtype=float))
         hitch = (-np.diff(np.concatenate([[start[2]], theta]))).tolist()
         p = plan(scenario, start, goal, start_hitch=hitch, time_limit=float(time_limit))
         out = {"status": p.status, "message": p.message, "planning_time_s": p.planning_time_s}
