@@ -13,11 +13,15 @@ import trailersim
 
 #: trailersim.gym needs its extra (gymnasium); tests/test_gym.py fails without it in CI
 _NO_GYM = importlib.util.find_spec("gymnasium") is None
+#: trailersim.studio needs its extra (starlette, uvicorn); tests/test_studio.py fails without it
+#: in CI
+_NO_STUDIO = importlib.util.find_spec("starlette") is None
 
 MODULES = sorted(
     m.name for m in pkgutil.walk_packages(trailersim.__path__, "trailersim.")
     if not m.name.startswith("trailersim.bench.")  # the peers import optional packages
     and not (_NO_GYM and m.name.startswith("trailersim.gym"))
+    and not (_NO_STUDIO and m.name.startswith("trailersim.studio"))
 )
 
 
