@@ -292,3 +292,16 @@ def test_pure_arcs_have_the_textbook_setback_and_join_the_legs():
     after = p[:, 1] >= e
     assert np.abs(p[before, 1]).max() == 0.0 and np.abs(p[after, 0] - 3.0).max() < 1e-14
     assert np.all(before | after | ((p[:, 0] > 3.0 - e) & (p[:, 1] < e)))
+
+
+def test_the_smooth_step_is_its_polynomial_to_the_last_bit():
+    """The blend's Horner evaluation equals numpy's Polynomial of S, S', S'', S''' and the
+    integral (and S is the septic of the docstring: S(0) = 0, S(1) = 1, ∫S = 1/2)."""
+    from trailersim.paths import _speed
+
+    x = np.random.default_rng(1).uniform(0.0, 1.0, 10_000)
+    for order, poly in [(-1, _speed._S_INT), *enumerate(_speed._S)]:
+        np.testing.assert_array_equal(_speed.smooth_step(x, order), poly(x))
+        assert _speed.smooth_step(0.3, order) == poly(0.3)
+    assert _speed.smooth_step(0.0, 0) == 0.0 and _speed.smooth_step(1.0, 0) == 1.0
+    assert _speed.smooth_step(1.0, -1) == 0.5

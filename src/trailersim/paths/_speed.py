@@ -33,10 +33,21 @@ _S_INT = _S[0].integ()
 S1_MAX = 35.0 / 16.0
 
 
+#: Their coefficients, lowest order first: a Polynomial's call costs some 30 µs of bookkeeping
+#: around the few products (a route evaluated point by point makes it the bulk of the time).
+_COEFS = [tuple(float(c) for c in p.coef) for p in _S]
+_COEFS_INT = tuple(float(c) for c in _S_INT.coef)
+
+
 def smooth_step(x: np.ndarray, order: int) -> np.ndarray:
     """The ``order``-th derivative of the smooth step S at ``x`` in [0, 1] (order -1: its
-    integral from 0)."""
-    return (_S_INT if order < 0 else _S[order])(x)
+    integral from 0): Horner's scheme in the order of ``numpy.polynomial.polynomial.polyval``,
+    so the values are the Polynomial's to the last bit."""
+    c = _COEFS_INT if order < 0 else _COEFS[order]
+    r = c[-1] + x * 0.0
+    for a in c[-2::-1]:
+        r = a + r * x
+    return r
 
 
 class SpeedProfile:

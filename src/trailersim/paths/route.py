@@ -208,6 +208,7 @@ class Route(Path):
     stop_at_ends: bool = True
     _pts: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
     _geo: _Pieces = dataclasses.field(init=False, repr=False, compare=False)
+    _last: tuple | None = dataclasses.field(init=False, repr=False, compare=False, default=None)
     _profile: SpeedProfile = dataclasses.field(init=False, repr=False, compare=False)
     _leg_sign: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
     _setbacks: np.ndarray = dataclasses.field(init=False, repr=False, compare=False)
@@ -414,9 +415,17 @@ class Route(Path):
 
     def _at(self, t: ArrayLike):
         t = np.asarray(t, dtype=float)
+        if t.ndim == 0:  # a controller asks evaluate, heading and curvature at one instant in
+            # turn: the last instant's geometry is kept (the arrays are never written to)
+            last = self._last
+            if last is not None and last[0] == float(t):
+                return last[1]
         s = self._profile.evaluate(t.ravel())
         run = self._run(t.ravel())
-        return t.shape, s, run, self._geo.evaluate(s[0], run)
+        out = t.shape, s, run, self._geo.evaluate(s[0], run)
+        if t.ndim == 0:
+            _set(self, "_last", (float(t), out))
+        return out
 
     def evaluate(self, t: ArrayLike) -> np.ndarray:
         """Position and time derivatives of orders 0..4, shape ``np.shape(t) + (5, 2)``.
