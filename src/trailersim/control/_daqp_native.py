@@ -26,8 +26,8 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["LAYOUT_VERSIONS", "native", "NativeQP", "quadprog", "RES_FLAG", "RES_ITER",
-           "RES_FVAL", "RES_SETUP_TIME", "RES_SOLVE_TIME"]
+__all__ = ["LAYOUT_VERSIONS", "native", "NativeQP", "quadprog", "quadprog_rows", "RES_FLAG",
+           "RES_ITER", "RES_FVAL", "RES_SETUP_TIME", "RES_SOLVE_TIME", "PROB_M"]
 
 #: DAQP releases whose struct layout this module writes (DAQPProblem, DAQPSettings, DAQPResult).
 LAYOUT_VERSIONS = ("0.11.0",)
@@ -47,6 +47,8 @@ _RESULT_BYTES = 64
 #: Indices into the result buffer's int32 view (flag, iterations) and float64 view.
 RES_FLAG, RES_ITER = 8, 9
 RES_FVAL, RES_SOLVE_TIME, RES_SETUP_TIME = 2, 6, 7
+#: Index of the constraint count ``m`` (bounds and rows) in the problem struct's int32 view.
+PROB_M = 1
 
 _quadprog_c = types.ExternalFunction(
     "daqp_quadprog", types.void(types.voidptr, types.voidptr, types.voidptr))
@@ -70,6 +72,15 @@ def quadprog(ptrs, sense):
     _quadprog_c(_voidptr(ptrs[0]), _voidptr(ptrs[1]), _voidptr(ptrs[2]))
 
 
+@njit(cache=True)
+def quadprog_rows(ptrs, problem, sense, m):
+    """:func:`quadprog` on the first ``m`` constraints of a :class:`NativeQP` built for more
+    (its ``problem``): the simple bounds and the first ``m − n`` rows of ``A``, which is
+    row-major, so those rows are its first ones; the count is set in the problem struct."""
+    problem.view(np.int32)[PROB_M] = m
+    quadprog(ptrs, sense[:m])
+
+
 class NativeQP:
     """The structs of one QP of fixed size for :func:`quadprog`, pointing at the caller's arrays
     (which this object keeps alive): ``min ½ zᵀHz + fᵀz`` s.t. ``bl ≤ [z; A z] ≤ bu``.
@@ -83,6 +94,9 @@ class NativeQP:
         ``[RES_ITER]`` its iterations, ``result.view(np.float64)[RES_FVAL]`` the cost.
     x, lam, sense : ndarray
         The solution, the multipliers, the constraints' states (DAQP's working set).
+    problem : ndarray of int64
+        The problem struct; :func:`quadprog_rows` sets its constraint count ``m`` (index
+        :data:`PROB_M` of its int32 view) for a solve on the first rows only.
     """
 
     def __init__(self, H, f, A, bu, bl, iter_limit: int) -> None:
