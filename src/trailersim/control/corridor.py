@@ -20,11 +20,22 @@ corners. At every MPC step:
    nᵀ J Θ_i ΔU⁰``, weighted ``slack_weight · εc² + slack_linear · εc`` (an exact penalty: no
    slack is used while the constraints can be met).
 
-The QP stays dense in ``z = [ΔU; ε; εc]`` and is solved by the MPC's solver (DAQP by default).
-With a site, the paper's formulation and DAQP, the step is compiled: the paper's QP by the fast
-engine's kernel, the rows by :func:`~trailersim.control._corridor_kernel.corridor_rows_kernel`
-into a preallocated QP, DAQP called directly (48 µs median, docs/corridors.md §6);
-:meth:`CorridorQP.corridor_rows` is the same in NumPy, the readable reference (tested equal).
+The QP stays dense in ``z = [ΔU; ε; εc]`` and is solved by the MPC's solver (DAQP by default)
+on the rows that bind: first without the corridor rows, then with every corridor row that the
+solution violates, until the solution meets them all (:meth:`CorridorQP._solve_screened`). The
+optimum of fewer constraints that meets all of them is the whole QP's: it costs no more than
+the whole QP's optimum and is feasible for it, and that optimum is unique (the Hessian is
+positive definite). So the solution is the same within the solver's tolerance, with far fewer
+rows (none on most steps of the aisles). After :data:`SCREEN_ROUNDS` such solves, or a failed
+one, the whole QP is solved.
+
+With a site, the paper's formulation and DAQP's C entry, the step is one compiled call
+(:func:`~trailersim.control._corridor_kernel.corridor_step`: the paper's QP built by the fast
+engine's kernel, the rows, the screened solve through ``daqp_quadprog``, the fallback);
+otherwise it is the same in NumPy (:meth:`CorridorQP.build_qp`, :meth:`CorridorQP.corridor_rows`,
+:func:`~trailersim.control.qp.solve_qp`), the readable reference (tested equal, step by step
+and over the aisle's closed loop). docs/corridors.md §6 has the step's time.
+
 Without a site (or with an empty one) the controller is :class:`~trailersim.control.cascade.
 MPCPosture` exactly (tested). The slack, the number of rows and the nearest linearised clearance
 are recorded every step (:meth:`CorridorMPC.info`: ``corridor_slack``, ``corridor_rows``,
@@ -54,6 +65,9 @@ __all__ = ["CorridorSettings", "CorridorMPC", "CorridorQP", "body_discs", "site_
 #: Most corridor rows of one QP (the nearest first are not sorted: a site this dense near the
 #: vehicle needs a smaller ``activation``).
 MAX_ROWS = 4000
+#: Solves of a corridor QP with a subset of its rows before the whole QP is solved instead
+#: (:meth:`CorridorQP._solve_screened`; each adds at least one row, the aisles need one or two).
+SCREEN_ROUNDS = 4
 
 
 def _positive(name: str, value, top: float, zero_ok: bool = False) -> float:
@@ -264,7 +278,11 @@ class CorridorQP(LTVMPC):
 
     Before each :meth:`step` the caller sets :attr:`future` (the reference ``[xr, yr, φr, θr]``
     at the Np predicted samples); without :attr:`edges` it is :class:`LTVMPC`.
+    :attr:`screen_rounds` bounds the solves on a subset of the rows (0: the whole QP in one
+    solve, the reference the screening is tested against).
     """
+
+    screen_rounds: int = SCREEN_ROUNDS
 
     def configure(self, layout, site, corridor: CorridorSettings) -> None:
         """Take the site's edges and the bodies' discs; ``site`` None: no corridor."""
@@ -286,18 +304,16 @@ class CorridorQP(LTVMPC):
         s = self.settings
         if self.edges is not None:
             a, b, _, _ = self.edges
-            self._e = np.ascontiguousarray(b - a)
-            self._ee = np.einsum("ij,ij->i", self._e, self._e)
-            self._n_obstacles = len(site.obstacles)
-            # row buffers of the compiled build: one row per (disc, step, edge) at most
+            # row buffers of the compiled step: one row per (disc, step, edge) at most
             ncm = s.Nc * self.m
             self._rmax = min(s.Np * len(self._lc) * len(a), MAX_ROWS)
             if self._compiled:  # the QP of the compiled step, rows filled in place
                 # looked up once, here: importing trailersim (the registry names this module)
                 # must not import numba; a per-step import costs as much as the build
-                from trailersim.control._corridor_kernel import corridor_rows_kernel
+                from trailersim.control import _corridor_kernel as ck
+                from trailersim.control._mpc_kernels import FALLBACKS
 
-                self._rows_kernel = corridor_rows_kernel
+                self._kernel, self._fallbacks = ck.corridor_step, FALLBACKS
                 nz = self._nz
                 self._H2 = np.zeros((nz + 1, nz + 1))
                 self._H2[nz, nz] = 2.0 * corridor.slack_weight
@@ -306,12 +322,22 @@ class CorridorQP(LTVMPC):
                 self._A2 = np.zeros((ncm + self._rmax, nz + 1))
                 self._A2[:ncm, :ncm] = self._Acum
                 self._A2[ncm:, nz] = 1.0  # + εc
-                self._Grows = self._A2[ncm:, :ncm]  # a view: the kernel writes the rows here
                 self._bl2 = np.concatenate([self._lb, [0.0], np.zeros(ncm + self._rmax)])
                 self._bu2 = np.concatenate([self._ub, [INF], np.zeros(ncm),
                                             np.full(self._rmax, INF)])
-                self._lorows = self._bl2[nz + 1 + ncm:]
+                self._cand = np.zeros((self._rmax, ncm))  # the candidate rows and bounds
+                self._lo = np.zeros(self._rmax)
+                self._Theta3 = np.zeros((s.Np, self.n, ncm))
+                self._consts = ck.pack_constants(s.T, s.rho, self._d, corridor.margin,
+                                                 corridor.activation, self._Qd, self._Rd,
+                                                 self._ubar_min, self._ubar_max, self._dlo,
+                                                 self._dhi)
+                self._edge_tab = ck.edge_table(a, b, self.edges[2])
+                self._oid = np.ascontiguousarray(self.edges[3])
+                self._disc_tab = ck.disc_table(self._lc, self._is_trailer, self._radii)
+        self._corridor_native = None
         self.last_rows = 0
+        self.last_solved_rows = 0
         self.last_clearance = math.nan
 
     def _discs(self, qe0: np.ndarray, qr: np.ndarray):
@@ -348,17 +374,36 @@ class CorridorQP(LTVMPC):
         lo = cs.margin - gap + G @ du0
         return G, lo
 
+    def corridor_native(self):
+        """DAQP's C entry on the compiled corridor QP (a
+        :class:`~trailersim.control._daqp_native.NativeQP` of its arrays), or None where the
+        step is the readable one (another solver, another formulation, no site, a DAQP whose
+        layout is not checked)."""
+        if not self._compiled or self.settings.solver != "daqp" or self.edges is None:
+            return None
+        if self._corridor_native is None:
+            from trailersim.control import _daqp_native
+
+            if not _daqp_native.native():
+                return None
+            self._corridor_native = _daqp_native.NativeQP(
+                self._H2, self._f2, self._A2, self._bu2, self._bl2, self.settings.max_iterations)
+        return self._corridor_native
+
     def step(self, qe, ubar_prev, vr, w1r, hitch_ref=None, *, force_failure=False) -> MPCStep:
-        """One MPC step with the corridor rows (the paper's step without a site)."""
+        """One MPC step with the corridor rows (the paper's step without a site): compiled
+        through DAQP's C entry where :meth:`corridor_native` has one, else this readable form
+        (the same equations and screening, in NumPy and :func:`solve_qp`)."""
         if self.edges is None:
-            self.last_rows, self.last_clearance = 0, math.nan
+            self.last_rows, self.last_solved_rows, self.last_clearance = 0, 0, math.nan
             return super().step(qe, ubar_prev, vr, w1r, hitch_ref, force_failure=force_failure)
         t0 = time.perf_counter()
         qe = np.asarray(qe, dtype=float)
         ubar_prev = np.asarray(ubar_prev, dtype=float)
+        native = self.corridor_native()
+        if native is not None:
+            return self._step_native(native, qe, ubar_prev, vr, w1r, force_failure, t0)
         s, cs, m = self.settings, self.corridor, self.m
-        if self._compiled and s.solver == "daqp":
-            return self._step_compiled(qe, ubar_prev, vr, w1r, force_failure, t0)
         Hz, fz, lb, ub, A, bl, bu = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
         G, lo = self.corridor_rows(qe, ubar_prev, vr, w1r)
         nz = Hz.shape[0]
@@ -367,16 +412,13 @@ class CorridorQP(LTVMPC):
         H2[nz, nz] = 2.0 * cs.slack_weight
         f2 = np.append(fz, cs.slack_linear)
         lb2, ub2 = np.append(lb, 0.0), np.append(ub, INF)
-        A2 = np.zeros((A.shape[0] + G.shape[0], nz + 1))
-        A2[: A.shape[0], :nz] = A
-        A2[A.shape[0]:, : G.shape[1]] = G
-        A2[A.shape[0]:, nz] = 1.0
-        bl2 = np.concatenate([bl, lo])
-        bu2 = np.concatenate([bu, np.full(lo.size, INF)])
         self.last_rows = int(lo.size)
-        res = solve_qp(H2, f2, lb2, ub2, A2, bl2, bu2, solver=s.solver,
-                       max_iterations=s.max_iterations)
-        ok = res.ok and not force_failure and bool(np.all(np.isfinite(res.x)))
+        if force_failure:
+            ok, flag, iterations, self.last_solved_rows = False, -100, 0, 0
+        else:
+            res, iterations, self.last_solved_rows = self._solve_screened(
+                H2, f2, lb2, ub2, A, bl, bu, G, lo)
+            ok, flag = res.ok and bool(np.all(np.isfinite(res.x))), res.flag
         if ok:
             z = res.x
             self._plan = z[: s.Nc * m].reshape(s.Nc, m)
@@ -385,50 +427,56 @@ class CorridorQP(LTVMPC):
         else:
             dubar, fallback = self.fallback_move(ubar_prev)
             slack, self.last_slack = 0.0, math.nan
-        return MPCStep(ubar_prev + dubar, dubar, ok, res.flag if not force_failure else -100,
-                       res.iterations, time.perf_counter() - t0, slack, fallback)
+        return MPCStep(ubar_prev + dubar, dubar, ok, flag, iterations,
+                       time.perf_counter() - t0, slack, fallback)
 
+    def _solve_screened(self, H2, f2, lb2, ub2, A, bl, bu, G, lo):
+        """The corridor QP ``(H2, f2, lb2, ub2)`` with the paper's rows ``A`` and the corridor
+        rows ``G ΔU + εc ≥ lo``, solved on the rows that bind (docs/corridors.md §2): without
+        the corridor rows first, then with every row the solution violates, until none is;
+        the whole QP after :attr:`screen_rounds` such solves or a failed one. Returns ``(result,
+        iterations over every solve, rows of the last solve)``."""
+        s = self.settings
+        nA, nz = A.shape
+        ncm = G.shape[1]
+        keep = np.zeros(lo.size, dtype=bool)
+        full, rounds, iterations = self.screen_rounds == 0, 0, 0
+        while True:
+            Gk, lk = (G, lo) if full else (G[keep], lo[keep])
+            A2 = np.zeros((nA + lk.size, nz + 1))
+            A2[:nA, :nz] = A
+            A2[nA:, :ncm] = Gk
+            A2[nA:, nz] = 1.0  # + εc
+            res = solve_qp(H2, f2, lb2, ub2, A2, np.concatenate([bl, lk]),
+                           np.concatenate([bu, np.full(lk.size, INF)]), solver=s.solver,
+                           max_iterations=s.max_iterations)
+            iterations += res.iterations
+            ok = res.ok and bool(np.all(np.isfinite(res.x)))
+            if ok and not full:
+                new = ~keep & (G @ res.x[:ncm] + res.x[nz] < lo)
+                if not new.any():
+                    return res, iterations, lk.size
+                keep |= new
+            elif ok or full:
+                return res, iterations, lk.size
+            rounds += 1
+            full = not ok or rounds >= self.screen_rounds
 
-    def _step_compiled(self, qe, ubar_prev, vr, w1r, force_failure, t0) -> MPCStep:
-        """The step with the paper's QP built by the compiled kernel (same equations as
-        :meth:`build_qp`), the corridor rows built by a second one
-        (:func:`~trailersim.control._corridor_kernel.corridor_rows_kernel`) straight into the
-        preallocated QP, and DAQP called directly."""
-        s, cs, m = self.settings, self.corridor, self.m
-        self._build_compiled(qe, ubar_prev, vr, w1r)
-        ncm, nz = s.Nc * m, self._nz
-        du0 = np.zeros(ncm)
-        if self._plan is not None and self._plan.shape[0] > 1:
-            du0[: (self._plan.shape[0] - 1) * m] = self._plan[1:].reshape(-1)
-        a, _, nrm, oid = self.edges
-        H2, A2, bl2, bu2 = self._H2, self._A2, self._bl2, self._bu2
-        R, gap = self._rows_kernel(
-            self._G, self._E, du0, self.future, self._lc, self._is_trailer, self._radii,
-            self._d, a, self._e, self._ee, nrm, oid, self._n_obstacles, cs.margin,
-            cs.activation, self._Grows, self._lorows)
-        self.last_clearance, self.last_rows = gap, int(R)
-        H2[:nz, :nz] = self._H
-        self._f2[:nz] = self._f
-        bl2[nz + 1: nz + 1 + ncm] = self._bl_ws
-        bu2[nz + 1: nz + 1 + ncm] = self._bu_ws
-        end = ncm + R
-        if force_failure:
-            flag, iterations = -100, 0
-        else:
-            z, _fval, flag, info = self._daqp_solve(H2, self._f2, A2[:end], bu2[: nz + 1 + end],
-                                                    bl2[: nz + 1 + end],
-                                                    iter_limit=s.max_iterations)
-            iterations = info["iterations"]
-            if flag == 1:
-                self._plan = z[:ncm].reshape(s.Nc, m)
-                dubar = self._plan[0].copy()
-                self.last_slack = float(z[nz])
-                return MPCStep(ubar_prev + dubar, dubar, True, flag, iterations,
-                               time.perf_counter() - t0, float(z[nz - 1]), "")
-        dubar, fallback = self.fallback_move(ubar_prev)
-        self.last_slack = math.nan
-        return MPCStep(ubar_prev + dubar, dubar, False, flag, iterations,
-                       time.perf_counter() - t0, 0.0, fallback)
+    def _step_native(self, native, qe, ubar_prev, vr, w1r, force_failure, t0) -> MPCStep:
+        """The step in one compiled call (:func:`~trailersim.control._corridor_kernel.
+        corridor_step`): the same equations and screening as :meth:`step`'s readable form."""
+        ubar = ubar_prev.copy()
+        ok, flag, iterations, slack, slack_c, rows, solved, gap, fb = self._kernel(
+            qe, ubar_prev, float(vr), float(w1r), np.ascontiguousarray(self.future, dtype=float),
+            bool(force_failure), self.screen_rounds, self._consts, self._edge_tab, self._oid,
+            self._disc_tab, self._G, self._E, self._Theta3, self._cand, self._lo, self._H2,
+            self._f2, self._A2, self._bl2, self._bu2, native.ptrs, native.problem, native.result,
+            native.x, native.sense, ubar, self._dubar, self._planbuf, self._planstate)
+        self.sync_plan()
+        self.last_rows, self.last_solved_rows = int(rows), int(solved)
+        self.last_clearance, self.last_slack = float(gap), float(slack_c)
+        return MPCStep(ubar, self._dubar.copy(), bool(ok), int(flag), int(iterations),
+                       time.perf_counter() - t0, float(slack), self._fallbacks[fb])
 
 
 class CorridorMPC(MPCPosture):
@@ -445,7 +493,7 @@ class CorridorMPC(MPCPosture):
     -----
     :meth:`info` adds to :class:`MPCPosture`'s records, per MPC step: ``corridor_slack`` (εc
     [m], 0 when every corridor row holds, NaN on a failed solve), ``corridor_rows`` (rows in the
-    QP) and ``corridor_clearance`` (the smallest clearance of a constrained disc in the nominal
+    QP, whether its screened solve needed them or not) and ``corridor_clearance`` (the smallest clearance of a constrained disc in the nominal
     prediction [m], NaN when no edge was near).
     """
 
