@@ -1,54 +1,112 @@
-"""The corridor MPC in the aisle's closed loop (examples/aisle_90.toml): the run's compute time,
-the median step of the corridor MPC, the median DAQP call inside it and the median number of
-QP rows, all timed in the same run.
+"""The corridor MPC's step on the aisle's closed loop (the 0.36 m aisle of examples/aisle_90.toml,
+the case of ``trailersim bench``), every form measured in one run:
 
-    python benchmarks/corridor_step.py
+- the step inside the closed loop (``qp_solve_time``, the bench's ``in_loop_median``);
+- the run's steps replayed in order through a fresh ``CorridorQP`` (the bench's method), in its
+  three forms, interleaved round by round: the compiled step screened (the default), the
+  compiled step solving the whole QP (``screen_rounds = 0``) and the readable NumPy step;
+- DAQP alone (C entry) on the QPs of the replay, built beforehand: the whole QPs and the last
+  QP of each screened step (the floors of the two compiled forms).
+
+The moves of every form are checked against the run's (1e-9).
+
+    python benchmarks/corridor_step.py [--repeats 3]
 """
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
-from pathlib import Path
 
 import numpy as np
 
-from trailersim.control.corridor import CorridorQP
-from trailersim.files import load_scenario
+from trailersim.bench.peers import mpc_inputs_from_result
+from trailersim.control import _daqp_native
+from trailersim.control.corridor import SCREEN_ROUNDS, CorridorQP
+from trailersim.experiments.aisles import aisle_90
+from trailersim.geometry import VehicleLayout
 from trailersim.sim import simulate
 
 
-def main() -> dict:
-    sc = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "aisle_90.toml")
-    simulate(sc)  # compiled (or loaded from the cache)
-    times: dict = {"daqp": [], "step": [], "rows": []}
-    step = CorridorQP._step_compiled
-
-    def timed(self, *args):
-        if not getattr(self, "_timed", False):
-            solve = self._daqp_solve
-
-            def daqp_timed(*a, **k):
-                t0 = time.perf_counter()
-                out = solve(*a, **k)
-                times["daqp"].append(time.perf_counter() - t0)
-                times["rows"].append(a[2].shape[0])
-                return out
-            self._daqp_solve, self._timed = daqp_timed, True
+def _replay(sc, inputs, ref_q, *, fast: bool, rounds: int, snapshots=None):
+    """Per-step times [s] of one replay, its moves, candidate and solved rows."""
+    s = sc.controller.mpc
+    qp = CorridorQP(s, model=sc.make_vehicle(), fast=fast)
+    qp.configure(VehicleLayout.for_scenario(sc), sc.site, sc.controller.settings)
+    qp.screen_rounds = rounds
+    times, moves, rows, solved = [], [], [], []
+    for k, (qe, up, vr, w1r) in enumerate(inputs):
+        qp.future = ref_q[k + 1: k + s.Np + 1]
         t0 = time.perf_counter()
-        out = step(self, *args)
-        times["step"].append(time.perf_counter() - t0)
-        return out
+        st = qp.step(qe, up, vr, w1r)
+        times.append(time.perf_counter() - t0)
+        moves.append(st.dubar)
+        rows.append(qp.last_rows)
+        solved.append(qp.last_solved_rows)
+        if snapshots is not None:  # the last QP solved, as DAQP saw it
+            nvar, rows_a = qp._nz + 1, s.Nc * qp.m + qp.last_solved_rows
+            snapshots.append((qp._H2.copy(), qp._f2.copy(), qp._A2[:rows_a].copy(),
+                              qp._bu2[:nvar + rows_a].copy(), qp._bl2[:nvar + rows_a].copy(),
+                              s.max_iterations))
+    return np.array(times), np.array(moves), np.array(rows), np.array(solved)
 
-    CorridorQP._step_compiled = timed
-    try:
-        res = simulate(sc)
-    finally:
-        CorridorQP._step_compiled = step
-    return {"status": res.status, "run_compute_s": res.compute_time,
-            "step_us_median": float(np.median(times["step"]) * 1e6),
-            "daqp_us_median": float(np.median(times["daqp"]) * 1e6),
-            "rows_median": float(np.median(times["rows"]))}
+
+def _daqp_alone(snapshots, repeats: int) -> np.ndarray:
+    """Median per QP [s] of DAQP's C entry on each snapshot."""
+    qps = [_daqp_native.NativeQP(*snap) for snap in snapshots]
+    per = np.empty((repeats, len(qps)))
+    for r in range(repeats):
+        for i, qp in enumerate(qps):
+            t0 = time.perf_counter()
+            _daqp_native.quadprog(qp.ptrs, qp.sense)
+            per[r, i] = time.perf_counter() - t0
+    return np.median(per, axis=0)
+
+
+def main(repeats: int = 3) -> dict:
+    if not _daqp_native.native():
+        raise SystemExit("DAQP's C entry is not usable here: nothing compiled to measure")
+    sc = aisle_90(0.36, "active", "corridor")
+    simulate(sc)  # compiled (or loaded from the cache)
+    res = simulate(sc)
+    inputs = mpc_inputs_from_result(res, check=False)
+    s = sc.controller.mpc
+    ref_q = np.asarray(res.scenario.make_reference().at(
+        np.arange(len(inputs) + s.Np + 1) * s.T).q, dtype=float)
+    forms = {"compiled, screened": dict(fast=True, rounds=SCREEN_ROUNDS),
+             "compiled, whole QP": dict(fast=True, rounds=0),
+             "readable (NumPy), screened": dict(fast=False, rounds=SCREEN_ROUNDS)}
+    times = {name: [] for name in forms}
+    snaps: dict = {"whole": [], "screened": []}
+    for r in range(repeats):
+        for name, kw in forms.items():
+            snap = None
+            if r == 0 and kw["fast"]:
+                snap = snaps["screened" if kw["rounds"] else "whole"]
+            t, moves, rows, solved = _replay(sc, inputs, ref_q, snapshots=snap, **kw)
+            if not np.allclose(moves, res.info["dubar"], atol=1e-9, rtol=0):
+                raise RuntimeError(f"corridor_step: the {name} step's moves differ from the run's")
+            times[name].append(t)
+            if name == "compiled, screened":
+                cand, kept = rows, solved
+    out: dict = {"status": res.status, "load_1_5_15": [round(x, 2) for x in os.getloadavg()],
+                 "run_compute_s": res.compute_time,
+                 "in_loop_us_median": float(np.median(res.info["qp_solve_time"]) * 1e6),
+                 "candidate_rows_median": float(np.median(cand)),
+                 "solved_rows_median": float(np.median(kept)),
+                 "solved_rows_max": int(np.max(kept))}
+    for name, ts in times.items():
+        out[f"{name} us_median"] = float(np.median(np.median(ts, axis=0)) * 1e6)
+    out["DAQP alone, whole QPs us_median"] = float(np.median(
+        _daqp_alone(snaps["whole"], repeats)) * 1e6)
+    out["DAQP alone, last QP of each screened step us_median"] = float(np.median(
+        _daqp_alone(snaps["screened"], repeats)) * 1e6)
+    return out
 
 
 if __name__ == "__main__":
-    print(main())
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    for key, value in main(parser.parse_args().repeats).items():
+        print(f"{key:55s} {value:.1f}" if isinstance(value, float) else f"{key:55s} {value}")
