@@ -131,3 +131,19 @@ def test_the_closed_loop_through_the_readable_step_is_the_compiled_one(aisle_run
         np.testing.assert_allclose(readable.info[name], res.info[name], atol=1e-9, rtol=0)
     for name in ("qp_status", "qp_iterations", "corridor_rows"):
         np.testing.assert_array_equal(readable.info[name], res.info[name])
+
+
+def test_the_readable_form_takes_over_the_compiled_forms_plan(aisle_run):
+    """Compiled steps, then readable ones on the same controller: the readable fallback and
+    nominal moves start from the plan the compiled steps kept (the same steps as all-compiled)."""
+    sc, _res, inputs, ref_q = aisle_run
+    some = inputs[60:90]
+    fails = {12, 13, 14}
+    whole = _replay(_qp(sc, True), sc, some, ref_q[60:], fails)
+    qp = _qp(sc, True)
+    first = _replay(qp, sc, some[:12], ref_q[60:], fails)
+    qp._corridor_native = None
+    qp.corridor_native = lambda: None
+    rest = _replay(qp, sc, some[12:], ref_q[72:], {k - 12 for k in fails})
+    _same_steps(first + rest, whole, 1e-9)
+    assert [s[4] for s in rest[:3]] == ["shifted_plan"] * 3

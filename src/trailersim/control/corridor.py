@@ -315,27 +315,26 @@ class CorridorQP(LTVMPC):
 
                 self._kernel, self._fallbacks = ck.corridor_step, FALLBACKS
                 nz = self._nz
-                self._H2 = np.zeros((nz + 1, nz + 1))
+                self._hf = np.zeros((nz + 2, nz + 1))  # the Hessian over the linear term
+                self._H2, self._f2 = self._hf[:nz + 1], self._hf[nz + 1]
                 self._H2[nz, nz] = 2.0 * corridor.slack_weight
-                self._f2 = np.zeros(nz + 1)
                 self._f2[nz] = corridor.slack_linear
                 self._A2 = np.zeros((ncm + self._rmax, nz + 1))
                 self._A2[:ncm, :ncm] = self._Acum
                 self._A2[ncm:, nz] = 1.0  # + εc
-                self._bl2 = np.concatenate([self._lb, [0.0], np.zeros(ncm + self._rmax)])
-                self._bu2 = np.concatenate([self._ub, [INF], np.zeros(ncm),
-                                            np.full(self._rmax, INF)])
-                self._cand = np.zeros((self._rmax, ncm))  # the candidate rows and bounds
-                self._lo = np.zeros(self._rmax)
-                self._Theta3 = np.zeros((s.Np, self.n, ncm))
+                self._bounds = np.array([  # upper over lower: z, then the rows
+                    np.concatenate([self._ub, [INF], np.zeros(ncm), np.full(self._rmax, INF)]),
+                    np.concatenate([self._lb, [0.0], np.zeros(ncm + self._rmax)])])
+                self._bu2, self._bl2 = self._bounds[0], self._bounds[1]
+                self._cand = np.zeros((self._rmax, ck.CAND_COLUMNS))  # the candidate rows
                 self._consts = ck.pack_constants(s.T, s.rho, self._d, corridor.margin,
                                                  corridor.activation, self._Qd, self._Rd,
                                                  self._ubar_min, self._ubar_max, self._dlo,
                                                  self._dhi)
-                self._edge_tab = ck.edge_table(a, b, self.edges[2])
-                self._oid = np.ascontiguousarray(self.edges[3])
+                self._edge_tab = ck.edge_table(a, b, self.edges[2], self.edges[3])
                 self._disc_tab = ck.disc_table(self._lc, self._is_trailer, self._radii)
         self._corridor_native = None
+        self._plan_in_buffer = False  # the compiled form keeps its plan in LTVMPC's buffer
         self.last_rows = 0
         self.last_solved_rows = 0
         self.last_clearance = math.nan
@@ -394,15 +393,18 @@ class CorridorQP(LTVMPC):
         """One MPC step with the corridor rows (the paper's step without a site): compiled
         through DAQP's C entry where :meth:`corridor_native` has one, else this readable form
         (the same equations and screening, in NumPy and :func:`solve_qp`)."""
+        t0 = time.perf_counter()
         if self.edges is None:
             self.last_rows, self.last_solved_rows, self.last_clearance = 0, 0, math.nan
             return super().step(qe, ubar_prev, vr, w1r, hitch_ref, force_failure=force_failure)
-        t0 = time.perf_counter()
         qe = np.asarray(qe, dtype=float)
         ubar_prev = np.asarray(ubar_prev, dtype=float)
-        native = self.corridor_native()
+        native = self._corridor_native or self.corridor_native()
         if native is not None:
             return self._step_native(native, qe, ubar_prev, vr, w1r, force_failure, t0)
+        if self._plan_in_buffer:  # the compiled form ran before: its plan is the one kept
+            self.sync_plan()
+            self._plan_in_buffer = False
         s, cs, m = self.settings, self.corridor, self.m
         Hz, fz, lb, ub, A, bl, bu = self.build_qp(qe, ubar_prev, vr, w1r, hitch_ref)
         G, lo = self.corridor_rows(qe, ubar_prev, vr, w1r)
@@ -466,17 +468,15 @@ class CorridorQP(LTVMPC):
         """The step in one compiled call (:func:`~trailersim.control._corridor_kernel.
         corridor_step`): the same equations and screening as :meth:`step`'s readable form."""
         ubar = ubar_prev.copy()
-        ok, flag, iterations, slack, slack_c, rows, solved, gap, fb = self._kernel(
-            qe, ubar_prev, float(vr), float(w1r), np.ascontiguousarray(self.future, dtype=float),
-            bool(force_failure), self.screen_rounds, self._consts, self._edge_tab, self._oid,
-            self._disc_tab, self._G, self._E, self._Theta3, self._cand, self._lo, self._H2,
-            self._f2, self._A2, self._bl2, self._bu2, native.ptrs, native.problem, native.result,
+        (ok, flag, iterations, slack, self.last_slack, self.last_rows, self.last_solved_rows,
+         self.last_clearance, fb) = self._kernel(
+            qe, ubar_prev, float(vr), float(w1r), self.future, bool(force_failure),
+            self.screen_rounds, self._consts, self._edge_tab, self._disc_tab, self._cand,
+            self._hf, self._A2, self._bounds, native.ptrs, native.problem, native.result,
             native.x, native.sense, ubar, self._dubar, self._planbuf, self._planstate)
-        self.sync_plan()
-        self.last_rows, self.last_solved_rows = int(rows), int(solved)
-        self.last_clearance, self.last_slack = float(gap), float(slack_c)
-        return MPCStep(ubar, self._dubar.copy(), bool(ok), int(flag), int(iterations),
-                       time.perf_counter() - t0, float(slack), self._fallbacks[fb])
+        self._plan_in_buffer = True
+        return MPCStep(ubar, self._dubar.copy(), ok, flag, iterations, time.perf_counter() - t0,
+                       slack, self._fallbacks[fb])
 
 
 class CorridorMPC(MPCPosture):
@@ -493,8 +493,8 @@ class CorridorMPC(MPCPosture):
     -----
     :meth:`info` adds to :class:`MPCPosture`'s records, per MPC step: ``corridor_slack`` (εc
     [m], 0 when every corridor row holds, NaN on a failed solve), ``corridor_rows`` (rows in the
-    QP, whether its screened solve needed them or not) and ``corridor_clearance`` (the smallest clearance of a constrained disc in the nominal
-    prediction [m], NaN when no edge was near).
+    QP, whether its screened solve needed them or not) and ``corridor_clearance`` (the smallest
+    clearance of a constrained disc in the nominal prediction [m], NaN when no edge was near).
     """
 
     def __init__(self, settings: MPCSettings | None = None,
