@@ -137,12 +137,14 @@ def _mpc_steps(inputs, repeats: int = 3, kind="active") -> np.ndarray:
 
 
 def _corridor_steps(repeats: int = 3) -> dict:
-    """The corridor-aware MPC step (the paper's QP build, the corridor rows, DAQP;
-    docs/corridors.md) on the 189 steps of the closed-loop run in the 0.36 m aisle of
-    examples/aisle_90.toml, replayed in order through a fresh controller as the paper's MPC step
-    is (``_mpc_steps``; the moves are checked equal to the run's), ``median``/``p99`` of the
-    per-step medians over ``repeats`` replays; and, for reference, the same steps as timed inside
-    the closed loop (``in_loop_median``: the caches shared with the plant's simulation)."""
+    """The corridor-aware MPC step (the paper's QP build, the corridor rows, DAQP on the rows
+    that bind; docs/corridors.md §6) on the 189 steps of the closed-loop run in the 0.36 m aisle
+    of examples/aisle_90.toml, replayed in order through a fresh controller as the paper's MPC
+    step is (``_mpc_steps``; the moves are checked equal to the run's), ``median``/``p99`` of the
+    per-step medians over ``repeats`` replays; and the same steps as timed inside the closed loop
+    (``in_loop_median``: the per-step medians over ``repeats`` runs, the caches shared with the
+    plant's simulation). ``rows_median``: the corridor rows of a step's QP; ``solved_rows_median``:
+    those its last solve needed."""
     from trailersim.bench.peers import mpc_inputs_from_result
     from trailersim.control.corridor import CorridorQP
     from trailersim.experiments.aisles import aisle_90
@@ -150,13 +152,15 @@ def _corridor_steps(repeats: int = 3) -> dict:
     from trailersim.sim import simulate
 
     sc = aisle_90(0.36, "active", "corridor")
-    res = simulate(sc)
+    runs = [simulate(sc) for _ in range(repeats)]
+    res = runs[-1]
     inputs = mpc_inputs_from_result(res, check=False)
     s = sc.controller.mpc
     ref_q = np.asarray(res.scenario.make_reference().at(
         np.arange(len(inputs) + s.Np + 1) * s.T).q, dtype=float)
     per_step = np.empty((repeats, len(inputs)))
     rows = np.zeros(len(inputs), dtype=np.int64)
+    solved = np.zeros(len(inputs), dtype=np.int64)
     for r in range(repeats):
         qp = CorridorQP(s, model=sc.make_vehicle(), fast=True)
         qp.configure(VehicleLayout.for_scenario(sc), sc.site, sc.controller.settings)
@@ -165,14 +169,15 @@ def _corridor_steps(repeats: int = 3) -> dict:
             t0 = time.perf_counter()
             st = qp.step(qe, up, vr, w1r)
             per_step[r, k] = time.perf_counter() - t0
-            rows[k] = qp.last_rows
+            rows[k], solved[k] = qp.last_rows, qp.last_solved_rows
             if r == 0 and not np.allclose(st.dubar, res.info["dubar"][k], atol=1e-9):
                 raise RuntimeError(f"corridor bench: replayed step {k} differs from the run's")
     times = np.median(per_step, axis=0)
+    in_loop = np.median([run.info["qp_solve_time"] for run in runs], axis=0)
     return {"median": float(np.median(times) * 1e6), "p99": float(np.percentile(times, 99) * 1e6),
-            "in_loop_median": float(np.median(res.info["qp_solve_time"]) * 1e6),
-            "rows_median": float(np.median(rows)), "n_steps": len(inputs),
-            "status": res.status}
+            "in_loop_median": float(np.median(in_loop) * 1e6),
+            "rows_median": float(np.median(rows)), "solved_rows_median": float(np.median(solved)),
+            "n_steps": len(inputs), "status": res.status}
 
 
 def _nmpc_steps(result, repeats: int = 3) -> dict:
@@ -512,6 +517,7 @@ def format_table(r: dict) -> str:
         row("  same steps, timed in the closed loop [µs]", cs["in_loop_median"], "",
             TARGETS["corridor_in_loop_us_median"])
         row("  corridor rows per such step, median", cs["rows_median"], "")
+        row("  of which its last solve needed, median", cs.get("solved_rows_median"), "")
     nm = r.get("nmpc_step_us", {})
     if nm.get("available"):
         row(f"NMPC step N={nm['N']} ({nm['solver']}), median [µs]", nm["median"], "",

@@ -253,22 +253,21 @@ def screen(cand, R, Gm, z, ncm, keep):
 
 
 @njit(cache=True, error_model="numpy")
-def corridor_step(qe, ubar_prev, vr, w1r, qr, force, rounds_max, consts, edges, discs, cand, hf,
-                  A2, bounds, qp_ptrs, problem, qp_result, z, sense, ubar, dubar, plan,
-                  plan_state):
+def corridor_step(qe, ubar_prev, vr, w1r, qr, force, rounds_max, ubar, consts, edges, discs, cand,
+                  hf, A2, bounds, qp_ptrs, problem, qp_result, z, sense, dubar, plan, plan_state):
     """One corridor MPC step: build, rows, screened solve, move (module docstring).
 
     ``rounds_max`` solves with a subset of the rows at most
     (:data:`~trailersim.control.corridor.SCREEN_ROUNDS`; 0: the whole QP at once, the
-    reference the screening is tested against). ``consts`` (:func:`pack_constants`),
+    reference the screening is tested against); ``ubar`` (holding ū(t−1)) gets ū(t). The
+    arguments from ``consts`` on are the same at every step. ``consts`` (:func:`pack_constants`),
     ``edges``/``discs`` the site and the bodies; ``cand`` (Rmax, :data:`CAND_COLUMNS`) the
     candidate rows. The corridor QP in ``z = [ΔU; ε; εc]``: ``hf`` its Hessian over its linear
     term (a last row), ``A2`` (Nc m + Rmax rows), ``bounds`` (2, nz + Nc m + Rmax) the upper
     over the lower bounds (its constant parts filled by the caller: the slack's weights, the
     cumulative-sum rows, the εc column, the bounds of z and of the corridor rows), and
     ``qp_ptrs``…``sense`` its :class:`~trailersim.control._daqp_native.NativeQP` (on views of
-    these arrays); ``ubar`` (holding ū(t−1)) gets ū(t), ``dubar`` the move, ``plan`` /
-    ``plan_state`` the plan kept for the fallback
+    these arrays); ``dubar`` the move, ``plan`` / ``plan_state`` the plan kept for the fallback
     (:func:`~trailersim.control._mpc_kernels.mpc_solve`).
 
     Returns ``(ok, flag, iterations, slack, corridor_slack, rows, solved_rows, gap, fallback)``:

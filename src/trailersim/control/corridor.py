@@ -385,8 +385,13 @@ class CorridorQP(LTVMPC):
 
             if not _daqp_native.native():
                 return None
-            self._corridor_native = _daqp_native.NativeQP(
-                self._H2, self._f2, self._A2, self._bu2, self._bl2, self.settings.max_iterations)
+            qp = _daqp_native.NativeQP(self._H2, self._f2, self._A2, self._bu2, self._bl2,
+                                       self.settings.max_iterations)
+            # the kernel's arguments that are the same at every step
+            self._fixed = (self._consts, self._edge_tab, self._disc_tab, self._cand, self._hf,
+                           self._A2, self._bounds, qp.ptrs, qp.problem, qp.result, qp.x, qp.sense,
+                           self._dubar, self._planbuf, self._planstate)
+            self._corridor_native = qp
         return self._corridor_native
 
     def step(self, qe, ubar_prev, vr, w1r, hitch_ref=None, *, force_failure=False) -> MPCStep:
@@ -399,9 +404,8 @@ class CorridorQP(LTVMPC):
             return super().step(qe, ubar_prev, vr, w1r, hitch_ref, force_failure=force_failure)
         qe = np.asarray(qe, dtype=float)
         ubar_prev = np.asarray(ubar_prev, dtype=float)
-        native = self._corridor_native or self.corridor_native()
-        if native is not None:
-            return self._step_native(native, qe, ubar_prev, vr, w1r, force_failure, t0)
+        if self._corridor_native is not None or self.corridor_native() is not None:
+            return self._step_native(qe, ubar_prev, vr, w1r, force_failure, t0)
         if self._plan_in_buffer:  # the compiled form ran before: its plan is the one kept
             self.sync_plan()
             self._plan_in_buffer = False
@@ -464,16 +468,14 @@ class CorridorQP(LTVMPC):
             rounds += 1
             full = not ok or rounds >= self.screen_rounds
 
-    def _step_native(self, native, qe, ubar_prev, vr, w1r, force_failure, t0) -> MPCStep:
+    def _step_native(self, qe, ubar_prev, vr, w1r, force_failure, t0) -> MPCStep:
         """The step in one compiled call (:func:`~trailersim.control._corridor_kernel.
         corridor_step`): the same equations and screening as :meth:`step`'s readable form."""
         ubar = ubar_prev.copy()
         (ok, flag, iterations, slack, self.last_slack, self.last_rows, self.last_solved_rows,
          self.last_clearance, fb) = self._kernel(
             qe, ubar_prev, float(vr), float(w1r), self.future, bool(force_failure),
-            self.screen_rounds, self._consts, self._edge_tab, self._disc_tab, self._cand,
-            self._hf, self._A2, self._bounds, native.ptrs, native.problem, native.result,
-            native.x, native.sense, ubar, self._dubar, self._planbuf, self._planstate)
+            self.screen_rounds, ubar, *self._fixed)
         self._plan_in_buffer = True
         return MPCStep(ubar, self._dubar.copy(), ok, flag, iterations, time.perf_counter() - t0,
                        slack, self._fallbacks[fb])
