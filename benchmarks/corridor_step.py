@@ -8,29 +8,31 @@ the case of ``trailersim bench``), every form measured in one run:
 - DAQP alone (C entry) on the QPs of the replay, built beforehand: the whole QPs and the last
   QP of each screened step (the floors of the two compiled forms).
 
-The moves of every form are checked against the run's (1e-9).
+The moves of every form are checked against the run's (1e-9). With ``--trees``, instead, the step
+inside the closed loop of each source tree, the trees alternated in fresh processes (any tree
+since the corridor MPC has ``qp_solve_time``; e.g. ``git worktree add /tmp/before <commit>``):
 
     python benchmarks/corridor_step.py [--repeats 3]
+    python benchmarks/corridor_step.py --trees /tmp/before/src src [--rounds 2]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 
-from trailersim.bench.peers import mpc_inputs_from_result
-from trailersim.control import _daqp_native
-from trailersim.control.corridor import SCREEN_ROUNDS, CorridorQP
-from trailersim.experiments.aisles import aisle_90
-from trailersim.geometry import VehicleLayout
-from trailersim.sim import simulate
-
 
 def _replay(sc, inputs, ref_q, *, fast: bool, rounds: int, snapshots=None):
     """Per-step times [s] of one replay, its moves, candidate and solved rows."""
+    from trailersim.control.corridor import CorridorQP
+    from trailersim.geometry import VehicleLayout
+
     s = sc.controller.mpc
     qp = CorridorQP(s, model=sc.make_vehicle(), fast=fast)
     qp.configure(VehicleLayout.for_scenario(sc), sc.site, sc.controller.settings)
@@ -54,6 +56,8 @@ def _replay(sc, inputs, ref_q, *, fast: bool, rounds: int, snapshots=None):
 
 def _daqp_alone(snapshots, repeats: int) -> np.ndarray:
     """Median per QP [s] of DAQP's C entry on each snapshot."""
+    from trailersim.control import _daqp_native
+
     qps = [_daqp_native.NativeQP(*snap) for snap in snapshots]
     per = np.empty((repeats, len(qps)))
     for r in range(repeats):
@@ -65,6 +69,12 @@ def _daqp_alone(snapshots, repeats: int) -> np.ndarray:
 
 
 def main(repeats: int = 3) -> dict:
+    from trailersim.bench.peers import mpc_inputs_from_result
+    from trailersim.control import _daqp_native
+    from trailersim.control.corridor import SCREEN_ROUNDS
+    from trailersim.experiments.aisles import aisle_90
+    from trailersim.sim import simulate
+
     if not _daqp_native.native():
         raise SystemExit("DAQP's C entry is not usable here: nothing compiled to measure")
     sc = aisle_90(0.36, "active", "corridor")
@@ -105,8 +115,39 @@ def main(repeats: int = 3) -> dict:
     return out
 
 
+IN_LOOP = """
+import os
+import numpy as np
+from trailersim.experiments.aisles import aisle_90
+from trailersim.sim import simulate
+sc = aisle_90(0.36, "active", "corridor")
+simulate(sc)
+runs = [simulate(sc) for _ in range({repeats})]
+med = np.median([np.median(r.info["qp_solve_time"]) for r in runs]) * 1e6
+print(f"in-loop step median {{med:.1f}} us ({repeats} runs, load {{os.getloadavg()[0]:.2f}})")
+"""
+
+
+def trees(paths: list[str], rounds: int, repeats: int) -> None:
+    """The in-loop step of each tree, alternated in fresh processes (own compilation caches)."""
+    with tempfile.TemporaryDirectory() as caches:
+        for r in range(rounds):
+            for i, tree in enumerate(paths):
+                env = dict(os.environ, PYTHONPATH=os.path.abspath(tree),
+                           NUMBA_CACHE_DIR=os.path.join(caches, str(i)))
+                out = subprocess.run([sys.executable, "-c", IN_LOOP.format(repeats=repeats)],
+                                     env=env, capture_output=True, text=True, check=True)
+                print(f"round {r} {tree}: {out.stdout.strip().splitlines()[-1]}")
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    for key, value in main(parser.parse_args().repeats).items():
-        print(f"{key:55s} {value:.1f}" if isinstance(value, float) else f"{key:55s} {value}")
+    parser.add_argument("--trees", nargs="+", help="src folders of the trees to compare")
+    parser.add_argument("--rounds", type=int, default=2)
+    args = parser.parse_args()
+    if args.trees:
+        trees(args.trees, args.rounds, args.repeats)
+    else:
+        for key, value in main(args.repeats).items():
+            print(f"{key:55s} {value:.1f}" if isinstance(value, float) else f"{key:55s} {value}")
