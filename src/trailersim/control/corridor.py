@@ -279,7 +279,9 @@ class CorridorQP(LTVMPC):
     Before each :meth:`step` the caller sets :attr:`future` (the reference ``[xr, yr, φr, θr]``
     at the Np predicted samples); without :attr:`edges` it is :class:`LTVMPC`.
     :attr:`screen_rounds` bounds the solves on a subset of the rows (0: the whole QP in one
-    solve, the reference the screening is tested against).
+    solve, the reference the screening is tested against). After a step, :attr:`last_rows` is
+    the number of its corridor rows, :attr:`last_solved_rows` of those its last solve had,
+    :attr:`last_clearance` and :attr:`last_slack` the records of :class:`CorridorMPC`.
     """
 
     screen_rounds: int = SCREEN_ROUNDS
@@ -496,7 +498,8 @@ class CorridorMPC(MPCPosture):
     :meth:`info` adds to :class:`MPCPosture`'s records, per MPC step: ``corridor_slack`` (εc
     [m], 0 when every corridor row holds, NaN on a failed solve), ``corridor_rows`` (rows in the
     QP, whether its screened solve needed them or not) and ``corridor_clearance`` (the smallest
-    clearance of a constrained disc in the nominal prediction [m], NaN when no edge was near).
+    clearance of a constrained disc in the nominal prediction [m], NaN when no edge was near);
+    its ``qp_iterations`` are the solver's over every solve of the step.
     """
 
     def __init__(self, settings: MPCSettings | None = None,
