@@ -147,3 +147,19 @@ def test_the_readable_form_takes_over_the_compiled_forms_plan(aisle_run):
     rest = _replay(qp, sc, some[12:], ref_q[72:], {k - 12 for k in fails})
     _same_steps(first + rest, whole, 1e-9)
     assert [s[4] for s in rest[:3]] == ["shifted_plan"] * 3
+
+
+def test_the_screened_closed_loop_is_the_whole_qps(aisle_run, monkeypatch):
+    """The aisle's closed loop with every corridor row in every solve (the step before the
+    screening) and screened: the same run to 1e-9, the records included."""
+    sc, res, _inputs, _ref_q = aisle_run
+    monkeypatch.setattr(CorridorQP, "screen_rounds", 0)
+    whole = ts.simulate(sc)
+    assert whole.status == res.status == "ok" and whole.t.shape == res.t.shape
+    for name in ("q", "u", "tau"):
+        np.testing.assert_allclose(getattr(whole, name), getattr(res, name), atol=1e-9, rtol=0)
+    for name in ("dubar", "qp_slack", "corridor_slack", "corridor_clearance"):
+        np.testing.assert_allclose(whole.info[name], res.info[name], atol=1e-9, rtol=0)
+    for name in ("qp_ok", "qp_status", "corridor_rows"):
+        np.testing.assert_array_equal(whole.info[name], res.info[name])
+    assert whole.info["qp_iterations"].sum() != res.info["qp_iterations"].sum()  # other solves
