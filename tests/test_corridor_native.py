@@ -163,3 +163,19 @@ def test_the_screened_closed_loop_is_the_whole_qps(aisle_run, monkeypatch):
     for name in ("qp_ok", "qp_status", "corridor_rows"):
         np.testing.assert_array_equal(whole.info[name], res.info[name])
     assert whole.info["qp_iterations"].sum() != res.info["qp_iterations"].sum()  # other solves
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_step_of_the_wrong_shapes_is_refused_before_any_work(aisle_run, fast):
+    sc, _res, inputs, ref_q = aisle_run
+    qp = _qp(sc, fast)
+    qe, up, vr, w1r = inputs[0]
+    with pytest.raises(ValueError, match="set future"):
+        qp.step(qe, up, vr, w1r)
+    qp.future = ref_q[1:10]
+    with pytest.raises(ValueError, match=r"future \(15, 4\), got \(4,\), \(3,\) and \(9, 4\)"):
+        qp.step(qe, up, vr, w1r)
+    qp.future = ref_q[1:16].tolist()  # a list of the right shape is taken as an array
+    with pytest.raises(ValueError, match=r"qe must have shape \(4,\).*got \(3,\)"):
+        qp.step(qe[:3], up, vr, w1r)
+    assert qp.step(qe, up, vr, w1r).ok

@@ -406,6 +406,18 @@ class CorridorQP(LTVMPC):
             return super().step(qe, ubar_prev, vr, w1r, hitch_ref, force_failure=force_failure)
         qe = np.asarray(qe, dtype=float)
         ubar_prev = np.asarray(ubar_prev, dtype=float)
+        fut = self.future
+        if type(fut) is not np.ndarray or fut.dtype != np.float64:
+            if fut is None:
+                raise ValueError("CorridorQP.step: set future (the reference [xr, yr, φr, θr] at "
+                                 "the Np predicted samples) before each step")
+            fut = self.future = np.asarray(fut, dtype=float)
+        if qe.shape != (self.n,) or ubar_prev.shape != (self.m,) or fut.shape != (
+                self.settings.Np, 4):
+            raise ValueError(
+                f"CorridorQP.step: qe must have shape ({self.n},), ubar_prev ({self.m},) and "
+                f"future ({self.settings.Np}, 4), got {qe.shape}, {ubar_prev.shape} and "
+                f"{fut.shape}")
         if self._corridor_native is not None or self.corridor_native() is not None:
             return self._step_native(qe, ubar_prev, vr, w1r, force_failure, t0)
         if self._plan_in_buffer:  # the compiled form ran before: its plan is the one kept
