@@ -124,6 +124,19 @@ def test_the_monte_carlo_refuses_bad_counts_naming_them(field, value):
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("n", [1, 3])
+def test_the_monte_carlo_study_holds_one_run_per_seed(n):
+    """The smallest count the bench allows (``--mc-runs 1``) is a study of one seed."""
+    import tomllib
+
+    from trailersim.batch.study import expand
+    from trailersim.batch.study_file import study_from_dict
+    from trailersim.bench.monte_carlo import study_text
+
+    runs = expand(study_from_dict(tomllib.loads(study_text(n))))
+    assert [r.scenario["seed"] for r in runs] == list(range(n))
+
+
 def test_bench_mc_runs_out_of_range_is_one_line():
     from click.testing import CliRunner
 

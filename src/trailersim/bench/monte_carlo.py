@@ -22,6 +22,13 @@ MC_TARGET = 1.4
 MC_MAX_RUNS = 10_000
 
 
+def study_text(n_runs: int) -> str:
+    """The study file of the Monte Carlo: the paper's scenario, one run per seed 0 … n − 1 (the
+    seeds as a list: a range's high must be above its low, and one run is ``[0]``)."""
+    return ('name = "mc"\n[base]\n[sweep]\nmode = "grid"\n[[sweep.axis]]\n'
+            f'field = "seed"\nvalues = {list(range(n_runs))}\n')
+
+
 def monte_carlo(n_runs: int = 1000, workers: int = 2, repeats: int = 5) -> dict:
     """A Monte Carlo of ``n_runs`` full 80-s paper runs, one per seed, as ``trailersim sweep
     STUDY --workers W --out DIR`` runs it (a fresh process: start-up, the runs, their metrics,
@@ -64,8 +71,7 @@ def monte_carlo(n_runs: int = 1000, workers: int = 2, repeats: int = 5) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         study = os.path.join(tmp, "mc.toml")
         with open(study, "w", encoding="utf-8") as fh:
-            fh.write('name = "mc"\n[base]\n[sweep]\nmode = "grid"\n[[sweep.axis]]\n'
-                     f'field = "seed"\nlow = 0\nhigh = {n_runs - 1}\ninteger = true\n')
+            fh.write(study_text(n_runs))
         out_dir = os.path.join(tmp, "out")
         env = dict(os.environ, MPLBACKEND="Agg")
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
