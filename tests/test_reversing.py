@@ -497,6 +497,8 @@ def test_hitch_cascade_refuses_the_active_vehicle_and_bad_settings():
         ts.HitchCascadeSettings(q_lateral=-1.0)
     with pytest.raises(SettingsError, match="HitchCascadeSettings"):
         ts.HitchCascade(settings={"q_hitch": 1.0})
+    with pytest.raises(SettingsError, match="hitch_rate_feedforward = 'yes' is invalid"):
+        ts.HitchCascadeSettings(hitch_rate_feedforward="yes")
 
 
 def test_trailer_lq_gain_stabilises_its_model_in_both_directions():
@@ -573,6 +575,26 @@ def test_path_foot_keeps_to_the_run_being_driven():
         nearest = np.hypot(*(dense[in_run] - k).T).min()
         found = np.hypot(*(path.evaluate(s)[0] - k))
         assert nearest - 5e-5 <= found <= nearest + 1e-9  # the samples are 66 µm apart
+
+
+def test_path_foot_interpolates_the_route_it_evaluated_once():
+    """The foot's tables stand in for the route at a controller's call: the position within
+    1e-10 m (cubic Hermite between vertices 2 mm apart), its time derivatives, the route's
+    own heading and curvature within 1e-5 (linear), at random instants and at the cusp."""
+    from trailersim.control.reversing import PathFoot
+    from trailersim.files import load_scenario
+
+    ref = load_scenario(EXAMPLES / "route_docking.toml").make_reference()
+    foot = PathFoot(ref, window=1.2)
+    t = np.concatenate([np.random.default_rng(0).uniform(0.0, ref.duration, 500),
+                        ref.cusp_times])
+    exact = ref.path.evaluate(t)[:, :3]
+    local = np.array([foot.local(s) for s in t])
+    assert np.abs(local[:, 0] - exact[:, 0]).max() < 1e-10
+    assert np.abs(local[:, 1:] - exact[:, 1:]).max() < 1e-5
+    geometry = np.array([foot.geometry(s) for s in t])
+    assert np.abs(geometry[:, 0] - ref.path.heading(t)).max() < 1e-5
+    assert np.abs(geometry[:, 1] - ref.path.curvature(t)).max() < 1e-4
 
 
 def test_hitch_cascade_docks_the_passive_vehicle():

@@ -28,6 +28,12 @@ differential-drive tractor, whose yaw rate ``w1`` is an input:
        w1 = (v/d) sin β_des − k_β (β − β_des),   k_β = a + √(a² + q_hitch)
 
    (the Riccati solution with unit input weight), which is stable for either sign of v.
+   With ``hitch_rate_feedforward`` the rate of β_des (its backward difference between two
+   calls in the same gear) is added to w1, so the loop follows a hitch angle that changes along
+   the path (a corner's curvature blend) without the lag of a proportional loop (measured on a
+   planned passive route whose hitch ramps from 0 to 45° over 0.2 m of the trailer's travel:
+   without it K left the route by 2.7 cm and P ended 2.5 cm from the goal, with it 0.3 mm and
+   3 mm; docs/planning.md §5).
 3. **Speed**: the trailer's longitudinal error ``e_x`` from its time reference ``K_r`` (along
    θr) is removed by ``v2_des = vr cos βr − k_speed e_x``, ``v = v2_des / cos β``
    (``|cos β| ≥ 0.3``).
@@ -84,6 +90,9 @@ class HitchCascadeSettings:
         Gain on the trailer's longitudinal error [1/s] (default 0.5).
     rate : float
         Call period [s] (default 0.01), a multiple of the plant step.
+    hitch_rate_feedforward : bool
+        Add the rate of the desired hitch angle to the inner loop's yaw rate (default False:
+        the figures of docs/reversing.md are without it; a planned passive route turns it on).
     """
 
     q_lateral: float = 16.0
@@ -92,8 +101,14 @@ class HitchCascadeSettings:
     hitch_max: float = 0.8
     k_speed: float = 0.5
     rate: float = 0.01
+    hitch_rate_feedforward: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.hitch_rate_feedforward, (bool, np.bool_)):
+            raise SettingsError(
+                f"HitchCascadeSettings.hitch_rate_feedforward = "
+                f"{self.hitch_rate_feedforward!r} is invalid: give true or false")
+        object.__setattr__(self, "hitch_rate_feedforward", bool(self.hitch_rate_feedforward))
         for name in ("q_lateral", "q_heading", "q_hitch", "k_speed", "rate"):
             value = getattr(self, name)
             if not (finite_real(value) and value > 0):
@@ -171,33 +186,35 @@ class HitchCascade:
         self._gains = {sg: trailer_lq_gain(sg, s.q_lateral, s.q_heading) for sg in (-1.0, 1.0)}
         self._rec: list[tuple[float, float, float, float, float, float]] = []
         self._foot: PathFoot | None = None  # built at the first step, from the reference
+        self._last: tuple[float, float, float] | None = None  # (t, β_des, σ) of the last call
 
     def step(self, obs: Observation) -> np.ndarray:
         s, d = self.settings, self.d
-        r = obs.reference.at(obs.t)  # θr, its rate w2r and K_r (eqs. 12-16)
+        # the reference at t as the loop sampled it (eqs. 10-16): φr, θr, vr and K_r
+        r_phi, r_theta = float(obs.ref.q[2]), float(obs.ref.q[3])
+        r_v = float(obs.ref.u[0])
+        r_x2, r_y2 = (float(v) for v in obs.ref.trailer)
         x, y, phi, theta = (float(v) for v in obs.q[:4])
         x2, y2 = x - d * math.cos(theta), y - d * math.sin(theta)
-        ct, st = math.cos(r.theta), math.sin(r.theta)
-        ex = ct * (x2 - r.x2) + st * (y2 - r.y2)  # along θr, from the time reference K_r
+        ct, st = math.cos(r_theta), math.sin(r_theta)
+        ex = ct * (x2 - r_x2) + st * (y2 - r_y2)  # along θr, from the time reference K_r
         # K projected on the path of P (in the run being driven, near P and the last foot):
         # the path's heading θp and curvature κ there
         if self._foot is None:
             self._foot = PathFoot(obs.reference, window=3.0 * d)
-        s_K = self._foot.project(np.array([x2, y2]), obs.t)
-        path = obs.reference.path
-        D = np.asarray(path.evaluate(s_K), dtype=float)
-        (px, py), (p1x, p1y), (p2x, p2y) = D[0], D[1], D[2]
+        foot = self._foot
+        s_K = foot.project(np.array([x2, y2]), obs.t)
+        (px, py), (p1x, p1y), (p2x, p2y) = foot.local(s_K)
         speed2 = p1x * p1x + p1y * p1y
         # the gear at K's foot (that of the run being driven): heading and curvature as the
         # vehicle sees them there, c = w1 / v
-        direction = getattr(path, "direction", None)
+        direction = getattr(foot.path, "direction", None)
         gear = 1.0 if direction is None else float(np.asarray(direction(s_K)))
-        heading = getattr(path, "heading", None)
-        curvature = getattr(path, "curvature", None)
-        if callable(heading) and callable(curvature):  # the path's geometry (a Route's): also
+        geometry = foot.geometry(s_K)
+        if geometry is not None:  # the path's own heading and curvature (a Route's): also
             # where P stops, at a cusp or an end, and its time derivatives vanish
-            c = gear * float(np.asarray(curvature(s_K)))
-            theta_p = float(np.asarray(heading(s_K)))
+            theta_p, kappa = geometry
+            c = gear * kappa
         else:
             c = gear * (p1x * p2y - p1y * p2x) / speed2**1.5
             theta_p = math.atan2(p1y, p1x) + (math.pi if gear < 0 else 0.0)
@@ -205,8 +222,8 @@ class HitchCascade:
         ey = -sp * (x2 - px) + cp * (y2 - py)
         eth = wrap_angle(theta - theta_p)
         beta = wrap_angle(phi - theta)
-        beta_r = wrap_angle(r.phi - r.theta)
-        v2r = r.v * math.cos(beta_r)  # the reference trailer's speed along θr
+        beta_r = wrap_angle(r_phi - r_theta)
+        v2r = r_v * math.cos(beta_r)  # the reference trailer's speed along θr
         sigma = 1.0 if v2r >= 0 else -1.0
         # 3. speed: the trailer's longitudinal error, then v from v2 = v cos β
         v2 = v2r - s.k_speed * ex
@@ -221,6 +238,10 @@ class HitchCascade:
         a = -(v / d) * math.cos(beta_des)
         k_beta = a + math.sqrt(a * a + s.q_hitch)
         w1 = (v / d) * math.sin(beta_des) - k_beta * wrap_angle(beta - beta_des)
+        last, self._last = self._last, (obs.t, beta_des, sigma)
+        if s.hitch_rate_feedforward and last is not None and last[2] == sigma \
+                and obs.t > last[0]:
+            w1 += (beta_des - last[1]) / (obs.t - last[0])
         self._rec.append((obs.t, beta_des, ex, ey, eth, s_K))
         return np.array([v, w1])
 
@@ -245,6 +266,12 @@ class PathFoot:
 
     Beyond the ends of the run (K behind a start, ahead of an end) the foot is the run's end
     point: K is measured against the line tangent there.
+
+    The path is evaluated once, at the polyline's vertices (its position and first two time
+    derivatives, and a route's own heading and curvature): :meth:`local` and :meth:`geometry`
+    interpolate them (the position by cubic Hermite interpolation, within h^4 |P''''| / 384 of
+    the path for vertices h apart in time, the rest linearly), so a controller's call evaluates
+    no path (a route's evaluation at one instant costs some 0.5 ms of NumPy overhead).
 
     Parameters
     ----------
@@ -274,7 +301,14 @@ class PathFoot:
         dt = max(dt, (t1 - t0) / self.MAX_VERTICES)
         t = np.linspace(t0, t1, int(math.ceil((t1 - t0) / dt)) + 1)
         self.t = np.unique(np.concatenate([t, self.cusps]))
-        self.p = self._evaluate(self.t)[:, 0]
+        D = self._evaluate(self.t)
+        self.p, self._v, self._a = D[:, 0], D[:, 1], D[:, 2]
+        heading = getattr(self.path, "heading", None)
+        curvature = getattr(self.path, "curvature", None)
+        self._geometry = None
+        if callable(heading) and callable(curvature):
+            self._geometry = (np.asarray(heading(self.t), dtype=float),
+                              np.asarray(curvature(self.t), dtype=float))
         self.S = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.p, axis=0).T))])
         self._S_prev: float | None = None
 
@@ -291,6 +325,32 @@ class PathFoot:
                 break
             tau *= 2.0
         return tau
+
+    def _segment(self, s: float) -> tuple[int, float]:
+        i = min(max(int(np.searchsorted(self.t, s, side="right")) - 1, 0), self.t.size - 2)
+        return i, (s - self.t[i]) / (self.t[i + 1] - self.t[i])
+
+    def local(self, s: float) -> np.ndarray:
+        """The path's position and first two time derivatives at path time ``s``, shape (3, 2),
+        interpolated between the vertices (see the class's text)."""
+        i, lam = self._segment(s)
+        h = self.t[i + 1] - self.t[i]
+        l2, l3 = lam * lam, lam * lam * lam
+        pos = ((2 * l3 - 3 * l2 + 1) * self.p[i] + (l3 - 2 * l2 + lam) * h * self._v[i]
+               + (3 * l2 - 2 * l3) * self.p[i + 1] + (l3 - l2) * h * self._v[i + 1])
+        vel = self._v[i] + lam * (self._v[i + 1] - self._v[i])
+        acc = self._a[i] + lam * (self._a[i + 1] - self._a[i])
+        return np.array([pos, vel, acc])
+
+    def geometry(self, s: float) -> tuple[float, float] | None:
+        """The path's own heading [rad] and signed curvature [1/m] at path time ``s``
+        (interpolated), or None for a path without them."""
+        if self._geometry is None:
+            return None
+        i, lam = self._segment(s)
+        heading, curvature = self._geometry
+        return (float(heading[i] + lam * (heading[i + 1] - heading[i])),
+                float(curvature[i] + lam * (curvature[i + 1] - curvature[i])))
 
     def project(self, K: np.ndarray, t: float) -> float:
         """The path time ``s_K`` of K's foot at time ``t`` [s]."""
@@ -315,7 +375,7 @@ class PathFoot:
         k = int(np.argmin(dist2))
         ta, tb = t_[lo + k], t_[lo + k + 1]
         s_K = float(ta + lam[k] * (tb - ta))
-        D = self._evaluate(s_K)
+        D = self.local(s_K)
         r = K - D[0]
         g, gp = r @ D[1], r @ D[2] - D[1] @ D[1]
         if gp < 0 and ta <= s_K - g / gp <= tb:  # Newton's step towards the exact foot
