@@ -89,24 +89,73 @@ def test_turnaround_at_the_closed_end_of_an_aisle():
     assert abs(ran.final_heading_error_rad) < math.radians(5) and ran.min_clearance_m >= 0.01
 
 
+def _constraint_residual(plan, d):
+    """The passive trailer's no-slip constraint dθ/dσ = sin(φ − θ)/d along the planned
+    configurations (σ the distance P runs along the tractor's heading), by finite differences:
+    the largest |dθ/dσ − sin β / d| [1/m] and the largest |β| [rad]."""
+    q = plan.configurations
+    beta = ts.model.wrap_angle(q[:, 2] - q[:, 3])
+    dp = np.diff(q[:, :2], axis=0)
+    heading = 0.5 * (q[1:, 2] + q[:-1, 2])
+    dsigma = dp[:, 0] * np.cos(heading) + dp[:, 1] * np.sin(heading)
+    moving = np.abs(dsigma) > 1e-6  # the samples at a cusp coincide
+    dtheta = np.diff(q[:, 3])[moving] / dsigma[moving]
+    mid = np.sin(0.5 * (beta[1:] + beta[:-1]))[moving] / d
+    return np.abs(dtheta - mid).max(), np.abs(beta).max()
+
+
 def test_passive_plan_obeys_the_trailer_constraint_and_the_hitch_limit():
     """A passive trailer's planned heading satisfies its no-slip constraint along the route,
-    dθ/dσ = sin(φ − θ)/d (checked by finite differences), within the planning hitch limit."""
+    dθ/dσ = sin(φ − θ)/d (checked by finite differences), within the planning hitch limit: the
+    trailer's route (its flat output) with straight hitches at both ends; with a bent start hitch
+    the lattice moves P and integrates the trailer's constraint instead (the base controller)."""
     site = Site(obstacles=[_box("north", -0.5, 1.5, 3.5, 1.6), _box("south", -0.5, -1.6, 3.5,
                                                                      -1.5)], margin=0.01)
     sc = ts.Scenario(vehicle="passive", site=site)
     plan = ts.plan(sc, start=[0.0, 0.0, 0.0], goal=[2.5, 0.8, 0.0], time_limit=10)
     assert plan.status == "ok", plan.message
-    q, d = plan.configurations, sc.params.d
-    beta = ts.model.wrap_angle(q[:, 2] - q[:, 3])
-    assert np.max(np.abs(beta)) <= plan.settings.hitch_limit
-    sigma = np.cumsum(np.r_[0.0, np.hypot(*np.diff(q[:, :2], axis=0).T)]
-                      * np.r_[1.0, plan.route.direction(plan.times[1:])])
-    dtheta = np.diff(q[:, 3]) / np.diff(sigma)
-    mid = np.sin(0.5 * (beta[1:] + beta[:-1])) / d
-    np.testing.assert_allclose(dtheta, mid, atol=2e-3)
-    assert plan.scenario().controller.kind == "paper"
+    assert plan.mode == "trailer"
+    residual, worst = _constraint_residual(plan, sc.params.d)
+    assert residual < 2e-3 and worst <= plan.settings.hitch_limit
+    # the trailer axle K drives the route's geometry: on it wherever it is within a run
+    q = plan.configurations
+    K = q[:, :2] - sc.params.d * np.column_stack([np.cos(q[:, 3]), np.sin(q[:, 3])])
+    dense = plan.route.evaluate(np.linspace(0.0, plan.route.duration, 20_001))[:, 0]
+    line = shapely.LineString(dense)
+    inside = K[(K[:, 0] > dense[0, 0]) & (K[:, 0] < dense[-1, 0])]
+    assert max(line.distance(shapely.Point(k)) for k in inside[::10]) < 1e-6
+    spec = plan.scenario().controller
+    assert spec.kind == "hitch_cascade" and spec.settings.hitch_rate_feedforward
     assert _independent_clearance(plan, sc) >= sc.site.margin
+    bent = ts.plan(sc, start=[0.0, 0.0, 0.0], start_hitch=0.2, goal=[2.5, 0.8, 0.0],
+                   time_limit=10)
+    assert bent.status == "ok" and bent.mode == "passive", bent.message
+    residual, worst = _constraint_residual(bent, sc.params.d)
+    assert residual < 2e-3 and worst <= plan.settings.hitch_limit
+    assert abs(ts.model.wrap_angle(bent.configurations[0, 2] - bent.configurations[0, 3])
+               - 0.2) < 1e-12
+    assert bent.scenario().controller.kind == "paper"
+
+
+def test_the_passive_vehicle_reverses_its_trailer_into_the_bay():
+    """The bay reversal for the passive vehicle: its trailer's route goes in reverse into the
+    bay, the bodies keep the margin (shapely on the planned configurations), and the reversing
+    cascade drives it closed loop to the goal."""
+    sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal.toml")
+    sc = sc.replace(vehicle="passive")
+    plan = ts.plan(sc, **req)
+    assert plan.status == "ok" and plan.mode == "trailer", plan.message
+    assert plan.route.directions[-1] == "reverse" and plan.cusps >= 1
+    end = plan.configurations[-1]
+    assert np.hypot(*(end[:2] - plan.goal[:2])) < 1e-9 and abs(end[2] - end[3]) < 1e-12
+    clearance = _independent_clearance(plan, sc)
+    assert clearance >= sc.site.margin
+    assert clearance == pytest.approx(plan.min_clearance_m, abs=1e-9)
+    ran = plan.execute()
+    assert ran.status == "ok"
+    assert ran.final_position_error_m < 0.02  # measured 3.1 mm
+    assert abs(ran.final_heading_error_rad) < math.radians(1)  # measured 0.02 deg
+    assert ran.min_clearance_m >= 0.01  # measured 4.4 cm, the plan's 4.6 cm
 
 
 def test_an_enclosed_goal_gives_no_path_within_the_limit():
@@ -128,7 +177,8 @@ def test_a_hard_problem_stops_at_the_time_limit():
     sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
     plan = ts.plan(sc, **{**req, "time_limit": 0.2})
     assert plan.status == "timeout"
-    assert plan.planning_time_s < 0.2 + 0.5
+    # the kernels' loading (a compilation, with a stale cache) is outside the limit
+    assert plan.planning_time_s - plan.stats["kernel_loading_s"] < 0.2 + 0.5
 
 
 @pytest.mark.parametrize(("change", "match"), [
@@ -274,6 +324,18 @@ def test_the_compiled_stages_match_their_readable_twins():
     inside = SiteChecker(**kw).inside_extent(q)
     np.testing.assert_array_equal(a, exact & inside)
     assert 50 < a.sum() < 350  # both verdicts occur
+    # a sweep (configurations in a state's frame, in 200 segments) placed at states: one
+    # compiled call with its early exits, the verdicts of the placed configurations
+    checker = SiteChecker(**kw)
+    rel = q - np.array([1.5, 0.0, 0.0, 0.0])
+    seg = np.arange(400) // 2
+    sweep = checker.sweep(rel, seg, 200)
+    verdicts = []
+    for pose in rng.uniform([1.2, -0.05, -0.1], [1.8, 0.05, 0.1], (20, 3)):
+        placed = checker.place(rel, pose)
+        verdicts.append(checker.free_at(sweep, pose))
+        np.testing.assert_array_equal(verdicts[-1], checker.free_segments(placed, seg, 200))
+    assert 0.05 < np.mean(verdicts) < 0.95
 
 
 def test_trailersim_run_refuses_a_plan_file_in_one_line(tmp_path):

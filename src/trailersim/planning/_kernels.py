@@ -90,3 +90,75 @@ def passive_hitch(kappa, ds, gear, d, beta0):
             b = b + hh * (f1 + 2.0 * f2 + 2.0 * f3 + f4) / 6.0
             out[p, i] = b
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def classify_at(field, ox, oy, h, px, py, heading, origins, angles, centres, radii, edges,
+                n_edges, clear, spacing, slack, edges_suffice, seg, n_seg, x0, y0, x1, y1):
+    """:func:`classify` of a sweep placed at a state: ``origins`` (B, n, 2) and ``angles``
+    (B, n), every body's frame in the frame of the state, are turned by ``heading`` and moved
+    to ``(px, py)``; a body origin outside the extent ``[x0, x1] × [y0, y1]`` blocks its
+    segment too. Returns ``(status (B, n), blocked (n_seg,))``: a segment is blocked by its
+    first sample found surely within the margin, after which its other samples are skipped
+    (the samples are visited from the last, where a primitive that starts clear is likeliest
+    to strike)."""
+    nx, ny = field.shape
+    B, n = angles.shape
+    out = np.zeros((B, n), dtype=np.int8)
+    blocked = np.zeros(n_seg, dtype=np.bool_)
+    ch, sh = math.cos(heading), math.sin(heading)
+    for i in range(n - 1, -1, -1):
+        g = seg[i]
+        if blocked[g]:
+            continue
+        for b in range(B):
+            rx, ry = origins[b, i, 0], origins[b, i, 1]
+            wx = px + ch * rx - sh * ry
+            wy = py + sh * rx + ch * ry
+            if wx < x0 or wx > x1 or wy < y0 or wy > y1:
+                blocked[g] = True
+                break
+            ang = heading + angles[b, i]
+            c, s = math.cos(ang), math.sin(ang)
+            cx = wx + c * centres[b, 0] - s * centres[b, 1]
+            cy = wy + s * centres[b, 0] + c * centres[b, 1]
+            gi = min(max(int(round((cx - ox) / h)), 0), nx - 1)
+            gj = min(max(int(round((cy - oy) / h)), 0), ny - 1)
+            if field[gi, gj] >= radii[b] + clear:
+                continue
+            if not edges_suffice:
+                out[b, i] = 1
+                continue
+            low = np.inf
+            for k in range(n_edges[b]):
+                ex = wx + c * edges[b, k, 0] - s * edges[b, k, 1]
+                ey = wy + s * edges[b, k, 0] + c * edges[b, k, 1]
+                gi = min(max(int(round((ex - ox) / h)), 0), nx - 1)
+                gj = min(max(int(round((ey - oy) / h)), 0), ny - 1)
+                v = field[gi, gj]
+                if v < low:
+                    low = v
+            if low + slack < clear:
+                out[b, i] = 2
+                blocked[g] = True
+                break
+            elif low < clear + 0.5 * spacing:
+                out[b, i] = 1
+    return out, blocked
+
+
+def warm() -> float:
+    """Load (or, with a stale cache, compile) every kernel of this module with the argument
+    types the planner passes: a first call in a process pays this once, outside a plan's time
+    limit. Returns the time it took [s]."""
+    import time
+
+    t0 = time.perf_counter()
+    f = np.zeros((2, 2))
+    o, a = np.zeros((1, 1, 2)), np.zeros((1, 1))
+    c, r, e, ne = np.zeros((1, 2)), np.ones(1), np.zeros((1, 1, 2)), np.ones(1, dtype=np.int64)
+    classify(f, 0.0, 0.0, 1.0, o, a, c, r, e, ne, 0.0, 0.01, 0.0, True)
+    classify_at(f, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, o, a, c, r, e, ne, 0.0, 0.01, 0.0, True,
+                np.zeros(1, dtype=np.int64), 1, -1.0, -1.0, 1.0, 1.0)
+    passive_hitch(np.zeros((1, 2)), np.zeros((1, 2)), np.ones(1), np.ones(1), np.zeros(1))
+    return time.perf_counter() - t0

@@ -28,12 +28,24 @@ in the extent (tests/test_planning.py checks it against shapely's distances).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from trailersim.geometry import VehicleLayout
 
-__all__ = ["SiteChecker", "min_clearance", "point_distances"]
+__all__ = ["SiteChecker", "Sweep", "min_clearance", "point_distances"]
+
+
+class Sweep(NamedTuple):
+    """Configurations in the frame of a state and every body's frame there
+    (:meth:`SiteChecker.sweep`)."""
+
+    q: np.ndarray        # (n, 3 + N)
+    seg: np.ndarray      # (n,) the segment of each configuration
+    n_seg: int
+    origins: np.ndarray  # (B, n, 2) every body's origin
+    angles: np.ndarray   # (B, n) and heading
 
 
 class SiteChecker:
@@ -162,7 +174,6 @@ class SiteChecker:
     def free_segments(self, q: np.ndarray, seg: np.ndarray, n_seg: int) -> np.ndarray:
         """:meth:`free` of each segment of ``q`` at once: ``seg`` (n,) numbers the segment of
         each configuration (0 … n_seg − 1); returns a boolean per segment."""
-        import shapely
 
         ok = np.ones(n_seg, dtype=bool)
         x0, y0, x1, y1 = self.extent
@@ -190,6 +201,65 @@ class SiteChecker:
                     exact.append((body, near))
         else:
             exact = self._near_readable(frames, seg, ok)
+        self._exact_stage(q, frames, seg, ok, exact)
+        return ok
+
+    def sweep(self, q: np.ndarray, seg: np.ndarray, n_seg: int) -> Sweep:
+        """Configurations ``q`` (n, 3 + N) in the frame of a state (its point at the origin,
+        heading 0), their segments, and every body's frame there: what :meth:`free_at` places
+        at any state without recomputing them."""
+        q = np.asarray(q, dtype=float)
+        frames = self.layout.frames(q)
+        bodies = list(self._bodies)
+        return Sweep(q, np.asarray(seg, dtype=np.int64), int(n_seg),
+                     np.ascontiguousarray(np.stack([frames[b][0] for b in bodies])),
+                     np.ascontiguousarray(np.stack([frames[b][1] for b in bodies])))
+
+    def free_at(self, sweep: Sweep, pose) -> np.ndarray:
+        """:meth:`free_segments` of ``sweep`` placed at the state ``pose = [x, y, heading]``:
+        one compiled call for the extent and the field's stages (``_kernels.classify_at``),
+        the exact stage for the samples it leaves. The verdicts are those of
+        :meth:`free_segments` on the placed configurations."""
+        from trailersim.planning._kernels import classify_at
+
+        x, y, heading = (float(v) for v in pose[:3])
+        x0, y0, x1, y1 = self.extent
+        if self._tree is None or not self.compiled:
+            return self.free_segments(self.place(sweep.q, pose), sweep.seg, sweep.n_seg)
+        status, blocked = classify_at(
+            self._field, self._origin[0], self._origin[1], self.h, x, y, heading,
+            sweep.origins, sweep.angles, *self._packed, self.clear, self.SPACING, self._slack,
+            self._edges_suffice, sweep.seg, sweep.n_seg, x0, y0, x1, y1)
+        ok = ~blocked
+        near_any = np.flatnonzero((status == 1).any(axis=0) & ok[sweep.seg])
+        if not near_any.size:
+            return ok
+        q = self.place(sweep.q[near_any], pose)
+        frames = self.layout.frames(q)
+        seg = sweep.seg[near_any]
+        exact = []
+        for k, body in enumerate(self._bodies):
+            near = np.flatnonzero(status[k, near_any] == 1)
+            if near.size:
+                exact.append((body, near))
+        self._exact_stage(q, frames, seg, ok, exact)
+        return ok
+
+    @staticmethod
+    def place(q: np.ndarray, pose) -> np.ndarray:
+        """Configurations ``q`` given in the frame of a state, placed at ``pose = [x, y,
+        heading]``."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        out = np.array(q, dtype=float)
+        out[:, 0] = pose[0] + c * q[:, 0] - s * q[:, 1]
+        out[:, 1] = pose[1] + s * q[:, 0] + c * q[:, 1]
+        out[:, 2:] += pose[2]
+        return out
+
+    def _exact_stage(self, q, frames, seg, ok, exact) -> None:
+        """Stage 3 on the samples ``exact`` left (``[(body, indices)]``): marks in ``ok``."""
+        import shapely
+
         for body, near in exact:
             near = near[ok[seg[near]]]
             if not near.size:
@@ -210,7 +280,6 @@ class SiteChecker:
             hits = self._query(polys)
             if hits.size:
                 ok[seg[near[hits % near.size]]] = False
-        return ok
 
     def _query(self, polys) -> np.ndarray:
         """The indices of ``polys`` nearer than the margin plus buffer to an obstacle (or

@@ -70,6 +70,10 @@ class GridHeuristic:
         self.cost = cost.reshape(nx, ny)
         self.blocked_cells = int(blocked.sum())
         self.goal = np.asarray(goal, dtype=float)
+        self._cost = self.cost.tolist()
+        self._x0, self._y0 = float(x0), float(y0)
+        self._gx, self._gy = float(self.goal[0]), float(self.goal[1])
+        self._slack = 2.0 * h * math.sqrt(2.0)
 
     def _cell(self, xy: np.ndarray) -> tuple:
         ij = np.rint((xy - self.origin) / self.h).astype(np.int64)
@@ -78,9 +82,12 @@ class GridHeuristic:
 
     def __call__(self, x: float, y: float) -> float:
         """The cost-to-go from P = (x, y) [m] (inf where the goal cannot be reached)."""
-        i, j = self._cell(np.array([x, y]))
-        grid = self.cost[i, j]
+        # the cell of (x, y) as _cell finds it, in Python floats (a search calls this per state)
+        nx, ny = self.shape
+        i = min(max(int(round((x - self._x0) / self.h)), 0), nx - 1)
+        j = min(max(int(round((y - self._y0) / self.h)), 0), ny - 1)
+        grid = self._cost[i][j]
         if not math.isfinite(grid):
             return math.inf
-        euclid = math.hypot(x - self.goal[0], y - self.goal[1])
-        return max(grid - 2.0 * self.h * math.sqrt(2.0), euclid)
+        euclid = math.hypot(x - self._gx, y - self._gy)
+        return max(grid - self._slack, euclid)

@@ -224,18 +224,40 @@ class Plan:
     configurations: np.ndarray
     base: Scenario = field(repr=False)
     settings: PlannerSettings = field(repr=False)
+    #: How the lattice moved the vehicle (``search.MODES``): ``"steered"`` (P on the route, the
+    #: carts at eq. 14), ``"trailer"`` (the passive one-trailer vehicle: the route is the path
+    #: of its trailer axle K, with every run's ends at P) or ``"passive"`` (P on the route, the
+    #: carts by their constraints).
+    mode: str = "steered"
 
     @property
     def steered(self) -> bool:
         return bool(self.base.model.steered_trailer)
 
+    def controller(self):
+        """The :class:`~trailersim.control.registry.ControllerSpec` that drives the route: the
+        base scenario's, except on a ``"trailer"`` route, which only the reversing cascade
+        tracks (it steers K onto the route, in both gears): ``hitch_cascade`` (the base's
+        settings when it is already that kind) with ``hitch_rate_feedforward`` on (the planned
+        hitch ramps along every corner's blend), over the base's sliding-mode layer."""
+        from trailersim.control.registry import ControllerSpec
+        from trailersim.control.reversing import HitchCascadeSettings
+
+        spec = self.base.controller
+        if self.mode != "trailer":
+            return spec
+        own = spec.settings if spec.kind == "hitch_cascade" else None
+        settings = (own if own is not None else HitchCascadeSettings()).replace(
+            hitch_rate_feedforward=True)
+        return ControllerSpec("hitch_cascade", settings, smc=spec.smc)
+
     def scenario(self) -> Scenario:
         """A scenario that tracks the route: the base scenario with the route as its path, the
         paper's reference planner (eq. 14 through the cusps), no disturbance, the start as the
-        initial state, at rest, and the base scenario's controller (by default the paper's
-        cascade, which tracks P in both gears: a steered trailer then holds eq. 14's hitch, as
-        planned, and a passive one follows its constraint from the planned start, as planned;
-        docs/planning.md §5 says why not ``hitch_cascade``).
+        initial state, at rest, and :meth:`controller`: the base scenario's (by default the
+        paper's cascade, which tracks P in both gears, where a steered trailer holds eq. 14's
+        hitch as planned), the reversing cascade for the passive vehicle's trailer route
+        (docs/planning.md §5).
 
         Raises
         ------
@@ -251,7 +273,7 @@ class Plan:
                                  duration=float(self.route.duration),
                                  initial_error=(0.0, 0.0, 0.0, *e_theta),
                                  initial_velocity="rest", disturbance=NoDisturbance(),
-                                 controller=self.base.controller)
+                                 controller=self.controller())
 
     def execute(self, engine: str = "auto") -> Execution:
         """Drive :meth:`scenario` closed loop (:func:`trailersim.simulate`) and measure the end."""
@@ -284,6 +306,7 @@ class Plan:
                 "goal_hitch": self.goal_hitch.tolist(),
                 "vehicle": self.base.vehicle_name if hasattr(self.base, "vehicle_name")
                 else str(self.base.vehicle),
+                "mode": self.mode, "controller": self.controller().kind,
                 "stats": self.stats, "route": route}
 
     def to_json(self, **kwargs) -> str:
@@ -376,7 +399,8 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
         Position [m] and angle [rad] within which a state of the search counts as the goal (a
         shot reaches it exactly).
     time_limit : float
-        Wall-time bound of the search [s], > 0.
+        Wall-time bound of the call [s], > 0, not counting the first call's loading (or, with
+        a stale cache, compiling) of the compiled kernels in a process.
     settings : PlannerSettings, optional
 
     Returns
@@ -442,21 +466,40 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
     _pose_clear("goal", checker, q_goal, scenario.site)
 
     g = scenario.vehicle_geometry
-    reach = min(g.tractor_rear, g.tractor_front, g.tractor_width / 2.0) + checker.margin
-    heuristic = GridHeuristic(scenario.site, extent, goal[:2], reach)
-    jackknife = limit
-    problem = SearchProblem(start=start, start_hitch=start_hitch, goal=goal,
+    if steered:
+        mode = "steered"
+    elif n == 1 and not np.any(start_hitch) and not np.any(goal_hitch):
+        mode = "trailer"  # the flat output K: straight hitches at the ends (docs §2)
+    else:
+        mode = "passive"
+    if mode == "trailer":  # the lattice moves K, P is d ahead of it on the straight ends
+        lead = float(d[0])
+        start_r = start - np.array([lead * math.cos(start[2]), lead * math.sin(start[2]), 0.0])
+        goal_r = goal - np.array([lead * math.cos(goal[2]), lead * math.sin(goal[2]), 0.0])
+        reach = min(g.trailer_rear, g.trailer_front, g.trailer_width / 2.0) + checker.margin
+    else:
+        start_r, goal_r = start, goal
+        reach = min(g.tractor_rear, g.tractor_front, g.tractor_width / 2.0) + checker.margin
+    heuristic = GridHeuristic(scenario.site, extent, goal_r[:2], reach)
+    from trailersim.planning._kernels import warm
+
+    loading = warm()  # the compiled kernels, once per process: not part of the time limit
+    problem = SearchProblem(start=start_r, start_hitch=start_hitch, goal=goal_r,
                             goal_hitch=goal_hitch, settings=st, checker=checker,
-                            heuristic=heuristic, d=d, steered=steered, jackknife=jackknife,
-                            tolerance=tol, deadline=t0 + tl)
+                            heuristic=heuristic, d=d, mode=mode, jackknife=limit,
+                            tolerance=tol, deadline=t0 + loading + tl)
     found = search(problem)
+    found.stats["kernel_loading_s"] = loading
     empty = np.zeros((0, 3 + n))
     if found.status != "ok":
         return Plan(found.status, found.message, None, time.perf_counter() - t0, 0.0, 0,
                     math.nan, found.stats, start, goal, start_hitch, goal_hitch,
-                    np.zeros(0), empty, scenario, st)
-    route = _route(found.primitives, start, st)
-    times, q = route_configurations(route, d, steered, start_hitch)
+                    np.zeros(0), empty, scenario, st, mode)
+    route = _route(found.primitives, start_r, st, problem.lead)
+    if mode == "trailer":
+        times, q = trailer_route_configurations(route, float(d[0]))
+    else:
+        times, q = route_configurations(route, d, steered, start_hitch)
     clearance = min_clearance(scenario.site, layout, q)
     status, message = "ok", found.message
     if scenario.site is not None and clearance < scenario.site.margin:
@@ -468,21 +511,26 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
                                   strict=False) if a != b)
     return Plan(status, message, route if status == "ok" else None, time.perf_counter() - t0,
                 float(route.length), cusps, clearance, found.stats, start, goal, start_hitch,
-                goal_hitch, times, q, scenario, st)
+                goal_hitch, times, q, scenario, st, mode)
 
 
-def _route(chain, start: np.ndarray, st: PlannerSettings) -> Route:
-    """The primitives ``[(Primitive, start pose)]`` written as one route: a waypoint at each
-    corner's meeting of its legs, one at each cusp and the ends."""
-    pts = [np.array(start[:2], dtype=float)]
+def _route(chain, start: np.ndarray, st: PlannerSettings, lead: float = 0.0) -> Route:
+    """The primitives ``[(Primitive, start pose of R)]`` written as one route: a waypoint at each
+    corner's meeting of its legs, one at each cusp and the ends. ``lead`` > 0 ("trailer" mode,
+    R = K): the cusps and the ends are P's, ``lead`` ahead of K along the straight there."""
+
+    def end(pos, phi):
+        return pos + lead * np.array([math.cos(phi), math.sin(phi)])
+
+    pos, phi = np.array(start[:2], dtype=float), float(start[2])
+    pts = [end(pos, phi)]
     dirs: list[str] = []
     last_gear = None
-    pos, phi = np.array(start[:2], dtype=float), float(start[2])
     for prim, _pose0 in chain:
         gear = prim.gear
         psi = phi + (0.0 if gear > 0 else math.pi)
         if last_gear is not None and gear != last_gear:
-            pts.append(pos.copy())
+            pts.append(end(pos, phi))
             dirs.append("forward" if last_gear > 0 else "reverse")
         if prim.delta != 0.0:
             pts.append(pos + prim.setback * np.array([math.cos(psi), math.sin(psi)]))
@@ -492,7 +540,7 @@ def _route(chain, start: np.ndarray, st: PlannerSettings) -> Route:
         pos = pos + np.array([c * ex - s * ey, s * ex + c * ey])
         phi += prim.delta
         last_gear = gear
-    pts.append(pos)
+    pts.append(end(pos, phi))
     dirs.append("forward" if last_gear > 0 else "reverse")
     return Route(tuple(map(tuple, pts)), speed=st.speed, min_radius=st.min_radius,
                  accel_limit=st.accel_limit, directions=tuple(dirs),
@@ -525,3 +573,49 @@ def route_configurations(route: Route, d, steered: bool, start_hitch=0.0,
             psi[i] = hitch_along(kappa[i - 1:i + 1], ds[i - 1:i + 1], gear[i], dd, False,
                                  psi[i - 1])[-1]
     return t, np.column_stack([xy, phi, phi[:, None] - np.cumsum(psi, axis=1)])
+
+
+def trailer_route_configurations(route: Route, d: float, spacing: float = SAMPLE_SPACING / 2):
+    """The planned configurations of a ``"trailer"`` route (docs/planning.md §2): K on the
+    route's geometry, ``d`` behind P's reference point along a forward run and ``d`` ahead of it
+    along a reverse one (on the line beyond a run's end where that is beyond the route), the
+    tractor by flatness (``P = K + d (cos θ, sin θ)``, ``β = arctan(d c)``). P at most
+    ``spacing`` apart. Returns ``(times (n,), q (n, 4))``: ``times`` when the route's reference
+    point is ``d`` of arc from K's."""
+    d = float(d)
+    stops = np.asarray(route.stop_times, dtype=float)
+    T = float(route.duration)
+    bounds = np.unique(np.concatenate([[0.0], stops[(stops > 0.0) & (stops < T)], [T]]))
+    kmax = 1.0 / route.min_radius
+    step = spacing / math.sqrt(1.0 + (d * kmax) ** 2)  # P runs up to this much faster than K
+    out_t, out_q = [], []
+    for ta, tb in zip(bounds[:-1], bounds[1:], strict=True):
+        tm = 0.5 * (ta + tb)
+        g = float(route.direction(tm))
+        t_dense = np.linspace(ta, tb, 4000)
+        s_dense = route.arc_length(t_dense)
+        Sa, Sb = float(s_dense[0]), float(s_dense[-1])
+        n = max(int(math.ceil((Sb - Sa) / step)), 2) + 1
+        S_p = np.linspace(Sa, Sb, n)                      # P's reference point on the run
+        S_k = S_p - g * d                                 # K's foot, before it on the run
+        t_p = np.interp(S_p, s_dense, t_dense)
+        inside = (S_k >= Sa) & (S_k <= Sb)
+        t_k = np.interp(np.clip(S_k, Sa, Sb), s_dense, t_dense)
+        xy = route.evaluate(t_k)[:, 0, :]
+        theta = route.heading(t_k)
+        c = np.where(inside, g * route.curvature(t_k), 0.0)
+        # beyond the run (the first d of a forward run, the last d of a reverse one): on the
+        # line through its end along the motion
+        beyond = ~inside
+        if np.any(beyond):
+            m = theta[beyond] + (0.0 if g > 0 else math.pi)
+            over = np.where(S_k[beyond] < Sa, S_k[beyond] - Sa, S_k[beyond] - Sb)
+            xy[beyond] += over[:, None] * np.column_stack([np.cos(m), np.sin(m)])
+        beta = np.arctan(d * c)
+        p = xy + d * np.column_stack([np.cos(theta), np.sin(theta)])
+        q = np.column_stack([p, theta + beta, theta])
+        if out_q:
+            t_p, q = t_p[1:], q[1:]
+        out_t.append(t_p)
+        out_q.append(q)
+    return np.concatenate(out_t), np.vstack(out_q)

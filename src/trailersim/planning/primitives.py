@@ -22,6 +22,13 @@ The vehicle along a primitive, from the geometry of P's path (docs/planning.md �
 
 A train (docs/model.md §13) the same way, cart by cart: steered carts at eq. 14 generalised
 (§13.5), passive ones by their recursion (dθ_i/dσ = ν_{i−1} sin ψ_i / d_i, ν_i = ν_{i−1} cos ψ_i).
+
+**The passive trailer by its flat output** (:func:`trailer_along`): the primitive is the path of
+the trailer's axle K instead of P's. A passive on-axle trailer moves along its own heading, so K's
+path gives θ (its tangent, turned by π in reverse) and the tractor follows algebraically:
+``P = K + d (cos θ, sin θ)``, ``β = φ − θ = arctan(d c)`` with ``c = g κ`` K's curvature as the
+vehicle sees it. Nothing is integrated, nothing grows in reverse, and the hitch is straight
+wherever K's path is (at both ends of every primitive); ``|β| ≤ arctan(d / min_radius)``.
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ import numpy as np
 
 from trailersim.paths import Route
 
-__all__ = ["CornerShape", "corner_shape", "Primitive", "along", "hitch_along"]
+__all__ = ["CornerShape", "corner_shape", "Primitive", "along", "hitch_along", "trailer_along"]
 
 #: Spacing of the samples of P along a primitive [m].
 SAMPLE_SPACING = 0.01
@@ -209,3 +216,15 @@ def hitch_along(kappa: np.ndarray, ds: np.ndarray, gear, d, steered: bool,
         f4 = rate(b + h * f3, k1, gi)
         b = out[i] = b + h * (f1 + 2.0 * f2 + 2.0 * f3 + f4) / 6.0
     return out[:, 0] if single else out
+
+
+def trailer_along(prim: Primitive, d: float):
+    """The passive one-trailer vehicle along ``prim`` driven as the path of its trailer axle K,
+    in the frame of K at the start (K at the origin, the vehicle facing +x, the hitch straight):
+    ``(P (n, 2), phi (n,), beta (n,))``, ``theta = phi − beta`` (see the module's text)."""
+    g = 1.0 if prim.gear > 0 else -1.0
+    theta = np.asarray(prim.psi, dtype=float)  # the motion frame turned to the vehicle's
+    beta = np.arctan(float(d) * g * np.asarray(prim.kappa, dtype=float))
+    p = g * np.asarray(prim.xy, dtype=float) + float(d) * np.column_stack(
+        [np.cos(theta), np.sin(theta)])
+    return p, theta + beta, beta

@@ -17,6 +17,15 @@ either gear, each the same corner curve as the primitives; the first clear one e
 The search stops at the goal (a shot, or a state within the goal tolerance), when the queue is
 empty (``no_path``), at ``max_nodes`` states (``no_path``, reported as capped) or at the time
 limit (``timeout``).
+
+**The lattice's point R.** The primitives move a point R of the vehicle along route corners: P
+(``mode`` ``"steered"``, the trailer at eq. 14, and ``"passive"``, the trailer by its constraint)
+or the trailer axle K (``"trailer"``, the passive one-trailer vehicle by its flat output,
+:func:`~trailersim.planning.primitives.trailer_along`). States, shots and the heuristic are R's.
+In ``"trailer"`` mode the route the vehicle drives is K's path with every run's ends at P, which
+the reversing cascade tracks (docs/planning.md §2): that needs K straight over the first ``d``
+of every forward run and the last ``d`` of every reverse run, which the state carries (the
+straight still owed, or the straight driven, in the run; :func:`advance`).
 """
 
 from __future__ import annotations
@@ -29,27 +38,76 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from trailersim.model import wrap_angle
-from trailersim.planning.primitives import Primitive, along, corner_shape, hitch_along
+from trailersim.planning.primitives import (
+    Primitive,
+    along,
+    corner_shape,
+    hitch_along,
+    trailer_along,
+)
 
-__all__ = ["SearchProblem", "SearchResult", "search"]
+__all__ = ["SearchProblem", "SearchResult", "search", "advance", "MODES"]
+
+#: The lattice's modes (see the module's text).
+MODES = ("steered", "passive", "trailer")
 
 
 @dataclass
 class SearchProblem:
     """What :func:`search` needs (built by :func:`trailersim.planning.plan`)."""
 
-    start: np.ndarray          # [x, y, phi] of P and the tractor heading
+    start: np.ndarray          # [x, y, heading] of R (P, or K in "trailer" mode)
     start_hitch: np.ndarray    # (N,) hitch angles [rad]
-    goal: np.ndarray
+    goal: np.ndarray           # [x, y, heading] of R
     goal_hitch: np.ndarray
     settings: object           # PlannerSettings
     checker: object            # SiteChecker
-    heuristic: object          # GridHeuristic
+    heuristic: object          # GridHeuristic (of R)
     d: np.ndarray              # (N,) hitch lengths [m]
-    steered: bool              # the trailer has a hitch motor
+    mode: str                  # one of MODES
     jackknife: float           # the planning limit on |hitch| [rad]
     tolerance: tuple           # (metres, radians)
     deadline: float            # time.perf_counter() at which to stop
+
+    @property
+    def steered(self) -> bool:
+        """The carts are steered (eq. 14); otherwise passive."""
+        return self.mode == "steered"
+
+    @property
+    def lead(self) -> float:
+        """The straight of K each run's P end needs ("trailer" mode: d; otherwise 0) [m]."""
+        return float(self.d[0]) if self.mode == "trailer" else 0.0
+
+
+def advance(prob: SearchProblem, last_gear, rest: float, delta: float, straight: float,
+            gear: float):
+    """The run's state after a corner ``delta`` and a straight ``straight`` in ``gear`` from a
+    state whose last gear was ``last_gear`` (None at the start) with ``rest``: in a forward run
+    the straight of K still owed before a corner, in a reverse run the straight of K driven at
+    its end (capped at d). None when the move is not allowed ("trailer" mode: a corner in the
+    first d of a forward run, a forward run after a reverse one that did not end on d of
+    straight). In the other modes always 0."""
+    lead = prob.lead
+    if lead == 0.0:
+        return 0.0
+    if gear > 0:
+        if last_gear is None or last_gear < 0:
+            if last_gear is not None and rest < lead - 1e-9:
+                return None
+            owed = lead
+        else:
+            owed = rest
+        if delta != 0.0:
+            return None if owed > 1e-9 else 0.0
+        return max(owed - straight, 0.0)
+    driven = rest if (last_gear is not None and last_gear < 0) else 0.0
+    return min((driven if delta == 0.0 else 0.0) + straight, lead)
+
+
+def ends_ok(prob: SearchProblem, gear, rest: float) -> bool:
+    """A route may end in this state: in "trailer" mode a reverse run ends on d of straight."""
+    return prob.lead == 0.0 or gear is None or gear > 0 or rest >= prob.lead - 1e-9
 
 
 @dataclass
@@ -68,6 +126,7 @@ class _Expander:
     def __init__(self, prob: SearchProblem, prims: list[Primitive]) -> None:
         self.p = prob
         self.prims = prims
+        self._setbacks: dict = {}
         xy, phi, seg = [], [], []
         for i, prim in enumerate(prims):
             sign = 1.0 if prim.gear > 0 else -1.0  # the motion frame turned to the tractor's
@@ -88,6 +147,17 @@ class _Expander:
         if prob.steered:
             self.beta = np.concatenate([hitch_along(p.kappa[1:], p.ds[1:], p.gear, prob.d,
                                                     True) for p in prims])
+        elif prob.mode == "trailer":  # P and phi from K's path, the hitch by flatness
+            placed = [trailer_along(p, prob.d[0]) for p in prims]
+            self.xy = np.vstack([xy[1:] for xy, _, _ in placed])
+            self.phi = np.concatenate([phi[1:] for _, phi, _ in placed])
+            self.beta = np.concatenate([b[1:] for _, _, b in placed])[:, None]
+        self.sweep = None
+        if prob.mode != "passive":  # every state sees the same sweep, in its own frame
+            self.worst = np.maximum.reduceat(np.abs(self.beta).max(axis=1), self.first)
+            self.q = np.column_stack([self.xy, self.phi,
+                                      self.phi[:, None] - np.cumsum(self.beta, axis=1)])
+            self.sweep = prob.checker.sweep(self.q, self.seg, len(prims))
 
     def _passive_hitch(self, beta0: np.ndarray) -> np.ndarray:
         """The passive hitch along every primitive (RK4 across them at once), stacked."""
@@ -97,23 +167,54 @@ class _Expander:
                             np.asarray(beta0, dtype=float))
         return np.concatenate([out[i, 1: p.xy.shape[0]] for i, p in enumerate(self.prims)])
 
+    def setback(self, delta: float) -> float:
+        """The setback of the route corner turning by ``delta`` (memoised per search)."""
+        e = self._setbacks.get(delta)
+        if e is None:
+            st = self.p.settings
+            e = self._setbacks[delta] = corner_shape(delta, st.min_radius,
+                                                     st.transition_length).setback
+        return e
+
+    def _end(self, q_end: np.ndarray, beta: np.ndarray):
+        """R's pose and the hitches ``(x, y, heading, hitches)`` at the configuration
+        ``q_end`` (K in "trailer" mode, where the hitch is straight there; else P)."""
+        if self.p.mode == "trailer":
+            d, th = self.p.d[0], q_end[3]
+            return (q_end[0] - d * math.cos(th), q_end[1] - d * math.sin(th), q_end[2],
+                    np.zeros(1))
+        return q_end[0], q_end[1], q_end[2], beta.copy()
+
     def expand(self, pose, beta0: np.ndarray):
-        """``[(primitive, (x, y, phi, hitches))]`` for every clear primitive from ``pose``."""
+        """``[(primitive, (x, y, heading, hitches))]`` for every clear primitive from R's
+        ``pose``, its end as R's."""
+        if self.sweep is not None:
+            ok = self.p.checker.free_at(self.sweep, pose) & (self.worst <= self.p.jackknife)
+            ends = self.last[ok]
+            q_end = self.p.checker.place(self.q[ends], pose)
+            return [(self.prims[i], self._end(qe, self.beta[j]))
+                    for i, j, qe in zip(np.flatnonzero(ok), ends, q_end, strict=True)]
         c, s = math.cos(pose[2]), math.sin(pose[2])
         x = pose[0] + c * self.xy[:, 0] - s * self.xy[:, 1]
         y = pose[1] + s * self.xy[:, 0] + c * self.xy[:, 1]
         phi = pose[2] + self.phi
-        beta = self.beta if self.p.steered else self._passive_hitch(beta0)
+        beta = self._passive_hitch(beta0)
         q = np.column_stack([x, y, phi, phi[:, None] - np.cumsum(beta, axis=1)])
         ok = self.p.checker.free_segments(q, self.seg, len(self.prims))
-        if not self.p.steered:
-            worst = np.maximum.reduceat(np.abs(beta).max(axis=1), self.first)
-            ok &= worst <= self.p.jackknife
-        return [(self.prims[i], (q[j, 0], q[j, 1], q[j, 2], beta[j].copy()))
+        ok &= np.maximum.reduceat(np.abs(beta).max(axis=1), self.first) <= self.p.jackknife
+        return [(self.prims[i], self._end(q[j], beta[j]))
                 for i, j in zip(np.flatnonzero(ok), self.last[ok], strict=True)]
 
     def configurations(self, prim: Primitive, pose, beta0):
-        """``(q (n, 3 + N), hitches (n, N))`` along ``prim`` from ``pose = [x, y, phi]``."""
+        """``(q (n, 3 + N), hitches (n, N))`` along ``prim`` from R's ``pose = [x, y,
+        heading]``."""
+        if self.p.mode == "trailer":
+            p, phi, beta = trailer_along(prim, self.p.d[0])
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            x = pose[0] + c * p[:, 0] - s * p[:, 1]
+            y = pose[1] + s * p[:, 0] + c * p[:, 1]
+            phi = pose[2] + phi
+            return np.column_stack([x, y, phi, phi - beta]), beta[:, None]
         psi = pose[2] + (0.0 if prim.gear > 0 else math.pi)
         xy, phi, kappa = along(prim, np.array([pose[0], pose[1], psi]))
         if self.p.steered:
@@ -134,7 +235,7 @@ class _Expander:
             return None
         if not self.p.checker.free(q[1:]):
             return None
-        return q[-1, 0], q[-1, 1], q[-1, 2], beta[-1].copy()
+        return self._end(q[-1], beta[-1])
 
 
 def _lattice(settings) -> list[Primitive]:
@@ -151,28 +252,27 @@ def _solve2(u, v, r):
     return (r[0] * v[1] - r[1] * v[0]) / det, (u[0] * r[1] - u[1] * r[0]) / det
 
 
-def _shots(prob: SearchProblem, ex: _Expander, pose, beta0, last_gear) -> list | None:
+def _shots(prob: SearchProblem, ex: _Expander, pose, beta0, last_gear,
+           rest: float = 0.0) -> list | None:
     """A clear chain of primitives from ``pose`` ending exactly at the goal, or None."""
     st = prob.settings
     step = 2.0 * math.pi / st.heading_bins
     gx, gy, gphi = prob.goal
     smin = st.straight
     cands = []
+    corner = ex.setback
+    x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
+    rel = (gx - x, gy - y)
     for gear in (1.0, -1.0):
         turn_back = 0.0 if gear > 0 else math.pi
-        psi_m, psi_g = pose[2] + turn_back, gphi + turn_back
-        um = np.array([math.cos(psi_m), math.sin(psi_m)])
-        ug = np.array([math.cos(psi_g), math.sin(psi_g)])
-        rel = np.array([gx - pose[0], gy - pose[1]])
+        psi_m, psi_g = heading + turn_back, gphi + turn_back
+        um = (math.cos(psi_m), math.sin(psi_m))
+        ug = (math.cos(psi_g), math.sin(psi_g))
         extra = st.cusp_cost if (last_gear is not None and gear != last_gear) else 0.0
         w = 1.0 if gear > 0 else st.reverse_cost
-
-        def corner(delta):
-            return corner_shape(delta, st.min_radius, st.transition_length).setback
-
         delta = float(wrap_angle(psi_g - psi_m))
         if abs(delta) < 1e-9:
-            along_ = float(rel @ um)
+            along_ = rel[0] * um[0] + rel[1] * um[1]
             if abs(um[0] * rel[1] - um[1] * rel[0]) < 1e-9 and along_ > smin:
                 cands.append((w * along_ + extra, [(0.0, along_, gear)]))
         elif abs(delta) < 0.9 * math.pi:
@@ -188,15 +288,17 @@ def _shots(prob: SearchProblem, ex: _Expander, pose, beta0, last_gear) -> list |
             if abs(d1) >= 0.9 * math.pi or abs(d2) >= 0.9 * math.pi or abs(d2) < 1e-6:
                 continue
             e1, e2 = corner(d1), corner(d2)
-            u1 = np.array([math.cos(psi_1), math.sin(psi_1)])
+            u1 = (math.cos(psi_1), math.sin(psi_1))
             for a0 in (0.0, 0.25, 0.5):
-                b, c = _solve2(u1, ug, rel - (a0 + e1) * um)
+                b, c = _solve2(u1, ug, (rel[0] - (a0 + e1) * um[0], rel[1] - (a0 + e1) * um[1]))
                 if b >= e1 + e2 + smin and c >= e2 + smin:
                     chain = (([(0.0, a0, gear)] if a0 > 0 else [])
                              + [(d1, b - e1 - e2, gear), (d2, c - e2, gear)])
                     cands.append((w * (a0 + e1 + b + c) + extra + st.turn_cost
                                   * (abs(d1) + abs(d2)), chain))
     cands.sort(key=lambda c: c[0])
+    if prob.lead > 0.0:  # the run rules of "trailer" mode (advance)
+        cands = [c for c in cands if _chain_allowed(prob, last_gear, rest, c[1])]
     for _, chain in cands[: st.shots_per_state]:
         out, cur, beta = [], np.array(pose, dtype=float), beta0
         for delta, s, gear in chain:
@@ -211,6 +313,16 @@ def _shots(prob: SearchProblem, ex: _Expander, pose, beta0, last_gear) -> list |
                                       <= prob.tolerance[1]):
                 return out
     return None
+
+
+def _chain_allowed(prob: SearchProblem, last_gear, rest: float, chain) -> bool:
+    gear = last_gear
+    for delta, straight, g in chain:
+        rest = advance(prob, gear, rest, delta, straight, g)
+        if rest is None:
+            return False
+        gear = g
+    return ends_ok(prob, gear, rest)
 
 
 def search(prob: SearchProblem) -> SearchResult:
@@ -240,14 +352,17 @@ def search(prob: SearchProblem) -> SearchResult:
     parents = [-1]
     via: list = [None]
     gears: list = [None]
+    rests: list = [0.0]
     best: dict = {}
     heap = [(st.heuristic_weight * h0, 0, 0)]
     counter = 1
     phi0 = prob.start[2]
 
-    def key(x, y, phi, gear, beta):
+    def key(x, y, phi, gear, beta, rest):
         k = (round(x / st.position_resolution), round(y / st.position_resolution),
              round((phi - phi0) / step) % st.heading_bins, gear)
+        if prob.mode == "trailer":
+            return k + (round(rest / st.straight),)
         return k if prob.steered else k + tuple(round(b / st.hitch_resolution) for b in beta)
 
     def chain(i, tail=()):
@@ -270,25 +385,28 @@ def search(prob: SearchProblem) -> SearchResult:
             return SearchResult("timeout", f"no route found within the time limit "
                                 f"({stats['expanded']} states expanded)", stats=stats)
         _, _, i = heapq.heappop(heap)
-        pose, beta, g = poses[i], betas[i], costs[i]
-        k = key(pose[0], pose[1], pose[2], gears[i], beta)
+        pose, beta, g, rest = poses[i], betas[i], costs[i], rests[i]
+        k = key(pose[0], pose[1], pose[2], gears[i], beta, rest)
         if k in best and best[k] < g - 1e-9:
             continue
         stats["expanded"] += 1
         h = heuristic(*pose)
         if h <= st.shot_distance and stats["expanded"] % st.shot_every == 1:
             stats["shots_tried"] += 1
-            found = _shots(prob, ex, pose, beta, gears[i])
+            found = _shots(prob, ex, pose, beta, gears[i], rest)
             if found is not None:
                 stats["search_time_s"] = time.perf_counter() - t0
                 return SearchResult("ok", "reached the goal exactly (a shot)", chain(i, found),
                                     stats)
         for prim, (x, y, phi, b) in ex.expand(pose, beta):
             gear = prim.gear
+            r = advance(prob, gears[i], rest, prim.delta, prim.straight, gear)
+            if r is None:
+                continue
             cost = (g + prim.length * (1.0 if gear > 0 else st.reverse_cost)
                     + st.turn_cost * abs(prim.delta)
                     + (st.cusp_cost if gears[i] is not None and gear != gears[i] else 0.0))
-            kk = key(x, y, phi, gear, b)
+            kk = key(x, y, phi, gear, b, r)
             if kk in best and best[kk] <= cost + 1e-9:
                 continue
             hh = heuristic(x, y, phi)
@@ -301,9 +419,10 @@ def search(prob: SearchProblem) -> SearchResult:
             parents.append(i)
             via.append(prim)
             gears.append(gear)
+            rests.append(r)
             j = len(poses) - 1
             stats["generated"] += 1
-            if at_goal(x, y, phi, b):
+            if at_goal(x, y, phi, b) and ends_ok(prob, gear, r):
                 stats["search_time_s"] = time.perf_counter() - t0
                 return SearchResult("ok", "reached the goal within its tolerance", chain(j),
                                     stats)
