@@ -154,7 +154,9 @@ class _Expander:
             self.beta = np.concatenate([b[1:] for _, _, b in placed])[:, None]
         self.sweep = None
         if prob.mode != "passive":  # every state sees the same sweep, in its own frame
-            self.worst = np.maximum.reduceat(np.abs(self.beta).max(axis=1), self.first)
+            # the hitch limit binds the passive trailer; steered carts hold eq. 14's angles
+            self.worst = (np.zeros(len(prims)) if prob.steered else
+                          np.maximum.reduceat(np.abs(self.beta).max(axis=1), self.first))
             self.q = np.column_stack([self.xy, self.phi,
                                       self.phi[:, None] - np.cumsum(self.beta, axis=1)])
             self.sweep = prob.checker.sweep(self.q, self.seg, len(prims))
