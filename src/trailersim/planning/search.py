@@ -127,6 +127,7 @@ class _Expander:
         self.p = prob
         self.prims = prims
         self._setbacks: dict = {}
+        self._shot_geo: dict = {}
         xy, phi, seg = [], [], []
         for i, prim in enumerate(prims):
             sign = 1.0 if prim.gear > 0 else -1.0  # the motion frame turned to the tractor's
@@ -170,12 +171,14 @@ class _Expander:
         return np.concatenate([out[i, 1: p.xy.shape[0]] for i, p in enumerate(self.prims)])
 
     def setback(self, delta: float) -> float:
-        """The setback of the route corner turning by ``delta`` (memoised per search)."""
-        e = self._setbacks.get(delta)
+        """The setback of the route corner turning by ``delta`` (memoised per search, by the
+        turn to 1e-12 rad: sums of lattice steps differ in their last bits)."""
+        key = round(delta, 12)
+        e = self._setbacks.get(key)
         if e is None:
             st = self.p.settings
-            e = self._setbacks[delta] = corner_shape(delta, st.min_radius,
-                                                     st.transition_length).setback
+            e = self._setbacks[key] = corner_shape(delta, st.min_radius,
+                                                   st.transition_length).setback
         return e
 
     def _end(self, q_end: np.ndarray, beta: np.ndarray):
@@ -254,50 +257,83 @@ def _solve2(u, v, r):
     return (r[0] * v[1] - r[1] * v[0]) / det, (u[0] * r[1] - u[1] * r[0]) / det
 
 
+def _shot_geometry(prob: SearchProblem, ex: _Expander, heading: float, gear: float):
+    """What the shots from a state of lattice heading ``heading`` in ``gear`` share, whatever
+    its position (memoised per search): the unit vectors along the state's and the goal's
+    motion, the one-corner turn and its setback, and for every intermediate heading of the
+    two-corner shots the turns, setbacks and direction."""
+    st = prob.settings
+    step = 2.0 * math.pi / st.heading_bins
+    index = round((heading - float(prob.start[2])) / step) % st.heading_bins
+    key = (index, gear)
+    geo = ex._shot_geo.get(key)
+    if geo is not None:
+        return geo
+    turn_back = 0.0 if gear > 0 else math.pi
+    gphi = float(prob.goal[2])
+    psi_m, psi_g = heading + turn_back, gphi + turn_back
+    um = (math.cos(psi_m), math.sin(psi_m))
+    ug = (math.cos(psi_g), math.sin(psi_g))
+    delta = float(wrap_angle(psi_g - psi_m))
+    one = None if abs(delta) < 1e-9 or abs(delta) >= 0.9 * math.pi else ex.setback(delta)
+    rows = []
+    for k in range(1, st.heading_bins):
+        psi_1 = psi_m + k * step
+        d1 = float(wrap_angle(psi_1 - psi_m))
+        d2 = float(wrap_angle(psi_g - psi_1))
+        if abs(d1) >= 0.9 * math.pi or abs(d2) >= 0.9 * math.pi or abs(d2) < 1e-6:
+            continue
+        rows.append((d1, d2, ex.setback(d1), ex.setback(d2), math.cos(psi_1), math.sin(psi_1)))
+    two = np.array(rows, dtype=float).reshape(-1, 6)
+    geo = ex._shot_geo[key] = (um, ug, delta, one, two)
+    return geo
+
+
+#: The straight before the first of a two-corner shot's corners [m].
+_LEADS = np.array([0.0, 0.25, 0.5])
+
+
 def _shots(prob: SearchProblem, ex: _Expander, pose, beta0, last_gear,
            rest: float = 0.0) -> list | None:
     """A clear chain of primitives from ``pose`` ending exactly at the goal, or None."""
     st = prob.settings
-    step = 2.0 * math.pi / st.heading_bins
-    gx, gy, gphi = prob.goal
+    gx, gy, _ = prob.goal
     smin = st.straight
     cands = []
-    corner = ex.setback
     x, y, heading = float(pose[0]), float(pose[1]), float(pose[2])
     rel = (gx - x, gy - y)
     for gear in (1.0, -1.0):
-        turn_back = 0.0 if gear > 0 else math.pi
-        psi_m, psi_g = heading + turn_back, gphi + turn_back
-        um = (math.cos(psi_m), math.sin(psi_m))
-        ug = (math.cos(psi_g), math.sin(psi_g))
+        um, ug, delta, e, two = _shot_geometry(prob, ex, heading, gear)
         extra = st.cusp_cost if (last_gear is not None and gear != last_gear) else 0.0
         w = 1.0 if gear > 0 else st.reverse_cost
-        delta = float(wrap_angle(psi_g - psi_m))
         if abs(delta) < 1e-9:
             along_ = rel[0] * um[0] + rel[1] * um[1]
             if abs(um[0] * rel[1] - um[1] * rel[0]) < 1e-9 and along_ > smin:
                 cands.append((w * along_ + extra, [(0.0, along_, gear)]))
-        elif abs(delta) < 0.9 * math.pi:
+        elif e is not None:
             a, c = _solve2(um, ug, rel)
-            e = corner(delta)
             if a >= e - 1e-12 and c >= e + smin:
                 chain = ([(0.0, a - e, gear)] if a - e > 1e-6 else []) + [(delta, c - e, gear)]
                 cands.append((w * (a + c) + extra, chain))
-        for k in range(1, st.heading_bins):
-            psi_1 = psi_m + k * step
-            d1 = float(wrap_angle(psi_1 - psi_m))
-            d2 = float(wrap_angle(psi_g - psi_1))
-            if abs(d1) >= 0.9 * math.pi or abs(d2) >= 0.9 * math.pi or abs(d2) < 1e-6:
-                continue
-            e1, e2 = corner(d1), corner(d2)
-            u1 = (math.cos(psi_1), math.sin(psi_1))
-            for a0 in (0.0, 0.25, 0.5):
-                b, c = _solve2(u1, ug, (rel[0] - (a0 + e1) * um[0], rel[1] - (a0 + e1) * um[1]))
-                if b >= e1 + e2 + smin and c >= e2 + smin:
-                    chain = (([(0.0, a0, gear)] if a0 > 0 else [])
-                             + [(d1, b - e1 - e2, gear), (d2, c - e2, gear)])
-                    cands.append((w * (a0 + e1 + b + c) + extra + st.turn_cost
-                                  * (abs(d1) + abs(d2)), chain))
+        if not two.size:
+            continue
+        # the two-corner shots through every intermediate heading and lead at once: b u1 +
+        # c ug = rel - (a0 + e1) um, for the rows of ``two`` (axis 0) and the leads (axis 1)
+        d1, d2, e1, e2, u1x, u1y = (col[:, None] for col in two.T)
+        lead = e1 + _LEADS[None, :]
+        rx, ry = rel[0] - lead * um[0], rel[1] - lead * um[1]
+        det = u1x * ug[1] - u1y * ug[0]
+        b = (rx * ug[1] - ry * ug[0]) / det
+        c = (u1x * ry - u1y * rx) / det
+        ok = (b >= e1 + e2 + smin) & (c >= e2 + smin)
+        for i, j in zip(*np.nonzero(ok), strict=True):
+            a0 = float(_LEADS[j])
+            di1, di2, ei1, ei2 = float(d1[i, 0]), float(d2[i, 0]), float(e1[i, 0]), float(e2[i, 0])
+            bi, ci = float(b[i, j]), float(c[i, j])
+            chain = (([(0.0, a0, gear)] if a0 > 0 else [])
+                     + [(di1, bi - ei1 - ei2, gear), (di2, ci - ei2, gear)])
+            cands.append((w * (a0 + ei1 + bi + ci) + extra + st.turn_cost
+                          * (abs(di1) + abs(di2)), chain))
     cands.sort(key=lambda c: c[0])
     if prob.lead > 0.0:  # the run rules of "trailer" mode (advance)
         cands = [c for c in cands if _chain_allowed(prob, last_gear, rest, c[1])]
