@@ -129,7 +129,7 @@ def test_passive_plan_obeys_the_trailer_constraint_and_the_hitch_limit():
     assert _independent_clearance(plan, sc) >= sc.site.margin
     bent = ts.plan(sc, start=[0.0, 0.0, 0.0], start_hitch=0.2, goal=[2.5, 0.8, 0.0],
                    time_limit=10)
-    assert bent.status == "ok" and bent.mode == "passive", bent.message
+    assert bent.status == "ok" and bent.mode == "integrated", bent.message
     residual, worst = _constraint_residual(bent, sc.params.d)
     assert residual < 2e-3 and worst <= plan.settings.hitch_limit
     assert abs(ts.model.wrap_angle(bent.configurations[0, 2] - bent.configurations[0, 3])
@@ -357,3 +357,50 @@ def test_the_node_cap_bounds_the_search_and_the_plan_serialises(tmp_path):
         ts.PlannerSettings(max_nodes=0)
     with pytest.raises(SettingsError, match="PlannerSettings.turns"):
         ts.PlannerSettings(turns=(9,))
+
+
+@pytest.mark.parametrize("vehicle", ["active", "passive"])
+def test_smoothing_shortens_the_route_within_its_bounds(bay, vehicle):
+    """The smoothed bay reversal against the search's: not longer, the same runs and cusps, at
+    the goal, its bodies keeping the margin (shapely, independently), every corner within the
+    route's curvature bound and the hitch within its planned bound (eq. 14's for the active
+    trailer, arctan(d c) for the passive trailer's route)."""
+    sc, req, found = bay
+    if vehicle == "passive":
+        sc = sc.replace(vehicle="passive")
+        found = ts.plan(sc, **req)
+    plan = ts.plan(sc, **req, smooth=True)
+    assert found.status == plan.status == "ok", plan.message
+    info = plan.stats["smoothing"]
+    assert info["accepted"] >= 1 and info["cost_after"] < info["cost_before"]
+    assert plan.length_m < found.length_m
+    assert plan.stats["unsmoothed_length_m"] == pytest.approx(found.length_m, abs=1e-9)
+    runs = [d for i, d in enumerate(plan.route.directions)
+            if i == 0 or d != plan.route.directions[i - 1]]
+    assert runs == [d for i, d in enumerate(found.route.directions)
+                    if i == 0 or d != found.route.directions[i - 1]]
+    route = plan.route
+    assert np.hypot(*(route.evaluate(route.duration)[0] - plan.goal[:2])) < 1e-9
+    assert abs(ts.model.wrap_angle(route.heading(route.duration) - plan.goal[2])) < 1e-6
+    clearance = _independent_clearance(plan, sc)
+    assert clearance >= sc.site.margin
+    t = np.linspace(0.0, route.duration, 20_001)
+    assert np.abs(route.curvature(t)).max() <= 1.0 / plan.settings.min_radius + 1e-9
+    beta = np.abs(ts.model.wrap_angle(plan.configurations[:, 2] - plan.configurations[:, 3]))
+    d, R = sc.params.d, plan.settings.min_radius
+    bound = math.asin(d / (2 * R)) if vehicle == "active" else math.atan(d / R)
+    assert beta.max() <= bound + 1e-6
+    if vehicle == "passive":
+        residual, _ = _constraint_residual(plan, d)
+        assert residual < 2e-3
+
+
+def test_smoothing_without_casadi_is_refused_in_one_line(monkeypatch):
+    import sys
+
+    sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
+    monkeypatch.setitem(sys.modules, "casadi", None)
+    with pytest.raises(SettingsError, match=r"smooth = true needs CasADi.*trailersim\[smooth\]"):
+        ts.plan(sc, **req, smooth=True)
+    with pytest.raises(SettingsError, match="smooth = 'yes' is invalid"):
+        ts.plan(sc, **req, smooth="yes")

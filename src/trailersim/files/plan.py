@@ -11,6 +11,7 @@
     goal_hitch = 0.0                 # optional
     goal_tolerance = [0.02, 0.035]   # [m, rad], optional
     time_limit = 10.0                # [s], optional
+    smooth = false                   # optional: smooth the route found (CasADi)
 
     [plan.settings]                  # optional: any field of PlannerSettings
     min_radius = 0.4
@@ -38,7 +39,7 @@ __all__ = ["load_plan_file", "plan_request", "PLAN_KEYS"]
 
 #: The keys of the ``[plan]`` table.
 PLAN_KEYS = ("start", "goal", "start_hitch", "goal_hitch", "goal_tolerance", "time_limit",
-             "settings")
+             "smooth", "settings")
 
 
 def _unknown(source: str, where: str, key: str, known) -> ScenarioFileError:

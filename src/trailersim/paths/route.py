@@ -504,3 +504,14 @@ def _corner_shapes(delta: np.ndarray, radius: float, lt: float) -> tuple[np.ndar
                                                                         strict=True)])
     chord = geo.ends()
     return np.hypot(*chord.T) / (2 * np.cos(turn / 2)), kp, la
+
+
+def corner_geometry(delta, min_radius: float, transition_length: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The setback ``e`` [m] (from the waypoint to where the corner leaves and rejoins its legs)
+    and the arc length [m] of the corners :class:`Route` builds for turns ``delta`` [rad]
+    (``0 < |delta| < pi``, array_like) at ``min_radius`` with blends of ``transition_length``:
+    the route's own construction, vectorised (what an optimiser of a route's corners needs)."""
+    d = np.atleast_1d(np.asarray(delta, dtype=float))
+    e, _, la = _corner_shapes(d, float(min_radius), float(transition_length))
+    return e, 2.0 * float(transition_length) + la

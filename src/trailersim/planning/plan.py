@@ -226,7 +226,7 @@ class Plan:
     settings: PlannerSettings = field(repr=False)
     #: How the lattice moved the vehicle (``search.MODES``): ``"steered"`` (P on the route, the
     #: carts at eq. 14), ``"trailer"`` (the passive one-trailer vehicle: the route is the path
-    #: of its trailer axle K, with every run's ends at P) or ``"passive"`` (P on the route, the
+    #: of its trailer axle K, with every run's ends at P) or ``"integrated"`` (P on the route, the
     #: carts by their constraints).
     mode: str = "steered"
 
@@ -381,7 +381,7 @@ def _pose_clear(name: str, checker: SiteChecker, q: np.ndarray, site) -> None:
 
 def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
          goal_hitch=0.0, goal_tolerance=(0.02, 0.035), time_limit: float = 10.0,
-         settings: PlannerSettings | None = None) -> Plan:
+         settings: PlannerSettings | None = None, smooth: bool = False) -> Plan:
     """Plan a collision-free route from ``start`` to ``goal`` through ``scenario``'s site.
 
     Parameters
@@ -402,6 +402,12 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
         Wall-time bound of the call [s], > 0, not counting the first call's loading (or, with
         a stale cache, compiling) of the compiled kernels in a process.
     settings : PlannerSettings, optional
+    smooth : bool
+        Smooth the route found (``planning.smoothing``: its corners' turns and straights
+        optimised with CasADi within the clearance, checked exactly; the optional extra
+        ``smooth``), within what is left of ``time_limit``. Not for the lattice that integrates
+        a passive trailer (a bent start or goal hitch, a passive train), which is returned as
+        found.
 
     Returns
     -------
@@ -428,6 +434,12 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
     if tl is None or not math.isfinite(tl) or tl <= 0:
         raise SettingsError(f"plan: time_limit = {_short(time_limit)} is invalid: give a "
                             "finite number of seconds > 0")
+    if not isinstance(smooth, (bool, np.bool_)):
+        raise SettingsError(f"plan: smooth = {_short(smooth)} is invalid: give true or false")
+    if smooth:
+        from trailersim.planning.smoothing import casadi_module
+
+        casadi_module()  # a missing extra is refused before any search
     start, goal = _pose("start", start), _pose("goal", goal)
     model = scenario.model
     n = model.n_trailers
@@ -471,7 +483,7 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
     elif n == 1 and not np.any(start_hitch) and not np.any(goal_hitch):
         mode = "trailer"  # the flat output K: straight hitches at the ends (docs §2)
     else:
-        mode = "passive"
+        mode = "integrated"
     if mode == "trailer":  # the lattice moves K, P is d ahead of it on the straight ends
         lead = float(d[0])
         start_r = start - np.array([lead * math.cos(start[2]), lead * math.sin(start[2]), 0.0])
@@ -495,7 +507,18 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
         return Plan(found.status, found.message, None, time.perf_counter() - t0, 0.0, 0,
                     math.nan, found.stats, start, goal, start_hitch, goal_hitch,
                     np.zeros(0), empty, scenario, st, mode)
-    route = _route(found.primitives, start_r, st, problem.lead)
+    chain = found.primitives
+    if smooth:
+        from trailersim.planning.smoothing import smooth_chain
+
+        found.stats["unsmoothed_length_m"] = float(_route(chain, start_r, st,
+                                                          problem.lead).length)
+        chain, info = smooth_chain(problem, found.expander, chain, deadline=problem.deadline)
+        found.stats["smoothing"] = info
+        if info["accepted"]:
+            found.message += (f"; smoothed in {info['accepted']} of {info['rounds']} rounds, "
+                              f"cost {info['cost_before']:.3f} -> {info['cost_after']:.3f}")
+    route = _route(chain, start_r, st, problem.lead, goal)
     if mode == "trailer":
         times, q = trailer_route_configurations(route, float(d[0]))
     else:
@@ -514,10 +537,13 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
                 goal_hitch, times, q, scenario, st, mode)
 
 
-def _route(chain, start: np.ndarray, st: PlannerSettings, lead: float = 0.0) -> Route:
+def _route(chain, start: np.ndarray, st: PlannerSettings, lead: float = 0.0,
+           goal: np.ndarray | None = None) -> Route:
     """The primitives ``[(Primitive, start pose of R)]`` written as one route: a waypoint at each
     corner's meeting of its legs, one at each cusp and the ends. ``lead`` > 0 ("trailer" mode,
-    R = K): the cusps and the ends are P's, ``lead`` ahead of K along the straight there."""
+    R = K): the cusps and the ends are P's, ``lead`` ahead of K along the straight there.
+    ``goal`` (P's): the last point, where the chain ends at it to rounding (a smoothed chain
+    reaches it to the optimiser's tolerance, about 1e-10 m)."""
 
     def end(pos, phi):
         return pos + lead * np.array([math.cos(phi), math.sin(phi)])
@@ -540,7 +566,10 @@ def _route(chain, start: np.ndarray, st: PlannerSettings, lead: float = 0.0) -> 
         pos = pos + np.array([c * ex - s * ey, s * ex + c * ey])
         phi += prim.delta
         last_gear = gear
-    pts.append(end(pos, phi))
+    last = end(pos, phi)
+    if goal is not None and np.hypot(*(last - goal[:2])) < 1e-6:
+        last = np.array(goal[:2], dtype=float)
+    pts.append(last)
     dirs.append("forward" if last_gear > 0 else "reverse")
     return Route(tuple(map(tuple, pts)), speed=st.speed, min_radius=st.min_radius,
                  accel_limit=st.accel_limit, directions=tuple(dirs),

@@ -19,7 +19,7 @@ empty (``no_path``), at ``max_nodes`` states (``no_path``, reported as capped) o
 limit (``timeout``).
 
 **The lattice's point R.** The primitives move a point R of the vehicle along route corners: P
-(``mode`` ``"steered"``, the trailer at eq. 14, and ``"passive"``, the trailer by its constraint)
+(``mode`` ``"steered"``, the trailer at eq. 14, and ``"integrated"``, the trailer by its constraint)
 or the trailer axle K (``"trailer"``, the passive one-trailer vehicle by its flat output,
 :func:`~trailersim.planning.primitives.trailer_along`). States, shots and the heuristic are R's.
 In ``"trailer"`` mode the route the vehicle drives is K's path with every run's ends at P, which
@@ -49,7 +49,7 @@ from trailersim.planning.primitives import (
 __all__ = ["SearchProblem", "SearchResult", "search", "advance", "MODES"]
 
 #: The lattice's modes (see the module's text).
-MODES = ("steered", "passive", "trailer")
+MODES = ("steered", "integrated", "trailer")
 
 
 @dataclass
@@ -116,6 +116,7 @@ class SearchResult:
     message: str
     primitives: list = field(default_factory=list)   # [(Primitive, start pose [x, y, phi])]
     stats: dict = field(default_factory=dict)
+    expander: object = None                           # what placed and checked them
 
 
 class _Expander:
@@ -154,7 +155,7 @@ class _Expander:
             self.phi = np.concatenate([phi[1:] for _, phi, _ in placed])
             self.beta = np.concatenate([b[1:] for _, _, b in placed])[:, None]
         self.sweep = None
-        if prob.mode != "passive":  # every state sees the same sweep, in its own frame
+        if prob.mode != "integrated":  # every state sees the same sweep, in its own frame
             # the hitch limit binds the passive trailer; steered carts hold eq. 14's angles
             self.worst = (np.zeros(len(prims)) if prob.steered else
                           np.maximum.reduceat(np.abs(self.beta).max(axis=1), self.first))
@@ -435,7 +436,7 @@ def search(prob: SearchProblem) -> SearchResult:
             if found is not None:
                 stats["search_time_s"] = time.perf_counter() - t0
                 return SearchResult("ok", "reached the goal exactly (a shot)", chain(i, found),
-                                    stats)
+                                    stats, ex)
         for prim, (x, y, phi, b) in ex.expand(pose, beta):
             gear = prim.gear
             r = advance(prob, gears[i], rest, prim.delta, prim.straight, gear)
@@ -463,7 +464,7 @@ def search(prob: SearchProblem) -> SearchResult:
             if at_goal(x, y, phi, b) and ends_ok(prob, gear, r):
                 stats["search_time_s"] = time.perf_counter() - t0
                 return SearchResult("ok", "reached the goal within its tolerance", chain(j),
-                                    stats)
+                                    stats, ex)
             if len(poses) >= st.max_nodes:
                 stats["capped"] = True
                 stats["search_time_s"] = time.perf_counter() - t0
