@@ -336,6 +336,15 @@ def test_the_compiled_stages_match_their_readable_twins():
         verdicts.append(checker.free_at(sweep, pose))
         np.testing.assert_array_equal(verdicts[-1], checker.free_segments(placed, seg, 200))
     assert 0.05 < np.mean(verdicts) < 0.95
+    # the field's exact distances (compiled) against shapely's; the screened clearance
+    from trailersim.planning.collision import min_clearance, point_distances
+
+    x, y = rng.uniform(-0.6, 3.2, 2000), rng.uniform(-0.7, 0.7, 2000)
+    np.testing.assert_allclose(point_distances(x, y, sc.site.geometries(), union),
+                               shapely.distance(shapely.points(x, y), union), atol=1e-12)
+    clear = q[a]
+    assert min_clearance(sc.site, layout, clear, checker) == min_clearance(sc.site, layout,
+                                                                           clear)
 
 
 def test_trailersim_run_refuses_a_plan_file_in_one_line(tmp_path):

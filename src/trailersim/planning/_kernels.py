@@ -147,6 +147,26 @@ def classify_at(field, ox, oy, h, px, py, heading, origins, angles, centres, rad
     return out, blocked
 
 
+@njit(cache=True, error_model="numpy")
+def segment_distances(x, y, ax, ay, bx, by):
+    """The distance of every point ``(x[i], y[i])`` to the nearest of the segments
+    ``(ax[k], ay[k]) – (bx[k], by[k])`` (``collision.point_distances``)."""
+    out = np.empty(x.size)
+    for i in range(x.size):
+        best = np.inf
+        for k in range(ax.size):
+            abx, aby = bx[k] - ax[k], by[k] - ay[k]
+            t = ((x[i] - ax[k]) * abx + (y[i] - ay[k]) * aby) / max(abx * abx + aby * aby,
+                                                                    1e-300)
+            t = min(max(t, 0.0), 1.0)
+            dx, dy = x[i] - (ax[k] + t * abx), y[i] - (ay[k] + t * aby)
+            d = dx * dx + dy * dy
+            if d < best:
+                best = d
+        out[i] = math.sqrt(best)
+    return out
+
+
 def warm() -> float:
     """Load (or, with a stale cache, compile) every kernel of this module with the argument
     types the planner passes: a first call in a process pays this once, outside a plan's time
@@ -161,4 +181,5 @@ def warm() -> float:
     classify_at(f, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, o, a, c, r, e, ne, 0.0, 0.01, 0.0, True,
                 np.zeros(1, dtype=np.int64), 1, -1.0, -1.0, 1.0, 1.0)
     passive_hitch(np.zeros((1, 2)), np.zeros((1, 2)), np.ones(1), np.ones(1), np.zeros(1))
+    segment_distances(*(np.zeros(1),) * 2, *(np.zeros(1),) * 3, np.ones(1))
     return time.perf_counter() - t0

@@ -312,41 +312,91 @@ class SiteChecker:
 
     def clearance(self, q: np.ndarray) -> float:
         """:func:`min_clearance` of ``q`` against this checker's site."""
-        return min_clearance(self._union, self.layout, q)
+        return min_clearance(self._union, self.layout, q, self)
 
 
 def point_distances(x: np.ndarray, y: np.ndarray, obstacles, union) -> np.ndarray:
     """The exact distance of the points ``(x, y)`` to the union of ``obstacles`` (0 inside):
-    the nearest of their rings' segments, in NumPy for a site of few edges, else by shapely."""
+    the nearest of their rings' segments (compiled, ``_kernels.segment_distances``) for a site
+    of few edges, else by shapely."""
     import shapely
+
+    from trailersim.planning._kernels import segment_distances
 
     rings = [np.asarray(r.coords) for o in obstacles for r in (o.exterior, *o.interiors)]
     a = np.concatenate([r[:-1] for r in rings])
     b = np.concatenate([r[1:] for r in rings])
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     if len(a) > 256:
         return shapely.distance(shapely.points(x, y), union)
-    out = np.full(x.shape, np.inf)
-    ab = b - a
-    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    for start in range(0, x.size, 8192):
-        px, py = x[start:start + 8192, None], y[start:start + 8192, None]
-        t = np.clip(((px - a[:, 0]) * ab[:, 0] + (py - a[:, 1]) * ab[:, 1]) / L2, 0.0, 1.0)
-        dx, dy = px - (a[:, 0] + t * ab[:, 0]), py - (a[:, 1] + t * ab[:, 1])
-        out[start:start + 8192] = np.sqrt(dx * dx + dy * dy).min(axis=1)
+    out = segment_distances(x.ravel(), y.ravel(), *(np.ascontiguousarray(v) for v in
+                                                     (a[:, 0], a[:, 1], b[:, 0], b[:, 1])))
+    out = out.reshape(x.shape)
     out[shapely.contains_xy(union, x, y)] = 0.0
     return out
 
 
-def min_clearance(site, layout: VehicleLayout, q: np.ndarray) -> float:
+#: Outlines measured exactly per round of :func:`min_clearance`'s screened search.
+_CHUNK = 256
+
+
+def min_clearance(site, layout: VehicleLayout, q: np.ndarray, checker=None) -> float:
     """The smallest distance of any outline at configurations ``q`` (n, 3 + N) to ``site`` (a
     :class:`~trailersim.geometry.site.Site`, or the union of its obstacles) [m], measured
-    exactly on the polygons (shapely); inf without obstacles."""
+    exactly on the polygons (shapely); inf without obstacles.
+
+    With ``checker`` (a :class:`SiteChecker` of the same site and layout) the bodies are taken
+    in the order of a lower bound of their distance (the field at their bounding circle's
+    centre less its radius) and measured exactly until the next bound exceeds the smallest
+    distance found: the same minimum, measuring the few bodies near the site only."""
     import shapely
 
     if site is not None and not isinstance(site, shapely.Geometry):
         site = shapely.union_all(site.geometries()) if site.obstacles else None
     if site is None:
         return math.inf
-    placed = layout.place(np.asarray(q, dtype=float))
-    polys = shapely.polygons(np.concatenate(list(placed.values()), axis=0))
-    return float(shapely.distance(polys, site).min())
+    q = np.asarray(q, dtype=float)
+    if checker is None or checker._union is None:
+        placed = layout.place(q)
+        polys = shapely.polygons(np.concatenate(list(placed.values()), axis=0))
+        return float(shapely.distance(polys, site).min())
+    frames = layout.frames(q)
+    local = layout.local_outlines()
+    bounds, owners = [], []
+    nx, ny = checker._shape
+    for body, (_, centre, radius, _) in checker._bodies.items():
+        o, ang = frames[body]
+        c, s = np.cos(ang), np.sin(ang)
+        cx = o[:, 0] + c * centre[0] - s * centre[1]
+        cy = o[:, 1] + s * centre[0] + c * centre[1]
+        i = np.rint((cx - checker._origin[0]) / checker.h)
+        j = np.rint((cy - checker._origin[1]) / checker.h)
+        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        low = np.full(q.shape[0], -np.inf)
+        low[inside] = checker._field[i[inside].astype(np.int64),
+                                     j[inside].astype(np.int64)] - radius
+        bounds.append(low)
+        owners += [(body, k) for k in range(q.shape[0])]
+    bounds = np.concatenate(bounds)
+    order = np.argsort(bounds, kind="stable")
+    best = math.inf
+    for start in range(0, order.size, _CHUNK):
+        chunk = order[start:start + _CHUNK]
+        if bounds[chunk[0]] > best:
+            break
+        for body in checker._bodies:
+            rows = np.array([owners[k][1] for k in chunk if owners[k][0] == body], dtype=int)
+            if not rows.size:
+                continue
+            names = checker._bodies[body][0]
+            o, ang = frames[body][0][rows], frames[body][1][rows]
+            c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+            corners = []
+            for name in names:
+                pts = local[name][1]
+                X = o[:, 0, None] + c * pts[:, 0] - s * pts[:, 1]
+                Y = o[:, 1, None] + s * pts[:, 0] + c * pts[:, 1]
+                corners.append(np.stack([X, Y], axis=-1))
+            polys = shapely.polygons(np.concatenate(corners, axis=0))
+            best = min(best, float(shapely.distance(polys, site).min()))
+    return best

@@ -523,7 +523,7 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
         times, q = trailer_route_configurations(route, float(d[0]))
     else:
         times, q = route_configurations(route, d, steered, start_hitch)
-    clearance = min_clearance(scenario.site, layout, q)
+    clearance = min_clearance(scenario.site, layout, q, checker)
     status, message = "ok", found.message
     if scenario.site is not None and clearance < scenario.site.margin:
         status = "no_path"
