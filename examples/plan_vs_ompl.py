@@ -14,7 +14,7 @@ several seeds; ours is deterministic.
 
     python examples/plan_vs_ompl.py --seeds 5 --time-limit 10
 
-The table of docs/planning.md §7 comes from here.
+The table of docs/planning.md §8 comes from here.
 """
 
 from __future__ import annotations

@@ -31,9 +31,9 @@ differential-drive tractor, whose yaw rate ``w1`` is an input:
    With ``hitch_rate_feedforward`` the rate of β_des (its backward difference between two
    calls in the same gear) is added to w1, so the loop follows a hitch angle that changes along
    the path (a corner's curvature blend) without the lag of a proportional loop (measured on a
-   planned passive route whose hitch ramps from 0 to 45° over 0.2 m of the trailer's travel:
-   without it K left the route by 2.7 cm and P ended 2.5 cm from the goal, with it 0.3 mm and
-   3 mm; docs/planning.md §5).
+   planned passive route whose hitch ramps from 0 to 45° over 0.2 m of the trailer's travel, the
+   bay reversal's: without it P ended 3.4 cm and 7.4° from the goal, with it 3.1 mm and 0.02°;
+   docs/planning.md §6).
 3. **Speed**: the trailer's longitudinal error ``e_x`` from its time reference ``K_r`` (along
    θr) is removed by ``v2_des = vr cos βr − k_speed e_x``, ``v = v2_des / cos β``
    (``|cos β| ≥ 0.3``).

@@ -1,6 +1,6 @@
 """The planner's collision check: every outline of every body against the site, with its margin.
 
-Three stages (docs/planning.md §3), each exact or conservative:
+Three stages (docs/planning.md §4), each exact or conservative:
 
 1. **A distance field** of the site on a grid (``scipy.ndimage.distance_transform_edt``), made a
    lower bound of the true distance: a cell counts as occupied when its centre is within

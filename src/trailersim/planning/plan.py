@@ -257,7 +257,7 @@ class Plan:
         initial state, at rest, and :meth:`controller`: the base scenario's (by default the
         paper's cascade, which tracks P in both gears, where a steered trailer holds eq. 14's
         hitch as planned), the reversing cascade for the passive vehicle's trailer route
-        (docs/planning.md §5).
+        (docs/planning.md §6).
 
         Raises
         ------
