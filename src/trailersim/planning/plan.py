@@ -202,10 +202,12 @@ class Plan:
     start_hitch, goal_hitch : ndarray, shape (N,)
         The hitch angles asked, φ − θ_1, θ_1 − θ_2, … [rad].
     times : ndarray, shape (n,)
-        Times along the route at which :attr:`configurations` are given [s].
+        Times along the route at which :attr:`configurations` are given [s] (on a trailer
+        route, when the route's reference point is d of arc from K).
     configurations : ndarray, shape (n, 3 + N)
-        The planned ``q = [x1, y1, φ, θ_1 … θ_N]`` along the route (P on the route; the carts
-        as the primitives place them, docs/planning.md §2).
+        The planned ``q = [x1, y1, φ, θ_1 … θ_N]`` along the route (P on the route and the carts
+        as the primitives place them; on a trailer route K on it and the tractor by flatness;
+        docs/planning.md §2).
     """
 
     status: str
