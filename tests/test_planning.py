@@ -97,24 +97,73 @@ def test_turnaround_at_the_closed_end_of_an_aisle():
     assert abs(ran.final_heading_error_rad) < math.radians(5) and ran.min_clearance_m >= 0.01
 
 
+def _constraint_residual(plan, d):
+    """The passive trailer's no-slip constraint dθ/dσ = sin(φ − θ)/d along the planned
+    configurations (σ the distance P runs along the tractor's heading), by finite differences:
+    the largest |dθ/dσ − sin β / d| [1/m] and the largest |β| [rad]."""
+    q = plan.configurations
+    beta = ts.model.wrap_angle(q[:, 2] - q[:, 3])
+    dp = np.diff(q[:, :2], axis=0)
+    heading = 0.5 * (q[1:, 2] + q[:-1, 2])
+    dsigma = dp[:, 0] * np.cos(heading) + dp[:, 1] * np.sin(heading)
+    moving = np.abs(dsigma) > 1e-6  # the samples at a cusp coincide
+    dtheta = np.diff(q[:, 3])[moving] / dsigma[moving]
+    mid = np.sin(0.5 * (beta[1:] + beta[:-1]))[moving] / d
+    return np.abs(dtheta - mid).max(), np.abs(beta).max()
+
+
 def test_passive_plan_obeys_the_trailer_constraint_and_the_hitch_limit():
     """A passive trailer's planned heading satisfies its no-slip constraint along the route,
-    dθ/dσ = sin(φ − θ)/d (checked by finite differences), within the planning hitch limit."""
+    dθ/dσ = sin(φ − θ)/d (checked by finite differences), within the planning hitch limit: the
+    trailer's route (its flat output) with straight hitches at both ends; with a bent start hitch
+    the lattice moves P and integrates the trailer's constraint instead (the base controller)."""
     site = Site(obstacles=[_box("north", -0.5, 1.5, 3.5, 1.6), _box("south", -0.5, -1.6, 3.5,
                                                                      -1.5)], margin=0.01)
     sc = ts.Scenario(vehicle="passive", site=site)
     plan = ts.plan(sc, start=[0.0, 0.0, 0.0], goal=[2.5, 0.8, 0.0], time_limit=NOT_TIMED)
     assert plan.status == "ok", plan.message
-    q, d = plan.configurations, sc.params.d
-    beta = ts.model.wrap_angle(q[:, 2] - q[:, 3])
-    assert np.max(np.abs(beta)) <= plan.settings.hitch_limit
-    sigma = np.cumsum(np.r_[0.0, np.hypot(*np.diff(q[:, :2], axis=0).T)]
-                      * np.r_[1.0, plan.route.direction(plan.times[1:])])
-    dtheta = np.diff(q[:, 3]) / np.diff(sigma)
-    mid = np.sin(0.5 * (beta[1:] + beta[:-1])) / d
-    np.testing.assert_allclose(dtheta, mid, atol=2e-3)
-    assert plan.scenario().controller.kind == "paper"
+    assert plan.mode == "trailer"
+    residual, worst = _constraint_residual(plan, sc.params.d)
+    assert residual < 2e-3 and worst <= plan.settings.hitch_limit
+    # the trailer axle K drives the route's geometry: on it wherever it is within a run
+    q = plan.configurations
+    K = q[:, :2] - sc.params.d * np.column_stack([np.cos(q[:, 3]), np.sin(q[:, 3])])
+    dense = plan.route.evaluate(np.linspace(0.0, plan.route.duration, 20_001))[:, 0]
+    line = shapely.LineString(dense)
+    inside = K[(K[:, 0] > dense[0, 0]) & (K[:, 0] < dense[-1, 0])]
+    assert max(line.distance(shapely.Point(k)) for k in inside[::10]) < 1e-6
+    spec = plan.scenario().controller
+    assert spec.kind == "hitch_cascade" and spec.settings.hitch_rate_feedforward
     assert _independent_clearance(plan, sc) >= sc.site.margin
+    bent = ts.plan(sc, start=[0.0, 0.0, 0.0], start_hitch=0.2, goal=[2.5, 0.8, 0.0],
+                   time_limit=10)
+    assert bent.status == "ok" and bent.mode == "integrated", bent.message
+    residual, worst = _constraint_residual(bent, sc.params.d)
+    assert residual < 2e-3 and worst <= plan.settings.hitch_limit
+    assert abs(ts.model.wrap_angle(bent.configurations[0, 2] - bent.configurations[0, 3])
+               - 0.2) < 1e-12
+    assert bent.scenario().controller.kind == "paper"
+
+
+def test_the_passive_vehicle_reverses_its_trailer_into_the_bay():
+    """The bay reversal for the passive vehicle: its trailer's route goes in reverse into the
+    bay, the bodies keep the margin (shapely on the planned configurations), and the reversing
+    cascade drives it closed loop to the goal."""
+    sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal.toml")
+    sc = sc.replace(vehicle="passive")
+    plan = ts.plan(sc, **req)
+    assert plan.status == "ok" and plan.mode == "trailer", plan.message
+    assert plan.route.directions[-1] == "reverse" and plan.cusps >= 1
+    end = plan.configurations[-1]
+    assert np.hypot(*(end[:2] - plan.goal[:2])) < 1e-9 and abs(end[2] - end[3]) < 1e-12
+    clearance = _independent_clearance(plan, sc)
+    assert clearance >= sc.site.margin
+    assert clearance == pytest.approx(plan.min_clearance_m, abs=1e-9)
+    ran = plan.execute()
+    assert ran.status == "ok"
+    assert ran.final_position_error_m < 0.02  # measured 3.1 mm
+    assert abs(ran.final_heading_error_rad) < math.radians(1)  # measured 0.02 deg
+    assert ran.min_clearance_m >= 0.01  # measured 4.4 cm, the plan's 4.6 cm
 
 
 def test_an_enclosed_goal_gives_no_path_within_the_limit():
@@ -136,7 +185,8 @@ def test_a_hard_problem_stops_at_the_time_limit():
     sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
     plan = ts.plan(sc, **{**req, "time_limit": 0.2})
     assert plan.status == "timeout"
-    assert plan.planning_time_s < 0.2 + 0.5
+    # the kernels' loading (a compilation, with a stale cache) is outside the limit
+    assert plan.planning_time_s - plan.stats["kernel_loading_s"] < 0.2 + 0.5
 
 
 @pytest.mark.parametrize(("change", "match"), [
@@ -282,6 +332,27 @@ def test_the_compiled_stages_match_their_readable_twins():
     inside = SiteChecker(**kw).inside_extent(q)
     np.testing.assert_array_equal(a, exact & inside)
     assert 50 < a.sum() < 350  # both verdicts occur
+    # a sweep (configurations in a state's frame, in 200 segments) placed at states: one
+    # compiled call with its early exits, the verdicts of the placed configurations
+    checker = SiteChecker(**kw)
+    rel = q - np.array([1.5, 0.0, 0.0, 0.0])
+    seg = np.arange(400) // 2
+    sweep = checker.sweep(rel, seg, 200)
+    verdicts = []
+    for pose in rng.uniform([1.2, -0.05, -0.1], [1.8, 0.05, 0.1], (20, 3)):
+        placed = checker.place(rel, pose)
+        verdicts.append(checker.free_at(sweep, pose))
+        np.testing.assert_array_equal(verdicts[-1], checker.free_segments(placed, seg, 200))
+    assert 0.05 < np.mean(verdicts) < 0.95
+    # the field's exact distances (compiled) against shapely's; the screened clearance
+    from trailersim.planning.collision import min_clearance, point_distances
+
+    x, y = rng.uniform(-0.6, 3.2, 2000), rng.uniform(-0.7, 0.7, 2000)
+    np.testing.assert_allclose(point_distances(x, y, sc.site.geometries(), union),
+                               shapely.distance(shapely.points(x, y), union), atol=1e-12)
+    clear = q[a]
+    assert min_clearance(sc.site, layout, clear, checker) == min_clearance(sc.site, layout,
+                                                                           clear)
 
 
 def test_trailersim_run_refuses_a_plan_file_in_one_line(tmp_path):
@@ -303,3 +374,50 @@ def test_the_node_cap_bounds_the_search_and_the_plan_serialises(tmp_path):
         ts.PlannerSettings(max_nodes=0)
     with pytest.raises(SettingsError, match="PlannerSettings.turns"):
         ts.PlannerSettings(turns=(9,))
+
+
+@pytest.mark.parametrize("vehicle", ["active", "passive"])
+def test_smoothing_shortens_the_route_within_its_bounds(bay, vehicle):
+    """The smoothed bay reversal against the search's: not longer, the same runs and cusps, at
+    the goal, its bodies keeping the margin (shapely, independently), every corner within the
+    route's curvature bound and the hitch within its planned bound (eq. 14's for the active
+    trailer, arctan(d c) for the passive trailer's route)."""
+    sc, req, found = bay
+    if vehicle == "passive":
+        sc = sc.replace(vehicle="passive")
+        found = ts.plan(sc, **req)
+    plan = ts.plan(sc, **req, smooth=True)
+    assert found.status == plan.status == "ok", plan.message
+    info = plan.stats["smoothing"]
+    assert info["accepted"] >= 1 and info["cost_after"] < info["cost_before"]
+    assert plan.length_m < found.length_m
+    assert plan.stats["unsmoothed_length_m"] == pytest.approx(found.length_m, abs=1e-9)
+    runs = [d for i, d in enumerate(plan.route.directions)
+            if i == 0 or d != plan.route.directions[i - 1]]
+    assert runs == [d for i, d in enumerate(found.route.directions)
+                    if i == 0 or d != found.route.directions[i - 1]]
+    route = plan.route
+    assert np.hypot(*(route.evaluate(route.duration)[0] - plan.goal[:2])) < 1e-9
+    assert abs(ts.model.wrap_angle(route.heading(route.duration) - plan.goal[2])) < 1e-6
+    clearance = _independent_clearance(plan, sc)
+    assert clearance >= sc.site.margin
+    t = np.linspace(0.0, route.duration, 20_001)
+    assert np.abs(route.curvature(t)).max() <= 1.0 / plan.settings.min_radius + 1e-9
+    beta = np.abs(ts.model.wrap_angle(plan.configurations[:, 2] - plan.configurations[:, 3]))
+    d, R = sc.params.d, plan.settings.min_radius
+    bound = math.asin(d / (2 * R)) if vehicle == "active" else math.atan(d / R)
+    assert beta.max() <= bound + 1e-6
+    if vehicle == "passive":
+        residual, _ = _constraint_residual(plan, d)
+        assert residual < 2e-3
+
+
+def test_smoothing_without_casadi_is_refused_in_one_line(monkeypatch):
+    import sys
+
+    sc, req = load_plan_file(EXAMPLES / "plan_turnaround.toml")
+    monkeypatch.setitem(sys.modules, "casadi", None)
+    with pytest.raises(SettingsError, match=r"smooth = true needs CasADi.*trailersim\[smooth\]"):
+        ts.plan(sc, **req, smooth=True)
+    with pytest.raises(SettingsError, match="smooth = 'yes' is invalid"):
+        ts.plan(sc, **req, smooth="yes")

@@ -1,6 +1,6 @@
 """The planner's collision check: every outline of every body against the site, with its margin.
 
-Three stages (docs/planning.md §3), each exact or conservative:
+Three stages (docs/planning.md §4), each exact or conservative:
 
 1. **A distance field** of the site on a grid (``scipy.ndimage.distance_transform_edt``), made a
    lower bound of the true distance: a cell counts as occupied when its centre is within
@@ -28,12 +28,24 @@ in the extent (tests/test_planning.py checks it against shapely's distances).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from trailersim.geometry import VehicleLayout
 
-__all__ = ["SiteChecker", "min_clearance", "point_distances"]
+__all__ = ["SiteChecker", "Sweep", "min_clearance", "point_distances"]
+
+
+class Sweep(NamedTuple):
+    """Configurations in the frame of a state and every body's frame there
+    (:meth:`SiteChecker.sweep`)."""
+
+    q: np.ndarray        # (n, 3 + N)
+    seg: np.ndarray      # (n,) the segment of each configuration
+    n_seg: int
+    origins: np.ndarray  # (B, n, 2) every body's origin
+    angles: np.ndarray   # (B, n) and heading
 
 
 class SiteChecker:
@@ -162,7 +174,6 @@ class SiteChecker:
     def free_segments(self, q: np.ndarray, seg: np.ndarray, n_seg: int) -> np.ndarray:
         """:meth:`free` of each segment of ``q`` at once: ``seg`` (n,) numbers the segment of
         each configuration (0 … n_seg − 1); returns a boolean per segment."""
-        import shapely
 
         ok = np.ones(n_seg, dtype=bool)
         x0, y0, x1, y1 = self.extent
@@ -190,6 +201,65 @@ class SiteChecker:
                     exact.append((body, near))
         else:
             exact = self._near_readable(frames, seg, ok)
+        self._exact_stage(q, frames, seg, ok, exact)
+        return ok
+
+    def sweep(self, q: np.ndarray, seg: np.ndarray, n_seg: int) -> Sweep:
+        """Configurations ``q`` (n, 3 + N) in the frame of a state (its point at the origin,
+        heading 0), their segments, and every body's frame there: what :meth:`free_at` places
+        at any state without recomputing them."""
+        q = np.asarray(q, dtype=float)
+        frames = self.layout.frames(q)
+        bodies = list(self._bodies)
+        return Sweep(q, np.asarray(seg, dtype=np.int64), int(n_seg),
+                     np.ascontiguousarray(np.stack([frames[b][0] for b in bodies])),
+                     np.ascontiguousarray(np.stack([frames[b][1] for b in bodies])))
+
+    def free_at(self, sweep: Sweep, pose) -> np.ndarray:
+        """:meth:`free_segments` of ``sweep`` placed at the state ``pose = [x, y, heading]``:
+        one compiled call for the extent and the field's stages (``_kernels.classify_at``),
+        the exact stage for the samples it leaves. The verdicts are those of
+        :meth:`free_segments` on the placed configurations."""
+        from trailersim.planning._kernels import classify_at
+
+        x, y, heading = (float(v) for v in pose[:3])
+        x0, y0, x1, y1 = self.extent
+        if self._tree is None or not self.compiled:
+            return self.free_segments(self.place(sweep.q, pose), sweep.seg, sweep.n_seg)
+        status, blocked = classify_at(
+            self._field, self._origin[0], self._origin[1], self.h, x, y, heading,
+            sweep.origins, sweep.angles, *self._packed, self.clear, self.SPACING, self._slack,
+            self._edges_suffice, sweep.seg, sweep.n_seg, x0, y0, x1, y1)
+        ok = ~blocked
+        near_any = np.flatnonzero((status == 1).any(axis=0) & ok[sweep.seg])
+        if not near_any.size:
+            return ok
+        q = self.place(sweep.q[near_any], pose)
+        frames = self.layout.frames(q)
+        seg = sweep.seg[near_any]
+        exact = []
+        for k, body in enumerate(self._bodies):
+            near = np.flatnonzero(status[k, near_any] == 1)
+            if near.size:
+                exact.append((body, near))
+        self._exact_stage(q, frames, seg, ok, exact)
+        return ok
+
+    @staticmethod
+    def place(q: np.ndarray, pose) -> np.ndarray:
+        """Configurations ``q`` given in the frame of a state, placed at ``pose = [x, y,
+        heading]``."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        out = np.array(q, dtype=float)
+        out[:, 0] = pose[0] + c * q[:, 0] - s * q[:, 1]
+        out[:, 1] = pose[1] + s * q[:, 0] + c * q[:, 1]
+        out[:, 2:] += pose[2]
+        return out
+
+    def _exact_stage(self, q, frames, seg, ok, exact) -> None:
+        """Stage 3 on the samples ``exact`` left (``[(body, indices)]``): marks in ``ok``."""
+        import shapely
+
         for body, near in exact:
             near = near[ok[seg[near]]]
             if not near.size:
@@ -210,7 +280,6 @@ class SiteChecker:
             hits = self._query(polys)
             if hits.size:
                 ok[seg[near[hits % near.size]]] = False
-        return ok
 
     def _query(self, polys) -> np.ndarray:
         """The indices of ``polys`` nearer than the margin plus buffer to an obstacle (or
@@ -243,41 +312,91 @@ class SiteChecker:
 
     def clearance(self, q: np.ndarray) -> float:
         """:func:`min_clearance` of ``q`` against this checker's site."""
-        return min_clearance(self._union, self.layout, q)
+        return min_clearance(self._union, self.layout, q, self)
 
 
 def point_distances(x: np.ndarray, y: np.ndarray, obstacles, union) -> np.ndarray:
     """The exact distance of the points ``(x, y)`` to the union of ``obstacles`` (0 inside):
-    the nearest of their rings' segments, in NumPy for a site of few edges, else by shapely."""
+    the nearest of their rings' segments (compiled, ``_kernels.segment_distances``) for a site
+    of few edges, else by shapely."""
     import shapely
+
+    from trailersim.planning._kernels import segment_distances
 
     rings = [np.asarray(r.coords) for o in obstacles for r in (o.exterior, *o.interiors)]
     a = np.concatenate([r[:-1] for r in rings])
     b = np.concatenate([r[1:] for r in rings])
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     if len(a) > 256:
         return shapely.distance(shapely.points(x, y), union)
-    out = np.full(x.shape, np.inf)
-    ab = b - a
-    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    for start in range(0, x.size, 8192):
-        px, py = x[start:start + 8192, None], y[start:start + 8192, None]
-        t = np.clip(((px - a[:, 0]) * ab[:, 0] + (py - a[:, 1]) * ab[:, 1]) / L2, 0.0, 1.0)
-        dx, dy = px - (a[:, 0] + t * ab[:, 0]), py - (a[:, 1] + t * ab[:, 1])
-        out[start:start + 8192] = np.sqrt(dx * dx + dy * dy).min(axis=1)
+    out = segment_distances(x.ravel(), y.ravel(), *(np.ascontiguousarray(v) for v in
+                                                     (a[:, 0], a[:, 1], b[:, 0], b[:, 1])))
+    out = out.reshape(x.shape)
     out[shapely.contains_xy(union, x, y)] = 0.0
     return out
 
 
-def min_clearance(site, layout: VehicleLayout, q: np.ndarray) -> float:
+#: Outlines measured exactly per round of :func:`min_clearance`'s screened search.
+_CHUNK = 256
+
+
+def min_clearance(site, layout: VehicleLayout, q: np.ndarray, checker=None) -> float:
     """The smallest distance of any outline at configurations ``q`` (n, 3 + N) to ``site`` (a
     :class:`~trailersim.geometry.site.Site`, or the union of its obstacles) [m], measured
-    exactly on the polygons (shapely); inf without obstacles."""
+    exactly on the polygons (shapely); inf without obstacles.
+
+    With ``checker`` (a :class:`SiteChecker` of the same site and layout) the bodies are taken
+    in the order of a lower bound of their distance (the field at their bounding circle's
+    centre less its radius) and measured exactly until the next bound exceeds the smallest
+    distance found: the same minimum, measuring the few bodies near the site only."""
     import shapely
 
     if site is not None and not isinstance(site, shapely.Geometry):
         site = shapely.union_all(site.geometries()) if site.obstacles else None
     if site is None:
         return math.inf
-    placed = layout.place(np.asarray(q, dtype=float))
-    polys = shapely.polygons(np.concatenate(list(placed.values()), axis=0))
-    return float(shapely.distance(polys, site).min())
+    q = np.asarray(q, dtype=float)
+    if checker is None or checker._union is None:
+        placed = layout.place(q)
+        polys = shapely.polygons(np.concatenate(list(placed.values()), axis=0))
+        return float(shapely.distance(polys, site).min())
+    frames = layout.frames(q)
+    local = layout.local_outlines()
+    bounds, owners = [], []
+    nx, ny = checker._shape
+    for body, (_, centre, radius, _) in checker._bodies.items():
+        o, ang = frames[body]
+        c, s = np.cos(ang), np.sin(ang)
+        cx = o[:, 0] + c * centre[0] - s * centre[1]
+        cy = o[:, 1] + s * centre[0] + c * centre[1]
+        i = np.rint((cx - checker._origin[0]) / checker.h)
+        j = np.rint((cy - checker._origin[1]) / checker.h)
+        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        low = np.full(q.shape[0], -np.inf)
+        low[inside] = checker._field[i[inside].astype(np.int64),
+                                     j[inside].astype(np.int64)] - radius
+        bounds.append(low)
+        owners += [(body, k) for k in range(q.shape[0])]
+    bounds = np.concatenate(bounds)
+    order = np.argsort(bounds, kind="stable")
+    best = math.inf
+    for start in range(0, order.size, _CHUNK):
+        chunk = order[start:start + _CHUNK]
+        if bounds[chunk[0]] > best:
+            break
+        for body in checker._bodies:
+            rows = np.array([owners[k][1] for k in chunk if owners[k][0] == body], dtype=int)
+            if not rows.size:
+                continue
+            names = checker._bodies[body][0]
+            o, ang = frames[body][0][rows], frames[body][1][rows]
+            c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+            corners = []
+            for name in names:
+                pts = local[name][1]
+                X = o[:, 0, None] + c * pts[:, 0] - s * pts[:, 1]
+                Y = o[:, 1, None] + s * pts[:, 0] + c * pts[:, 1]
+                corners.append(np.stack([X, Y], axis=-1))
+            polys = shapely.polygons(np.concatenate(corners, axis=0))
+            best = min(best, float(shapely.distance(polys, site).min()))
+    return best
