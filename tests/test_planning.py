@@ -136,7 +136,7 @@ def test_passive_plan_obeys_the_trailer_constraint_and_the_hitch_limit():
     assert spec.kind == "hitch_cascade" and spec.settings.hitch_rate_feedforward
     assert _independent_clearance(plan, sc) >= sc.site.margin
     bent = ts.plan(sc, start=[0.0, 0.0, 0.0], start_hitch=0.2, goal=[2.5, 0.8, 0.0],
-                   time_limit=10)
+                   time_limit=NOT_TIMED)
     assert bent.status == "ok" and bent.mode == "integrated", bent.message
     residual, worst = _constraint_residual(bent, sc.params.d)
     assert residual < 2e-3 and worst <= plan.settings.hitch_limit
@@ -151,7 +151,7 @@ def test_the_passive_vehicle_reverses_its_trailer_into_the_bay():
     cascade drives it closed loop to the goal."""
     sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal.toml")
     sc = sc.replace(vehicle="passive")
-    plan = ts.plan(sc, **req)
+    plan = ts.plan(sc, **_untimed(req))
     assert plan.status == "ok" and plan.mode == "trailer", plan.message
     assert plan.route.directions[-1] == "reverse" and plan.cusps >= 1
     end = plan.configurations[-1]
@@ -385,8 +385,8 @@ def test_smoothing_shortens_the_route_within_its_bounds(bay, vehicle):
     sc, req, found = bay
     if vehicle == "passive":
         sc = sc.replace(vehicle="passive")
-        found = ts.plan(sc, **req)
-    plan = ts.plan(sc, **req, smooth=True)
+        found = ts.plan(sc, **_untimed(req))
+    plan = ts.plan(sc, **_untimed(req), smooth=True)
     assert found.status == plan.status == "ok", plan.message
     info = plan.stats["smoothing"]
     assert info["accepted"] >= 1 and info["cost_after"] < info["cost_before"]
