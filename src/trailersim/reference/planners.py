@@ -287,20 +287,27 @@ def _solve_grid(
     dl, dh = P0 - P_all[found], P0 - P_all[found + 1]
     flo, fhi = _dot(dl, dl) - d2, _dot(dh, dh) - d2
     s = lo + (hi - lo) * flo / (flo - fhi)  # regula falsi start
+    # A node whose iteration left (s, lo, hi) as they were is at its fixed point: every later
+    # iteration would leave it there too, so only the others are evaluated again (most nodes
+    # settle in a few iterations; the last few need dozens).
+    act = np.arange(n)
     for _ in range(60):
-        Ds = np.asarray(path.evaluate(s), dtype=float)
-        delta = P0 - Ds[:, 0]
+        sa, la, ha = s[act], lo[act], hi[act]
+        Ds = np.asarray(path.evaluate(sa), dtype=float)
+        delta = P0[act] - Ds[:, 0]
         f = _dot(delta, delta) - d2
         fp = -2.0 * _dot(delta, Ds[:, 1])
-        lo = np.where(f >= 0, s, lo)
-        hi = np.where(f < 0, s, hi)
+        lo_new = np.where(f >= 0, sa, la)
+        hi_new = np.where(f < 0, sa, ha)
         with np.errstate(all="ignore"):
-            newton = s - f / fp
-        inside = (newton > lo) & (newton < hi)
-        s_new = np.where(inside, newton, 0.5 * (lo + hi))
-        step = np.max(np.abs(s_new - s))
-        s = s_new
-        if step <= 1e-15 * max(1.0, float(np.max(np.abs(t)))):
+            newton = sa - f / fp
+        inside = (newton > lo_new) & (newton < hi_new)
+        s_new = np.where(inside, newton, 0.5 * (lo_new + hi_new))
+        step = np.max(np.abs(s_new - sa)) if act.size else 0.0
+        s[act], lo[act], hi[act] = s_new, lo_new, hi_new
+        moved = (s_new != sa) | (lo_new != la) | (hi_new != ha)
+        act = act[moved]
+        if step <= 1e-15 * max(1.0, float(np.max(np.abs(t)))) or not act.size:
             break
     Ds = np.asarray(path.evaluate(s), dtype=float)
     delta = P0 - Ds[:, 0]
