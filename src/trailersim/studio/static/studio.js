@@ -78,7 +78,9 @@ async function call(url, body) {
 // ----------------------------------------------------------------------------------------------
 // edits
 
-function edit(now = false) {
+// A committed edit (a typed value, a click, the end of a drag) is sent at once; the positions of
+// a drag in progress are debounced, so a fast drag runs the last position, not every move.
+function edit(now = true) {
   S.editAt = performance.now();
   drawScene();
   renderPanel();
@@ -300,7 +302,7 @@ function onMove(ev) {
   target[1] = y;
   ev.stopPropagation();
   ev.preventDefault();
-  edit();
+  edit(false);
 }
 
 function onUp(ev) {
@@ -308,6 +310,10 @@ function onUp(ev) {
   window.removeEventListener("mouseup", onUp, true);
   if (S.drag) {
     S.drag = null;
+    if (S.pending) {  // the drag's last position: no need to wait for the debounce
+      clearTimeout(S.timer);
+      S.timer = setTimeout(send, 0);
+    }
     ev.stopPropagation();
     ev.preventDefault();
   }
