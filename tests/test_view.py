@@ -176,6 +176,7 @@ def test_swept_path_and_site_results_get_their_section_when_present(view_folders
     import shutil
 
     from trailersim.output.html_report import build_report
+    from trailersim.output.write import record_files
 
     for kind in ("run", "paper"):
         out = tmp_path / kind
@@ -189,6 +190,7 @@ def test_swept_path_and_site_results_get_their_section_when_present(view_folders
         for scope in (("active", "passive") if kind == "paper" else (None,)):
             (m[scope] if scope else m).update(extra)
         (out / "metrics.json").write_text(json.dumps(m))
+        record_files(out, [out / "metrics.json"])  # (as if its run had written them)
         html = build_report(out)
         assert 'id="spatial"' in html
         numbers = _numbers(html)

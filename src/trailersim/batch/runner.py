@@ -189,11 +189,12 @@ def _run(study, engine, scheduler, out, resume, progress, workers, plots, specs,
     }
     if out is not None:
         summary = summarize(df)
-        _write_tables(out, df, summary)
+        written = _write_tables(out, df, summary)
         if plots and (df["status"] == "ok").any():
             from trailersim.plotting import plot_study
 
-            plot_study(df, study, out=out)
+            written += plot_study(df, study, out=out)
+        df.attrs["written"] = [p.name for p in written]  # (besides study.toml, runs.jsonl)
     return df
 
 

@@ -12,7 +12,7 @@ import click
 from trailersim.cli.types import INTERRUPTED, fail
 from trailersim.errors import SettingsError, TrailersimError
 
-__all__ = ["nothing_written_unless_done", "interrupted", "check_duration"]
+__all__ = ["nothing_written_unless_done", "interrupted", "check_duration", "with_duration"]
 
 
 @contextlib.contextmanager
@@ -44,5 +44,16 @@ def check_duration(duration: float) -> None:
 
     try:
         Scenario.paper(duration=duration)
+    except SettingsError as exc:
+        raise SettingsError(f"--duration {duration:g}: {exc}") from None
+
+
+def with_duration(scenario, duration: float | None):
+    """``scenario`` with the ``--duration`` given (None: as it is); a duration the scenario
+    refuses is a one-line error naming the option."""
+    if duration is None:
+        return scenario
+    try:
+        return scenario.replace(duration=duration)
     except SettingsError as exc:
         raise SettingsError(f"--duration {duration:g}: {exc}") from None

@@ -78,6 +78,7 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
             duration: float | None, no_figures: bool, force: bool) -> None:
     """Run the controllers side by side on the scenario of a TOML file (the kind its
     [controller] table names with the settings given there, the others with their defaults)."""
+    from trailersim.cli.common import with_duration
     from trailersim.cli.study import interruptible_and_quiet
     from trailersim.control.registry import CONTROLLERS
     from trailersim.experiments.comparison import check_kinds, compare_controllers, parse_kinds
@@ -93,8 +94,7 @@ def compare(scenario_path: Path, controllers: str | None, out: Path | None,
             kinds = [k for k in kinds if CONTROLLERS[k].applies_to(scenario.model)]
             left_out = scenario.controller.kind not in kinds
         check_kinds(scenario, kinds)  # every kind, before the first run
-        if duration is not None:
-            scenario = scenario.replace(duration=duration)
+        scenario = with_duration(scenario, duration)
         run_id = run_record("compare", scenario=str(scenario_path),
                             scenario_id=scenario_id(scenario), controllers=kinds)
         check_out_dir(out, run_id, force)

@@ -116,15 +116,14 @@ _RUN_METRICS = (
 def run(scenario_path: Path, out: Path | None, duration: float | None, no_figures: bool,
         animation: bool, force: bool) -> None:
     """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
+    from trailersim.cli.common import with_duration
     from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.output.write import check_out_dir, run_record, write_run
     from trailersim.sim import simulate
 
     out = out if out is not None else Path("results") / scenario_path.stem
     try:
-        scenario = load_scenario(scenario_path)
-        if duration is not None:
-            scenario = scenario.replace(duration=duration)
+        scenario = with_duration(load_scenario(scenario_path), duration)
         run_id = run_record("run", scenario=str(scenario_path),
                             scenario_id=scenario_id(scenario))
         check_out_dir(out, run_id, force)
@@ -202,7 +201,7 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
             if duration is not None:
                 study = study.with_base({"duration": duration})
             from trailersim.batch.engines import check_scheduler
-            from trailersim.output.write import prepare_out_dir
+            from trailersim.output.write import forget_digests, prepare_out_dir, record_digests
 
             check_scheduler(scheduler)  # before the output folder is made
             prepare_out_dir(out)
@@ -214,9 +213,13 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
         click.echo(f"{study_file}: {study.mode} over {', '.join(study.axis_names)}; running on "
                    f"{where}", err=True)
         try:
+            with contextlib.suppress(OSError):  # (the files change: their digests go first)
+                forget_digests(out)
             df = run_study(study, engine=engine, scheduler=scheduler, out=out,
                            resume=not no_resume, progress=True, workers=workers, force=force,
                            plots=not no_plots)
+            with contextlib.suppress(OSError):  # what the report reads back, checked there
+                record_digests(out, ["study.toml", "runs.jsonl", *df.attrs.get("written", [])])
         except TrailersimError as exc:  # OutputExistsError included
             _fail(str(exc))
         except KeyboardInterrupt as exc:

@@ -50,6 +50,7 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
         One line per problem of the file or the options.
     """
     from trailersim.batch.tuning import MAX_RUNS_PER_TRIAL, TuningTarget, parse_index, search_space
+    from trailersim.cli.common import with_duration
     from trailersim.files import load_scenario, scenario_from_dict
     from trailersim.files.inputs import read_toml
 
@@ -72,9 +73,7 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
         runs = [base]
     kind = kind if kind is not None else base.controller.kind
     search_space(kind)
-    if duration is not None:
-        base = base.replace(duration=duration)
-        runs = [r.replace(duration=duration) for r in runs]
+    base, runs = with_duration(base, duration), [with_duration(r, duration) for r in runs]
     return TuningTarget(tuple(_with_kind(r, kind) for r in runs), _with_kind(base, kind), kind,
                         index, max_torque)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import math
+import os
 import sys
 
 import click
@@ -27,9 +28,13 @@ def fail(message: str, status: int = 2) -> None:
 
 class SafePath(click.Path):
     """``click.Path`` that turns the ValueError of an impossible path (an embedded NUL byte) into
-    a usage error (exit status 2) instead of a traceback."""
+    a usage error (exit status 2) instead of a traceback, and refuses a file name that ends with
+    a slash (the name of a folder)."""
 
     def convert(self, value, param, ctx):
+        if not self.dir_okay and isinstance(value, str) and value.endswith(("/", os.sep)):
+            self.fail(f"{value!r} names a folder (it ends with a slash); give a file name",
+                      param, ctx)
         try:
             return super().convert(value, param, ctx)
         except ValueError as exc:

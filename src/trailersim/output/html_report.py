@@ -29,9 +29,8 @@ from trailersim.output.read import (
     RunFolder,
     flatten,
     get_dotted,
-    read_bytes,
     read_folder,
-    read_text,
+    read_verified,
 )
 
 __all__ = ["write_report", "build_report", "REPORT_FILE", "non_finite_metrics"]
@@ -105,8 +104,8 @@ def _cell(key: str, value, prefix: str = "m-") -> str:
             f"{_esc(_fmt(value))}</td>")
 
 
-def _png(path: Path) -> str:
-    return "data:image/png;base64," + base64.b64encode(read_bytes(path)).decode("ascii")
+def _png(f: RunFolder, path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(read_verified(f, path)).decode("ascii")
 
 
 def _table(header: list[str], rows: list[list[str]], left: int = 1) -> str:
@@ -201,7 +200,8 @@ def _notes(m: dict, vehicles: list[str] | None) -> str:
         if status and status != "ok":
             out.append(f'<p class="bad">{_esc(scope or "the run")} ended early: '
                        f'{_esc(status)}</p>')
-        for note in (tree.get("notes") or []) if isinstance(tree, dict) else []:
+        notes = tree.get("notes") if isinstance(tree, dict) else None
+        for note in notes if isinstance(notes, list) else [] if notes is None else [notes]:
             out.append(f'<p class="meta">{_esc((scope + ": ") if scope else "")}{_esc(note)}</p>')
     return "".join(out)
 
@@ -310,11 +310,11 @@ def _trajectory_figure(f: RunFolder) -> str:
 def _animation(f: RunFolder) -> str:
     mp4, gif = f.path / "animation.mp4", f.path / "animation.gif"
     if mp4.is_file():
-        data = base64.b64encode(read_bytes(mp4)).decode("ascii")
+        data = base64.b64encode(read_verified(f, mp4)).decode("ascii")
         media = (f'<video id="animation" controls muted loop playsinline preload="auto" '
                  f'src="data:video/mp4;base64,{data}"></video>')
     elif gif.is_file():
-        data = base64.b64encode(read_bytes(gif)).decode("ascii")
+        data = base64.b64encode(read_verified(f, gif)).decode("ascii")
         media = (f'<img id="animation" class="anim" alt="animation of the run" '
                  f'src="data:image/gif;base64,{data}">')
     else:
@@ -331,7 +331,7 @@ def _figures(f: RunFolder, names: dict) -> str:
     out = []
     for png in sorted(f.path.glob("*.png")):
         caption = names.get(png.stem, png.stem.replace("_", " "))
-        out.append(f'<figure><img alt="{_esc(caption)}" src="{_png(png)}">'
+        out.append(f'<figure><img alt="{_esc(caption)}" src="{_png(f, png)}">'
                    f"<figcaption>{_esc(caption)}</figcaption></figure>")
     return "".join(out) or '<p class="meta">No figures in this folder.</p>'
 
@@ -380,6 +380,8 @@ def _run_page(f: RunFolder) -> str:
     from trailersim.plotting import PAPER_FIGURES
 
     m = f.metrics
+    # the files embedded first: a damaged one is refused before the page is built
+    animation, figures = _animation(f), _figures(f, PAPER_FIGURES)
     record = m.get("run") if isinstance(m.get("run"), dict) else {}
     vehicles = sorted(f.series) if f.kind == "paper" else None
     if f.kind == "paper":
@@ -395,10 +397,10 @@ def _run_page(f: RunFolder) -> str:
     sections = [
         '<h2 id="indices">Indices</h2>' + _notes(m, vehicles) + indices,
         spatial,
-        '<h2 id="animation-section">Animation</h2>' + _animation(f),
+        '<h2 id="animation-section">Animation</h2>' + animation,
         '<h2 id="series">Time series (interactive: zoom, pan, hover)</h2>' + _series_figure(f)
         + '<h3>Paths</h3>' + _trajectory_figure(f),
-        '<h2 id="figures">Figures</h2>' + _figures(f, PAPER_FIGURES),
+        '<h2 id="figures">Figures</h2>' + figures,
         '<h2 id="scenario">Scenario (TOML)</h2><pre id="scenario-toml">'
         + _esc(_scenario_toml(f)) + "</pre>",
         '<h2 id="versions">Versions and timings</h2>' + _versions(record,
@@ -414,9 +416,11 @@ def _run_page(f: RunFolder) -> str:
 # a study
 
 
-def _read_csv(path: Path) -> list[dict]:
-    with io.StringIO(read_text(path), newline="") as fh:
-        return list(csv.DictReader(fh))
+def _read_csv(f: RunFolder, path: Path) -> tuple[list[str], list[dict]]:
+    """(header, rows) of a CSV file of the folder."""
+    with io.StringIO(read_verified(f, path, text=True), newline="") as fh:
+        reader = csv.DictReader(fh)
+        return list(reader.fieldnames or []), list(reader)
 
 
 def _number(text):
@@ -425,6 +429,15 @@ def _number(text):
     except (TypeError, ValueError):
         return text
     return int(x) if x.is_integer() and "." not in str(text) and "e" not in str(text) else x
+
+
+def _float_or_none(x) -> float | None:
+    """A table's value as a number (None when missing or not a number: shown as such)."""
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return None if math.isnan(x) else x
 
 
 def _study_page(f: RunFolder) -> str:
@@ -437,25 +450,44 @@ def _study_page(f: RunFolder) -> str:
     from trailersim.batch.study import DEFAULT_METRICS
     from trailersim.batch.summary import _input_columns
 
+    fix = "rerun the study into the folder (or restore the file)"
     try:
         study = tomllib.loads(f.scenario_toml) if f.scenario_toml else {}
     except tomllib.TOMLDecodeError as exc:
-        raise FolderError(f"{f.path / 'study.toml'}: not TOML ({exc}); rerun the study into the "
-                          "folder (or restore the file)") from None
+        raise FolderError(f"{f.path / 'study.toml'}: not TOML ({exc}); {fix}") from None
     name = study.get("name", f.path.name)
+    report = study.get("report")
+    listed = report.get("metrics") if isinstance(report, dict) else None
+    if listed is not None and not (isinstance(listed, list)
+                                   and all(isinstance(m, str) for m in listed)):
+        raise FolderError(f"{f.path / 'study.toml'}: report.metrics = {listed!r} is not a list "
+                          f"of metric names; {fix}")
     table = f.path / ("results.csv" if (f.path / "results.csv").is_file() else "runs.jsonl")
     try:
-        text = io.StringIO(read_text(table))
+        text = io.StringIO(read_verified(f, table, text=True))
         df = pd.read_csv(text) if table.suffix == ".csv" else pd.read_json(text, lines=True)
-    except ValueError as exc:  # pandas' parser errors
-        raise FolderError(f"{table}: cannot be read ({' '.join(str(exc).split())}); rerun the "
-                          "study into the folder (or restore the file)") from None
-    metrics = [m for m in (study.get("report", {}).get("metrics") or DEFAULT_METRICS)
-               if m in df.columns]
+    except ValueError as exc:  # pandas' parser errors (and "No columns to parse")
+        raise FolderError(f"{table}: cannot be read ({' '.join(str(exc).split())}); "
+                          f"{fix}") from None
+    missing = [c for c in ("run", "status") if c not in df.columns]
+    if missing:
+        raise FolderError(f"{table}: not a study's table: no column {', '.join(missing)}; {fix}")
+    runs = pd.to_numeric(df["run"], errors="coerce")
+    bad = df.index[~(runs.notna() & (runs >= 0) & (runs % 1 == 0))]
+    if len(bad):
+        raise FolderError(f"{table}: column run, row {bad[0] + 1}: {df['run'][bad[0]]!r} is not "
+                          f"a run number; {fix}")
+    df = df.assign(run=runs.astype("int64"))
+    metrics = [m for m in (listed or DEFAULT_METRICS) if m in df.columns]
     inputs = _input_columns(df)
     ok = df[df["status"] == "ok"]
-    summary = _read_csv(f.path / "summary.csv")
-    stats = [c for c in (summary[0].keys() if summary else []) if c != "metric"]
+    header, summary = _read_csv(f, f.path / "summary.csv")
+    figures = _figures(f, {})  # (read before the page is built, as the tables)
+    if "metric" not in header or any(None in r for r in summary):
+        what = ("no column metric" if "metric" not in header
+                else "a row with more values than the header")
+        raise FolderError(f"{f.path / 'summary.csv'}: not a study's summary ({what}); {fix}")
+    stats = [c for c in header if c != "metric"]
     rows = []
     for r in summary:
         cells = [_td(r["metric"], True)]
@@ -496,8 +528,7 @@ def _study_page(f: RunFolder) -> str:
         run = int(r["run"])
         cells = [f'<td id="run-{run}" class="l">{run}</td>', _td(r["status"], True)]
         cells += [_td(_fmt(_number(r[c])), True) for c in inputs]
-        cells += [_cell(f"runs.{run}.{m}", None if pd.isna(r[m]) else float(r[m]), "r-")
-                  for m in metrics]
+        cells += [_cell(f"runs.{run}.{m}", _float_or_none(r[m]), "r-") for m in metrics]
         worst_rows.append(cells)
     worst = _table(["run", "status"] + inputs + metrics, worst_rows, 2 + len(inputs))
     n_bad = int((df["status"] != "ok").sum())
@@ -509,7 +540,7 @@ def _study_page(f: RunFolder) -> str:
             dist or '<p class="meta">No finished run to draw.</p>'),
         f'<h2 id="worst">Worst runs (by {_esc(worst_by)}, largest first; runs that did not '
         f"finish first)</h2>" + worst,
-        '<h2 id="figures">Figures</h2>' + _figures(f, {}),
+        '<h2 id="figures">Figures</h2>' + figures,
         '<h2 id="study">Study (TOML)</h2><pre id="scenario-toml">'
         + _esc(f.scenario_toml or "(no study.toml in the folder)") + "</pre>",
         '<h2 id="versions">Versions</h2>' + _versions({}, None),

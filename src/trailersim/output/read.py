@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,9 @@ import numpy as np
 from trailersim.errors import FolderError, TrailersimError
 
 __all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "read_bytes",
-           "read_text", "tracks_from_folder", "flatten"]
+           "read_text", "read_verified", "tracks_from_folder", "flatten"]
+
+_FIX = "rerun the command that wrote it (or restore the file)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +48,9 @@ class RunFolder:
     scenarios : dict of str to Scenario
         The scenario of every series (run: from ``scenario.toml``; paper: the paper's, with the
         recorded seed); the vehicle's sizes (hitch length, outlines) are read from it.
+    digests : dict of str to str
+        The SHA-256 the folder's manifest records of the files trailersim wrote there, by name
+        (empty for a folder without one): :func:`read_verified` reads a file against it.
     """
 
     path: Path
@@ -54,6 +60,7 @@ class RunFolder:
     units: dict
     scenario_toml: str | None
     scenarios: dict
+    digests: dict = dataclasses.field(default_factory=dict)
 
 
 def read_bytes(path) -> bytes:
@@ -86,7 +93,10 @@ def read_bytes(path) -> bytes:
 
 def read_text(path) -> str:
     """:func:`read_bytes`, decoded as UTF-8 (a one-line :class:`FolderError` otherwise)."""
-    data = read_bytes(path)
+    return _decode(Path(path), read_bytes(path))
+
+
+def _decode(path: Path, data: bytes) -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -104,17 +114,22 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         When the file cannot be read or has no ``t``, ``x1``, ``y1``, ``phi``, ``theta`` (a
         train's ``theta1``), ``xr``, ``yr`` columns.
     """
-    import io
-
     path = Path(path)
-    text = read_text(path)
+    return _parse_timeseries(path, read_text(path))
+
+
+def _parse_timeseries(path: Path, text: str):
+    import io
+    import warnings
+
     try:
-        with io.StringIO(text) as fh:
+        with io.StringIO(text) as fh, warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numpy's "input contained no data": 0 rows below
             header = fh.readline().strip().split(",")
             data = np.loadtxt(fh, delimiter=",", ndmin=2)
     except ValueError as exc:
-        raise FolderError(f"{path}: cannot be read as a trailersim time series ({exc}); "
-                          "rerun the command that wrote it") from None
+        raise FolderError(f"{path}: cannot be read as a trailersim time series "
+                          f"({' '.join(str(exc).split())}); {_FIX}") from None
     names, units = [], {}
     for h in header:
         name, _, unit = h.partition(" [")
@@ -123,9 +138,14 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     missing = [c for c in ("t", "x1", "y1", "phi", "xr", "yr") if c not in names]
     if "theta" not in names and "theta1" not in names:  # a train: theta1 … thetaN
         missing.append("theta")
-    if missing or data.shape[1] != len(names) or data.shape[0] < 1:
-        raise FolderError(f"{path}: not a trailersim time series (columns {missing} missing or "
-                          f"{data.shape[0]} rows); rerun the command that wrote it")
+    if missing or data.shape[0] < 1 or data.shape[1] != len(names):
+        what = (f"columns {', '.join(missing)} missing" if missing else "no rows"
+                if data.shape[0] < 1 else f"{data.shape[1]} values a row under {len(names)} "
+                "column names")
+        raise FolderError(f"{path}: not a trailersim time series ({what}); {_FIX}")
+    if len(set(names)) != len(names):
+        twice = next(n for n in names if names.count(n) > 1)
+        raise FolderError(f"{path}: not a trailersim time series (column {twice} twice); {_FIX}")
     return {n: data[:, i] for i, n in enumerate(names)}, units
 
 
@@ -133,12 +153,14 @@ def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
 _PLACED = ("t", "xr", "yr", "x2", "y2")
 
 
-def _check_series(csv: Path, s: dict, scenario) -> None:
+def _check_series(csv: Path, s: dict, scenario, ended=None) -> None:
     """Refuse a time series its run's scenario cannot have written: a column the scenario's
     vehicle needs missing (the CSV of another run), a non-finite position, angle or speed, or a
     time column that is not finite, does not start at 0, does not increase by at least the
-    plant step or runs past the scenario's duration. What reads a folder back (animation,
-    export, report) sizes its work from the time column: this bounds it by the scenario's."""
+    plant step, runs past the scenario's duration or (``ended``: the time the run's metrics
+    say it ended, ``duration_s``) ends elsewhere, cut short. What reads a folder back
+    (animation, export, report) sizes its work from the time column: this bounds it by the
+    scenario's."""
     fix = "rerun the command that wrote it (or restore the file)"
     model = scenario.model
     needed = [*model.q_names, *model.input_names]
@@ -164,27 +186,73 @@ def _check_series(csv: Path, s: dict, scenario) -> None:
     if t[-1] > end * (1 + 1e-9) + h / 2:
         raise FolderError(f"{csv}: column t, row {t.size}: {t[-1]!r} s is past the run's "
                           f"duration of {end:g} s (its scenario); {fix}")
+    # (the file holds every 10th plant step and always the final one, to 9 digits)
+    if ended is not None and abs(t[-1] - ended) > h / 2 + 1e-8 * abs(ended):
+        raise FolderError(f"{csv}: column t, row {t.size}: the last time {t[-1]!r} s is not "
+                          f"{ended!r} s, where the run ended (duration_s of its metrics.json): "
+                          f"the file is cut short or not the run's; {fix}")
 
 
-def _read_json(path: Path) -> dict:
+def _ended(metrics: dict, name: str | None):
+    """``duration_s`` of a run's metrics (``name``: a vehicle of the paper's), or None."""
+    tree = metrics.get(name) if name is not None else metrics
+    d = tree.get("duration_s") if isinstance(tree, dict) else None
+    return float(d) if isinstance(d, (int, float)) and not isinstance(d, bool) and math.isfinite(
+        d) else None
+
+
+def _read_json(path: Path, text: str) -> dict:
     try:
-        data = json.loads(read_text(path))
-    except ValueError as exc:
-        raise FolderError(f"{path}: cannot be read ({exc}); rerun the command that wrote "
-                          "it") from None
+        data = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise FolderError(f"{path}: cannot be read ({exc}); {_FIX}") from None
     if not isinstance(data, dict):
-        raise FolderError(f"{path}: not a trailersim metrics file (no JSON object)")
+        raise FolderError(f"{path}: not a trailersim metrics file (no JSON object); {_FIX}")
     return data
+
+
+def read_verified(folder: RunFolder, path, text: bool = False) -> bytes | str:
+    """A file of ``folder`` (:func:`read_bytes`; ``text``: :func:`read_text`), refused when the
+    folder's manifest records another SHA-256 of it (damaged, or edited, since trailersim wrote
+    it)."""
+    path = Path(path)
+    data = read_bytes(path)
+    decoded = _decode(path, data) if text else data
+    _verify(path, data, folder.digests)
+    return decoded
+
+
+def _verify(path: Path, data: bytes, digests: dict) -> None:
+    import hashlib
+
+    want = digests.get(path.name)
+    if want is None:
+        return
+    got = hashlib.sha256(data).hexdigest()
+    if got != want:
+        from trailersim.output.write import MANIFEST
+
+        raise FolderError(f"{path}: is not the file trailersim wrote: its SHA-256 {got[:16]}… "
+                          f"differs from the {want[:16]}… that {MANIFEST} records (one of the "
+                          f"two damaged or edited); {_FIX}")
 
 
 def read_folder(path) -> RunFolder:
     """Read an output folder of ``trailersim run``, ``paper`` or ``sweep``.
 
+    Every file read is checked against what the run wrote: the time series against the run's
+    scenario and its metrics (:func:`_check_series`), a run's ``scenario.toml`` against the id
+    its metrics record, and each file against the SHA-256 recorded in the folder's manifest
+    (:mod:`trailersim.output.write`), so a file damaged or edited since is refused rather than
+    shown.
+
     Raises
     ------
     FolderError
-        Naming the folder and what is missing, when it is none of these.
+        Naming the folder or the file, what is wrong with it, and the fix.
     """
+    from trailersim.output.write import recorded_digests
+
     path = Path(path)
     if not path.is_dir():
         raise FolderError(f"{str(path)!r}: is not a folder; give the output folder of "
@@ -192,51 +260,75 @@ def read_folder(path) -> RunFolder:
     if (path / "summary.csv").is_file() and ((path / "results.csv").is_file()
                                              or (path / "runs.jsonl").is_file()):
         study = path / "study.toml"
-        return RunFolder(path, "study", {}, {}, {},
-                         read_text(study) if study.is_file() else None, {})
+        f = RunFolder(path, "study", {}, {}, {}, None, {}, recorded_digests(path))
+        return dataclasses.replace(f, scenario_toml=read_verified(f, study, text=True)
+                                   if study.is_file() else None)
     if not (path / "metrics.json").is_file():
         raise FolderError(f"{str(path)!r}: holds no metrics.json (nor a study's summary.csv); "
                           "give the output folder of 'trailersim run', 'paper' or 'sweep'")
-    metrics = _read_json(path / "metrics.json")
+    deferred = None  # a refusal that waits for the time series' own, more telling, checks
+    read: dict[Path, str] = {}  # every file read, as read (checked against the manifest last)
+
+    def text_of(file: Path) -> str:
+        read[file] = read_text(file)
+        return read[file]
+
+    metrics = _read_json(path / "metrics.json", text_of(path / "metrics.json"))
     series, units = {}, {}
     for csv in sorted(path.glob("timeseries_*.csv")):
         name = csv.stem.removeprefix("timeseries_")
-        series[name], u = read_timeseries(csv)
+        series[name], u = _parse_timeseries(csv, text_of(csv))
         units.update(u)
-    if not series:
-        raise FolderError(f"{str(path)!r}: holds no timeseries_<name>.csv; rerun the command "
-                          "that wrote it")
     record = metrics.get("run") if isinstance(metrics.get("run"), dict) else {}
     scenario_file = path / "scenario.toml"
     if record.get("command") == "paper" or (not scenario_file.is_file()
                                             and {"active", "passive"} <= set(series)):
         from trailersim.sim import Scenario
 
+        if set(series) != {"active", "passive"}:
+            held = ", ".join(f"timeseries_{n}.csv" for n in sorted(series))
+            raise FolderError(f"{str(path)!r}: a paper folder holds timeseries_active.csv and "
+                              f"timeseries_passive.csv, not {held}; rerun 'trailersim paper' "
+                              "into the folder")
         seed, duration = record.get("seed", 0), record.get("duration", 80.0)
         try:
             scenarios = {name: Scenario.paper(vehicle=name, seed=seed, duration=duration)
-                         for name in series if name in ("active", "passive")}
+                         for name in series}
         except (TrailersimError, TypeError) as exc:
             raise FolderError(f"{path / 'metrics.json'}: run.seed = {seed!r} or run.duration = "
                               f"{duration!r} is not the paper's ({exc}); rerun 'trailersim "
                               "paper' into the folder") from None
-        kind, toml = "paper", None
-        if set(scenarios) != set(series):
-            raise FolderError(f"{str(path)!r}: a paper folder holds timeseries_active.csv and "
-                              f"timeseries_passive.csv, not {sorted(series)}")
+        kind, toml, ended = "paper", None, {name: _ended(metrics, name) for name in series}
     elif scenario_file.is_file():
-        from trailersim.files import load_scenario
+        from trailersim.files import load_scenario, scenario_id
 
-        toml = read_text(scenario_file)  # (capped, before the loader reads it)
+        toml = text_of(scenario_file)  # (capped, before the loader reads it)
         scenario = load_scenario(scenario_file)
+        recorded = record.get("scenario_id")
+        if record.get("command") == "run" and isinstance(recorded, str) and (
+                scenario_id(scenario) != recorded):
+            raise FolderError(f"{scenario_file}: is not the scenario of the run: its id "
+                              f"{scenario_id(scenario)} differs from run.scenario_id "
+                              f"{recorded!r} of metrics.json (damaged or edited); {_FIX}")
+        if scenario.vehicle_name not in series:  # (refused after the series' own checks)
+            deferred = (f"{str(path)!r}: holds no timeseries_{scenario.vehicle_name}.csv, the "
+                        f"time series of its run; {_FIX}")
         kind = "run"
         scenarios = dict.fromkeys(series, scenario)
+        ended = dict.fromkeys(series, _ended(metrics, None))
+    elif not series:
+        raise FolderError(f"{str(path)!r}: holds no timeseries_<name>.csv; {_FIX}")
     else:
         raise FolderError(f"{str(path)!r}: holds no scenario.toml; rerun 'trailersim run' "
                           "into it")
     for name, s in series.items():
-        _check_series(path / f"timeseries_{name}.csv", s, scenarios[name])
-    return RunFolder(path, kind, metrics, series, units, toml, scenarios)
+        _check_series(path / f"timeseries_{name}.csv", s, scenarios[name], ended[name])
+    if deferred is not None:
+        raise FolderError(deferred)
+    digests = recorded_digests(path)
+    for file, text in read.items():
+        _verify(file, text.encode("utf-8"), digests)
+    return RunFolder(path, kind, metrics, series, units, toml, scenarios, digests)
 
 
 def tracks_from_folder(folder) -> list:

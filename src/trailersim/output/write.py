@@ -9,7 +9,10 @@ Used by every command that writes results (``paper``, ``run``, ``robustness``; `
   every file present). Writing the manifest proves the folder writable, so an impossible
   ``--out`` (under ``/proc``, ``/sys`` or a regular file) is refused in one line, before the run.
 - Every file is written atomically (:mod:`trailersim._atomic`); ``metrics.json`` (or
-  ``robustness.json``) last, so a complete record marks a complete run.
+  ``robustness.json``) last, so a complete record marks a complete run. The manifest holds the
+  SHA-256 of every file trailersim wrote there (``"sha256"``), by which what reads the folder
+  back (:func:`trailersim.output.read.read_folder`) tells a damaged or edited file from the one
+  written.
 - An interrupted command leaves a folder that the **same** command accepts again: the manifest
   names its run. A forced run of a *different* run removes, when it completes, the files of the
   previous run that it did not rewrite — only files listed in the manifest, never other files.
@@ -18,6 +21,7 @@ Used by every command that writes results (``paper``, ``run``, ``robustness``; `
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import tempfile
@@ -29,7 +33,8 @@ from trailersim.errors import OutputExistsError
 
 __all__ = ["OutputExistsError", "MANIFEST", "check_out_dir", "prepare_out_dir",
            "prepare_out_file", "finish_out_dir", "release_out_dir", "writing", "write_run",
-           "run_record", "record_files"]
+           "run_record", "record_files", "recorded_digests", "record_digests",
+           "forget_digests", "file_digest"]
 
 #: The manifest of an output folder (hidden: not counted as the folder's content).
 MANIFEST = ".trailersim-files.json"
@@ -115,7 +120,33 @@ def _read_manifest(out: Path) -> dict | None:
     present = data.get("present")
     data["present"] = {k: v for k, v in present.items() if _plain_name(k) and isinstance(
         v, list)} if isinstance(present, dict) else {}
+    data["sha256"] = _digests_of(data)
     return data
+
+
+def _digests_of(manifest) -> dict[str, str]:
+    """The ``"sha256"`` record of a manifest's content: ``{file name: hex digest}`` (entries
+    that are not a plain name and a digest left out)."""
+    digests = manifest.get("sha256") if isinstance(manifest, dict) else None
+    if not isinstance(digests, dict):
+        return {}
+    return {k: v for k, v in digests.items() if _plain_name(k) and isinstance(v, str)
+            and len(v) == 64}
+
+
+def file_digest(path) -> str:
+    """The SHA-256 of a file's content (hex), read in blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def recorded_digests(out) -> dict[str, str]:
+    """The SHA-256 of every file the manifest of ``out`` says trailersim wrote there, by name
+    (empty when there is no readable manifest, or it was written before digests were)."""
+    return _digests_of(_raw_manifest(Path(out)))
 
 
 def _stamp(path: Path) -> list[int] | None:
@@ -200,6 +231,7 @@ def check_out_dir(out, run_id: dict, force: bool = False) -> None:
             "run": run_id,
             "complete": False,
             "files": previous["files"],
+            "sha256": previous.get("sha256", {}),
             "previous_run": previous_run,
             "present": {p.name: _stamp(p) for p in entries},
             "created_folders": created,
@@ -262,6 +294,11 @@ def finish_out_dir(out, complete: bool = True) -> list[str]:
                 removed.append(name)
         untouched = set()
     manifest["files"] = sorted(written | untouched)
+    digests = {n: d for n, d in manifest["sha256"].items() if n in untouched}
+    for name in sorted(written):
+        with contextlib.suppress(OSError):
+            digests[name] = file_digest(out / name)
+    manifest["sha256"] = digests
     manifest["complete"] = complete
     for key in ("previous_manifest", "created_folders"):  # only needed to undo a claim
         manifest.pop(key, None)
@@ -285,8 +322,9 @@ def writing(out, write: Callable[[], list[Path]]) -> list[Path]:
 
 def record_files(out, paths) -> None:
     """Add files written into a claimed folder after its run (an animation, a report) to its
-    manifest, so that a forced different run removes them with the rest (no manifest: nothing
-    to do; no file inside the folder: nothing either, the folder is not touched)."""
+    manifest, with their SHA-256, so that a forced different run removes them with the rest and
+    a reader knows them for trailersim's (no manifest: nothing to do; no file inside the folder:
+    nothing either, the folder is not touched)."""
     out = Path(out)
     names = {Path(p).name for p in paths if Path(p).parent.resolve() == out.resolve()}
     if not names:  # written elsewhere (--out): the folder may well be read-only
@@ -295,8 +333,39 @@ def record_files(out, paths) -> None:
     if data is None or "run" not in data:
         return
     files = data.get("files") if isinstance(data.get("files"), list) else []
-    data["files"] = sorted(set(files) | {n for n in names if _plain_name(n)})
+    names = {n for n in names if _plain_name(n)}
+    data["files"] = sorted(set(files) | names)
+    digests = _digests_of(data)
+    for name in sorted(names):
+        with contextlib.suppress(OSError):
+            digests[name] = file_digest(out / name)
+    data["sha256"] = digests
     _write_manifest(out, data)
+
+
+def record_digests(out, names) -> None:
+    """Record the SHA-256 of the files ``names`` of the folder ``out`` in its manifest, in place
+    of any recorded before (a folder that :func:`check_out_dir` did not claim, a study's: a
+    manifest of the digests alone)."""
+    out = Path(out)
+    data = _raw_manifest(out) or {}
+    data["sha256"] = {n: file_digest(out / n) for n in sorted(names)
+                      if _plain_name(n) and (out / n).is_file()}
+    _write_manifest(out, data)
+
+
+def forget_digests(out) -> None:
+    """Drop the digests :func:`record_digests` recorded in ``out`` (before its files change:
+    an interrupted rewrite must not leave digests of the old files standing)."""
+    out = Path(out)
+    data = _raw_manifest(out)
+    if data is None or "sha256" not in data:
+        return
+    if set(data) == {"sha256"}:
+        (out / MANIFEST).unlink(missing_ok=True)
+    else:
+        data.pop("sha256")
+        _write_manifest(out, data)
 
 
 def write_run(out, results: dict, metrics: dict, figures: str | None = "generic",
