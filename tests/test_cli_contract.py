@@ -475,3 +475,38 @@ def test_sigint_in_a_real_animate_is_one_line_130_no_animation_and_the_rerun_com
     assert again.exit_code == 0, again.output
     assert all((run_folder / name).stat().st_size > 0 for name in ANIMATION_FILES)
     assert set(ANIMATION_FILES) <= set(json.loads((run_folder / MANIFEST).read_text())["files"])
+
+
+# -- a folder where a rerun writes a file: refused before the work, not a traceback after it --
+
+
+@pytest.mark.parametrize("command,name", [
+    ("run", "metrics.json"), ("run", "timeseries_active.csv"), ("sweep", "results.csv"),
+    ("sweep", ".lock"), ("sweep", "summary.csv"), ("tune", "best.toml"),
+])
+def test_a_folder_in_place_of_an_output_file_is_refused_before_the_work(
+        tmp_path, no_work, monkeypatch, command, name):
+    import trailersim.batch.tuning as tuning_mod
+
+    monkeypatch.setattr(tuning_mod, "run_tuning", lambda *a, **k: pytest.fail("tuned"))
+    out = tmp_path / "o"
+    out.mkdir()
+    if command == "run":  # the folder of an earlier run of the same command
+        args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "0.3"]
+        manifest = {"run": None, "complete": True, "files": ["metrics.json",
+                                                             "timeseries_active.csv"]}
+        (out / MANIFEST).write_text(json.dumps(manifest))
+    elif command == "sweep":
+        args = ["sweep", EXAMPLES / "study_seeds.toml", "--out", out]
+        import trailersim.batch.runner as runner  # (run_study itself checks the folder)
+
+        monkeypatch.setattr(study_mod, "run_study", runner.run_study)
+        import trailersim.batch.engines as engines
+
+        monkeypatch.setattr(engines, "run_processes", lambda *a, **k: pytest.fail("ran"))
+    else:
+        args = ["tune", EXAMPLES / "dob.toml", "--trials", "2", "--out", out]
+    (out / name).mkdir()
+    line = one_line_error(invoke(args))
+    assert f"{name} is a folder" in line and str(out) in line
+

@@ -389,3 +389,30 @@ def test_two_processes_starting_together_share_one_storage_and_one_budget(tmp_pa
     for i in range(2):
         with open(tmp_path / f"out{i}" / "trials.csv", newline="") as fh:
             assert all(r["status"] != "surplus" for r in csv.DictReader(fh))
+
+
+def test_a_damaged_study_database_is_one_line_naming_the_storage(tmp_path, monkeypatch):
+    """A study.db cut short opens (SQLite reads the pages it has) and then fails reading its
+    trials: one SettingsError naming --storage, not Optuna's StorageInternalError."""
+    import shutil
+
+    monkeypatch.setattr(tuning, "evaluate", lambda target, values=None: Evaluation(
+        1.0 + sum(values.values()) if values else 50.0, {"ef": 1.0, "er": 0.0, "em": 0.0}, 1.0,
+        "ok"))
+    whole = tmp_path / "whole.db"
+    run_tuning(_target(), 12, f"sqlite:///{whole}", "s")
+    data = whole.read_bytes()
+    outcomes = set()
+    for cut in sorted({len(data) * j // 10 for j in range(1, 10)} | {len(data) - 2500}):
+        db = tmp_path / f"cut{cut}.db"
+        db.write_bytes(data[:cut])
+        try:
+            run_tuning(_target(), 14, f"sqlite:///{db}", "s")
+            outcomes.add("ran")
+        except SettingsError as exc:
+            assert str(exc).startswith(f"--storage 'sqlite:///{db}'") and "\n" not in str(exc)
+            outcomes.add("refused")
+    assert "refused" in outcomes
+    shutil.copy(whole, tmp_path / "again.db")  # (the whole file resumes)
+    assert len(run_tuning(_target(), 14, f"sqlite:///{tmp_path / 'again.db'}", "s").study
+               .trials) == 14

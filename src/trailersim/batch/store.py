@@ -23,7 +23,8 @@ from pathlib import Path as FsPath
 from trailersim.batch.study import RunSpec, Study
 from trailersim.errors import OutputExistsError, StudyError, TrailersimWarning
 
-__all__ = ["read_rows", "RUNS_FILE", "LOCK_FILE", "TIMING_COLUMNS", "SYNC_ROWS", "SYNC_S"]
+__all__ = ["read_rows", "check_study_folder", "RUNS_FILE", "LOCK_FILE", "TABLE_FILES",
+           "TIMING_COLUMNS", "SYNC_ROWS", "SYNC_S"]
 
 #: Columns that hold wall times: they differ between runs of the same spec, nothing else does.
 TIMING_COLUMNS = ("compute_time_s", "qp.median_solve_us", "qp.p99_solve_us")
@@ -39,6 +40,8 @@ SYNC_ROWS = 100
 SYNC_S = 1.0
 #: The lock file of an output folder (a dot file: not counted as content).
 LOCK_FILE = ".lock"
+#: The tables written when every run has finished.
+TABLE_FILES = ("results.parquet", "results.csv", "summary.csv")
 
 
 def _valid_row(row) -> bool:
@@ -222,6 +225,7 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"--out {out}: exists and is not a folder; choose another path")
     out.mkdir(parents=True, exist_ok=True)
+    _check_names(out)
     lock = _OutLock(out).acquire()
     try:
         _check_folder(out, record, current, force)
@@ -230,6 +234,23 @@ def _prepare_out(out: FsPath, study: Study, resume: bool, force: bool):
     except BaseException:
         lock.release()
         raise
+
+
+def check_study_folder(out, study: Study, force: bool = False) -> None:
+    """Refuse, before the work, an output folder the study could not write or must not
+    overwrite: one of its files' names taken by a folder, a different study's tables (without
+    ``force``), other files (:func:`run_study` checks it again, holding the folder's lock)."""
+    out = FsPath(out)
+    if out.is_dir():
+        _check_names(out)
+        _check_folder(out, out / "study.toml", study.to_dict(), force)
+
+
+def _check_names(out: FsPath) -> None:
+    for name in (LOCK_FILE, "study.toml", RUNS_FILE, RUNS_FILE + ".new", *TABLE_FILES):
+        if (out / name).is_dir():  # (else the study would fail writing it, after its runs)
+            raise OutputExistsError(f"--out {out}: {name} is a folder, where the study writes "
+                                    "a file; remove it or choose another --out")
 
 
 def _check_folder(out: FsPath, record: FsPath, current: dict, force: bool) -> None:

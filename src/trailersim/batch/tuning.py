@@ -525,14 +525,40 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
         interrupted trial is recorded as failed, not finished, and a resume draws it again; the
         finished ones stay.
     """
-    import optuna
 
     if not (isinstance(trials, int) and 1 <= trials <= MAX_TRIALS):
         raise SettingsError(f"--trials {trials!r} is invalid: give a whole number in 1 to "
                             f"{MAX_TRIALS:,}")
     if not (isinstance(seed, int) and seed >= 0):
         raise SettingsError(f"--seed {seed!r} is invalid: give a whole number >= 0")
-    study = open_study(storage, study_name, target, seed)
+    try:
+        study = open_study(storage, study_name, target, seed)
+        return _run_study(study, target, trials, storage, study_name, seed, progress)
+    except Exception as exc:
+        if _caused_by_ctrl_c(exc) or not _storage_error(exc):
+            raise
+        cause = exc.__cause__ or exc
+        first = " ".join(str(cause).split()) or type(cause).__name__
+        raise SettingsError(f"--storage {storage!r}: the study {study_name!r} cannot be read or "
+                            f"written ({first[:300]}); the database is damaged or out of reach: "
+                            "restore it, or give another --storage (or --out)") from None
+
+
+def _storage_error(exc: BaseException) -> bool:
+    """Whether ``exc`` comes from the storage (Optuna's, SQLAlchemy's or the database's)."""
+    import optuna
+
+    try:
+        from sqlalchemy.exc import SQLAlchemyError
+    except ImportError:  # pragma: no cover - another storage than an RDB
+        SQLAlchemyError = ()  # noqa: N806
+    return isinstance(exc, (optuna.exceptions.StorageInternalError, SQLAlchemyError))
+
+
+def _run_study(study, target: TuningTarget, trials: int, storage: str, study_name: str,
+               seed: int, progress):
+    import optuna
+
     space = target.space
     baseline = evaluate(target)
     limit = target.max_torque

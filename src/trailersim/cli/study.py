@@ -148,9 +148,12 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
         value = get_dotted(metrics, key)
         if value is not None:
             click.echo(f"  {label:<66} {value:10.4g}")
-    dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks completion)
-    paths = write_run(out, {name: result}, metrics, figures=None if no_figures else "generic",
-                      animation=animation)
+    try:
+        dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks the end)
+        paths = write_run(out, {name: result}, metrics,
+                          figures=None if no_figures else "generic", animation=animation)
+    except OSError as exc:  # the disk filled, the folder was removed meanwhile ...
+        _fail(f"--out {out}: writing the results failed ({exc}); choose another folder")
     for note in metrics.get("notes", []):  # e.g. a run shorter than the transient
         click.echo(f"  note: {note}")
     reached = float(result.t[-1]) if result.t.size else 0.0
@@ -201,9 +204,11 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
             if duration is not None:
                 study = study.with_base({"duration": duration})
             from trailersim.batch.engines import check_scheduler
+            from trailersim.batch.store import check_study_folder
             from trailersim.output.write import forget_digests, prepare_out_dir, record_digests
 
             check_scheduler(scheduler)  # before the output folder is made
+            check_study_folder(out, study, force)  # (before the line that says it runs)
             prepare_out_dir(out)
         except TrailersimError as exc:
             _fail(str(exc))

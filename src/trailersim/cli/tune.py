@@ -107,6 +107,10 @@ def _check_out(out: Path, study_name: str) -> None:
     if other:
         raise SettingsError(f"--out {str(out)!r}: holds {other[0]}, the output of another "
                             "command (a run or a study), not a tuning's; choose another folder")
+    for name in ("trials.csv", "best.toml", _MARK):
+        if (out / name).is_dir():  # (else writing it would fail after the trials)
+            raise SettingsError(f"--out {str(out)!r}: {name} is a folder, where the tuning "
+                                "writes a file; remove it or choose another folder")
     try:
         with (out / _MARK).open("rb") as fh:
             name = json.loads(fh.read(10_000).decode("utf-8")).get("study_name")

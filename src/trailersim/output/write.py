@@ -203,6 +203,11 @@ def check_out_dir(out, run_id: dict, force: bool = False) -> None:
     if exists and not path.is_dir():
         raise OutputExistsError(f"--out {path}: exists and is not a folder; choose another path")
     manifest = _read_manifest(path) if exists else None
+    written = {*_RECORDS, "scenario.toml", *(manifest["files"] if manifest else [])}
+    for p in entries:
+        if p.name in written and p.is_dir():  # (else writing it would fail after the run)
+            raise OutputExistsError(f"--out {path}: {p.name} is a folder, where the run writes "
+                                    "a file; remove it or choose another folder")
     if entries and not force:
         if manifest is not None:
             found, old, complete = True, manifest["run"], manifest.get("complete", False)
