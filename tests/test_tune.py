@@ -391,6 +391,73 @@ def test_two_processes_starting_together_share_one_storage_and_one_budget(tmp_pa
             assert all(r["status"] != "surplus" for r in csv.DictReader(fh))
 
 
+#: ``trailersim ARGS`` whose runs are a made-up evaluation of 0.15 s (a function of the gains),
+#: started once the file ``GO`` exists: two processes begin their trials together.
+_TOGETHER = """
+import math, sys, time
+from pathlib import Path
+import trailersim.batch.tuning as tuning
+def evaluate(target, values=None):
+    time.sleep(0.15)
+    x = sum(math.log(v) ** 2 for v in (values or {}).values()) if values else 50.0
+    return tuning.Evaluation(x, {"ef": x, "er": 0.0, "em": 0.0}, 1.0, "ok")
+tuning.evaluate = evaluate
+from trailersim.cli import main
+import optuna
+print("ready", flush=True)
+while not Path(sys.argv[1]).exists():
+    time.sleep(0.005)
+main(sys.argv[2:], prog_name="trailersim")
+"""
+
+
+def test_two_processes_on_one_study_draw_distinct_trials_and_the_study_is_their_union(
+        tmp_path, monkeypatch):
+    """Two ``trailersim tune`` processes resuming one study together: each draws from the
+    sampler seeded by its trial's place (the trials finished, or running in the other process,
+    before it), so no set of gains is drawn twice (seeded by the finished count alone, both
+    drew the same first trial); the study holds the requested trials, those of both."""
+    import os
+    import subprocess
+    import sys
+
+    import optuna
+
+    storage = f"sqlite:///{tmp_path / 'shared.db'}"
+    scenario = str(EXAMPLES / "paper.toml")
+    monkeypatch.setattr(tuning, "evaluate", lambda target, values=None: Evaluation(
+        50.0, {"ef": 50.0, "er": 0.0, "em": 0.0}, 1.0, "ok"))
+    first = CliRunner().invoke(main, ["tune", scenario, "--trials", "1", "--storage", storage,
+                                      "--study-name", "s", "--out", str(tmp_path / "out0"),
+                                      "-q"])  # the baseline: the two then start together
+    assert first.exit_code == 0, first.output
+    go = tmp_path / "go"
+    env = {**os.environ, "PYTHONPATH": str(Path(ts.__file__).resolve().parents[1])}
+    procs = [subprocess.Popen(
+        [sys.executable, "-c", _TOGETHER, str(go), "tune", scenario, "--trials", "5",
+         "--storage", storage, "--study-name", "s", "--out", str(tmp_path / f"out{i}"), "-q"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (1, 2)]
+    for p in procs:
+        assert p.stdout.readline() == "ready\n"
+    go.touch()
+    outputs = [p.communicate(timeout=120) for p in procs]
+    for p, (_, err) in zip(procs, outputs):
+        assert p.returncode == 0 and "Traceback" not in err, err
+    study = optuna.load_study(study_name="s", storage=storage)
+    finished = [t for t in study.trials if t.state.name in ("COMPLETE", "PRUNED")]
+    assert len(finished) == 5
+    drawn = [tuple(sorted(t.params.items())) for t in finished]
+    assert len(set(drawn)) == len(drawn), "a set of gains was drawn twice"
+    by = {t.user_attrs["pid"] for t in finished[1:]}
+    assert by == {p.pid for p in procs}  # both drew, and nothing else did
+    rows = []
+    for i in (1, 2):
+        with open(tmp_path / f"out{i}" / "trials.csv", newline="") as fh:
+            rows.append(list(csv.DictReader(fh)))
+    last = max(rows, key=len)  # the process that ended last wrote the whole study
+    assert [int(r["trial"]) for r in last] == [t.number for t in finished]
+
+
 def test_a_damaged_study_database_is_one_line_naming_the_storage(tmp_path, monkeypatch):
     """A study.db cut short opens (SQLite reads the pages it has) and then fails reading its
     trials: one SettingsError naming --storage, not Optuna's StorageInternalError."""

@@ -21,9 +21,11 @@ trial *pruned*, never an exception.
 
 Trials are stored in any Optuna storage (an SQLite file by default, ``sqlite:///DIR/study.db``)
 and a study resumes: :func:`run_tuning` runs trials until the study holds the requested number of
-finished (complete or pruned) trials. The sampler is TPE, re-seeded before every trial from the
-seed and the number of finished trials, so a seed gives the same trials whether the study ran in
-one go or was interrupted and resumed.
+finished (complete or pruned) trials. The sampler is TPE, re-seeded for every trial from the
+seed and the trial's place in the study (the trials finished, or running in another process,
+before it), so a seed gives the same trials whether the study ran in one go or was interrupted
+and resumed, and processes sharing a study draw distinct trials (TPE's *constant liar* counts
+the trials running elsewhere as bad ones, so it does not draw beside them either).
 
 References
 ----------
@@ -399,16 +401,19 @@ def _constraints(trial) -> list[float]:
     return [float(trial.user_attrs.get("constraint", _NO_TORQUE))]
 
 
-def _sampler(seed: int, n_finished: int):
-    """TPE seeded from ``seed`` and the number of finished trials (so a resumed study draws what
-    an uninterrupted one draws)."""
+def _sampler(seed: int, place: int):
+    """TPE seeded from ``seed`` and the trial's place in the study, the number of trials before
+    it (so a resumed study draws what an uninterrupted one draws, and two processes never draw
+    one trial twice); the trials running in other processes count as bad ones (constant liar:
+    in one process there are none, and the draws are those of TPE without it)."""
     import optuna
 
-    digest = hashlib.sha256(f"trailersim-tune|{seed}|{n_finished}".encode()).digest()
+    digest = hashlib.sha256(f"trailersim-tune|{seed}|{place}".encode()).digest()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # multivariate TPE is "experimental" in some versions
         return optuna.samplers.TPESampler(seed=int.from_bytes(digest[:4], "little"),
-                                          multivariate=True, constraints_func=_constraints)
+                                          multivariate=True, constant_liar=True,
+                                          constraints_func=_constraints)
 
 
 @contextlib.contextmanager
@@ -607,6 +612,9 @@ def _run_study(study, target: TuningTarget, trials: int, storage: str, study_nam
             trial.set_user_attr("message", f"the study had its {trials} trials (finished or "
                                 "running in another process)")
             raise _Surplus
+        # drawn by a sampler seeded from the trial's place: with another process's trial
+        # running before it, this one's place is not the number of finished trials
+        study.sampler = _sampler(seed, ahead)
         values = {g.name: trial.suggest_float(g.name, g.low, g.high, log=g.log)
                   for g in space.gains}
         ev = evaluate(target, values)
