@@ -53,7 +53,8 @@ def check_compiled_qp_build(model, seed: int, draws: int) -> None:
 #: stderr once the N-th simulation of the process is inside its loop (its first progress report
 #: past t = 0) and then wait there (a fast run would otherwise end before the signal lands), and
 #: the animation's frames wrapped to print ``trailersim-test: frame N`` before the N-th is
-#: drawn: the moments :func:`interrupt_cli` sends SIGINT at.
+#: drawn, and its GIF's ffmpeg to print ``trailersim-test: gif`` when it starts (reading the
+#: MP4 in real time, so that it lasts): the moments :func:`interrupt_cli` sends SIGINT at.
 _MARKED_CLI = """
 import sys
 import time
@@ -78,16 +79,22 @@ def frame(self, t):
     print(f"trailersim-test: frame {_frames[0]}", file=sys.stderr, flush=True)
     return _frame(self, t)
 _animation._Scene.frame = frame
+_run = _animation._run_interruptibly
+def run_gif(cmd):
+    print("trailersim-test: gif", file=sys.stderr, flush=True)
+    return _run([cmd[0], "-re", *cmd[1:]])  # (its input read in real time: the phase lasts)
+_animation._run_interruptibly = run_gif
 from trailersim.cli import main
 main(sys.argv[1:], prog_name="trailersim")
 """
 
 
 def interrupt_cli(args, simulation: int | None = None, cwd=None, timeout: float = 120.0, *,
-                  frame: int | None = None, when=None, group: bool = False):
+                  frame: int | None = None, gif: bool = False, when=None, group: bool = False):
     """Run ``trailersim ARGS`` in a subprocess and send it SIGINT at one moment: while its
     ``simulation``-th simulation runs (1 = the first), before its ``frame``-th animation frame
-    is drawn, or once ``when()`` (polled every 20 ms) is true. ``group``: to every process of
+    is drawn, while its GIF is made (``gif``), or once ``when()`` (polled every 20 ms) is
+    true. ``group``: to every process of
     its group (the command in a session of its own), as Ctrl-C in a terminal does, its ffmpeg
     and worker processes included; else to the command alone. ``(returncode, stdout, stderr)``,
     bounded by ``timeout`` seconds. The marker lines are removed from stderr."""
@@ -100,15 +107,15 @@ def interrupt_cli(args, simulation: int | None = None, cwd=None, timeout: float 
     import time
     from pathlib import Path
 
-    if sum(x is not None for x in (simulation, frame, when)) != 1:
-        raise ValueError("give one of simulation, frame, when")
+    if sum(x is not None for x in (simulation, frame, when)) + gif != 1:
+        raise ValueError("give one of simulation, frame, gif, when")
     src = Path(__file__).resolve().parents[1] / "src"
     env = {**os.environ, "PYTHONPATH": str(src), "MPLBACKEND": "Agg"}
     proc = subprocess.Popen([sys.executable, "-c", _MARKED_CLI, *map(str, args)], env=env,
                             cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=group)
     marker = (f"trailersim-test: simulating {simulation}\n" if simulation is not None
-              else f"trailersim-test: frame {frame}\n")
+              else "trailersim-test: gif\n" if gif else f"trailersim-test: frame {frame}\n")
     lines, seen = [], threading.Event()
 
     def read_stderr():

@@ -510,3 +510,26 @@ def test_a_folder_in_place_of_an_output_file_is_refused_before_the_work(
     line = one_line_error(invoke(args))
     assert f"{name} is a folder" in line and str(out) in line
 
+
+@pytest.mark.parametrize("group", [True, False], ids=["the group", "trailersim alone"])
+def test_sigint_while_the_gif_is_made_is_130_and_leaves_the_animation_there_as_it_was(
+        run_folder, group):
+    """Ctrl-C once the MP4's frames are drawn and ffmpeg makes the GIF (to the process group,
+    as a terminal sends it, or to trailersim alone, which then ends ffmpeg): exit 130 and one
+    line; the animation already in the folder (MP4 and GIF of an earlier command), the
+    manifest and the listing are as they were — no MP4 of the new rendering beside the old
+    GIF, no temporary file; the same command then replaces both."""
+    from _helpers import interrupt_cli
+    from trailersim.plotting.animation import ANIMATION_FILES
+
+    if not all((run_folder / n).is_file() for n in ANIMATION_FILES):
+        assert CliRunner().invoke(main, ["animate", str(run_folder)]).exit_code == 0
+    before = {p.name: p.read_bytes() for p in run_folder.iterdir()}
+    args = ["animate", run_folder, "--fps", "4" if group else "5"]  # (not what is there)
+    code, _, err = interrupt_cli(args, gif=True, group=group)
+    assert code == 130, err
+    _interrupted_once(err)
+    assert {p.name: p.read_bytes() for p in run_folder.iterdir()} == before
+    again = CliRunner().invoke(main, [str(a) for a in args])
+    assert again.exit_code == 0, again.output
+    assert all((run_folder / n).read_bytes() != before[n] for n in ANIMATION_FILES)

@@ -353,11 +353,12 @@ def _temp(path: Path) -> Path:
 
 
 @contextlib.contextmanager
-def _interrupt_between_frames():
+def _interrupt_between_frames(on_signal=None):
     """Ctrl-C while a frame is drawn takes effect once the frame is done (``check()`` raises the
     KeyboardInterrupt): matplotlib's drawing code turns an interrupt raised inside it into an
-    unrelated error ("Invalid bounding box"). Only in the main thread (signals are delivered
-    there); elsewhere ``check`` does nothing."""
+    unrelated error ("Invalid bounding box"). ``on_signal()`` is called when it comes (to end a
+    child process the code waits for). Only in the main thread (signals are delivered there);
+    elsewhere ``check`` does nothing."""
     import signal
     import threading
 
@@ -371,7 +372,12 @@ def _interrupt_between_frames():
             pending.clear()
             raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pending.append(signum))
+    def handler(signum, frame) -> None:
+        pending.append(signum)
+        if on_signal is not None:
+            on_signal()
+
+    previous = signal.signal(signal.SIGINT, handler)
     try:
         yield check
     finally:
@@ -419,30 +425,50 @@ def render(tracks, mp4, gif=None, fps: float = 10.0) -> list[Path]:
                 writer.close()
             raise
         writer.close()
-        os.replace(tmp, mp4)
-        written.append(mp4)
-        if gif is not None:
-            gif = Path(gif)
-            gtmp = _temp(gif)
-            try:
-                width = _GIF_PANEL_WIDTH * len(tracks)
-                subprocess.run(
-                    [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(mp4),
-                     # flat colours: a 64-colour palette of the frames' differences, no
-                     # dithering (half the time of lanczos + dithering, a smaller file)
-                     "-vf", f"fps={min(fps, _GIF_FPS):g},scale={width}:-1:flags=bilinear,"
-                            "split[a][b];[a]palettegen=max_colors=64:stats_mode=diff[p];"
-                            "[b][p]paletteuse=dither=none",
-                     "-f", "gif", str(gtmp)], check=True, capture_output=True)
+        if gif is None:
+            os.replace(tmp, mp4)
+            return [mp4]
+        gif = Path(gif)
+        gtmp = _temp(gif)
+        try:
+            width = _GIF_PANEL_WIDTH * len(tracks)
+            _run_interruptibly(
+                [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-v", "error", "-i", str(tmp),
+                 # flat colours: a 64-colour palette of the frames' differences, no
+                 # dithering (half the time of lanczos + dithering, a smaller file)
+                 "-vf", f"fps={min(fps, _GIF_FPS):g},scale={width}:-1:flags=bilinear,"
+                        "split[a][b];[a]palettegen=max_colors=64:stats_mode=diff[p];"
+                        "[b][p]paletteuse=dither=none",
+                 "-f", "gif", str(gtmp)])
+            # both complete: both in place (a Ctrl-C between the two renames waits for the
+            # second, so the MP4 and the GIF are never of two different renderings)
+            with _interrupt_between_frames():
+                os.replace(tmp, mp4)
                 os.replace(gtmp, gif)
-            finally:
-                with contextlib.suppress(FileNotFoundError):
-                    gtmp.unlink()
-            written.append(gif)
+            written += [mp4, gif]
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                gtmp.unlink()
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     return written
+
+
+def _run_interruptibly(cmd: list[str]) -> None:
+    """Run ``cmd`` to its end (``subprocess.CalledProcessError`` when it fails); Ctrl-C ends it
+    and raises KeyboardInterrupt once it has ended — not the error of a process that a Ctrl-C
+    to the whole group stopped."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        with _interrupt_between_frames(on_signal=proc.kill):
+            _, err = proc.communicate()
+    finally:
+        if proc.poll() is None:  # (an error of this process's own)
+            proc.kill()
+            proc.wait()
+    if proc.returncode:
+        raise subprocess.CalledProcessError(proc.returncode, cmd, stderr=err)
 
 
 def animate(source, out=None, fps: float = 10.0, gif: bool = True) -> list[Path]:
