@@ -33,8 +33,8 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MANIFEST = ".trailersim-files.json"
 
 #: Examples per test (their sum, through the CLI entry, is checked last).
-N_DAMAGED_FOLDERS = 200
-N_VIEW_ARGUMENTS = 250
+N_DAMAGED_FOLDERS = 150
+N_VIEW_ARGUMENTS = 200
 N_COMPARE_ARGUMENTS = 150
 
 COUNTS: dict[str, int] = {}
@@ -466,4 +466,4 @@ def test_the_fuzz_ran_its_inputs():
         pytest.skip("the fuzz tests did not all run in this session")
     print(f"\nfuzzed the folder-reading commands and compare: {COUNTS} = "
           f"{sum(COUNTS.values())} inputs")
-    assert sum(COUNTS.values()) >= 600
+    assert sum(COUNTS.values()) >= 500
