@@ -23,8 +23,9 @@ import numpy as np
 
 from trailersim.errors import FolderError, TrailersimError
 
-__all__ = ["FolderError", "RunFolder", "read_folder", "read_timeseries", "read_bytes",
-           "read_text", "read_verified", "tracks_from_folder", "flatten"]
+__all__ = ["FolderError", "RunFolder", "MANIFEST", "read_folder", "read_timeseries",
+           "read_bytes", "read_text", "read_verified", "recorded_digests", "tracks_from_folder",
+           "flatten"]
 
 _FIX = "rerun the command that wrote it (or restore the file)"
 
@@ -103,6 +104,44 @@ def _decode(path: Path, data: bytes) -> str:
         raise FolderError(f"{path}: not UTF-8 text: byte 0x{data[exc.start]:02x} at offset "
                           f"{exc.start} (damaged, or not trailersim's); rerun the command that "
                           "wrote it (or restore the file)") from None
+
+
+#: The manifest of an output folder (hidden: not counted as the folder's content), which
+#: :mod:`trailersim.output.write` writes: the run's record, the files trailersim wrote there and
+#: their SHA-256.
+MANIFEST = ".trailersim-files.json"
+
+
+def plain_name(name) -> bool:
+    """A name a manifest may list: a plain, visible file name inside the folder."""
+    return (isinstance(name, str) and name not in ("", ".", "..") and not name.startswith(".")
+            and "/" not in name and "\\" not in name and "\x00" not in name)
+
+
+def raw_manifest(out) -> dict | None:
+    """The manifest of the folder ``out`` as written (None when there is none, or it is no
+    JSON object; capped: a huge file is no manifest)."""
+    try:
+        data = json.loads(read_text(Path(out) / MANIFEST))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def digests_of(manifest) -> dict[str, str]:
+    """The ``"sha256"`` record of a manifest's content: ``{file name: hex digest}`` (entries
+    that are not a plain name and a digest left out)."""
+    digests = manifest.get("sha256") if isinstance(manifest, dict) else None
+    if not isinstance(digests, dict):
+        return {}
+    return {k: v for k, v in digests.items() if plain_name(k) and isinstance(v, str)
+            and len(v) == 64}
+
+
+def recorded_digests(out) -> dict[str, str]:
+    """The SHA-256 of every file the manifest of ``out`` says trailersim wrote there, by name
+    (empty when there is no readable manifest, or it was written before digests were)."""
+    return digests_of(raw_manifest(out))
 
 
 def read_timeseries(path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
@@ -186,8 +225,12 @@ def _check_series(csv: Path, s: dict, scenario, ended=None) -> None:
     if t[-1] > end * (1 + 1e-9) + h / 2:
         raise FolderError(f"{csv}: column t, row {t.size}: {t[-1]!r} s is past the run's "
                           f"duration of {end:g} s (its scenario); {fix}")
-    # (the file holds every 10th plant step and always the final one, to 9 digits)
-    if ended is not None and abs(t[-1] - ended) > h / 2 + 1e-8 * abs(ended):
+    # the file holds every CSV_EVERY-th plant step and the final one (to 9 digits); one of a
+    # version before the final row ended at most CSV_EVERY - 1 steps before the end
+    from trailersim.sim.result import CSV_EVERY
+
+    if ended is not None and not (
+            -(CSV_EVERY - 0.5) * h <= t[-1] - ended <= h / 2 + 1e-8 * abs(ended)):
         raise FolderError(f"{csv}: column t, row {t.size}: the last time {t[-1]!r} s is not "
                           f"{ended!r} s, where the run ended (duration_s of its metrics.json): "
                           f"the file is cut short or not the run's; {fix}")
@@ -230,8 +273,6 @@ def _verify(path: Path, data: bytes, digests: dict) -> None:
         return
     got = hashlib.sha256(data).hexdigest()
     if got != want:
-        from trailersim.output.write import MANIFEST
-
         raise FolderError(f"{path}: is not the file trailersim wrote: its SHA-256 {got[:16]}… "
                           f"differs from the {want[:16]}… that {MANIFEST} records (one of the "
                           f"two damaged or edited); {_FIX}")
@@ -251,8 +292,6 @@ def read_folder(path) -> RunFolder:
     FolderError
         Naming the folder or the file, what is wrong with it, and the fix.
     """
-    from trailersim.output.write import recorded_digests
-
     path = Path(path)
     if not path.is_dir():
         raise FolderError(f"{str(path)!r}: is not a folder; give the output folder of "

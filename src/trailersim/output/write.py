@@ -30,14 +30,16 @@ from pathlib import Path
 
 from trailersim._version import __version__
 from trailersim.errors import OutputExistsError
+from trailersim.output.read import MANIFEST, read_text, recorded_digests
+from trailersim.output.read import digests_of as _digests_of
+from trailersim.output.read import plain_name as _plain_name
+from trailersim.output.read import raw_manifest as _raw_manifest
 
 __all__ = ["OutputExistsError", "MANIFEST", "check_out_dir", "prepare_out_dir",
            "prepare_out_file", "finish_out_dir", "release_out_dir", "writing", "write_run",
            "run_record", "record_files", "recorded_digests", "record_digests",
            "forget_digests", "file_digest"]
 
-#: The manifest of an output folder (hidden: not counted as the folder's content).
-MANIFEST = ".trailersim-files.json"
 #: Files that hold a completed run's ``"run"`` record (folders written before the manifest).
 _RECORDS = ("metrics.json", "robustness.json")
 
@@ -94,22 +96,6 @@ def prepare_out_file(path, option: str) -> Path:
     return path
 
 
-def _plain_name(name) -> bool:
-    """A name a manifest may list: a plain, visible file name inside the folder."""
-    return (isinstance(name, str) and name not in ("", ".", "..") and not name.startswith(".")
-            and "/" not in name and "\\" not in name and "\x00" not in name)
-
-
-def _raw_manifest(out: Path) -> dict | None:
-    from trailersim.output.read import read_text  # (capped: a huge file is no manifest)
-
-    try:
-        data = json.loads(read_text(out / MANIFEST))
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
 def _read_manifest(out: Path) -> dict | None:
     data = _raw_manifest(out)
     if not isinstance(data, dict) or "run" not in data:
@@ -124,16 +110,6 @@ def _read_manifest(out: Path) -> dict | None:
     return data
 
 
-def _digests_of(manifest) -> dict[str, str]:
-    """The ``"sha256"`` record of a manifest's content: ``{file name: hex digest}`` (entries
-    that are not a plain name and a digest left out)."""
-    digests = manifest.get("sha256") if isinstance(manifest, dict) else None
-    if not isinstance(digests, dict):
-        return {}
-    return {k: v for k, v in digests.items() if _plain_name(k) and isinstance(v, str)
-            and len(v) == 64}
-
-
 def file_digest(path) -> str:
     """The SHA-256 of a file's content (hex), read in blocks."""
     h = hashlib.sha256()
@@ -141,12 +117,6 @@ def file_digest(path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def recorded_digests(out) -> dict[str, str]:
-    """The SHA-256 of every file the manifest of ``out`` says trailersim wrote there, by name
-    (empty when there is no readable manifest, or it was written before digests were)."""
-    return _digests_of(_raw_manifest(Path(out)))
 
 
 def _stamp(path: Path) -> list[int] | None:
@@ -169,8 +139,6 @@ def _legacy_record(out: Path):
     for name in _RECORDS:
         path = out / name
         if path.is_file():
-            from trailersim.output.read import read_text  # (capped)
-
             try:
                 data = json.loads(read_text(path))
                 return True, data.get("run") if isinstance(data, dict) else None

@@ -41,6 +41,10 @@ class Status:
         return "completed"
 
 
+#: Plant steps between two rows of a time-series CSV (:meth:`SimulationResult.to_csv`; the run's
+#: final sample is a row too).
+CSV_EVERY = 10
+
 #: Records of the paper's controller (Cascade of MPCPosture and SlidingModeTorque) that the result
 #: exposes as attributes, read from ``result.info``: per plant step ``uc`` (desired velocities),
 #: ``ubar`` (held MPC output), ``surface`` (sliding surfaces); per MPC step ``t_mpc``, ``dubar`` and
@@ -242,7 +246,7 @@ class SimulationResult:
             cols["theta_natural"] = (self.natural_theta, "rad")
         return cols
 
-    def to_csv(self, path, every: int = 10) -> FsPath:
+    def to_csv(self, path, every: int = CSV_EVERY) -> FsPath:
         """Write the time series as CSV (every ``every``-th plant step, and always the run's
         final sample, e.g. the colliding one; header ``name [unit]``).
 
