@@ -530,6 +530,7 @@ def test_sigint_while_the_gif_is_made_is_130_and_leaves_the_animation_there_as_i
     assert code == 130, err
     _interrupted_once(err)
     assert {p.name: p.read_bytes() for p in run_folder.iterdir()} == before
-    again = CliRunner().invoke(main, [str(a) for a in args])
-    assert again.exit_code == 0, again.output
-    assert all((run_folder / n).read_bytes() != before[n] for n in ANIMATION_FILES)
+    if group:  # (once is enough)
+        again = CliRunner().invoke(main, [str(a) for a in args])
+        assert again.exit_code == 0, again.output
+        assert all((run_folder / n).read_bytes() != before[n] for n in ANIMATION_FILES)

@@ -240,8 +240,9 @@ def _ended(metrics: dict, name: str | None):
     """``duration_s`` of a run's metrics (``name``: a vehicle of the paper's), or None."""
     tree = metrics.get(name) if name is not None else metrics
     d = tree.get("duration_s") if isinstance(tree, dict) else None
-    return float(d) if isinstance(d, (int, float)) and not isinstance(d, bool) and math.isfinite(
-        d) else None
+    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d):
+        return None
+    return float(d)
 
 
 def _read_json(path: Path, text: str) -> dict:
