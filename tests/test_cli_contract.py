@@ -475,3 +475,62 @@ def test_sigint_in_a_real_animate_is_one_line_130_no_animation_and_the_rerun_com
     assert again.exit_code == 0, again.output
     assert all((run_folder / name).stat().st_size > 0 for name in ANIMATION_FILES)
     assert set(ANIMATION_FILES) <= set(json.loads((run_folder / MANIFEST).read_text())["files"])
+
+
+# -- a folder where a rerun writes a file: refused before the work, not a traceback after it --
+
+
+@pytest.mark.parametrize("command,name", [
+    ("run", "metrics.json"), ("run", "timeseries_active.csv"), ("sweep", "results.csv"),
+    ("sweep", ".lock"), ("sweep", "summary.csv"), ("tune", "best.toml"),
+])
+def test_a_folder_in_place_of_an_output_file_is_refused_before_the_work(
+        tmp_path, no_work, monkeypatch, command, name):
+    import trailersim.batch.tuning as tuning_mod
+
+    monkeypatch.setattr(tuning_mod, "run_tuning", lambda *a, **k: pytest.fail("tuned"))
+    out = tmp_path / "o"
+    out.mkdir()
+    if command == "run":  # the folder of an earlier run of the same command
+        args = ["run", EXAMPLES / "paper.toml", "--out", out, "--duration", "0.3"]
+        manifest = {"run": None, "complete": True, "files": ["metrics.json",
+                                                             "timeseries_active.csv"]}
+        (out / MANIFEST).write_text(json.dumps(manifest))
+    elif command == "sweep":
+        args = ["sweep", EXAMPLES / "study_seeds.toml", "--out", out]
+        import trailersim.batch.runner as runner  # (run_study itself checks the folder)
+
+        monkeypatch.setattr(study_mod, "run_study", runner.run_study)
+        import trailersim.batch.engines as engines
+
+        monkeypatch.setattr(engines, "run_processes", lambda *a, **k: pytest.fail("ran"))
+    else:
+        args = ["tune", EXAMPLES / "dob.toml", "--trials", "2", "--out", out]
+    (out / name).mkdir()
+    line = one_line_error(invoke(args))
+    assert f"{name} is a folder" in line and str(out) in line
+
+
+@pytest.mark.parametrize("group", [True, False], ids=["the group", "trailersim alone"])
+def test_sigint_while_the_gif_is_made_is_130_and_leaves_the_animation_there_as_it_was(
+        run_folder, group):
+    """Ctrl-C once the MP4's frames are drawn and ffmpeg makes the GIF (to the process group,
+    as a terminal sends it, or to trailersim alone, which then ends ffmpeg): exit 130 and one
+    line; the animation already in the folder (MP4 and GIF of an earlier command), the
+    manifest and the listing are as they were — no MP4 of the new rendering beside the old
+    GIF, no temporary file; the same command then replaces both."""
+    from _helpers import interrupt_cli
+    from trailersim.plotting.animation import ANIMATION_FILES
+
+    if not all((run_folder / n).is_file() for n in ANIMATION_FILES):
+        assert CliRunner().invoke(main, ["animate", str(run_folder)]).exit_code == 0
+    before = {p.name: p.read_bytes() for p in run_folder.iterdir()}
+    args = ["animate", run_folder, "--fps", "4" if group else "5"]  # (not what is there)
+    code, _, err = interrupt_cli(args, gif=True, group=group)
+    assert code == 130, err
+    _interrupted_once(err)
+    assert {p.name: p.read_bytes() for p in run_folder.iterdir()} == before
+    if group:  # (once is enough)
+        again = CliRunner().invoke(main, [str(a) for a in args])
+        assert again.exit_code == 0, again.output
+        assert all((run_folder / n).read_bytes() != before[n] for n in ANIMATION_FILES)

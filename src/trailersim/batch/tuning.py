@@ -21,9 +21,11 @@ trial *pruned*, never an exception.
 
 Trials are stored in any Optuna storage (an SQLite file by default, ``sqlite:///DIR/study.db``)
 and a study resumes: :func:`run_tuning` runs trials until the study holds the requested number of
-finished (complete or pruned) trials. The sampler is TPE, re-seeded before every trial from the
-seed and the number of finished trials, so a seed gives the same trials whether the study ran in
-one go or was interrupted and resumed.
+finished (complete or pruned) trials. The sampler is TPE, re-seeded for every trial from the
+seed and the trial's place in the study (the trials finished, or running in another process,
+before it), so a seed gives the same trials whether the study ran in one go or was interrupted
+and resumed, and processes sharing a study draw distinct trials (TPE's *constant liar* counts
+the trials running elsewhere as bad ones, so it does not draw beside them either).
 
 References
 ----------
@@ -399,16 +401,19 @@ def _constraints(trial) -> list[float]:
     return [float(trial.user_attrs.get("constraint", _NO_TORQUE))]
 
 
-def _sampler(seed: int, n_finished: int):
-    """TPE seeded from ``seed`` and the number of finished trials (so a resumed study draws what
-    an uninterrupted one draws)."""
+def _sampler(seed: int, place: int):
+    """TPE seeded from ``seed`` and the trial's place in the study, the number of trials before
+    it (so a resumed study draws what an uninterrupted one draws, and two processes never draw
+    one trial twice); the trials running in other processes count as bad ones (constant liar:
+    in one process there are none, and the draws are those of TPE without it)."""
     import optuna
 
-    digest = hashlib.sha256(f"trailersim-tune|{seed}|{n_finished}".encode()).digest()
+    digest = hashlib.sha256(f"trailersim-tune|{seed}|{place}".encode()).digest()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # multivariate TPE is "experimental" in some versions
         return optuna.samplers.TPESampler(seed=int.from_bytes(digest[:4], "little"),
-                                          multivariate=True, constraints_func=_constraints)
+                                          multivariate=True, constant_liar=True,
+                                          constraints_func=_constraints)
 
 
 @contextlib.contextmanager
@@ -525,14 +530,40 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
         interrupted trial is recorded as failed, not finished, and a resume draws it again; the
         finished ones stay.
     """
-    import optuna
 
     if not (isinstance(trials, int) and 1 <= trials <= MAX_TRIALS):
         raise SettingsError(f"--trials {trials!r} is invalid: give a whole number in 1 to "
                             f"{MAX_TRIALS:,}")
     if not (isinstance(seed, int) and seed >= 0):
         raise SettingsError(f"--seed {seed!r} is invalid: give a whole number >= 0")
-    study = open_study(storage, study_name, target, seed)
+    try:
+        study = open_study(storage, study_name, target, seed)
+        return _run_study(study, target, trials, storage, study_name, seed, progress)
+    except Exception as exc:
+        if _caused_by_ctrl_c(exc) or not _storage_error(exc):
+            raise
+        cause = exc.__cause__ or exc
+        first = " ".join(str(cause).split()) or type(cause).__name__
+        raise SettingsError(f"--storage {storage!r}: the study {study_name!r} cannot be read or "
+                            f"written ({first[:300]}); the database is damaged or out of reach: "
+                            "restore it, or give another --storage (or --out)") from None
+
+
+def _storage_error(exc: BaseException) -> bool:
+    """Whether ``exc`` comes from the storage (Optuna's, SQLAlchemy's or the database's)."""
+    import optuna
+
+    try:
+        from sqlalchemy.exc import SQLAlchemyError
+    except ImportError:  # pragma: no cover - another storage than an RDB
+        SQLAlchemyError = ()  # noqa: N806
+    return isinstance(exc, (optuna.exceptions.StorageInternalError, SQLAlchemyError))
+
+
+def _run_study(study, target: TuningTarget, trials: int, storage: str, study_name: str,
+               seed: int, progress):
+    import optuna
+
     space = target.space
     baseline = evaluate(target)
     limit = target.max_torque
@@ -581,6 +612,9 @@ def run_tuning(target: TuningTarget, trials: int, storage: str, study_name: str 
             trial.set_user_attr("message", f"the study had its {trials} trials (finished or "
                                 "running in another process)")
             raise _Surplus
+        # drawn by a sampler seeded from the trial's place: with another process's trial
+        # running before it, this one's place is not the number of finished trials
+        study.sampler = _sampler(seed, ahead)
         values = {g.name: trial.suggest_float(g.name, g.low, g.high, log=g.log)
                   for g in space.gains}
         ev = evaluate(target, values)

@@ -116,15 +116,14 @@ _RUN_METRICS = (
 def run(scenario_path: Path, out: Path | None, duration: float | None, no_figures: bool,
         animation: bool, force: bool) -> None:
     """Run the scenario of a TOML file (format: docs/scenarios.md) and write its outputs."""
+    from trailersim.cli.common import with_duration
     from trailersim.files import dump_scenario, load_scenario, scenario_id
     from trailersim.output.write import check_out_dir, run_record, write_run
     from trailersim.sim import simulate
 
     out = out if out is not None else Path("results") / scenario_path.stem
     try:
-        scenario = load_scenario(scenario_path)
-        if duration is not None:
-            scenario = scenario.replace(duration=duration)
+        scenario = with_duration(load_scenario(scenario_path), duration)
         run_id = run_record("run", scenario=str(scenario_path),
                             scenario_id=scenario_id(scenario))
         check_out_dir(out, run_id, force)
@@ -149,9 +148,12 @@ def run(scenario_path: Path, out: Path | None, duration: float | None, no_figure
         value = get_dotted(metrics, key)
         if value is not None:
             click.echo(f"  {label:<66} {value:10.4g}")
-    dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks completion)
-    paths = write_run(out, {name: result}, metrics, figures=None if no_figures else "generic",
-                      animation=animation)
+    try:
+        dump_scenario(scenario, out / "scenario.toml")  # before metrics.json (it marks the end)
+        paths = write_run(out, {name: result}, metrics,
+                          figures=None if no_figures else "generic", animation=animation)
+    except OSError as exc:  # the disk filled, the folder was removed meanwhile ...
+        _fail(f"--out {out}: writing the results failed ({exc}); choose another folder")
     for note in metrics.get("notes", []):  # e.g. a run shorter than the transient
         click.echo(f"  note: {note}")
     reached = float(result.t[-1]) if result.t.size else 0.0
@@ -202,9 +204,11 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
             if duration is not None:
                 study = study.with_base({"duration": duration})
             from trailersim.batch.engines import check_scheduler
-            from trailersim.output.write import prepare_out_dir
+            from trailersim.batch.store import check_study_folder
+            from trailersim.output.write import forget_digests, prepare_out_dir, record_digests
 
             check_scheduler(scheduler)  # before the output folder is made
+            check_study_folder(out, study, force)  # (before the line that says it runs)
             prepare_out_dir(out)
         except TrailersimError as exc:
             _fail(str(exc))
@@ -214,9 +218,13 @@ def sweep(study_file: Path, out: Path | None, scheduler: str | None, workers: in
         click.echo(f"{study_file}: {study.mode} over {', '.join(study.axis_names)}; running on "
                    f"{where}", err=True)
         try:
+            with contextlib.suppress(OSError):  # (the files change: their digests go first)
+                forget_digests(out)
             df = run_study(study, engine=engine, scheduler=scheduler, out=out,
                            resume=not no_resume, progress=True, workers=workers, force=force,
                            plots=not no_plots)
+            with contextlib.suppress(OSError):  # what the report reads back, checked there
+                record_digests(out, ["study.toml", "runs.jsonl", *df.attrs.get("written", [])])
         except TrailersimError as exc:  # OutputExistsError included
             _fail(str(exc))
         except KeyboardInterrupt as exc:

@@ -50,6 +50,7 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
         One line per problem of the file or the options.
     """
     from trailersim.batch.tuning import MAX_RUNS_PER_TRIAL, TuningTarget, parse_index, search_space
+    from trailersim.cli.common import with_duration
     from trailersim.files import load_scenario, scenario_from_dict
     from trailersim.files.inputs import read_toml
 
@@ -72,9 +73,7 @@ def load_target(path: Path, kind: str | None = None, index: str = "ef+er",
         runs = [base]
     kind = kind if kind is not None else base.controller.kind
     search_space(kind)
-    if duration is not None:
-        base = base.replace(duration=duration)
-        runs = [r.replace(duration=duration) for r in runs]
+    base, runs = with_duration(base, duration), [with_duration(r, duration) for r in runs]
     return TuningTarget(tuple(_with_kind(r, kind) for r in runs), _with_kind(base, kind), kind,
                         index, max_torque)
 
@@ -108,6 +107,10 @@ def _check_out(out: Path, study_name: str) -> None:
     if other:
         raise SettingsError(f"--out {str(out)!r}: holds {other[0]}, the output of another "
                             "command (a run or a study), not a tuning's; choose another folder")
+    for name in ("trials.csv", "best.toml", _MARK):
+        if (out / name).is_dir():  # (else writing it would fail after the trials)
+            raise SettingsError(f"--out {str(out)!r}: {name} is a folder, where the tuning "
+                                "writes a file; remove it or choose another folder")
     try:
         with (out / _MARK).open("rb") as fh:
             name = json.loads(fh.read(10_000).decode("utf-8")).get("study_name")

@@ -9,7 +9,10 @@ Used by every command that writes results (``paper``, ``run``, ``robustness``; `
   every file present). Writing the manifest proves the folder writable, so an impossible
   ``--out`` (under ``/proc``, ``/sys`` or a regular file) is refused in one line, before the run.
 - Every file is written atomically (:mod:`trailersim._atomic`); ``metrics.json`` (or
-  ``robustness.json``) last, so a complete record marks a complete run.
+  ``robustness.json``) last, so a complete record marks a complete run. The manifest holds the
+  SHA-256 of every file trailersim wrote there (``"sha256"``), by which what reads the folder
+  back (:func:`trailersim.output.read.read_folder`) tells a damaged or edited file from the one
+  written.
 - An interrupted command leaves a folder that the **same** command accepts again: the manifest
   names its run. A forced run of a *different* run removes, when it completes, the files of the
   previous run that it did not rewrite — only files listed in the manifest, never other files.
@@ -18,6 +21,7 @@ Used by every command that writes results (``paper``, ``run``, ``robustness``; `
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import tempfile
@@ -26,13 +30,16 @@ from pathlib import Path
 
 from trailersim._version import __version__
 from trailersim.errors import OutputExistsError
+from trailersim.output.read import MANIFEST, read_text, recorded_digests
+from trailersim.output.read import digests_of as _digests_of
+from trailersim.output.read import plain_name as _plain_name
+from trailersim.output.read import raw_manifest as _raw_manifest
 
 __all__ = ["OutputExistsError", "MANIFEST", "check_out_dir", "prepare_out_dir",
            "prepare_out_file", "finish_out_dir", "release_out_dir", "writing", "write_run",
-           "run_record", "record_files"]
+           "run_record", "record_files", "recorded_digests", "record_digests",
+           "forget_digests", "file_digest"]
 
-#: The manifest of an output folder (hidden: not counted as the folder's content).
-MANIFEST = ".trailersim-files.json"
 #: Files that hold a completed run's ``"run"`` record (folders written before the manifest).
 _RECORDS = ("metrics.json", "robustness.json")
 
@@ -89,22 +96,6 @@ def prepare_out_file(path, option: str) -> Path:
     return path
 
 
-def _plain_name(name) -> bool:
-    """A name a manifest may list: a plain, visible file name inside the folder."""
-    return (isinstance(name, str) and name not in ("", ".", "..") and not name.startswith(".")
-            and "/" not in name and "\\" not in name and "\x00" not in name)
-
-
-def _raw_manifest(out: Path) -> dict | None:
-    from trailersim.output.read import read_text  # (capped: a huge file is no manifest)
-
-    try:
-        data = json.loads(read_text(out / MANIFEST))
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
 def _read_manifest(out: Path) -> dict | None:
     data = _raw_manifest(out)
     if not isinstance(data, dict) or "run" not in data:
@@ -115,7 +106,17 @@ def _read_manifest(out: Path) -> dict | None:
     present = data.get("present")
     data["present"] = {k: v for k, v in present.items() if _plain_name(k) and isinstance(
         v, list)} if isinstance(present, dict) else {}
+    data["sha256"] = _digests_of(data)
     return data
+
+
+def file_digest(path) -> str:
+    """The SHA-256 of a file's content (hex), read in blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _stamp(path: Path) -> list[int] | None:
@@ -138,8 +139,6 @@ def _legacy_record(out: Path):
     for name in _RECORDS:
         path = out / name
         if path.is_file():
-            from trailersim.output.read import read_text  # (capped)
-
             try:
                 data = json.loads(read_text(path))
                 return True, data.get("run") if isinstance(data, dict) else None
@@ -172,6 +171,11 @@ def check_out_dir(out, run_id: dict, force: bool = False) -> None:
     if exists and not path.is_dir():
         raise OutputExistsError(f"--out {path}: exists and is not a folder; choose another path")
     manifest = _read_manifest(path) if exists else None
+    written = {*_RECORDS, "scenario.toml", *(manifest["files"] if manifest else [])}
+    for p in entries:
+        if p.name in written and p.is_dir():  # (else writing it would fail after the run)
+            raise OutputExistsError(f"--out {path}: {p.name} is a folder, where the run writes "
+                                    "a file; remove it or choose another folder")
     if entries and not force:
         if manifest is not None:
             found, old, complete = True, manifest["run"], manifest.get("complete", False)
@@ -200,6 +204,7 @@ def check_out_dir(out, run_id: dict, force: bool = False) -> None:
             "run": run_id,
             "complete": False,
             "files": previous["files"],
+            "sha256": previous.get("sha256", {}),
             "previous_run": previous_run,
             "present": {p.name: _stamp(p) for p in entries},
             "created_folders": created,
@@ -262,6 +267,11 @@ def finish_out_dir(out, complete: bool = True) -> list[str]:
                 removed.append(name)
         untouched = set()
     manifest["files"] = sorted(written | untouched)
+    digests = {n: d for n, d in manifest["sha256"].items() if n in untouched}
+    for name in sorted(written):
+        with contextlib.suppress(OSError):
+            digests[name] = file_digest(out / name)
+    manifest["sha256"] = digests
     manifest["complete"] = complete
     for key in ("previous_manifest", "created_folders"):  # only needed to undo a claim
         manifest.pop(key, None)
@@ -285,8 +295,9 @@ def writing(out, write: Callable[[], list[Path]]) -> list[Path]:
 
 def record_files(out, paths) -> None:
     """Add files written into a claimed folder after its run (an animation, a report) to its
-    manifest, so that a forced different run removes them with the rest (no manifest: nothing
-    to do; no file inside the folder: nothing either, the folder is not touched)."""
+    manifest, with their SHA-256, so that a forced different run removes them with the rest and
+    a reader knows them for trailersim's (no manifest: nothing to do; no file inside the folder:
+    nothing either, the folder is not touched)."""
     out = Path(out)
     names = {Path(p).name for p in paths if Path(p).parent.resolve() == out.resolve()}
     if not names:  # written elsewhere (--out): the folder may well be read-only
@@ -295,8 +306,39 @@ def record_files(out, paths) -> None:
     if data is None or "run" not in data:
         return
     files = data.get("files") if isinstance(data.get("files"), list) else []
-    data["files"] = sorted(set(files) | {n for n in names if _plain_name(n)})
+    names = {n for n in names if _plain_name(n)}
+    data["files"] = sorted(set(files) | names)
+    digests = _digests_of(data)
+    for name in sorted(names):
+        with contextlib.suppress(OSError):
+            digests[name] = file_digest(out / name)
+    data["sha256"] = digests
     _write_manifest(out, data)
+
+
+def record_digests(out, names) -> None:
+    """Record the SHA-256 of the files ``names`` of the folder ``out`` in its manifest, in place
+    of any recorded before (a folder that :func:`check_out_dir` did not claim, a study's: a
+    manifest of the digests alone)."""
+    out = Path(out)
+    data = _raw_manifest(out) or {}
+    data["sha256"] = {n: file_digest(out / n) for n in sorted(names)
+                      if _plain_name(n) and (out / n).is_file()}
+    _write_manifest(out, data)
+
+
+def forget_digests(out) -> None:
+    """Drop the digests :func:`record_digests` recorded in ``out`` (before its files change:
+    an interrupted rewrite must not leave digests of the old files standing)."""
+    out = Path(out)
+    data = _raw_manifest(out)
+    if data is None or "sha256" not in data:
+        return
+    if set(data) == {"sha256"}:
+        (out / MANIFEST).unlink(missing_ok=True)
+    else:
+        data.pop("sha256")
+        _write_manifest(out, data)
 
 
 def write_run(out, results: dict, metrics: dict, figures: str | None = "generic",
