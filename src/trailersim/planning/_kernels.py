@@ -21,36 +21,46 @@ def classify(field, ox, oy, h, origins, angles, centres, radii, edges, n_edges, 
     ``origins`` (B, n, 2), ``angles`` (B, n): every body's frame; ``centres`` (B, 2), ``radii``
     (B,): its bounding circle; ``edges`` (B, E, 2) with ``n_edges`` (B,) used: points along its
     hull's edges, in its frame."""
-    nx, ny = field.shape
     B, n = angles.shape
     out = np.zeros((B, n), dtype=np.int8)
     for b in range(B):
         for i in range(n):
-            c, s = math.cos(angles[b, i]), math.sin(angles[b, i])
-            px, py = origins[b, i, 0], origins[b, i, 1]
-            cx = px + c * centres[b, 0] - s * centres[b, 1]
-            cy = py + s * centres[b, 0] + c * centres[b, 1]
-            gi = min(max(int(round((cx - ox) / h)), 0), nx - 1)
-            gj = min(max(int(round((cy - oy) / h)), 0), ny - 1)
-            if field[gi, gj] >= radii[b] + clear:
-                continue
-            if not edges_suffice:
-                out[b, i] = 1
-                continue
-            low = np.inf
-            for k in range(n_edges[b]):
-                ex = px + c * edges[b, k, 0] - s * edges[b, k, 1]
-                ey = py + s * edges[b, k, 0] + c * edges[b, k, 1]
-                gi = min(max(int(round((ex - ox) / h)), 0), nx - 1)
-                gj = min(max(int(round((ey - oy) / h)), 0), ny - 1)
-                v = field[gi, gj]
-                if v < low:
-                    low = v
-            if low + slack < clear:
-                out[b, i] = 2
-            elif low < clear + 0.5 * spacing:
-                out[b, i] = 1
+            out[b, i] = _body_status(field, ox, oy, h, origins[b, i, 0], origins[b, i, 1],
+                                     angles[b, i], centres[b], radii[b], edges[b], n_edges[b],
+                                     clear, spacing, slack, edges_suffice)
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _body_status(field, ox, oy, h, px, py, angle, centre, radius, edges, n_edges, clear,
+                 spacing, slack, edges_suffice):
+    """:func:`classify`'s answer for one body with its frame at ``(px, py)``, heading
+    ``angle``: 0 clear by the field at its bounding circle's centre, 2 surely within the margin
+    (an edge point's field value plus ``slack`` below ``clear``), 1 to be checked exactly."""
+    nx, ny = field.shape
+    c, s = math.cos(angle), math.sin(angle)
+    cx = px + c * centre[0] - s * centre[1]
+    cy = py + s * centre[0] + c * centre[1]
+    gi = min(max(int(round((cx - ox) / h)), 0), nx - 1)
+    gj = min(max(int(round((cy - oy) / h)), 0), ny - 1)
+    if field[gi, gj] >= radius + clear:
+        return 0
+    if not edges_suffice:
+        return 1
+    low = np.inf
+    for k in range(n_edges):
+        ex = px + c * edges[k, 0] - s * edges[k, 1]
+        ey = py + s * edges[k, 0] + c * edges[k, 1]
+        gi = min(max(int(round((ex - ox) / h)), 0), nx - 1)
+        gj = min(max(int(round((ey - oy) / h)), 0), ny - 1)
+        v = field[gi, gj]
+        if v < low:
+            low = v
+    if low + slack < clear:
+        return 2
+    if low < clear + 0.5 * spacing:
+        return 1
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -102,7 +112,6 @@ def classify_at(field, ox, oy, h, px, py, heading, origins, angles, centres, rad
     first sample found surely within the margin, after which its other samples are skipped
     (the samples are visited from the last, where a primitive that starts clear is likeliest
     to strike)."""
-    nx, ny = field.shape
     B, n = angles.shape
     out = np.zeros((B, n), dtype=np.int8)
     blocked = np.zeros(n_seg, dtype=np.bool_)
@@ -118,32 +127,13 @@ def classify_at(field, ox, oy, h, px, py, heading, origins, angles, centres, rad
             if wx < x0 or wx > x1 or wy < y0 or wy > y1:
                 blocked[g] = True
                 break
-            ang = heading + angles[b, i]
-            c, s = math.cos(ang), math.sin(ang)
-            cx = wx + c * centres[b, 0] - s * centres[b, 1]
-            cy = wy + s * centres[b, 0] + c * centres[b, 1]
-            gi = min(max(int(round((cx - ox) / h)), 0), nx - 1)
-            gj = min(max(int(round((cy - oy) / h)), 0), ny - 1)
-            if field[gi, gj] >= radii[b] + clear:
-                continue
-            if not edges_suffice:
-                out[b, i] = 1
-                continue
-            low = np.inf
-            for k in range(n_edges[b]):
-                ex = wx + c * edges[b, k, 0] - s * edges[b, k, 1]
-                ey = wy + s * edges[b, k, 0] + c * edges[b, k, 1]
-                gi = min(max(int(round((ex - ox) / h)), 0), nx - 1)
-                gj = min(max(int(round((ey - oy) / h)), 0), ny - 1)
-                v = field[gi, gj]
-                if v < low:
-                    low = v
-            if low + slack < clear:
-                out[b, i] = 2
+            st = _body_status(field, ox, oy, h, wx, wy, heading + angles[b, i], centres[b],
+                              radii[b], edges[b], n_edges[b], clear, spacing, slack,
+                              edges_suffice)
+            out[b, i] = st
+            if st == 2:
                 blocked[g] = True
                 break
-            elif low < clear + 0.5 * spacing:
-                out[b, i] = 1
     return out, blocked
 
 
