@@ -151,3 +151,51 @@ def interrupt_cli(args, simulation: int | None = None, cwd=None, timeout: float 
                 os.killpg(proc.pid, signal.SIGKILL)
     err = "".join(ln for ln in lines if not ln.startswith("trailersim-test: "))
     return proc.returncode, out, err
+
+
+# -- the system's headless Chromium (Debian's chromium and chromium-driver, driven by Selenium with
+# explicit paths, so that nothing is looked up or downloaded) --------------------------------------
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+
+
+def require_chromium() -> None:
+    """At a browser test module's import: skip it where headless Chromium or Selenium is not
+    installed; in CI (``CI=true``) fail instead, since .ci/run installs them."""
+    import os
+    from pathlib import Path
+
+    import pytest
+
+    ci = os.environ.get("CI") == "true"
+    if not (Path(CHROMIUM).exists() and Path(CHROMEDRIVER).exists()):
+        if ci:
+            raise RuntimeError("CI: /usr/bin/chromium and /usr/bin/chromedriver are required "
+                               "(apt-get install chromium chromium-driver; .ci/run does it)")
+        pytest.skip("headless Chromium is not installed (apt-get install chromium "
+                    "chromium-driver)", allow_module_level=True)
+    if ci:
+        import selenium.webdriver  # noqa: F401  (in the test extra: required in CI)
+    else:
+        pytest.importorskip("selenium.webdriver")
+
+
+def headless_chromium(window: str, *arguments: str, prefs: dict | None = None):
+    """A Selenium driver of the system's headless Chromium with the window size ``window``
+    (``"W,H"``), the extra command-line ``arguments``, the browser's console log kept, and the
+    Chromium ``prefs`` given."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                f"--window-size={window}", "--hide-scrollbars", *arguments):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    if prefs:
+        options.add_experimental_option("prefs", prefs)
+    driver = webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)
+    driver.set_page_load_timeout(30)
+    return driver

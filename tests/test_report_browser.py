@@ -13,44 +13,21 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMEDRIVER = Path("/usr/bin/chromedriver")
+from _helpers import headless_chromium, require_chromium
 
-if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
-    if os.environ.get("CI") == "true":
-        raise RuntimeError("CI: /usr/bin/chromium and /usr/bin/chromedriver are required "
-                           "(apt-get install chromium chromium-driver; .ci/run does it)")
-    pytest.skip("headless Chromium is not installed (apt-get install chromium "
-                "chromium-driver)", allow_module_level=True)
-
-if os.environ.get("CI") == "true":
-    from selenium import webdriver  # in the test extra: required in CI
-else:
-    webdriver = pytest.importorskip("selenium.webdriver")
+require_chromium()
 
 
 @pytest.fixture(scope="module")
 def browser():
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = str(CHROMIUM)
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--window-size=1200,1400", "--hide-scrollbars", "--mute-audio",
-                "--autoplay-policy=no-user-gesture-required"):
-        options.add_argument(arg)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    # explicit paths: Selenium Manager has nothing to look up or download
-    driver = webdriver.Chrome(service=Service(executable_path=str(CHROMEDRIVER)),
-                              options=options)
-    driver.set_page_load_timeout(30)
+    driver = headless_chromium("1200,1400", "--mute-audio",
+                               "--autoplay-policy=no-user-gesture-required")
     yield driver
     driver.quit()
 

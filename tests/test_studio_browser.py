@@ -23,21 +23,12 @@ from pathlib import Path
 
 import pytest
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMEDRIVER = Path("/usr/bin/chromedriver")
+from _helpers import headless_chromium, require_chromium  # noqa: E402
 
-if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
-    if os.environ.get("CI") == "true":
-        raise RuntimeError("CI: /usr/bin/chromium and /usr/bin/chromedriver are required "
-                           "(apt-get install chromium chromium-driver; .ci/run does it)")
-    pytest.skip("headless Chromium is not installed (apt-get install chromium "
-                "chromium-driver)", allow_module_level=True)
-
+require_chromium()
 if os.environ.get("CI") == "true":
-    import uvicorn
-    from selenium import webdriver  # in the test extra: required in CI
+    import uvicorn  # in the test extra: required in CI
 else:
-    webdriver = pytest.importorskip("selenium.webdriver")
     uvicorn = pytest.importorskip("uvicorn")
 
 import trailersim as ts  # noqa: E402
@@ -81,20 +72,8 @@ def downloads(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def browser(downloads):
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = str(CHROMIUM)
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--window-size=1400,900", "--hide-scrollbars"):
-        options.add_argument(arg)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    options.add_experimental_option("prefs", {"download.default_directory": str(downloads),
-                                              "download.prompt_for_download": False})
-    # explicit paths: Selenium Manager has nothing to look up or download
-    driver = webdriver.Chrome(service=Service(executable_path=str(CHROMEDRIVER)),
-                              options=options)
-    driver.set_page_load_timeout(30)
+    driver = headless_chromium("1400,900", prefs={"download.default_directory": str(downloads),
+                                                   "download.prompt_for_download": False})
     yield driver
     driver.quit()
 
