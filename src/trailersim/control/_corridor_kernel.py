@@ -23,7 +23,13 @@ import numpy as np
 from numba import njit
 
 from trailersim.control._daqp_native import RES_FLAG, RES_ITER, quadprog_rows
-from trailersim.control._mpc_kernels import FALLBACK_NONE, FORCED_FAILURE, mpc_build, mpc_solve
+from trailersim.control._mpc_kernels import (
+    FALLBACK_NONE,
+    FORCED_FAILURE,
+    keep_move,
+    mpc_build,
+    mpc_solve,
+)
 
 __all__ = ["corridor_rows", "corridor_step", "screen", "theta_times", "put_row",
            "pack_constants", "edge_table", "disc_table", "CAND_COLUMNS"]
@@ -320,14 +326,7 @@ def corridor_step(qe, ubar_prev, vr, w1r, qr, force, rounds_max, ubar, consts, e
         flag = ri[RES_FLAG]
         iterations += ri[RES_ITER]
         if flag == 1 and (full or screen(cand, R, Gm, z, ncm, keep) == 0):
-            for r in range(Nc):  # the move of eq. 28 and the plan, as mpc_solve keeps them
-                for i in range(m):
-                    plan[r, i] = z[r * m + i]
-            plan_state[0] = 0
-            plan_state[1] = Nc
-            for i in range(m):
-                dubar[i] = z[i]
-                ubar[i] = ubar[i] + z[i]
+            keep_move(z, ubar, dubar, plan, plan_state)  # as mpc_solve keeps them
             return True, flag, iterations, z[ncm], z[nzp], R, k, gap, FALLBACK_NONE
         if full:
             break

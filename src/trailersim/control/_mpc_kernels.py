@@ -13,8 +13,8 @@ from numba import njit
 
 from trailersim.control._daqp_native import RES_FLAG, RES_ITER, quadprog
 
-__all__ = ["mpc_build", "mpc_build_train", "build", "mpc_solve", "mpc_solve_call", "FALLBACK_NONE",
-           "FALLBACK_SHIFTED", "FALLBACK_HOLD", "FALLBACKS", "FORCED_FAILURE"]
+__all__ = ["mpc_build", "mpc_build_train", "build", "mpc_solve", "mpc_solve_call", "keep_move",
+           "FALLBACK_NONE", "FALLBACK_SHIFTED", "FALLBACK_HOLD", "FALLBACKS", "FORCED_FAILURE"]
 
 #: The move taken (:meth:`LTVMPC.fallback_move <trailersim.control.mpc.LTVMPC.fallback_move>`):
 #: the QP's, the previous plan shifted by one sample, or ū held.
@@ -32,6 +32,21 @@ def _cumulative_bounds(Nc, m, umin, umax, ubar_prev, bl, bu):
         for i in range(m):
             bl[kk * m + i] = umin[i] - ubar_prev[i]
             bu[kk * m + i] = umax[i] - ubar_prev[i]
+
+
+@njit(cache=True)
+def keep_move(z, ubar, dubar, plan, plan_state):
+    """A solved QP's moves ``z`` (their first Nc m entries) kept: the plan (Nc, m) for the
+    fallback, from its first row; the move ``dubar`` of eq. 28 and the command ``ubar`` + it."""
+    nc, m = plan.shape
+    for r in range(nc):
+        for i in range(m):
+            plan[r, i] = z[r * m + i]
+    plan_state[0] = 0
+    plan_state[1] = nc
+    for i in range(m):
+        dubar[i] = z[i]
+        ubar[i] = ubar[i] + z[i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -54,15 +69,7 @@ def mpc_solve(qp_ptrs, qp_result, z, sense, force, ubar, dubar, plan, plan_state
         ri = qp_result.view(np.int32)
         flag, iterations = ri[RES_FLAG], ri[RES_ITER]
         if flag == 1:
-            nc = plan.shape[0]
-            for r in range(nc):
-                for i in range(m):
-                    plan[r, i] = z[r * m + i]
-            plan_state[0] = 0
-            plan_state[1] = nc
-            for i in range(m):
-                dubar[i] = z[i]
-                ubar[i] = ubar[i] + z[i]
+            keep_move(z, ubar, dubar, plan, plan_state)
             return True, flag, iterations, z[z.size - 1], FALLBACK_NONE
     if plan_state[1] > 1:
         plan_state[0] += 1
