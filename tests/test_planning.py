@@ -23,7 +23,7 @@ from trailersim.geometry.site import Site
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 # the wall-clock limit of searches whose assertions are about the plan, not its speed: a loaded
 # machine (or a cold compilation cache, whose compiling counts against the limit) must not turn
-# them into timeouts; their bound is the node cap, their speed benchmarks/plan_table.py's figure
+# them into timeouts; their bound is the node cap, their speed is benchmarks/plan_speed.py's figure
 NOT_TIMED = 600.0
 
 
