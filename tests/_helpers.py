@@ -56,11 +56,13 @@ def check_compiled_qp_build(model, seed: int, draws: int) -> None:
 #: drawn, and its GIF's ffmpeg to print ``trailersim-test: gif`` when it starts (reading the
 #: MP4 in real time, so that it lasts): the moments :func:`interrupt_cli` sends SIGINT at.
 _MARKED_CLI = """
+import os
 import sys
 import time
 import trailersim.plotting.animation as _animation
 import trailersim.sim as _sim
 _real, _count = _sim.simulate, [0]
+_awaited = int(os.environ.get("TRAILERSIM_TEST_SIMULATION", "0"))
 def simulate(scenario, *args, progress=None, **kw):
     _count[0] += 1
     n, told = _count[0], []
@@ -68,7 +70,8 @@ def simulate(scenario, *args, progress=None, **kw):
         if t > 0 and not told:
             told.append(1)
             print(f"trailersim-test: simulating {n}", file=sys.stderr, flush=True)
-            time.sleep(30)  # inside the run's loop, until the signal
+            if n == _awaited:
+                time.sleep(30)  # inside the run's loop, until the signal
         if progress is not None:
             progress(t, total)
     return _real(scenario, *args, progress=marked, **kw)
@@ -110,7 +113,9 @@ def interrupt_cli(args, simulation: int | None = None, cwd=None, timeout: float 
     if sum(x is not None for x in (simulation, frame, when)) + gif != 1:
         raise ValueError("give one of simulation, frame, gif, when")
     src = Path(__file__).resolve().parents[1] / "src"
-    env = {**os.environ, "PYTHONPATH": str(src), "MPLBACKEND": "Agg"}
+    env = {**os.environ, "PYTHONPATH": str(src), "MPLBACKEND": "Agg",
+           # the simulation that waits for the signal (the others run through)
+           "TRAILERSIM_TEST_SIMULATION": str(simulation or 0)}
     proc = subprocess.Popen([sys.executable, "-c", _MARKED_CLI, *map(str, args)], env=env,
                             cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=group)

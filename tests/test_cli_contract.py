@@ -417,9 +417,9 @@ def test_sigint_in_a_real_sweep_is_one_line_130_no_tables_and_the_rerun_resumes(
     from trailersim.batch import read_rows
 
     study = tmp_path / "s.toml"
-    # enough runs that the signal lands before the last (a 20-s run takes some 15 ms)
-    n = 2000
-    study.write_text('base = {duration = 20.0}\n[sweep]\n[[sweep.axis]]\nfield = "seed"\n'
+    # enough runs that the signal lands before the last (a 2-s run takes some 3 ms)
+    n = 600
+    study.write_text('base = {duration = 2.0}\n[sweep]\n[[sweep.axis]]\nfield = "seed"\n'
                      f"low = 0\nhigh = {n - 1}\ninteger = true\n")
     out = tmp_path / "o"
     command = ["sweep", study, "--out", out, "--workers", "1", "--no-plots"]
