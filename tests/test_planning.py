@@ -37,8 +37,13 @@ def _box(name, x0, y0, x1, y1, kind="wall"):
 
 @pytest.fixture(scope="module")
 def bay():
+    """The active vehicle's bay reversal on the tractor's lattice (P on the route, the trailer at
+    eq. 14); by default it plans on the trailer's (tests/test_planning_active_trailer.py)."""
     sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal.toml")
-    return sc, req, ts.plan(sc, **_untimed(req))
+    req = {**req, "settings": ts.PlannerSettings(lattice="tractor")}
+    plan = ts.plan(sc, **_untimed(req))
+    assert plan.mode == "steered"
+    return sc, req, plan
 
 
 def _independent_clearance(plan, scenario):
@@ -385,6 +390,7 @@ def test_smoothing_shortens_the_route_within_its_bounds(bay, vehicle):
     sc, req, found = bay
     if vehicle == "passive":
         sc = sc.replace(vehicle="passive")
+        req = {**req, "settings": ts.PlannerSettings()}  # its own lattice: the trailer's
         found = ts.plan(sc, **_untimed(req))
     plan = ts.plan(sc, **_untimed(req), smooth=True)
     assert found.status == plan.status == "ok", plan.message

@@ -488,9 +488,12 @@ def test_hitch_cascade_takes_the_passive_trailer_through_a_cusp():
     assert np.abs(res.model.hitch_angle(res.q)).max() < math.radians(15)  # measured 11.7°
 
 
-def test_hitch_cascade_refuses_the_active_vehicle_and_bad_settings():
-    with pytest.raises(SettingsError, match="passive trailer"):
-        ts.simulate(ts.Scenario.paper(duration=1.0), controller=ts.HitchCascade())
+def test_hitch_cascade_refuses_a_train_and_bad_settings():
+    from trailersim.model import with_trailers
+
+    train = ts.Scenario.paper(duration=1.0).replace(vehicle=with_trailers("active", 2))
+    with pytest.raises(SettingsError, match="HitchCascade is for one trailer.*has 2 trailers"):
+        ts.simulate(train, controller=ts.HitchCascade())
     with pytest.raises(SettingsError, match="hitch_max"):
         ts.HitchCascadeSettings(hitch_max=2.0)
     with pytest.raises(SettingsError, match="q_lateral"):

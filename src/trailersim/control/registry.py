@@ -21,8 +21,8 @@ A :class:`ControllerSpec` holds all of a controller's settings: ``kind``, ``sett
 - ``"nmpc"``, ``"nmpc_corridor"``: the nonlinear MPC (docs/nmpc.md), without and with the site's
   obstacles as constraints (:class:`~trailersim.control.nmpc_corridor.NMPCCorridor`), over the
   SMC (``spec.smc``; no ``mpc``: the NLP's horizon and weights are its own settings);
-- ``"hitch_cascade"``: the passive trailer's reversing cascade, its velocities tracked by the
-  SMC (``spec.smc``; no ``mpc``).
+- ``"hitch_cascade"``: the reversing cascade for one trailer (the active one's commanded as a
+  passive axle), its velocities tracked by the SMC (``spec.smc``; no ``mpc``).
 
 Another module adds a kind with one call::
 
@@ -307,8 +307,8 @@ def _register_builtins() -> None:
                         applies=lambda m: m.steered_trailer and m.n_trailers == 1,
                         layers=("smc",))
     register_controller("hitch_cascade", _build_hitch_cascade, HitchCascadeSettings,
-                        "the passive trailer's reversing cascade (Evestedt et al. 2016; "
-                        "docs/reversing.md)",
+                        "the reversing cascade for one trailer, passive or steered as a passive "
+                        "axle (Evestedt et al. 2016; docs/reversing.md)",
                         applies=lambda m: not m.steered_trailer and m.n_trailers == 1,
                         layers=("smc",))
 

@@ -40,8 +40,20 @@ differential-drive tractor, whose yaw rate ``w1`` is an input:
 
 The output is the desired velocities ``[v, w1]`` (``output = "velocity"``), tracked by the
 scenario's sliding-mode torque layer (eq. 33) as the paper's SMC tracks its MPC. It works forwards
-too (σ = +1), but is meant for reverse gear; the active vehicle needs none of it (its hitch motor
-makes θ an input, docs/reversing.md).
+too (σ = +1), but is meant for reverse gear.
+
+**On the active vehicle** (its hitch motor makes θ̇ = w2 an input, u = [v, w1, w2]) the same
+cascade drives the trailer *as a passive axle would move*: the output is ``[v, w1, w2]`` with
+``w2 = v sin(φ − θ) / d``, the passive model's own trailer yaw rate
+(:meth:`~trailersim.model.PassiveVehicle.trailer_yaw_rate`, docs/model.md §2) at the measured
+configuration and the commanded v. Then K moves along θ with no lateral slip
+(K̇ · n_θ = v sin(φ − θ) − d θ̇ = 0) and the vehicle's kinematics are the passive vehicle's, so
+everything above — the error model, both loops and their gains — holds unchanged. This is what a
+trailer route plans (docs/planning.md §2: K on the route, P placed by the passive trailer's flat
+output); a law that used w2 to turn θ independently of β would let K slip sideways off the
+planned configurations, and would need its own error model and tuning. What the active vehicle
+gains is not a better trailer loop but the trailer-first manoeuvres of the passive lattice
+(docs/planning.md §8). The paper's cascade remains its controller for every other route.
 
 References
 ----------
@@ -63,7 +75,7 @@ import scipy.linalg
 from trailersim._validate import checked_replace, finite_real
 from trailersim.control.base import Observation
 from trailersim.errors import SettingsError
-from trailersim.model import wrap_angle
+from trailersim.model import PassiveVehicle, wrap_angle
 
 __all__ = ["HitchCascade", "HitchCascadeSettings", "PathFoot"]
 
@@ -147,11 +159,12 @@ class HitchCascade:
 
     Notes
     -----
-    ``output = "velocity"`` (``[v, w1]``), ``rate = settings.rate``. :meth:`info` records, per
-    call, ``t_hitch``, ``hitch_desired`` (β_des [rad]), ``trailer_error`` (``[e_x, e_y, e_θ]``
-    [m, m, rad]) and ``foot_time`` (the path time s_K of K's foot [s]). For a vehicle whose
-    trailer is steered (the active one) it refuses in ``reset``: there θ is an input and the
-    paper's MPC drives it (docs/reversing.md).
+    ``output = "velocity"``, ``rate = settings.rate``. :meth:`info` records, per call,
+    ``t_hitch``, ``hitch_desired`` (β_des [rad]), ``trailer_error`` (``[e_x, e_y, e_θ]``
+    [m, m, rad]) and ``foot_time`` (the path time s_K of K's foot [s]). The output is
+    ``[v, w1]`` for the passive trailer; for a vehicle whose trailer is steered (the active one)
+    it is ``[v, w1, w2]``, the trailer commanded as a passive axle moves (the module's text).
+    Trains are refused in ``reset``.
 
     References
     ----------
@@ -177,11 +190,15 @@ class HitchCascade:
 
     def reset(self, scenario) -> None:
         model = scenario.make_vehicle(scenario.controller_params())
-        if model.steered_trailer or model.n_u != 2:
+        if model.n_trailers != 1 or model.n_u != (3 if model.steered_trailer else 2):
             raise SettingsError(
-                f"HitchCascade is for a passive trailer (inputs [v, w1]); the vehicle "
-                f"{scenario.vehicle_name!r} steers its trailer: use the paper's controller")
+                f"HitchCascade is for one trailer, passive (inputs [v, w1]) or steered as a "
+                f"passive axle (inputs [v, w1, w2]); the vehicle {scenario.vehicle_name!r} "
+                f"has {model.n_trailers} trailers and inputs {list(model.input_names)}: use "
+                "the paper's controller")
         self.d = float(scenario.params.d)
+        # the steered trailer is commanded as the passive model moves its trailer
+        self._passive = PassiveVehicle(scenario.params) if model.steered_trailer else None
         s = self.settings
         self._gains = {sg: trailer_lq_gain(sg, s.q_lateral, s.q_heading) for sg in (-1.0, 1.0)}
         self._rec: list[tuple[float, float, float, float, float, float]] = []
@@ -243,6 +260,9 @@ class HitchCascade:
                 and obs.t > last[0]:
             w1 += (beta_des - last[1]) / (obs.t - last[0])
         self._rec.append((obs.t, beta_des, ex, ey, eth, s_K))
+        if self._passive is not None:  # w2 = v sin(φ − θ) / d: K moves along θ, as planned
+            w2 = float(self._passive.trailer_yaw_rate(obs.q[:4], (v, w1)))
+            return np.array([v, w1, w2])
         return np.array([v, w1])
 
     def info(self) -> dict:

@@ -21,14 +21,16 @@ from trailersim.paths import Route
 from trailersim.planning.collision import SiteChecker, min_clearance
 from trailersim.planning.heuristic import GridHeuristic
 from trailersim.planning.primitives import SAMPLE_SPACING, hitch_along
-from trailersim.planning.search import SearchProblem, search
+from trailersim.planning.search import SearchProblem, search_first
 from trailersim.sim.disturbance import NoDisturbance
 from trailersim.sim.scenario import Scenario
 
-__all__ = ["PlannerSettings", "Plan", "Execution", "plan", "STATUSES"]
+__all__ = ["PlannerSettings", "Plan", "Execution", "plan", "STATUSES", "LATTICES"]
 
 #: What a plan's ``status`` can be.
 STATUSES = ("ok", "no_path", "timeout")
+#: What ``PlannerSettings.lattice`` can be (docs/planning.md §2).
+LATTICES = ("auto", "tractor", "trailer")
 #: Extent [m] around the start and the goal searched on a site without obstacles.
 OPEN_EXTENT = 3.0
 
@@ -83,6 +85,14 @@ class PlannerSettings:
         what the bodies do between samples 1 cm apart.
     speed, accel_limit : float
         The route's cruising speed [m/s] and acceleration bound [m/s²] (its speed profile).
+    lattice : {"auto", "tractor", "trailer"}
+        Which point the primitives move along the route (docs/planning.md §2): ``"tractor"``
+        P (the active vehicle's trailer at eq. 14, a passive one's by its constraint),
+        ``"trailer"`` the trailer's axle K (one trailer, straight hitches at the start and
+        the goal; the tractor by the passive trailer's flat output, driven by the reversing
+        cascade). ``"auto"`` (default): the passive vehicle's trailer lattice where it applies
+        (else P's); for the active vehicle both lattices searched side by side within the one
+        time limit, the first route found kept (``search.search_first``).
     """
 
     min_radius: float = 0.4
@@ -104,8 +114,12 @@ class PlannerSettings:
     buffer: float = 0.005
     speed: float = 0.15
     accel_limit: float = 0.1
+    lattice: str = "auto"
 
     def __post_init__(self) -> None:
+        if not isinstance(self.lattice, str) or self.lattice not in LATTICES:
+            raise SettingsError(f"PlannerSettings.lattice = {_short(self.lattice)} is invalid: "
+                                "give 'auto', 'tractor' or 'trailer'")
         positive = ("min_radius", "transition_length", "straight", "position_resolution",
                     "hitch_resolution", "shot_distance", "speed", "accel_limit", "hitch_limit")
         for name in positive + ("cusp_cost", "turn_cost", "buffer"):
@@ -227,10 +241,16 @@ class Plan:
     base: Scenario = field(repr=False)
     settings: PlannerSettings = field(repr=False)
     #: How the lattice moved the vehicle (``search.MODES``): ``"steered"`` (P on the route, the
-    #: carts at eq. 14), ``"trailer"`` (the passive one-trailer vehicle: the route is the path
-    #: of its trailer axle K, with every run's ends at P) or ``"integrated"`` (P on the route, the
-    #: carts by their constraints).
+    #: carts at eq. 14), ``"trailer"`` (one trailer, passive or steered as a passive axle: the
+    #: route is the path of its trailer axle K, with every run's ends at P) or
+    #: ``"integrated"`` (P on the route, the carts by their constraints).
     mode: str = "steered"
+
+    @property
+    def lattice(self) -> str:
+        """The lattice that planned the route: ``"trailer"`` (K on the route) or ``"tractor"``
+        (P on it)."""
+        return "trailer" if self.mode == "trailer" else "tractor"
 
     @property
     def steered(self) -> bool:
@@ -239,9 +259,11 @@ class Plan:
     def controller(self):
         """The :class:`~trailersim.control.registry.ControllerSpec` that drives the route: the
         base scenario's, except on a ``"trailer"`` route, which only the reversing cascade
-        tracks (it steers K onto the route, in both gears): ``hitch_cascade`` (the base's
-        settings when it is already that kind) with ``hitch_rate_feedforward`` on (the planned
-        hitch ramps along every corner's blend), over the base's sliding-mode layer."""
+        tracks (it steers K onto the route, in both gears; on the active vehicle with the
+        trailer commanded as a passive axle moves, w2 = v sin(φ − θ) / d): ``hitch_cascade``
+        (the base's settings when it is already that kind) with ``hitch_rate_feedforward`` on
+        (the planned hitch ramps along every corner's blend), over the base's sliding-mode
+        layer."""
         from trailersim.control.registry import ControllerSpec
         from trailersim.control.reversing import HitchCascadeSettings
 
@@ -308,7 +330,8 @@ class Plan:
                 "goal_hitch": self.goal_hitch.tolist(),
                 "vehicle": self.base.vehicle_name if hasattr(self.base, "vehicle_name")
                 else str(self.base.vehicle),
-                "mode": self.mode, "controller": self.controller().kind,
+                "mode": self.mode, "lattice": self.lattice,
+                "controller": self.controller().kind,
                 "stats": self.stats, "route": route}
 
     def to_json(self, **kwargs) -> str:
@@ -376,6 +399,27 @@ def _pose_clear(name: str, checker: SiteChecker, q: np.ndarray, site) -> None:
                     f"plan: {name} = {_short(np.round(q[:3], 4).tolist())}: the {outline} "
                     f"outline is {dist:.4f} m from {o.kind} {o.name!r}, within the site's "
                     f"margin {site.margin:g} m: move the {name} pose or lower the margin")
+
+
+def _modes(lattice: str, steered: bool, n: int, start_hitch: np.ndarray,
+           goal_hitch: np.ndarray) -> list[str]:
+    """The search modes (``search.MODES``) that ``PlannerSettings.lattice`` asks for this
+    vehicle and these hitches, in the order they are interleaved (docs/planning.md §2)."""
+    tractor = "steered" if steered else "integrated"
+    straight = n == 1 and not np.any(start_hitch) and not np.any(goal_hitch)
+    if lattice == "tractor":
+        return [tractor]
+    if lattice == "trailer":
+        if not straight:
+            raise SettingsError(
+                f"PlannerSettings.lattice = 'trailer' is invalid for this request: the "
+                f"trailer's lattice plans one trailer from and to a straight hitch (here "
+                f"{n} trailer(s), start_hitch {start_hitch.tolist()}, goal_hitch "
+                f"{goal_hitch.tolist()}): give 'auto' or 'tractor'")
+        return ["trailer"]
+    if not straight:
+        return [tractor]
+    return ["steered", "trailer"] if steered else ["trailer"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -453,6 +497,7 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
         raise SettingsError(f"plan: goal_hitch = {goal_hitch.tolist()} is invalid for steered "
                             "carts: the route ends on a straight, where eq. 14 holds every "
                             "hitch at 0 (give 0)")
+    modes = _modes(st.lattice, steered, n, start_hitch, goal_hitch)
     try:
         tol = tuple(float(as_real(v)) for v in goal_tolerance)
     except (TypeError, ValueError):
@@ -480,30 +525,39 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
     _pose_clear("goal", checker, q_goal, scenario.site)
 
     g = scenario.vehicle_geometry
-    if steered:
-        mode = "steered"
-    elif n == 1 and not np.any(start_hitch) and not np.any(goal_hitch):
-        mode = "trailer"  # the flat output K: straight hitches at the ends (docs §2)
-    else:
-        mode = "integrated"
-    if mode == "trailer":  # the lattice moves K, P is d ahead of it on the straight ends
-        lead = float(d[0])
-        start_r = start - np.array([lead * math.cos(start[2]), lead * math.sin(start[2]), 0.0])
-        goal_r = goal - np.array([lead * math.cos(goal[2]), lead * math.sin(goal[2]), 0.0])
-        reach = min(g.trailer_rear, g.trailer_front, g.trailer_width / 2.0) + checker.margin
-    else:
-        start_r, goal_r = start, goal
-        reach = min(g.tractor_rear, g.tractor_front, g.tractor_width / 2.0) + checker.margin
-    heuristic = GridHeuristic(scenario.site, extent, goal_r[:2], reach)
     from trailersim.planning._kernels import warm
 
     loading = warm()  # the compiled kernels, once per process: not part of the time limit
-    problem = SearchProblem(start=start_r, start_hitch=start_hitch, goal=goal_r,
-                            goal_hitch=goal_hitch, settings=st, checker=checker,
-                            heuristic=heuristic, d=d, mode=mode, jackknife=limit,
-                            tolerance=tol, deadline=t0 + loading + tl)
-    found = search(problem)
+    problems = []
+    for mode in modes:
+        if mode == "trailer":  # the lattice moves K, P is d ahead of it on the straight ends
+            lead = float(d[0])
+            start_r = start - np.array([lead * math.cos(start[2]), lead * math.sin(start[2]),
+                                        0.0])
+            goal_r = goal - np.array([lead * math.cos(goal[2]), lead * math.sin(goal[2]), 0.0])
+            reach = min(g.trailer_rear, g.trailer_front, g.trailer_width / 2.0) + checker.margin
+        else:
+            start_r, goal_r = start, goal
+            reach = min(g.tractor_rear, g.tractor_front, g.tractor_width / 2.0) + checker.margin
+        heuristic = GridHeuristic(scenario.site, extent, goal_r[:2], reach)
+        problems.append(SearchProblem(start=start_r, start_hitch=start_hitch, goal=goal_r,
+                                      goal_hitch=goal_hitch, settings=st, checker=checker,
+                                      heuristic=heuristic, d=d, mode=mode, jackknife=limit,
+                                      tolerance=tol, deadline=t0 + loading + tl))
+    which, results = search_first(problems)
+    problem, found, mode = problems[which], results[which], modes[which]
+    start_r = problem.start
     found.stats["kernel_loading_s"] = loading
+    if len(modes) > 1:  # what each lattice's search did
+        found.stats["lattices"] = {
+            ("trailer" if m == "trailer" else "tractor"):
+            ({"status": "stopped", "message": "another lattice found a route first"}
+             if r is None else {"status": r.status, "expanded": r.stats.get("expanded", 0)})
+            for m, r in zip(modes, results, strict=True)}
+        if found.status != "ok":
+            found.message = "; ".join(
+                f"{'trailer' if m == 'trailer' else 'tractor'} lattice: {r.message}"
+                for m, r in zip(modes, results, strict=True))
     empty = np.zeros((0, 3 + n))
     if found.status != "ok":
         return Plan(found.status, found.message, None, time.perf_counter() - t0, 0.0, 0,

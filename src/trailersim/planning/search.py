@@ -46,7 +46,7 @@ from trailersim.planning.primitives import (
     trailer_along,
 )
 
-__all__ = ["SearchProblem", "SearchResult", "search", "advance", "MODES"]
+__all__ = ["SearchProblem", "SearchResult", "search", "search_first", "advance", "MODES"]
 
 #: The lattice's modes (see the module's text).
 MODES = ("steered", "integrated", "trailer")
@@ -366,6 +366,41 @@ def _chain_allowed(prob: SearchProblem, last_gear, rest: float, chain) -> bool:
 
 def search(prob: SearchProblem) -> SearchResult:
     """Run the search (see the module's text)."""
+    steps = _steps(prob)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def search_first(problems: list[SearchProblem]) -> tuple[int, list[SearchResult | None]]:
+    """Run the searches of ``problems`` (the same request on different lattices) side by side,
+    one state expanded by each in turn, until one of them finds a route or all have ended
+    (each stops at its own deadline). Interleaved by expansions, not by time, so which lattice
+    finds the route depends on the problem alone, not on the machine's load. Returns the index
+    of the search that found a route (or, when none did, of the first that timed out, else of
+    the first) and every search's result (None for one stopped because another had found a
+    route)."""
+    steps = [_steps(p) for p in problems]
+    results: list[SearchResult | None] = [None] * len(problems)
+    running = list(range(len(problems)))
+    while running:
+        for i in list(running):
+            try:
+                next(steps[i])
+            except StopIteration as done:
+                results[i] = done.value
+                running.remove(i)
+                if done.value.status == "ok":
+                    return i, results
+    timed_out = [i for i, r in enumerate(results) if r.status == "timeout"]
+    return (timed_out[0] if timed_out else 0), results
+
+
+def _steps(prob: SearchProblem):
+    """:func:`search` as a generator: it yields before each state it pops and returns the
+    :class:`SearchResult`."""
     st = prob.settings
     t0 = time.perf_counter()
     prims = _lattice(st)
@@ -419,6 +454,7 @@ def search(prob: SearchProblem) -> SearchResult:
                                                  <= tol_a))))
 
     while heap:
+        yield
         if time.perf_counter() > prob.deadline:
             stats["search_time_s"] = time.perf_counter() - t0
             return SearchResult("timeout", f"no route found within the time limit "
