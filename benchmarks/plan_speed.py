@@ -8,8 +8,9 @@ machine's load), with the ratio of each tree's time to the first tree's.
 
 Each process plans every problem once to load the compiled kernels and build the corner
 shapes, then ``--repeats`` times; a problem's figure is the smallest wall time and the
-smallest CPU time of the process over its repeats and the rounds. Prints the machine, the load
-averages at the start and the end, one row per problem and tree.
+smallest CPU time of the process over its repeats and the rounds, with the lattice that planned
+it (the plan's ``mode``). Prints the machine, the load averages at the start and the end, one
+row per problem and tree.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ for name in problems:
             wall.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
         out.append({"problem": name, "vehicle": vehicle, "status": plan.status,
+                    "mode": getattr(plan, "mode", "-") if plan.status == "ok" else "-",
                     "expanded": plan.stats.get("expanded"), "wall": min(wall), "cpu": min(cpu)})
 print(json.dumps(out))
 """
@@ -98,8 +100,8 @@ def main() -> None:
                     "cpu": min(prev["cpu"], row["cpu"])}
             print(f"round {r + 1} of {args.rounds}: {tree} done (load {_load()})", flush=True)
     print(f"load averages at the end: {_load()}")
-    print(f"{'problem':20s} {'vehicle':8s} {'tree':28s} {'status':8s} {'expanded':>8s} "
-          f"{'wall [s]':>9s} {'cpu [s]':>8s} {'cpu / first':>11s}")
+    print(f"{'problem':20s} {'vehicle':8s} {'tree':28s} {'status':8s} {'lattice':9s} "
+          f"{'expanded':>8s} {'wall [s]':>9s} {'cpu [s]':>8s} {'cpu / first':>11s}")
     first = args.trees[0]
     for name in args.problems:
         for vehicle in args.vehicles:
@@ -107,8 +109,8 @@ def main() -> None:
             for tree in args.trees:
                 row = best[(tree, name, vehicle)]
                 print(f"{name:20s} {vehicle:8s} {tree[-28:]:28s} {row['status']:8s} "
-                      f"{row['expanded']!s:>8s} {row['wall']:9.3f} {row['cpu']:8.3f} "
-                      f"{row['cpu'] / base:11.2f}")
+                      f"{row.get('mode', '-'):9s} {row['expanded']!s:>8s} {row['wall']:9.3f} "
+                      f"{row['cpu']:8.3f} {row['cpu'] / base:11.2f}")
 
 
 if __name__ == "__main__":

@@ -6,11 +6,15 @@ widths: a bay 1.2 m deep between two racks, opening on an aisle of 1.3 m; the ve
 the aisle heading east, 1.5 m before the bay, 0.7 m from the bay's side of the aisle. A width is
 *passed* when the plan is ``ok`` within the time limit and its closed-loop run
 (``Plan.execute``) ends ``ok`` with the bodies at least 1 cm from the site and P within 5 cm and
-5 deg of the goal. With ``--aisles`` the sweep is over the aisle's width instead, the bay
-``--bay`` wide, the start as far across the aisle in proportion.
+5 deg of the goal. With ``--aisle A`` the bay widths are swept off an aisle ``A`` metres wide
+instead of 1.3 m; with ``--aisles`` the sweep is over the aisle's width instead, the bay
+``--bay`` wide. The start is as far across the aisle as at 1.3 m, in proportion. Each row gives
+the lattice that planned it (the plan's ``mode``, docs/planning.md §2: the active vehicle
+searches its tractor's and its trailer's lattices side by side).
 
     python examples/narrowest_bay.py                       # 0.16 ... 0.60 m in 0.02 m steps
     python examples/narrowest_bay.py --widths 0.2 0.3 0.4 --time-limit 5 --csv bays.csv
+    python examples/narrowest_bay.py --widths 0.16 0.17 0.18 0.20 --aisle 0.8
     python examples/narrowest_bay.py --aisles 1.3 1.1 0.9 0.8 0.7 --bay 0.25
 
 The numbers of docs/planning.md come from here.
@@ -63,13 +67,13 @@ def attempt(vehicle: str, way: str, width: float, time_limit: float,
         plan = ts.plan(sc, start=start, goal=GOALS[way], time_limit=time_limit)
     except SettingsError:  # the goal itself keeps less than the margin: too narrow to stand in
         return {"vehicle": vehicle, "way": way, "width_m": width, "aisle_m": aisle,
-                "plan": "refused",
+                "plan": "refused", "lattice": "",
                 "planning_time_s": 0.0, "cusps": 0, "planned_clearance_m": math.nan,
                 "executed": "", "final_position_error_m": math.nan,
                 "final_heading_error_deg": math.nan, "executed_clearance_m": math.nan,
                 "passed": False}
     row = {"vehicle": vehicle, "way": way, "width_m": width, "aisle_m": aisle,
-           "plan": plan.status,
+           "plan": plan.status, "lattice": plan.mode if plan.status == "ok" else "",
            "planning_time_s": round(plan.planning_time_s, 3), "cusps": plan.cusps,
            "planned_clearance_m": plan.min_clearance_m, "executed": "",
            "final_position_error_m": math.nan, "final_heading_error_deg": math.nan,
@@ -92,12 +96,14 @@ def main() -> None:
     ap.add_argument("--aisles", type=float, nargs="+", default=None,
                     help="sweep the aisle's width [m] instead, the bay --bay wide")
     ap.add_argument("--bay", type=float, default=0.25, help="the bay's width with --aisles [m]")
+    ap.add_argument("--aisle", type=float, default=1.3,
+                    help="the aisle's width while the bay widths are swept [m]")
     ap.add_argument("--time-limit", type=float, default=10.0)
     ap.add_argument("--csv", default=None, help="also write every row here")
     args = ap.parse_args()
     key = "aisle_m" if args.aisles else "width_m"
     cases = ([(args.bay, a) for a in args.aisles] if args.aisles
-             else [(w, 1.3) for w in args.widths])
+             else [(w, args.aisle) for w in args.widths])
     rows = []
     for vehicle in ("active", "passive"):
         for way in ("forward", "reverse"):
@@ -105,16 +111,19 @@ def main() -> None:
                 row = attempt(vehicle, way, width, args.time_limit, aisle)
                 rows.append(row)
                 print(f"{vehicle:8s} {way:8s} bay {width:5.2f} m aisle {aisle:4.2f} m  plan "
-                      f"{row['plan']:8s} {row['planning_time_s']:6.2f} s  executed "
+                      f"{row['plan']:8s} {row['planning_time_s']:6.2f} s  "
+                      f"{row['lattice'] or '-':8s} executed "
                       f"{row['executed'] or '-':10s} passed {row['passed']}", flush=True)
     what = "aisle" if args.aisles else "bay"
     print(f"\nnarrowest {what} passed (plan and execution):")
     values = [r[key] for r in rows]
     for vehicle in ("active", "passive"):
         for way in ("forward", "reverse"):
-            ok = [r[key] for r in rows
+            ok = [r for r in rows
                   if r["vehicle"] == vehicle and r["way"] == way and r["passed"]]
-            print(f"  {vehicle:8s} {way:8s} {min(ok):.2f} m" if ok else
+            best = min(ok, key=lambda r: r[key]) if ok else None
+            print(f"  {vehicle:8s} {way:8s} {best[key]:.2f} m ({best['lattice']} lattice)"
+                  if ok else
                   f"  {vehicle:8s} {way:8s} none of {min(values):.2f}-{max(values):.2f} m")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:

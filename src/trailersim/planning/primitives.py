@@ -23,8 +23,9 @@ The vehicle along a primitive, from the geometry of P's path (docs/planning.md �
 A train (docs/model.md §13) the same way, cart by cart: steered carts at eq. 14 generalised
 (§13.5), passive ones by their recursion (dθ_i/dσ = ν_{i−1} sin ψ_i / d_i, ν_i = ν_{i−1} cos ψ_i).
 
-**The passive trailer by its flat output** (:func:`trailer_along`): the primitive is the path of
-the trailer's axle K instead of P's. A passive on-axle trailer moves along its own heading, so K's
+**The passive trailer by its flat output** (:func:`trailer_along`; also the active vehicle, its
+trailer driven as a passive axle): the primitive is the path of the trailer's axle K instead of
+P's. A passive on-axle trailer moves along its own heading, so K's
 path gives θ (its tangent, turned by π in reverse) and the tractor follows algebraically:
 ``P = K + d (cos θ, sin θ)``, ``β = φ − θ = arctan(d c)`` with ``c = g κ`` K's curvature as the
 vehicle sees it. Nothing is integrated, nothing grows in reverse, and the hitch is straight
@@ -219,8 +220,9 @@ def hitch_along(kappa: np.ndarray, ds: np.ndarray, gear, d, steered: bool,
 
 
 def trailer_along(prim: Primitive, d: float):
-    """The passive one-trailer vehicle along ``prim`` driven as the path of its trailer axle K,
-    in the frame of K at the start (K at the origin, the vehicle facing +x, the hitch straight):
+    """A one-trailer vehicle whose trailer moves as a passive axle, along ``prim`` driven as the
+    path of its trailer axle K, in the frame of K at the start (K at the origin, the vehicle
+    facing +x, the hitch straight):
     ``(P (n, 2), phi (n,), beta (n,))``, ``theta = phi − beta`` (see the module's text)."""
     g = 1.0 if prim.gear > 0 else -1.0
     theta = np.asarray(prim.psi, dtype=float)  # the motion frame turned to the vehicle's

@@ -20,8 +20,10 @@ limit (``timeout``).
 
 **The lattice's point R.** The primitives move a point R of the vehicle along route corners: P
 (``mode`` ``"steered"``, the trailer at eq. 14, and ``"integrated"``, the trailer by its constraint)
-or the trailer axle K (``"trailer"``, the passive one-trailer vehicle by its flat output,
-:func:`~trailersim.planning.primitives.trailer_along`). States, shots and the heuristic are R's.
+or the trailer axle K (``"trailer"``, one trailer by the passive trailer's flat output,
+:func:`~trailersim.planning.primitives.trailer_along`; the active vehicle's trailer then moves
+as a passive axle). States, shots and the heuristic are R's; :func:`search_first` runs the
+searches of several lattices side by side.
 In ``"trailer"`` mode the route the vehicle drives is K's path with every run's ends at P, which
 the reversing cascade tracks (docs/planning.md §2): that needs K straight over the first ``d``
 of every forward run and the last ``d`` of every reverse run, which the state carries (the
