@@ -132,6 +132,10 @@ def test_the_active_vehicle_reverses_into_a_bay_from_a_narrow_aisle():
                     settings=ts.PlannerSettings(lattice="trailer"))
     assert alone.route.points == plan.route.points
     assert alone.stats["expanded"] == plan.stats["expanded"]
+    # and it is the passive vehicle's route: the same lattice, bodies and site
+    passive = ts.plan(sc.replace(vehicle="passive"), start=start, goal=nb.GOALS["reverse"],
+                      time_limit=NOT_TIMED)
+    assert passive.mode == "trailer" and passive.route.points == plan.route.points
 
 
 def test_an_active_trailer_plan_as_planned_toml_runs_the_same(tmp_path):

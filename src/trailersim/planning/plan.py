@@ -21,7 +21,7 @@ from trailersim.paths import Route
 from trailersim.planning.collision import SiteChecker, min_clearance
 from trailersim.planning.heuristic import GridHeuristic
 from trailersim.planning.primitives import SAMPLE_SPACING, hitch_along
-from trailersim.planning.search import SearchProblem, search_first
+from trailersim.planning.search import SearchProblem, lattice_modes, search_first
 from trailersim.sim.disturbance import NoDisturbance
 from trailersim.sim.scenario import Scenario
 
@@ -401,27 +401,6 @@ def _pose_clear(name: str, checker: SiteChecker, q: np.ndarray, site) -> None:
                     f"margin {site.margin:g} m: move the {name} pose or lower the margin")
 
 
-def _modes(lattice: str, steered: bool, n: int, start_hitch: np.ndarray,
-           goal_hitch: np.ndarray) -> list[str]:
-    """The search modes (``search.MODES``) that ``PlannerSettings.lattice`` asks for this
-    vehicle and these hitches, in the order they are interleaved (docs/planning.md §2)."""
-    tractor = "steered" if steered else "integrated"
-    straight = n == 1 and not np.any(start_hitch) and not np.any(goal_hitch)
-    if lattice == "tractor":
-        return [tractor]
-    if lattice == "trailer":
-        if not straight:
-            raise SettingsError(
-                f"PlannerSettings.lattice = 'trailer' is invalid for this request: the "
-                f"trailer's lattice plans one trailer from and to a straight hitch (here "
-                f"{n} trailer(s), start_hitch {start_hitch.tolist()}, goal_hitch "
-                f"{goal_hitch.tolist()}): give 'auto' or 'tractor'")
-        return ["trailer"]
-    if not straight:
-        return [tractor]
-    return ["steered", "trailer"] if steered else ["trailer"]
-
-
 # ---------------------------------------------------------------------------------------------
 
 
@@ -497,7 +476,7 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
         raise SettingsError(f"plan: goal_hitch = {goal_hitch.tolist()} is invalid for steered "
                             "carts: the route ends on a straight, where eq. 14 holds every "
                             "hitch at 0 (give 0)")
-    modes = _modes(st.lattice, steered, n, start_hitch, goal_hitch)
+    modes = lattice_modes(st.lattice, steered, n, start_hitch, goal_hitch)
     try:
         tol = tuple(float(as_real(v)) for v in goal_tolerance)
     except (TypeError, ValueError):

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from trailersim.errors import SettingsError
 from trailersim.model import wrap_angle
 from trailersim.planning.primitives import (
     Primitive,
@@ -48,10 +49,33 @@ from trailersim.planning.primitives import (
     trailer_along,
 )
 
-__all__ = ["SearchProblem", "SearchResult", "search", "search_first", "advance", "MODES"]
+__all__ = ["SearchProblem", "SearchResult", "search", "search_first", "lattice_modes", "advance",
+           "MODES"]
 
 #: The lattice's modes (see the module's text).
 MODES = ("steered", "integrated", "trailer")
+
+
+def lattice_modes(lattice: str, steered: bool, n: int, start_hitch: np.ndarray,
+                  goal_hitch: np.ndarray) -> list[str]:
+    """The modes (:data:`MODES`) that ``PlannerSettings.lattice`` asks for this vehicle (its
+    trailers ``n``, ``steered`` or passive) and these hitches, in the order
+    :func:`search_first` interleaves them (docs/planning.md §2)."""
+    tractor = "steered" if steered else "integrated"
+    straight = n == 1 and not np.any(start_hitch) and not np.any(goal_hitch)
+    if lattice == "tractor":
+        return [tractor]
+    if lattice == "trailer":
+        if not straight:
+            raise SettingsError(
+                f"PlannerSettings.lattice = 'trailer' is invalid for this request: the "
+                f"trailer's lattice plans one trailer from and to a straight hitch (here "
+                f"{n} trailer(s), start_hitch {start_hitch.tolist()}, goal_hitch "
+                f"{goal_hitch.tolist()}): give 'auto' or 'tractor'")
+        return ["trailer"]
+    if not straight:
+        return [tractor]
+    return ["steered", "trailer"] if steered else ["trailer"]
 
 
 @dataclass
