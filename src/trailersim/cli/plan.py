@@ -84,7 +84,8 @@ def plan(plan_file: Path, out: Path | None, execute: bool, time_limit: float | N
     executed_xy = None
     if result.status == "ok":
         click.echo(f"  route {result.length_m:.3f} m, {result.cusps} cusp(s), planned clearance "
-                   f"{result.min_clearance_m:.4f} m, {result.stats['expanded']} states expanded")
+                   f"{result.min_clearance_m:.4f} m, {result.stats['expanded']} states expanded "
+                   f"on the {result.lattice}'s lattice")
         dump_scenario(result.scenario(), out / "planned.toml",
                       header=f"# planned by `trailersim plan {plan_file}`\n")
         if execute:
