@@ -159,3 +159,20 @@ def test_an_active_trailer_plan_as_planned_toml_runs_the_same(tmp_path):
     assert a.status == b.status == "ok"
     np.testing.assert_allclose(a.q, b.q, atol=1e-9, rtol=0)
     assert _clearance(plan, sc) >= sc.site.margin
+
+
+def test_a_scenario_naming_a_controller_that_tracks_p_keeps_the_tractors_lattice():
+    """A plan file's ``[controller] kind = "corridor"`` (a kind that tracks P at eq. 14) keeps
+    the routes that kind drives under "auto"; asked for the trailer's lattice, the plan's
+    controller is the reversing cascade, over the file's sliding-mode layer."""
+    from trailersim.control.registry import ControllerSpec
+
+    sc, req = load_plan_file(EXAMPLES / "plan_bay_reversal.toml")
+    corridor = sc.replace(controller=ControllerSpec("corridor"))
+    plan = ts.plan(corridor, **{**req, "time_limit": NOT_TIMED})
+    assert plan.status == "ok" and plan.mode == "steered" and "lattices" not in plan.stats
+    assert plan.scenario().controller.kind == "corridor"
+    forced = ts.plan(corridor, **{**req, "time_limit": NOT_TIMED},
+                     settings=ts.PlannerSettings(lattice="trailer"))
+    assert forced.mode == "trailer" and forced.scenario().controller.kind == "hitch_cascade"
+    assert forced.scenario().controller.smc == corridor.controller.smc

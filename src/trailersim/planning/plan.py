@@ -92,7 +92,8 @@ class PlannerSettings:
         the goal; the tractor by the passive trailer's flat output, driven by the reversing
         cascade). ``"auto"`` (default): the passive vehicle's trailer lattice where it applies
         (else P's); for the active vehicle both lattices searched side by side within the one
-        time limit, the first route found kept (``search.search_first``).
+        time limit, the first route found kept (``search.search_first``), unless the scenario
+        names a controller that tracks P (``corridor``, ``dob``, ...: the tractor's lattice).
     """
 
     min_radius: float = 0.4
@@ -476,7 +477,8 @@ def plan(scenario: Scenario, start, goal, *, start_hitch=0.0,
         raise SettingsError(f"plan: goal_hitch = {goal_hitch.tolist()} is invalid for steered "
                             "carts: the route ends on a straight, where eq. 14 holds every "
                             "hitch at 0 (give 0)")
-    modes = lattice_modes(st.lattice, steered, n, start_hitch, goal_hitch)
+    modes = lattice_modes(st.lattice, steered, n, start_hitch, goal_hitch,
+                          scenario.controller.kind)
     try:
         tol = tuple(float(as_real(v)) for v in goal_tolerance)
     except (TypeError, ValueError):

@@ -57,10 +57,13 @@ MODES = ("steered", "integrated", "trailer")
 
 
 def lattice_modes(lattice: str, steered: bool, n: int, start_hitch: np.ndarray,
-                  goal_hitch: np.ndarray) -> list[str]:
+                  goal_hitch: np.ndarray, controller: str = "paper") -> list[str]:
     """The modes (:data:`MODES`) that ``PlannerSettings.lattice`` asks for this vehicle (its
     trailers ``n``, ``steered`` or passive) and these hitches, in the order
-    :func:`search_first` interleaves them (docs/planning.md §2)."""
+    :func:`search_first` interleaves them (docs/planning.md §2). ``controller``: the scenario's
+    controller kind; under ``"auto"`` a steered vehicle whose scenario names a kind that tracks
+    P (``corridor``, ``dob``, ...: not ``paper`` or ``hitch_cascade``) keeps the tractor's
+    lattice, which that kind drives."""
     tractor = "steered" if steered else "integrated"
     straight = n == 1 and not np.any(start_hitch) and not np.any(goal_hitch)
     if lattice == "tractor":
@@ -75,7 +78,9 @@ def lattice_modes(lattice: str, steered: bool, n: int, start_hitch: np.ndarray,
         return ["trailer"]
     if not straight:
         return [tractor]
-    return ["steered", "trailer"] if steered else ["trailer"]
+    if not steered:
+        return ["trailer"]
+    return ["steered", "trailer"] if controller in ("paper", "hitch_cascade") else ["steered"]
 
 
 @dataclass
