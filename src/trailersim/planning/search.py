@@ -20,8 +20,10 @@ limit (``timeout``).
 
 **The lattice's point R.** The primitives move a point R of the vehicle along route corners: P
 (``mode`` ``"steered"``, the trailer at eq. 14, and ``"integrated"``, the trailer by its constraint)
-or the trailer axle K (``"trailer"``, the passive one-trailer vehicle by its flat output,
-:func:`~trailersim.planning.primitives.trailer_along`). States, shots and the heuristic are R's.
+or the trailer axle K (``"trailer"``, one trailer by the passive trailer's flat output,
+:func:`~trailersim.planning.primitives.trailer_along`; the active vehicle's trailer then moves
+as a passive axle). States, shots and the heuristic are R's; :func:`search_first` runs the
+searches of several lattices side by side.
 In ``"trailer"`` mode the route the vehicle drives is K's path with every run's ends at P, which
 the reversing cascade tracks (docs/planning.md §2): that needs K straight over the first ``d``
 of every forward run and the last ``d`` of every reverse run, which the state carries (the
@@ -37,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from trailersim.errors import SettingsError
 from trailersim.model import wrap_angle
 from trailersim.planning.primitives import (
     Primitive,
@@ -46,10 +49,38 @@ from trailersim.planning.primitives import (
     trailer_along,
 )
 
-__all__ = ["SearchProblem", "SearchResult", "search", "advance", "MODES"]
+__all__ = ["SearchProblem", "SearchResult", "search", "search_first", "lattice_modes", "advance",
+           "MODES"]
 
 #: The lattice's modes (see the module's text).
 MODES = ("steered", "integrated", "trailer")
+
+
+def lattice_modes(lattice: str, steered: bool, n: int, start_hitch: np.ndarray,
+                  goal_hitch: np.ndarray, controller: str = "paper") -> list[str]:
+    """The modes (:data:`MODES`) that ``PlannerSettings.lattice`` asks for this vehicle (its
+    trailers ``n``, ``steered`` or passive) and these hitches, in the order
+    :func:`search_first` interleaves them (docs/planning.md §2). ``controller``: the scenario's
+    controller kind; under ``"auto"`` a steered vehicle whose scenario names a kind that tracks
+    P (``corridor``, ``dob``, ...: not ``paper`` or ``hitch_cascade``) keeps the tractor's
+    lattice, which that kind drives."""
+    tractor = "steered" if steered else "integrated"
+    straight = n == 1 and not np.any(start_hitch) and not np.any(goal_hitch)
+    if lattice == "tractor":
+        return [tractor]
+    if lattice == "trailer":
+        if not straight:
+            raise SettingsError(
+                f"PlannerSettings.lattice = 'trailer' is invalid for this request: the "
+                f"trailer's lattice plans one trailer from and to a straight hitch (here "
+                f"{n} trailer(s), start_hitch {start_hitch.tolist()}, goal_hitch "
+                f"{goal_hitch.tolist()}): give 'auto' or 'tractor'")
+        return ["trailer"]
+    if not straight:
+        return [tractor]
+    if not steered:
+        return ["trailer"]
+    return ["steered", "trailer"] if controller in ("paper", "hitch_cascade") else ["steered"]
 
 
 @dataclass
@@ -366,6 +397,41 @@ def _chain_allowed(prob: SearchProblem, last_gear, rest: float, chain) -> bool:
 
 def search(prob: SearchProblem) -> SearchResult:
     """Run the search (see the module's text)."""
+    steps = _steps(prob)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def search_first(problems: list[SearchProblem]) -> tuple[int, list[SearchResult | None]]:
+    """Run the searches of ``problems`` (the same request on different lattices) side by side,
+    one state expanded by each in turn, until one of them finds a route or all have ended
+    (each stops at its own deadline). Interleaved by expansions, not by time, so which lattice
+    finds the route depends on the problem alone, not on the machine's load. Returns the index
+    of the search that found a route (or, when none did, of the first that timed out, else of
+    the first) and every search's result (None for one stopped because another had found a
+    route)."""
+    steps = [_steps(p) for p in problems]
+    results: list[SearchResult | None] = [None] * len(problems)
+    running = list(range(len(problems)))
+    while running:
+        for i in list(running):
+            try:
+                next(steps[i])
+            except StopIteration as done:
+                results[i] = done.value
+                running.remove(i)
+                if done.value.status == "ok":
+                    return i, results
+    timed_out = [i for i, r in enumerate(results) if r.status == "timeout"]
+    return (timed_out[0] if timed_out else 0), results
+
+
+def _steps(prob: SearchProblem):
+    """:func:`search` as a generator: it yields before each state it pops and returns the
+    :class:`SearchResult`."""
     st = prob.settings
     t0 = time.perf_counter()
     prims = _lattice(st)
@@ -419,6 +485,7 @@ def search(prob: SearchProblem) -> SearchResult:
                                                  <= tol_a))))
 
     while heap:
+        yield
         if time.perf_counter() > prob.deadline:
             stats["search_time_s"] = time.perf_counter() - t0
             return SearchResult("timeout", f"no route found within the time limit "
