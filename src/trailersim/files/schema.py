@@ -261,7 +261,20 @@ def _is_dist_type(tp) -> bool:
 
 def _role(tp) -> str:
     """What a field of type ``tp`` is in the file: params, geometry, site, controller, path,
-    disturbance, section or value."""
+    disturbance, section or value (answered once per annotation: a study asks it some hundred
+    times for each of its runs)."""
+    try:
+        return _cached_role(tp)
+    except TypeError:  # an annotation that cannot be a key
+        return _find_role(tp)
+
+
+@functools.cache
+def _cached_role(tp) -> str:
+    return _find_role(tp)
+
+
+def _find_role(tp) -> str:
     tp, _ = _strip_optional(tp)
     if tp is VehicleParams:
         return "params"
@@ -300,12 +313,15 @@ def _layer_field(name: str, tp: type) -> dataclasses.Field:
 _SCENARIO_LAYERS = tuple(_layer_field(name, tp) for name, tp in LAYERS.items())
 
 
-def _init_fields(cls) -> list[dataclasses.Field]:
+@functools.cache
+def _init_fields(cls) -> tuple[dataclasses.Field, ...]:
+    """The fields a file holds for the dataclass ``cls``, in the file's order (the class's
+    fields, once per class)."""
     fields = [f for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")]
     if cls is Scenario:
         at = [f.name for f in fields].index("initial_velocity") + 1
         fields[at:at] = _SCENARIO_LAYERS
-    return fields
+    return tuple(fields)
 
 
 def _scenario_layer(scenario, name: str):
