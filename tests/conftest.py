@@ -23,6 +23,15 @@ metrics = ["iae.ef", "iae.er", "swept_path_width_m"]
 """
 
 
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: a worker per core, at most four (each loads the compiled kernels and many
+    tests start processes of their own)."""
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(4, cores or 1))
+
+
 def _ok(result):
     assert result.exit_code == 0, result.output
     return result

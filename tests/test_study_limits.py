@@ -169,7 +169,7 @@ def _descendants(pid: int) -> list[psutil.Process]:
 def test_workers_end_with_the_sweep(tmp_path, sig):
     study_file = tmp_path / "s.toml"
     study_file.write_text('base = {duration = 20.0}\n[sweep]\n[[sweep.axis]]\nfield = "seed"\n'
-                          'low = 0\nhigh = 3999\ninteger = true\n')
+                          'low = 0\nhigh = 399\ninteger = true\n')  # (still running at the signal)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(SRC), "MPLBACKEND": "Agg"}
     proc = subprocess.Popen([sys.executable, "-m", "trailersim.cli", "sweep", str(study_file),
@@ -207,7 +207,7 @@ def test_ctrl_c_on_a_local_dask_cluster_is_quiet(tmp_path):
     pytest.importorskip("distributed")
     study_file = tmp_path / "s.toml"
     study_file.write_text('base = {duration = 20.0}\n[sweep]\n[[sweep.axis]]\nfield = "seed"\n'
-                          'low = 0\nhigh = 3999\ninteger = true\n')
+                          'low = 0\nhigh = 399\ninteger = true\n')  # (still running at the signal)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(SRC), "MPLBACKEND": "Agg"}
     proc = subprocess.Popen([sys.executable, "-m", "trailersim.cli", "sweep", str(study_file),
