@@ -261,8 +261,7 @@ def _is_dist_type(tp) -> bool:
 
 def _role(tp) -> str:
     """What a field of type ``tp`` is in the file: params, geometry, site, controller, path,
-    disturbance, section or value (answered once per annotation: a study asks it some hundred
-    times for each of its runs)."""
+    disturbance, section or value (once per annotation: a study asks it ~100 times a run)."""
     try:
         return _cached_role(tp)
     except TypeError:  # an annotation that cannot be a key
