@@ -179,7 +179,7 @@ def symbolic_train(kind, n):
     Cbar = S.T * (M * S_dot + C.subs(sub) * S)
     Nbar = S.T * Nfull[:, :n_tau]
     Mbar_dot = sum((sp.diff(Mbar, q[i]) * qd_u[i] for i in range(nq)), sp.zeros(*Mbar.shape))
-    return {name: sp.lambdify((q, u), X, "numpy") for name, X in (
+    return {name: sp.lambdify((q, u), X, "numpy", cse=True) for name, X in (
         ("Mbar", Mbar), ("Cbar", Cbar), ("Nbar", Nbar), ("S", S), ("Mbar_dot", Mbar_dot))}
 
 
