@@ -357,3 +357,15 @@ def test_failing_never_pays_against_any_way_of_surviving():
     assert max(failing) < min(surviving)
     # the bound is the worst a surviving step can cost: no step of these episodes exceeded it
     assert -lowest <= env.worst_step_cost
+
+
+@pytest.mark.parametrize("args,field", [(["--minutes", "0"], "--minutes = 0.0"),
+                                        (["--eval-seeds", "0"], "--eval-seeds = 0")])
+def test_the_ppo_example_refuses_a_bad_budget_before_it_needs_pytorch(args, field):
+    """examples/train_ppo.py (Stable-Baselines3, not installed by the test extra) checks its
+    budget and evaluation size before it imports PyTorch: one line, exit 2."""
+    r = subprocess.run([sys.executable, str(EXAMPLES / "train_ppo.py"), *args],
+                       capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "MPLBACKEND": "Agg"})
+    assert r.returncode == 2, r.stderr
+    assert field in r.stderr.splitlines()[-1] and "Traceback" not in r.stderr
