@@ -69,12 +69,8 @@ def _drag(driver, index: int, to) -> None:
 
     x0, y0 = (round(v) for v in driver.execute_script(
         "return window.studio.handlePixel('point', arguments[0])", index))
-    x1, y1 = (round(v) for v in driver.execute_script("""
-        const r = document.querySelector('#plot .nsewdrag').getBoundingClientRect();
-        const fl = document.getElementById('plot')._fullLayout;
-        const xr = fl.xaxis.range, yr = fl.yaxis.range;
-        return [r.left + (arguments[0] - xr[0]) / (xr[1] - xr[0]) * r.width,
-                r.top + (yr[1] - arguments[1]) / (yr[1] - yr[0]) * r.height];""", *to))
+    x1, y1 = (round(v) for v in driver.execute_script(
+        "return window.studio.pixel(arguments[0], arguments[1])", *to))
     actions = ActionBuilder(driver, duration=50)
     actions.pointer_action.move_to_location(x0, y0).pointer_down()
     for k in range(1, 6):

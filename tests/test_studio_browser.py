@@ -110,12 +110,7 @@ def _shown(browser) -> dict:
 
 def _pixel(browser, xy) -> tuple[int, int]:
     """The viewport pixel of a point of the plot [m]."""
-    x, y = browser.execute_script("""
-        const r = document.querySelector('#plot .nsewdrag').getBoundingClientRect();
-        const fl = document.getElementById('plot')._fullLayout;
-        const xr = fl.xaxis.range, yr = fl.yaxis.range;
-        return [r.left + (arguments[0] - xr[0]) / (xr[1] - xr[0]) * r.width,
-                r.top + (yr[1] - arguments[1]) / (yr[1] - yr[0]) * r.height];""", *xy)
+    x, y = browser.execute_script("return window.studio.pixel(arguments[0], arguments[1])", *xy)
     return round(x), round(y)
 
 

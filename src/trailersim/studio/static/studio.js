@@ -791,6 +791,8 @@ async function start() {
 window.studio = {
   state: S,
   scenario: () => clone(S.scenario),
+  // the viewport pixel of a point of the plot [m] (null before the first drawing)
+  pixel: (x, y) => toPixel(x, y),
   handlePixel(kind, i, j) {
     const h = handles().find((q) => q.kind === kind && q.i === i && (j === undefined || q.j === j));
     return h ? toPixel(h.xy[0], h.xy[1]) : null;
