@@ -2,7 +2,11 @@
 simulation, the metrics, the row) against ``simulate`` of the same scenario, paired seed by seed,
 CPU time of this process (a shared machine inflates wall times more than CPU times).
 
-    PYTHONPATH=<tree>/src python benchmarks/study_overhead.py [--runs 40]
+    PYTHONPATH=<tree>/src python benchmarks/study_overhead.py [--runs 40] [--expand 4000]
+
+``--expand N`` also times the expansion of an N-run seed sweep of 20-s runs (``expand``: every
+run's scenario built and written back to the canonical dict its run id hashes), which a study
+does before its first run.
 
 Run it for two trees one after the other to compare them.
 """
@@ -19,9 +23,13 @@ import numpy as np
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=40, help="paired runs (2 to 1000)")
+    parser.add_argument("--expand", type=int, default=0,
+                        help="also time expanding a seed sweep of this many runs (0 to 100,000)")
     args = parser.parse_args()
     if not 2 <= args.runs <= 1000:
         parser.error(f"--runs {args.runs}: expected 2 to 1000")
+    if not 0 <= args.expand <= 100_000:
+        parser.error(f"--expand {args.expand}: expected 0 to 100,000")
 
     import trailersim
     from trailersim.batch import study_from_dict
@@ -46,6 +54,14 @@ def main() -> None:
           f"{np.median(sim) * 1e3:.1f} ms, run_one {np.median(one) * 1e3:.1f} ms, beyond the "
           f"simulation {np.median(one - sim) * 1e3:.1f} ms ({np.median(one / sim):.2f}x), "
           f"median of {args.runs} pairs")
+    if args.expand:
+        study = study_from_dict({"name": "expansion", "base": {"duration": 20.0}, "sweep": {
+            "mode": "grid", "axis": [{"field": "seed", "values": list(range(args.expand))}]}})
+        c0 = time.process_time()
+        expand(study)
+        cpu = time.process_time() - c0
+        print(f"expanding {args.expand} runs: {cpu:.2f} s CPU ({cpu / args.expand * 1e3:.2f} ms "
+              "a run)")
 
 
 if __name__ == "__main__":
